@@ -348,6 +348,7 @@ impl InputSpace {
             throttle_pct: signal(throttle),
             brake_nm: signal(brake),
             grade_pct: Signal::constant(0.0),
+            gear: None,
         }
     }
 }

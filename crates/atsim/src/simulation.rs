@@ -35,7 +35,7 @@ use crate::analysis::EnergyAudit;
 use crate::config::VehicleConfig;
 use crate::control::driver::{Driver, DriverParams, DriverView};
 use crate::control::lockup::{Lockup, LockupParams, Ramp};
-use crate::control::shift::ShiftController;
+use crate::control::shift::{ShiftController, ShiftParams};
 use crate::error::ParamError;
 use crate::powertrain::clutch::{slipping_torque, ClutchMode};
 use crate::powertrain::driveline::Driveline;
@@ -951,6 +951,18 @@ pub fn simulate_cycle<R: Recorder + ?Sized>(
     opts: &RunOptions,
     rec: &mut R,
 ) -> Result<RunResult, SimError> {
+    simulate_cycle_with_gears(model, cycle, None, opts, rec)
+}
+
+/// As [`simulate_cycle`], with the gear prescribed by `gear` (a `previous`-interpolated
+/// signal of whole gear numbers) instead of the shift map when it is given.
+pub fn simulate_cycle_with_gears<R: Recorder + ?Sized>(
+    model: &Model,
+    cycle: &Cycle,
+    gear: Option<&Signal>,
+    opts: &RunOptions,
+    rec: &mut R,
+) -> Result<RunResult, SimError> {
     let pts = |v: &[f64]| -> Vec<[f64; 2]> {
         cycle.time_s.iter().zip(v).map(|(&t, &x)| [t, x]).collect()
     };
@@ -963,6 +975,7 @@ pub fn simulate_cycle<R: Recorder + ?Sized>(
             Some(g) => Signal::new(Interpolation::Linear, pts(g)),
             None => Signal::constant(0.0),
         },
+        gear: gear.cloned(),
     };
     let speed = Signal::new(Interpolation::Linear, pts(&cycle.speed_mps));
     let mut trace = TraceRecorder {
@@ -1189,7 +1202,39 @@ fn run<R: Recorder + ?Sized>(
 
     let mut y0 = [0.0; NX];
     y0[idx::W_E] = rpm_to_rad_s(cfg.engine.initial_speed_rpm);
-    let mut ctrl = ShiftController::new(&cfg.shift, cfg.gearbox.gear_count());
+    let gears = cfg.gearbox.gear_count();
+    if let Some(g) = &scenario.gear {
+        if let Some((i, p)) = g
+            .points
+            .iter()
+            .enumerate()
+            .find(|(_, p)| p[1] as usize > gears)
+        {
+            return Err(ParamError::new(
+                format!("gear.points[{i}]"),
+                p[1],
+                format!("the gearbox has gears 1..={gears}"),
+            )
+            .into());
+        }
+    }
+    let mut gear_hint = 0;
+    let mut prescribed = |t: f64| -> Option<usize> {
+        scenario
+            .gear
+            .as_ref()
+            .map(|g| g.eval(t, false, &mut gear_hint) as usize)
+    };
+    let mut ctrl = match prescribed(0.0) {
+        Some(g0) => ShiftController::new(
+            &ShiftParams {
+                initial_gear: g0,
+                ..cfg.shift.clone()
+            },
+            gears,
+        ),
+        None => ShiftController::new(&cfg.shift, gears),
+    };
     let mut plant = Plant {
         m: model,
         sc: scenario,
@@ -1292,7 +1337,12 @@ fn run<R: Recorder + ?Sized>(
                 }
             };
             let speed = y[idx::W_V] * cfg.vehicle.wheel_radius_m;
-            if let Some((from, to)) = ctrl.tick(&cfg.shift, throttle, speed) {
+            let change = match prescribed(seg_end) {
+                Some(g) if g != plant.gear => Some((plant.gear, g)),
+                Some(_) => None,
+                None => ctrl.tick(&cfg.shift, throttle, speed),
+            };
+            if let Some((from, to)) = change {
                 // w_g is continuous across the ratio change; the kinetic energy the reflected
                 // inertia loses (J_g,old - J_g,new) w_g^2 / 2 is what the shift takes away.
                 let dj = model.gearbox_inertia[from - 1] - model.gearbox_inertia[to - 1];

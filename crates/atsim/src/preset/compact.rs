@@ -403,6 +403,7 @@ mod tests {
             throttle_pct: Signal::new(Interpolation::Previous, vec![[0.0, throttle]]),
             brake_nm: Signal::new(Interpolation::Previous, vec![[0.0, brake]]),
             grade_pct: Signal::constant(0.0),
+            gear: None,
         }
     }
 

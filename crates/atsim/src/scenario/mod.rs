@@ -29,6 +29,9 @@
 //! points = [[0, 0]]
 //! [grade_pct]               # optional, + uphill
 //! points = [[0, 0]]
+//! [gear]                    # optional: prescribed gear, bypasses the shift map
+//! interpolation = "previous"
+//! points = [[0, 1], [3, 2], [8, 3]]
 //! ```
 
 pub mod cycle;
@@ -178,6 +181,10 @@ pub struct Scenario {
     /// Road grade, %, + uphill.
     #[serde(default = "zero_signal")]
     pub grade_pct: Signal,
+    /// Prescribed gear (1-based, held between points): when given, the shift map is bypassed
+    /// and the gear follows this signal, changing at the shift controller's ticks.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gear: Option<Signal>,
 }
 
 fn zero_signal() -> Signal {
@@ -228,6 +235,25 @@ impl Scenario {
             (-100.0, 100.0),
             "grade must lie within -100..100 %",
         )?;
+        if let Some(g) = &self.gear {
+            g.validate("gear", (1.0, 64.0), "gear must lie within 1..64")?;
+            for (i, p) in g.points.iter().enumerate() {
+                if p[1].fract() != 0.0 {
+                    return Err(ParamError::new(
+                        format!("gear.points[{i}]"),
+                        p[1],
+                        "gear must be a whole number",
+                    ));
+                }
+            }
+            if g.interpolation != Interpolation::Previous {
+                return Err(ParamError::new(
+                    "gear.interpolation",
+                    "linear",
+                    "a gear signal holds its values: use interpolation = \"previous\"",
+                ));
+            }
+        }
         Ok(())
     }
 
@@ -297,30 +323,35 @@ pub fn maneuver(name: &str) -> Option<Scenario> {
             ),
             brake_nm: Signal::constant(0.0),
             grade_pct: Signal::constant(0.0),
+            gear: None,
         },
         "gradual-acceleration" => Scenario {
             duration_s: 50.0,
             throttle_pct: Signal::new(Linear, vec![[0.0, 13.4], [50.0, 24.0]]),
             brake_nm: Signal::constant(0.0),
             grade_pct: Signal::constant(0.0),
+            gear: None,
         },
         "hard-braking" => Scenario {
             duration_s: 50.0,
             throttle_pct: Signal::new(Previous, vec![[0.0, 50.0], [5.1, 1.0]]),
             brake_nm: Signal::new(Previous, vec![[0.0, 0.0], [10.0, brake_325]]),
             grade_pct: Signal::constant(0.0),
+            gear: None,
         },
         "coasting" => Scenario {
             duration_s: 50.0,
             throttle_pct: Signal::new(Previous, vec![[0.0, 80.0], [4.8, 1.0]]),
             brake_nm: Signal::constant(0.0),
             grade_pct: Signal::constant(0.0),
+            gear: None,
         },
         "full-throttle" => Scenario {
             duration_s: 30.0,
             throttle_pct: Signal::constant(100.0),
             brake_nm: Signal::constant(0.0),
             grade_pct: Signal::constant(0.0),
+            gear: None,
         },
         _ => return None,
     };

@@ -175,6 +175,7 @@ fn scenario(duration: f64, throttle: f64, brake: f64, grade: f64) -> Scenario {
         throttle_pct: Signal::constant(throttle),
         brake_nm: Signal::constant(brake),
         grade_pct: Signal::constant(grade),
+        gear: None,
     }
 }
 
@@ -397,6 +398,7 @@ fn previous_interpolated_inputs_jump_between_steps() {
         throttle_pct: Signal::new(Interpolation::Previous, vec![[0.0, 30.0], [1.005, 90.0]]),
         brake_nm: Signal::constant(0.0),
         grade_pct: Signal::constant(0.0),
+        gear: None,
     };
     for cfg in [preset::seed(), preset::sldemo()] {
         let (_, rec) = run(cfg, &sc);
@@ -499,4 +501,28 @@ fn lockup_releases_when_braking_and_audit_closes_on_every_manoeuvre() {
                 .all(|s| !s.lockup_locked));
         }
     }
+}
+
+#[test]
+fn a_prescribed_gear_signal_overrides_the_shift_map() {
+    let model = Model::new(crate::preset::by_name("compact").unwrap()).unwrap();
+    let cycle = crate::scenario::cycle::Cycle::builtin("hwfet").unwrap();
+    let gear = Signal::new(
+        Interpolation::Previous,
+        vec![[0.0, 1.0], [20.0, 2.0], [40.0, 3.0]],
+    );
+    let opts = RunOptions {
+        duration_s: Some(80.0),
+        ..RunOptions::default()
+    };
+    let mut rec = MemoryRecorder::default();
+    let r = simulate_cycle_with_gears(&model, &cycle, Some(&gear), &opts, &mut rec).unwrap();
+    assert_eq!(r.shift_count, 2);
+    assert_eq!(rec.shifts[0].to_gear, 2);
+    assert!((rec.shifts[0].time_s - 20.0).abs() < 1e-9);
+    assert!((rec.shifts[1].time_s - 40.0).abs() < 1e-9);
+    assert!(rec.samples.iter().all(|s| s.gear <= 3));
+    let bad = Signal::new(Interpolation::Previous, vec![[0.0, 1.0], [20.0, 7.0]]);
+    let err = simulate_cycle_with_gears(&model, &cycle, Some(&bad), &opts, &mut rec).unwrap_err();
+    assert!(err.to_string().contains("gear.points[1]"), "{err}");
 }
