@@ -116,16 +116,22 @@ fn write_signals(path: &Path, rec: &MemoryRecorder) -> Result<()> {
 fn write_shifts(path: &Path, rec: &MemoryRecorder) -> Result<()> {
     let f = fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
     let mut w = BufWriter::new(f);
-    writeln!(w, "time_s,from_gear,to_gear,vehicle_speed_mps,throttle_pct")?;
+    writeln!(
+        w,
+        "time_s,from_gear,to_gear,vehicle_speed_mps,throttle_pct,duration_s,clutch_energy_j,peak_jerk_mps3"
+    )?;
     for e in &rec.shifts {
         writeln!(
             w,
-            "{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{}",
             tidy_time(e.time_s),
             e.from_gear,
             e.to_gear,
             e.vehicle_speed_mps,
-            e.throttle_pct
+            e.throttle_pct,
+            tidy_time(e.duration_s),
+            e.clutch_energy_j,
+            e.peak_jerk_mps3
         )?;
     }
     w.flush()?;
@@ -345,6 +351,18 @@ fn write_parquet(staging: &Staging, rec: &MemoryRecorder) -> Result<()> {
         Column::F64(
             "throttle_pct",
             rec.shifts.iter().map(|e| e.throttle_pct).collect(),
+        ),
+        Column::F64(
+            "duration_s",
+            rec.shifts.iter().map(|e| tidy_time(e.duration_s)).collect(),
+        ),
+        Column::F64(
+            "clutch_energy_j",
+            rec.shifts.iter().map(|e| e.clutch_energy_j).collect(),
+        ),
+        Column::F64(
+            "peak_jerk_mps3",
+            rec.shifts.iter().map(|e| e.peak_jerk_mps3).collect(),
         ),
     ];
     parquet_out::write(&staging.path("shifts.parquet"), "shifts", &shifts)

@@ -1275,6 +1275,7 @@ mod tests {
             to_gear: 2,
             vehicle_speed_mps: f64::NAN,
             throttle_pct: 50.0,
+            ..Default::default()
         });
         rec.shifts.push(ShiftEvent {
             time_s: 2.0,
@@ -1282,6 +1283,7 @@ mod tests {
             to_gear: 2,
             vehicle_speed_mps: 10.0,
             throttle_pct: 50.0,
+            ..Default::default()
         });
         for f in [PlotFormat::Png, PlotFormat::Svg] {
             assert_eq!(write_figures(&d, &rec, &config, f).unwrap().len(), 11);
@@ -1319,6 +1321,7 @@ mod tests {
                 to_gear: 3 - i,
                 vehicle_speed_mps: 5.0,
                 throttle_pct: 1.0,
+                ..Default::default()
             });
         }
         let d = tmpdir("close");

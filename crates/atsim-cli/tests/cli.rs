@@ -70,8 +70,17 @@ fn default_run_writes_the_contract_files() {
     assert!(rows[3000].starts_with("30,"));
     assert!(rows[1234].starts_with("12.34,"));
     let shifts = std::fs::read_to_string(d.join("out/shifts.csv")).unwrap();
-    assert!(shifts.starts_with("time_s,from_gear,to_gear,vehicle_speed_mps,throttle_pct\n"));
+    assert!(shifts.starts_with(
+        "time_s,from_gear,to_gear,vehicle_speed_mps,throttle_pct,duration_s,clutch_energy_j,peak_jerk_mps3\n"
+    ));
     assert_eq!(shifts.lines().count(), 6);
+    // The default car shifts clutch to clutch: every shift takes time and heats the clutches.
+    for line in shifts.lines().skip(1) {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        assert!(v[5] > 0.2 && v[5] < 1.0, "duration {line}");
+        assert!(v[6] > 100.0, "clutch energy {line}");
+        assert!(v[7].is_finite() && v[7] > 0.0, "jerk {line}");
+    }
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("out/summary.json")).unwrap())
             .unwrap();

@@ -10,14 +10,23 @@
 //! brake              W_br  = int T_br-share of friction * w_v dt
 //! limiter            W_lim = int ((T_e - T_b) - J_e dw_e/dt) w_e dt + clamp steps
 //! lock-up clutch     W_cl  = int T_c (w_e - w_t) dt
-//! shift              W_sh  = sum over shifts of 0.5 (J_g,old - J_g,new) w_g^2
-//! kinetic            dKE   = 0.5 (J_e w_e^2 + J_g w_g^2 + J_v w_v^2) |_0^T
+//! shift clutches     W_sc  = int sum_k tau_k (w_t - r_k w_g) dt        (slipping clutches)
+//! shift              W_sh  = kinetic-energy steps of instant ratio changes (and of the
+//!                            output-side inertia of lumped gearboxes at clutch shifts)
+//! kinetic            dKE   = 0.5 (J_e w_e^2 + J_in w_t^2 + J_out w_g^2 + J_v w_v^2) |_0^T
 //! spring             dSE   = 0.5 k_d phi^2 |_0^T
-//! residual           W_e - (dKE + dSE + W_tc + W_d + W_r + W_br + W_lim + W_sh)
+//! residual           W_e - (dKE + dSE + W_tc + W_d + W_r + W_br + W_lim + W_cl + W_sc + W_sh)
 //! ```
 //!
 //! With exact integration the residual is zero; what remains measures the integration error
 //! (`residual_rel = |residual| / |W_e|`).
+//!
+//! With a fuel model the audit starts one level up, at the fuel's chemical energy
+//! `E_f = m_f LHV` (`m_f = int mdot_f dt`, integrated with the states): the engine turns
+//! `W_e` of it into shaft work and the rest, `E_f - W_e`, into heat (`engine_loss_j`; the fuel
+//! map gives no further split). Over a cycle with fuel cut-off on overrun `W_e` includes the
+//! negative work of the motored engine, so the heat is then larger than the fuel burnt during
+//! motoring would suggest.
 
 pub mod stl;
 
@@ -46,6 +55,12 @@ pub struct EnergyAudit {
     pub limiter_j: f64,
     /// Dissipated in the lock-up clutch.
     pub clutch_j: f64,
+    /// Dissipated in the shift clutches.
+    pub shift_clutch_j: f64,
+    /// Chemical energy of the fuel burnt (lower heating value); 0 without a fuel model.
+    pub fuel_energy_j: f64,
+    /// Engine heat: fuel energy minus engine work (0 without a fuel model).
+    pub engine_loss_j: f64,
     /// Engine work not accounted for.
     pub residual_j: f64,
     /// `|residual| / |engine work|`.
@@ -63,7 +78,11 @@ impl EnergyAudit {
             + self.brake_j
             + self.shift_j
             + self.limiter_j
-            + self.clutch_j;
+            + self.clutch_j
+            + self.shift_clutch_j;
+        if self.fuel_energy_j > 0.0 {
+            self.engine_loss_j = self.fuel_energy_j - self.engine_work_j;
+        }
         self.residual_j = self.engine_work_j - accounted;
         let scale = self.engine_work_j.abs().max(accounted.abs());
         self.residual_rel = if scale > 0.0 {

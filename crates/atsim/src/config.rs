@@ -9,7 +9,8 @@ use crate::control::shift::ShiftParams;
 use crate::error::{syntax_error, FileError, ParamError};
 use crate::powertrain::driveline::Driveline;
 use crate::powertrain::engine::EngineParams;
-use crate::powertrain::gearbox::GearboxParams;
+use crate::powertrain::gearbox::{GearboxInertia, GearboxParams};
+use crate::powertrain::shift_clutch::ShiftClutchParams;
 use crate::powertrain::torque_converter::TorqueConverterParams;
 use crate::solver::SolverConfig;
 use crate::vehicle::VehicleParams;
@@ -42,9 +43,33 @@ pub struct VehicleConfig {
     /// Torque-converter lock-up clutch and its schedule (none: no lock-up).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lockup: Option<LockupParams>,
+    /// Clutch-to-clutch shifts (none: a shift changes the ratio instantly).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shift_clutches: Option<ShiftClutchParams>,
 }
 
 impl VehicleConfig {
+    /// Turbine-side inertia `J_in`, kg m^2: `J_2` of a gearbox given by parts, else the shift
+    /// clutches' `turbine_inertia_kgm2` (0 without either).
+    pub fn turbine_inertia_kgm2(&self) -> f64 {
+        match (&self.gearbox.inertia, &self.shift_clutches) {
+            (
+                GearboxInertia::Parts {
+                    input_side_kgm2, ..
+                },
+                _,
+            ) => *input_side_kgm2,
+            (_, Some(c)) => c.turbine_inertia_kgm2.unwrap_or(0.0),
+            _ => 0.0,
+        }
+    }
+
+    /// Output-side inertia `J_out = J_g - J_in r^2` in gear `g` (wheel side), kg m^2.
+    pub fn output_inertia_kgm2(&self, g: usize) -> f64 {
+        let r = self.gearbox.overall_ratio(g);
+        self.gearbox.reflected_inertia(g) - self.turbine_inertia_kgm2() * r * r
+    }
+
     /// Checks every rule of every component; the error's field is the full key path.
     pub fn validate(&self) -> Result<(), ParamError> {
         self.engine.validate().map_err(|e| e.within("engine"))?;
@@ -64,6 +89,46 @@ impl VehicleConfig {
         if let Some(l) = &self.lockup {
             l.validate(self.gearbox.gear_count())
                 .map_err(|e| e.within("lockup"))?;
+        }
+        if let Some(c) = &self.shift_clutches {
+            c.validate().map_err(|e| e.within("shift_clutches"))?;
+            let parts = matches!(self.gearbox.inertia, GearboxInertia::Parts { .. });
+            match (parts, c.turbine_inertia_kgm2) {
+                (true, Some(j)) => {
+                    return Err(ParamError::new(
+                        "shift_clutches.turbine_inertia_kgm2",
+                        j,
+                        "is given by gearbox.inertia.input_side_kgm2 when the gearbox inertia is kind = \"parts\"; remove it",
+                    ))
+                }
+                (false, None) => {
+                    return Err(ParamError::new(
+                        "shift_clutches.turbine_inertia_kgm2",
+                        "missing",
+                        "is needed to split a lumped or per-gear gearbox inertia into turbine and output sides",
+                    ))
+                }
+                _ => {}
+            }
+            let j_in = self.turbine_inertia_kgm2();
+            if j_in <= 0.0 {
+                return Err(ParamError::new(
+                    "gearbox.inertia.input_side_kgm2",
+                    j_in,
+                    "must be > 0 with shift clutches (the turbine turns on its own during a shift)",
+                ));
+            }
+            for g in 1..=self.gearbox.gear_count() {
+                let j_out = self.output_inertia_kgm2(g);
+                let needs_output = matches!(self.driveline, Driveline::Compliant { .. });
+                if j_out < 0.0 || (needs_output && j_out <= 0.0) {
+                    return Err(ParamError::new(
+                        "shift_clutches.turbine_inertia_kgm2",
+                        j_in,
+                        format!("leaves the gearbox output side J_g - J_in r^2 = {j_out} kg m^2 in gear {g}; it must stay > 0"),
+                    ));
+                }
+            }
         }
         if matches!(self.driveline, Driveline::Compliant { .. }) {
             for g in 1..=self.gearbox.gear_count() {

@@ -3,30 +3,43 @@
 //! States (`[f64; NX]`, SI):
 //!
 //! ```text
-//! 0 w_e   engine + pump speed              5 W_e   engine work
-//! 1 w_g   gearbox output (wheel side)      6 W_tc  converter loss
-//! 2 w_v   wheel speed                      7 W_d   damping loss
-//! 3 phi   driveline twist                  8 W_r   road-load work
-//! 4 x     distance                         9 W_br  brake work
-//!                                         10 W_lim limiter work
-//!                                         11 m_f   fuel burnt, g
-//!                                         12 W_cl  lock-up clutch loss
+//! 0 w_e   engine + pump speed              6 W_e   engine work
+//! 1 w_g   gearbox output (wheel side)      7 W_tc  converter loss
+//! 2 w_v   wheel speed                      8 W_d   damping loss
+//! 3 phi   driveline twist                  9 W_r   road-load work
+//! 4 w_t   turbine speed                   10 W_br  brake work
+//! 5 x     distance                        11 W_lim limiter work
+//!                                         12 m_f   fuel burnt, g
+//!                                         13 W_cl  lock-up clutch loss
+//!                                         14 W_sc  shift clutch loss
 //! ```
 //!
-//! Equations (see the component modules for each term):
+//! Equations (see the component modules for each term). Four bodies: engine and pump `J_e`,
+//! turbine `J_in`, gearbox output `J_out` (wheel side; with `J_out + J_in r^2 = J_g`) and the
+//! wheels and body `J_v`, joined by the converter (torques `T_b`, `T_t`), the lock-up clutch
+//! (torque `T_c`), the shift clutches (torques `tau_k` over ratios `r_k`, see
+//! [`shift_clutch`](crate::powertrain::shift_clutch)) and the driveline:
 //!
 //! ```text
-//! J_e dw_e/dt = T_e - T_b                          (limited to the engine-speed range)
-//! compliant:  J_g dw_g/dt = T_t i_S - T_x,   J_v dw_v/dt = T_x - T_f - (F_a + F_g) r_w
-//!             T_x = k_d phi + c_d (w_g - w_v),  dphi/dt = w_g - w_v
-//! rigid:      (J_g + J_v) dw_v/dt = T_t i_S - T_f - (F_a + F_g) r_w,  w_g = w_v,
-//!             T_x = T_t i_S - J_g dw_v/dt
+//! J_e   dw_e/dt = T_e - T_b - T_c                 (limited to the engine-speed range)
+//! J_in  dw_t/dt = T_t + T_c - sum_k tau_k
+//! J_out dw_g/dt = sum_k r_k tau_k - T_x
+//! J_v   dw_v/dt = T_x - T_f - (F_a + F_g) r_w,   T_x = k_d phi + c_d (w_g - w_v), dphi/dt = w_g - w_v
+//! rigid driveline: w_g = w_v, one body J_out + J_v
 //! dx/dt = w_v r_w;   T_f: friction torque of rolling resistance and brake (vehicle module)
 //! ```
 //!
+//! A stuck clutch joins the bodies on its two sides into one (their speeds in the clutch's
+//! ratio); its torque is then the one that keeps them together, found from the joined body's
+//! acceleration. In gear the gear's clutch is stuck (`w_t = r w_g`); a slipping clutch
+//! transmits its capacity in the direction of its slip. Stick-slip changes, the off-going
+//! clutch's break-away and the on-coming clutch's synchronisation are state events located
+//! inside the step (bisection on the continuous extension).
+//!
 //! The loop: the shift controller ticks every `T_c` seconds (`t = k T_c`); the integrator lands
 //! exactly on every tick, on every input jump (and, when adaptive, every input kink) and on the
-//! end. A gear change takes effect at the tick that decides it. Output samples at
+//! end. A gear change starts at the tick that decides it: instantly (the benchmark) or as a
+//! clutch-to-clutch shift that ends when the on-coming clutch sticks. Output samples at
 //! `t = k * sample_period` are taken from the step that contains them (the continuous
 //! extension between steps); a sample on a tick is taken after the tick. Samples go to a
 //! [`Recorder`]; the loop itself owns no I/O and allocates nothing per step.
@@ -40,6 +53,7 @@ use crate::error::ParamError;
 use crate::powertrain::clutch::{slipping_torque, ClutchMode};
 use crate::powertrain::driveline::Driveline;
 use crate::powertrain::engine::Engine;
+use crate::powertrain::shift_clutch::{ShiftClutchParams, ShiftPlan};
 use crate::powertrain::torque_converter::{ConverterHints, TorqueConverter};
 use crate::scenario::cycle::Cycle;
 use crate::scenario::{Interpolation, Scenario, Signal};
@@ -49,7 +63,7 @@ use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
 use crate::vehicle::Vehicle;
 
 /// Number of integrated states.
-pub const NX: usize = 13;
+pub const NX: usize = 15;
 
 /// State indices.
 pub mod idx {
@@ -61,24 +75,28 @@ pub mod idx {
     pub const W_V: usize = 2;
     /// Driveline twist, rad.
     pub const PHI: usize = 3;
+    /// Turbine speed, rad/s.
+    pub const W_T: usize = 4;
     /// Distance, m.
-    pub const X: usize = 4;
+    pub const X: usize = 5;
     /// Engine work, J.
-    pub const E_ENGINE: usize = 5;
+    pub const E_ENGINE: usize = 6;
     /// Converter loss, J.
-    pub const E_CONVERTER: usize = 6;
+    pub const E_CONVERTER: usize = 7;
     /// Damping loss, J.
-    pub const E_DAMPING: usize = 7;
+    pub const E_DAMPING: usize = 8;
     /// Road-load work, J.
-    pub const E_ROAD: usize = 8;
+    pub const E_ROAD: usize = 9;
     /// Brake work, J.
-    pub const E_BRAKE: usize = 9;
+    pub const E_BRAKE: usize = 10;
     /// Limiter work, J.
-    pub const E_LIMITER: usize = 10;
+    pub const E_LIMITER: usize = 11;
     /// Fuel burnt, g.
-    pub const FUEL: usize = 11;
+    pub const FUEL: usize = 12;
     /// Lock-up clutch loss, J.
-    pub const E_CLUTCH: usize = 12;
+    pub const E_CLUTCH: usize = 13;
+    /// Shift clutch loss, J.
+    pub const E_SHIFT_CLUTCH: usize = 14;
 }
 
 /// A validated car with its derived constants, shareable between threads.
@@ -98,10 +116,12 @@ pub struct Model {
     inv_engine_inertia: f64,
     /// Lock-up clutch and schedule.
     lockup: Option<LockupParams>,
-    /// `1 / J` of the wheel equation per gear (`J_v`, or `J_g + J_v` when rigid).
-    inv_wheel_inertia: Vec<f64>,
-    /// `1 / J_g` per gear (compliant; 0 when rigid).
-    inv_gearbox_inertia: Vec<f64>,
+    /// Turbine-side inertia `J_in`.
+    j_in: f64,
+    /// Output-side inertia `J_out` per gear (wheel side).
+    j_out: Vec<f64>,
+    /// Clutch-to-clutch shifts.
+    shift_clutches: Option<ShiftClutchParams>,
 }
 
 impl Model {
@@ -118,23 +138,12 @@ impl Model {
             } => Some((stiffness_nm_per_rad, damping_nms_per_rad)),
         };
         let gearbox_inertia: Vec<f64> = (1..=n).map(|i| g.reflected_inertia(i)).collect();
-        let j_v = config.vehicle.inertia();
-        let inv_wheel_inertia = gearbox_inertia
-            .iter()
-            .map(|j_g| match compliance {
-                Some(_) => 1.0 / j_v,
-                None => 1.0 / (j_g + j_v),
-            })
-            .collect();
-        let inv_gearbox_inertia = gearbox_inertia
-            .iter()
-            .map(|j_g| if compliance.is_some() { 1.0 / j_g } else { 0.0 })
-            .collect();
         Ok(Model {
             lockup: config.lockup.clone(),
             inv_engine_inertia: 1.0 / config.engine.inertia_kgm2,
-            inv_wheel_inertia,
-            inv_gearbox_inertia,
+            j_in: config.turbine_inertia_kgm2(),
+            j_out: (1..=n).map(|i| config.output_inertia_kgm2(i)).collect(),
+            shift_clutches: config.shift_clutches.clone(),
             engine: Engine::new(config.engine.clone()).map_err(|e| e.within("engine"))?,
             converter: TorqueConverter::new(config.converter.clone())
                 .map_err(|e| e.within("converter"))?,
@@ -168,13 +177,8 @@ impl Model {
         let ahead = speed.eval(t + p.look_ahead_s, false, &mut h);
         let i_s = self.overall_ratio[gear - 1];
         let w_e = y[idx::W_E];
-        let w_g = if self.compliance.is_some() {
-            y[idx::W_G]
-        } else {
-            y[idx::W_V]
-        };
         let mut hints = ConverterHints::default();
-        let tc = self.converter.torques(w_e, w_g * i_s, &mut hints);
+        let tc = self.converter.torques(w_e, y[idx::W_T], &mut hints);
         let tr = if tc.pump_nm.abs() > 1e-9 {
             tc.turbine_nm / tc.pump_nm
         } else {
@@ -200,11 +204,11 @@ impl Model {
         (cmd.throttle_pct, cmd.brake_nm)
     }
 
-    /// Kinetic plus spring energy of a state in gear `gear`, J.
+    /// Kinetic plus spring energy of a state in gear `gear` (the off-going gear in a shift), J.
     fn stored_energy(&self, y: &[f64; NX], gear: usize) -> (f64, f64) {
-        let jg = self.gearbox_inertia[gear - 1];
         let ke = 0.5 * self.engine.inertia * y[idx::W_E] * y[idx::W_E]
-            + 0.5 * jg * y[idx::W_G] * y[idx::W_G]
+            + 0.5 * self.j_in * y[idx::W_T] * y[idx::W_T]
+            + 0.5 * self.j_out[gear - 1] * y[idx::W_G] * y[idx::W_G]
             + 0.5 * self.vehicle.inertia * y[idx::W_V] * y[idx::W_V];
         let se = match self.compliance {
             Some((k, _)) => 0.5 * k * y[idx::PHI] * y[idx::PHI],
@@ -285,6 +289,14 @@ pub struct Sample {
     pub lockup_torque_nm: f64,
     /// The lock-up clutch is stuck (converter bridged).
     pub lockup_locked: bool,
+    /// Torque of the clutch of the engaged gear (the off-going one in a shift), at the turbine
+    /// shaft, N m.
+    pub gear_clutch_nm: f64,
+    /// Torque of the on-coming clutch during a clutch-to-clutch shift (0 otherwise), N m.
+    pub oncoming_clutch_nm: f64,
+    /// 0 in gear, 1 while the off-going clutch still holds (torque phase), 2 while both slip
+    /// (inertia phase).
+    pub shift_phase: u8,
 }
 
 /// Reads one column of a sample.
@@ -314,6 +326,9 @@ pub const SAMPLE_COLUMNS: &[(&str, SampleGetter)] = &[
     ("fuel_g", |s| s.fuel_g),
     ("lockup_torque_nm", |s| s.lockup_torque_nm),
     ("lockup_locked", |s| f64::from(u8::from(s.lockup_locked))),
+    ("gear_clutch_nm", |s| s.gear_clutch_nm),
+    ("oncoming_clutch_nm", |s| s.oncoming_clutch_nm),
+    ("shift_phase", |s| f64::from(s.shift_phase)),
 ];
 
 /// Number of [`SAMPLE_COLUMNS`].
@@ -345,13 +360,24 @@ pub const SIGNAL_COLUMNS: &[&str] = &[
     "fuel_g",
     "lockup_torque_nm",
     "lockup_locked",
+    "gear_clutch_nm",
+    "oncoming_clutch_nm",
+    "shift_phase",
 ];
 
 /// A gear change.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ShiftEvent {
-    /// Time, s.
+    /// Time it was commanded, s.
     pub time_s: f64,
+    /// How long it took until the on-coming clutch stuck, s (0 for an instant ratio change).
+    pub duration_s: f64,
+    /// Energy dissipated in the shift clutches, J (for an instant change: the kinetic energy
+    /// the ratio step took away).
+    pub clutch_energy_j: f64,
+    /// Largest vehicle jerk `|da/dt|` from the sampled acceleration, from the command to 0.5 s
+    /// after the end, m/s^3.
+    pub peak_jerk_mps3: f64,
     /// Gear before.
     pub from_gear: usize,
     /// Gear after.
@@ -582,10 +608,37 @@ struct Hints {
     converter: ConverterHints,
 }
 
-/// The plant's equations in one gear, with the inputs.
+/// A clutch-to-clutch shift in progress.
+#[derive(Debug, Clone, Copy)]
+struct ActiveShift {
+    from: usize,
+    to: usize,
+    r_off: f64,
+    r_on: f64,
+    plan: ShiftPlan,
+    /// The off-going clutch: stuck until it breaks away.
+    off: ClutchMode,
+    /// Direction of the on-coming clutch's slip.
+    on_direction: f64,
+    /// Shift-clutch loss when it started, J.
+    loss0: f64,
+    /// Record index in the tracker.
+    record: usize,
+}
+
+/// A shift that just ended (for the loop: the lock-up schedule and the shift record).
+#[derive(Debug, Clone, Copy)]
+struct Completed {
+    t: f64,
+    record: usize,
+    energy_j: f64,
+}
+
+/// The plant's equations, with the inputs.
 struct Plant<'a> {
     m: &'a Model,
     sc: &'a Scenario,
+    /// Gear engaged (the off-going one during a shift).
     gear: usize,
     /// Inputs are evaluated as left limits at and after this time (the end of the segment).
     left_at: f64,
@@ -598,9 +651,37 @@ struct Plant<'a> {
     clutch: ClutchMode,
     /// Lock-up clutch capacity over time.
     lockup_ramp: Ramp,
+    /// Clutch-to-clutch shift in progress.
+    shift: Option<ActiveShift>,
+    /// Kinetic-energy steps of ratio changes, J.
+    shift_j: f64,
+    /// Set when a shift ends inside a step.
+    completed: Option<Completed>,
 }
 
 impl Plant<'_> {
+    /// Output speed `w_g` (the wheel speed when rigid).
+    #[inline(always)]
+    fn w_out(&self, y: &[f64; NX]) -> f64 {
+        if self.m.compliance.is_some() {
+            y[idx::W_G]
+        } else {
+            y[idx::W_V]
+        }
+    }
+
+    /// The ratio of the stuck gear clutch, if one is stuck.
+    #[inline(always)]
+    fn stuck_ratio(&self) -> Option<f64> {
+        match &self.shift {
+            None => Some(self.m.overall_ratio[self.gear - 1]),
+            Some(sh) => match sh.off {
+                ClutchMode::Stuck => Some(sh.r_off),
+                ClutchMode::Slipping { .. } => None,
+            },
+        }
+    }
+
     /// Derivatives and, when `out` is given, the output sample.
     #[inline(always)]
     fn eval(&mut self, t: f64, y: &[f64; NX], dy: &mut [f64; NX], out: Option<&mut Sample>) {
@@ -617,32 +698,31 @@ impl Plant<'_> {
         let grade = self.sc.grade_pct.eval(t, left, &mut h.grade);
 
         let w_e = y[idx::W_E];
+        let w_t = y[idx::W_T];
         let w_v = y[idx::W_V];
-        let w_g = if m.compliance.is_some() {
-            y[idx::W_G]
-        } else {
-            w_v
-        };
+        let compliant = m.compliance.is_some();
+        let w_o = if compliant { y[idx::W_G] } else { w_v };
         let i_s = m.overall_ratio[self.gear - 1];
-        let j_g = m.gearbox_inertia[self.gear - 1];
         let r = m.vehicle.params.wheel_radius_m;
 
         let (_, t_e, fuel_rate) = m.engine.operate(throttle, w_e, &mut h.engine);
-        let w_t = w_g * i_s;
         let tc = m.converter.torques(w_e, w_t, &mut h.converter);
         let v = w_v * r;
         let rf = m.vehicle.road_forces(v, grade);
         let capacity = rf.rolling_n * r + brake;
         let t_road = (rf.drag_n + rf.grade_n) * r;
         let j_e = m.engine.inertia;
+        let j_in = m.j_in;
+        let j_out = m.j_out[self.gear - 1];
+        let j_v = m.vehicle.inertia;
 
         // Lock-up clutch across the converter: slipping it adds T_c to the turbine side and
-        // takes it from the engine; stuck, engine and gearbox turn as one.
+        // takes it from the engine; stuck, engine and turbine turn as one.
         let lock_cap = match &m.lockup {
             Some(_) => self.lockup_ramp.at(t),
             None => 0.0,
         };
-        let stuck = matches!(self.clutch, ClutchMode::Stuck);
+        let lock_stuck = matches!(self.clutch, ClutchMode::Stuck);
         // The direction is held over a step (set from the slip at its start), so that no stage
         // sees the friction law's jump; the zero crossing is located as an event instead.
         let t_c_slip = match self.clutch {
@@ -651,67 +731,96 @@ impl Plant<'_> {
             }
             _ => 0.0,
         };
-        // Engine plus converter torque that reaches the gearbox when stuck.
-        let through = (tc.turbine_nm + t_e - tc.pump_nm) * i_s;
-
-        let (dw_e, dw_g, dw_v, dphi, t_x, friction, damping_power, t_c) = match m.compliance {
-            Some((k, c)) => {
-                let slip = w_g - w_v;
-                let t_x = k * y[idx::PHI] + c * slip;
-                let drive = t_x - t_road;
-                let j_v = m.vehicle.inertia;
-                let friction = m.vehicle.friction_torque(w_v, drive, capacity, j_v);
-                let dw_v = (drive - friction) * m.inv_wheel_inertia[self.gear - 1];
-                if stuck {
-                    let dw_g = (through - t_x) / (j_g + j_e * i_s * i_s);
-                    let dw_e = i_s * dw_g;
-                    let t_c = t_e - tc.pump_nm - j_e * dw_e;
-                    (dw_e, dw_g, dw_v, slip, t_x, friction, c * slip * slip, t_c)
-                } else {
-                    let dw_e = m.engine.limited_derivative(
-                        w_e,
-                        (t_e - tc.pump_nm - t_c_slip) * m.inv_engine_inertia,
-                    );
-                    let dw_g = ((tc.turbine_nm + t_c_slip) * i_s - t_x)
-                        * m.inv_gearbox_inertia[self.gear - 1];
-                    (
-                        dw_e,
-                        dw_g,
-                        dw_v,
-                        slip,
-                        t_x,
-                        friction,
-                        c * slip * slip,
-                        t_c_slip,
-                    )
-                }
-            }
-            None => {
-                let j = j_g + m.vehicle.inertia;
-                if stuck {
-                    let j = j + j_e * i_s * i_s;
-                    let drive = through - t_road;
-                    let friction = m.vehicle.friction_torque(w_v, drive, capacity, j);
-                    let dw_v = (drive - friction) / j;
-                    let dw_e = i_s * dw_v;
-                    let t_c = t_e - tc.pump_nm - j_e * dw_e;
-                    let t_x = (tc.turbine_nm + t_c) * i_s - j_g * dw_v;
-                    (dw_e, dw_v, dw_v, 0.0, t_x, friction, 0.0, t_c)
-                } else {
-                    let dw_e = m.engine.limited_derivative(
-                        w_e,
-                        (t_e - tc.pump_nm - t_c_slip) * m.inv_engine_inertia,
-                    );
-                    let drive_out = (tc.turbine_nm + t_c_slip) * i_s;
-                    let drive = drive_out - t_road;
-                    let friction = m.vehicle.friction_torque(w_v, drive, capacity, j);
-                    let dw_v = (drive - friction) * m.inv_wheel_inertia[self.gear - 1];
-                    let t_x = drive_out - j_g * dw_v;
-                    (dw_e, dw_v, dw_v, 0.0, t_x, friction, 0.0, t_c_slip)
+        // Gear clutches: in gear one is stuck; in a shift the off-going one may slip and the
+        // on-coming one slips until it synchronises.
+        let (stuck_r, tau_off_slip, tau_on, r_on, phase) = match &self.shift {
+            None => (Some(i_s), 0.0, 0.0, i_s, 0u8),
+            Some(sh) => {
+                let (c_off, c_on) = sh.plan.capacities(t, tc.turbine_nm);
+                let tau_on = slipping_torque(c_on, 0.0, sh.on_direction);
+                match sh.off {
+                    ClutchMode::Stuck => (Some(sh.r_off), 0.0, tau_on, sh.r_on, 1),
+                    ClutchMode::Slipping { direction } => (
+                        None,
+                        slipping_torque(c_off, 0.0, direction),
+                        tau_on,
+                        sh.r_on,
+                        2,
+                    ),
                 }
             }
         };
-        let net_e = t_e - tc.pump_nm - t_c;
+        let slip_in = tau_off_slip + tau_on;
+        let slip_out = i_s * tau_off_slip + r_on * tau_on;
+        // Torques on each body other than those of stuck clutches.
+        let f_e = t_e - tc.pump_nm - t_c_slip;
+        let f_t = tc.turbine_nm + t_c_slip - slip_in;
+        let (t_spring, damping_power, dphi) = match m.compliance {
+            Some((k, c)) => {
+                let slip = w_o - w_v;
+                (k * y[idx::PHI] + c * slip, c * slip * slip, slip)
+            }
+            None => (0.0, 0.0, 0.0),
+        };
+        let f_o = slip_out - if compliant { t_spring } else { t_road };
+        let j_o = if compliant { j_out } else { j_out + j_v };
+        // The body that holds the output: with a rigid driveline it carries the wheels, so the
+        // friction of rolling and brake acts on it.
+        let out_body = |drive: f64, j: f64| -> (f64, f64) {
+            if compliant {
+                (drive / j, 0.0)
+            } else {
+                let fr = m.vehicle.friction_torque(w_v, drive, capacity, j);
+                ((drive - fr) / j, fr)
+            }
+        };
+        let (a_e, a_t, a_o, fr_o) = match (lock_stuck, stuck_r) {
+            (true, Some(rr)) => {
+                let (a, fr) = out_body(rr * (f_e + f_t) + f_o, (j_e + j_in) * rr * rr + j_o);
+                (rr * a, rr * a, a, fr)
+            }
+            (true, None) => {
+                let a_et = (f_e + f_t) / (j_e + j_in);
+                let (a, fr) = out_body(f_o, j_o);
+                (a_et, a_et, a, fr)
+            }
+            (false, Some(rr)) => {
+                let a_e = m.engine.limited_derivative(w_e, f_e * m.inv_engine_inertia);
+                let (a, fr) = out_body(rr * f_t + f_o, j_in * rr * rr + j_o);
+                (a_e, rr * a, a, fr)
+            }
+            (false, None) => {
+                let a_e = m.engine.limited_derivative(w_e, f_e * m.inv_engine_inertia);
+                let (a, fr) = out_body(f_o, j_o);
+                (a_e, f_t / j_in, a, fr)
+            }
+        };
+        let (a_v, friction) = if compliant {
+            let drive = t_spring - t_road;
+            let fr = m.vehicle.friction_torque(w_v, drive, capacity, j_v);
+            ((drive - fr) / j_v, fr)
+        } else {
+            (a_o, fr_o)
+        };
+        // Torques of the stuck clutches, from the bodies' equations.
+        let t_c = if lock_stuck {
+            f_e - j_e * a_e
+        } else {
+            t_c_slip
+        };
+        let tau_g = match stuck_r {
+            Some(_) => tc.turbine_nm + t_c - slip_in - j_in * a_t,
+            None => tau_off_slip,
+        };
+        let t_x = if compliant {
+            t_spring
+        } else {
+            let into = match stuck_r {
+                Some(rr) => rr * tau_g + slip_out,
+                None => slip_out,
+            };
+            into - j_out * a_o
+        };
         let rolling_share = if capacity > 0.0 {
             rf.rolling_n * r / capacity
         } else {
@@ -719,23 +828,25 @@ impl Plant<'_> {
         };
         let friction_power = friction * w_v;
 
-        dy[idx::W_E] = dw_e;
-        dy[idx::W_G] = dw_g;
-        dy[idx::W_V] = dw_v;
+        dy[idx::W_E] = a_e;
+        dy[idx::W_G] = a_o;
+        dy[idx::W_V] = a_v;
         dy[idx::PHI] = dphi;
+        dy[idx::W_T] = a_t;
         dy[idx::X] = v;
         dy[idx::E_ENGINE] = t_e * w_e;
         dy[idx::E_CONVERTER] = tc.pump_nm * w_e - tc.turbine_nm * w_t;
         dy[idx::E_DAMPING] = damping_power;
         dy[idx::E_ROAD] = t_road * w_v + rolling_share * friction_power;
         dy[idx::E_BRAKE] = (1.0 - rolling_share) * friction_power;
-        dy[idx::E_LIMITER] = if stuck {
+        dy[idx::E_LIMITER] = if lock_stuck {
             0.0
         } else {
-            (net_e - j_e * dw_e) * w_e
+            (f_e - j_e * a_e) * w_e
         };
         dy[idx::FUEL] = fuel_rate;
         dy[idx::E_CLUTCH] = t_c * (w_e - w_t);
+        dy[idx::E_SHIFT_CLUTCH] = tau_off_slip * (w_t - i_s * w_o) + tau_on * (w_t - r_on * w_o);
 
         if let Some(s) = out {
             *s = Sample {
@@ -753,26 +864,35 @@ impl Plant<'_> {
                 traction_torque_nm: t_x,
                 vehicle_speed_mps: v,
                 vehicle_speed_kmh: v * 3.6,
-                acceleration_mps2: dw_v * r,
+                acceleration_mps2: a_v * r,
                 distance_m: y[idx::X],
                 driveline_twist_rad: y[idx::PHI],
                 friction_torque_nm: friction,
                 fuel_rate_gps: fuel_rate,
                 fuel_g: y[idx::FUEL],
                 lockup_torque_nm: t_c,
-                lockup_locked: stuck,
+                lockup_locked: lock_stuck,
+                gear_clutch_nm: tau_g + 0.0,
+                oncoming_clutch_nm: tau_on + 0.0,
+                shift_phase: phase,
             };
         }
     }
 
     /// Lock-up slip `w_e - w_t`, rad/s.
     fn lockup_slip(&self, y: &[f64; NX]) -> f64 {
-        let w_g = if self.m.compliance.is_some() {
-            y[idx::W_G]
-        } else {
-            y[idx::W_V]
-        };
-        y[idx::W_E] - w_g * self.m.overall_ratio[self.gear - 1]
+        y[idx::W_E] - y[idx::W_T]
+    }
+
+    /// Slips `(s_off, s_on)` of the shift clutches, rad/s (zero without a shift).
+    fn shift_slips(&self, y: &[f64; NX]) -> (f64, f64) {
+        match &self.shift {
+            Some(sh) => {
+                let w_o = self.w_out(y);
+                (y[idx::W_T] - sh.r_off * w_o, y[idx::W_T] - sh.r_on * w_o)
+            }
+            None => (0.0, 0.0),
+        }
     }
 
     fn sample(&mut self, t: f64, y: &[f64; NX]) -> Sample {
@@ -781,11 +901,62 @@ impl Plant<'_> {
         self.eval(t, y, &mut dy, Some(&mut s));
         s
     }
+
+    /// Holds the slipping clutches' directions to their slips at the start of a step.
+    fn orient_clutches(&mut self, y: &[f64; NX]) -> bool {
+        let mut changed = false;
+        if self.m.lockup.is_some() {
+            if let ClutchMode::Slipping { direction } = self.clutch {
+                let slip = self.lockup_slip(y);
+                if slip != 0.0 && slip.signum() != direction {
+                    self.clutch = ClutchMode::Slipping {
+                        direction: slip.signum(),
+                    };
+                    changed = true;
+                }
+            }
+        }
+        let (s_off, s_on) = self.shift_slips(y);
+        if let Some(sh) = self.shift.as_mut() {
+            if let ClutchMode::Slipping { direction } = sh.off {
+                if s_off != 0.0 && s_off.signum() != direction {
+                    sh.off = ClutchMode::Slipping {
+                        direction: s_off.signum(),
+                    };
+                    changed = true;
+                }
+            }
+            if s_on != 0.0 && s_on.signum() != sh.on_direction {
+                sh.on_direction = s_on.signum();
+                changed = true;
+            }
+        }
+        changed
+    }
+
+    /// Ends the shift in progress at `t` in state `y` (the on-coming clutch sticks): the new
+    /// gear is engaged, the state is put on the new gear's constraint, and the output-side
+    /// inertia step (lumped gearboxes) is booked.
+    fn complete_shift(&mut self, t: f64, y: &mut [f64; NX]) {
+        if let Some(sh) = self.shift.take() {
+            let w_o = self.w_out(y);
+            let dj = self.m.j_out[sh.from - 1] - self.m.j_out[sh.to - 1];
+            self.shift_j += 0.5 * dj * w_o * w_o;
+            self.gear = sh.to;
+            self.limit(y);
+            self.completed = Some(Completed {
+                t,
+                record: sh.record,
+                energy_j: y[idx::E_SHIFT_CLUTCH] - sh.loss0,
+            });
+        }
+    }
 }
 
 impl OdeSystem<NX> for Plant<'_> {
-    // Distance and the energy integrals are quadratures: the equations read w_e, w_g, w_v, phi.
-    const FEEDBACK: usize = 4;
+    // Distance and the energy integrals are quadratures: the equations read w_e, w_g, w_v, phi
+    // and w_t.
+    const FEEDBACK: usize = 5;
 
     #[inline]
     fn rhs(&mut self, t: f64, y: &[f64; NX], dy: &mut [f64; NX]) {
@@ -794,14 +965,13 @@ impl OdeSystem<NX> for Plant<'_> {
 
     #[inline]
     fn limit(&self, y: &mut [f64; NX]) {
+        if let Some(rr) = self.stuck_ratio() {
+            // A stuck gear clutch: the turbine turns with the output.
+            y[idx::W_T] = rr * self.w_out(y);
+        }
         if matches!(self.clutch, ClutchMode::Stuck) {
             // Stuck lock-up: the engine turns with the turbine.
-            let w_g = if self.m.compliance.is_some() {
-                y[idx::W_G]
-            } else {
-                y[idx::W_V]
-            };
-            y[idx::W_E] = w_g * self.m.overall_ratio[self.gear - 1];
+            y[idx::W_E] = y[idx::W_T];
         } else {
             y[idx::W_E] = self.m.engine.clamp(y[idx::W_E]);
         }
@@ -815,63 +985,142 @@ impl OdeSystem<NX> for Plant<'_> {
     }
 }
 
-/// Locates a lock-up clutch mode change inside the last step, cuts the step there and switches
-/// the mode. Returns whether the step was cut.
-fn clutch_event(plant: &mut Plant, stepper: &mut Stepper<NX>) -> bool {
+/// A clutch mode change found inside a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum ClutchEvent {
+    /// The lock-up slip crosses zero.
+    LockupSync,
+    /// The stuck lock-up clutch cannot hold (or the engine would leave its speed range).
+    LockupBreak,
+    /// The off-going shift clutch cannot hold.
+    OffgoingBreak,
+    /// The on-coming shift clutch's slip crosses zero: the shift ends.
+    OncomingSync,
+}
+
+/// Bisection on the continuous extension for the first sign change of `g` in `(t0, t1]`.
+fn locate(
+    plant: &mut Plant,
+    stepper: &mut Stepper<NX>,
+    t0: f64,
+    t1: f64,
+    g: impl Fn(&mut Plant, f64, &[f64; NX]) -> f64,
+) -> f64 {
+    let (mut a, mut b) = (t0, t1);
+    let ya = stepper.dense(plant, a);
+    let ga = g(plant, a, &ya);
+    for _ in 0..60 {
+        let mid = 0.5 * (a + b);
+        if mid <= a || mid >= b {
+            break;
+        }
+        let ym = stepper.dense(plant, mid);
+        let gm = g(plant, mid, &ym);
+        if (gm > 0.0) == (ga > 0.0) && gm != 0.0 {
+            a = mid;
+        } else {
+            b = mid;
+        }
+    }
+    b
+}
+
+/// A zero crossing of a slip between two states (sign change or exact zero at the end).
+fn crosses(s0: f64, s1: f64) -> bool {
+    s0 != 0.0 && (s1 == 0.0 || s0.signum() != s1.signum())
+}
+
+/// Locates the earliest clutch mode change inside the last step and cuts the step there; the
+/// caller takes the samples before it and then switches the mode with [`apply_event`].
+fn find_event(plant: &mut Plant, stepper: &mut Stepper<NX>) -> Option<(f64, ClutchEvent)> {
     let (t0, y0) = stepper.previous();
     let (t0, y0) = (t0, *y0);
     let t1 = stepper.t();
     let y1 = *stepper.y();
     if t1 <= t0 {
-        return false;
+        return None;
     }
-    // Bisection on the continuous extension for the first sign change of g.
-    fn locate(
-        plant: &mut Plant,
-        stepper: &mut Stepper<NX>,
-        t0: f64,
-        t1: f64,
-        g: impl Fn(&mut Plant, f64, &[f64; NX]) -> f64,
-    ) -> f64 {
-        let (mut a, mut b) = (t0, t1);
-        let ya = stepper.dense(plant, a);
-        let ga = g(plant, a, &ya);
-        for _ in 0..60 {
-            let mid = 0.5 * (a + b);
-            if mid <= a || mid >= b {
-                break;
+    let lock_margin = |p: &mut Plant, t: f64, y: &[f64; NX]| {
+        let w_e = y[idx::W_E];
+        let e = &p.m.engine;
+        let inside = (w_e - e.w_min).min(e.w_max - w_e);
+        let held = p.lockup_ramp.at(t) - p.sample(t, y).lockup_torque_nm.abs();
+        // Break free when the torque exceeds the capacity or the engine would leave its
+        // speed range.
+        if inside <= 0.0 {
+            inside
+        } else {
+            held
+        }
+    };
+    let off_margin = |p: &mut Plant, t: f64, y: &[f64; NX]| {
+        let s = p.sample(t, y);
+        let c_off = match &p.shift {
+            Some(sh) => sh.plan.capacities(t, s.turbine_torque_nm).0,
+            None => 0.0,
+        };
+        c_off - s.gear_clutch_nm.abs()
+    };
+    let mut best: Option<(f64, ClutchEvent)> = None;
+    let mut consider = |t: f64, e: ClutchEvent| {
+        if best.is_none_or(|(tb, _)| t < tb) {
+            best = Some((t, e));
+        }
+    };
+    if plant.m.lockup.is_some() {
+        match plant.clutch {
+            ClutchMode::Slipping { .. } => {
+                let (s0, s1) = (plant.lockup_slip(&y0), plant.lockup_slip(&y1));
+                if plant.lockup_ramp.at(t1) > 0.0 && crosses(s0, s1) {
+                    let t = if s1 == 0.0 {
+                        t1
+                    } else {
+                        locate(plant, stepper, t0, t1, |p, _, y| p.lockup_slip(y))
+                    };
+                    consider(t, ClutchEvent::LockupSync);
+                }
             }
-            let ym = stepper.dense(plant, mid);
-            let gm = g(plant, mid, &ym);
-            if (gm > 0.0) == (ga > 0.0) && gm != 0.0 {
-                a = mid;
-            } else {
-                b = mid;
+            ClutchMode::Stuck => {
+                if lock_margin(plant, t1, &y1) < 0.0 {
+                    consider(
+                        locate(plant, stepper, t0, t1, lock_margin),
+                        ClutchEvent::LockupBreak,
+                    );
+                }
             }
         }
-        b
     }
-    match plant.clutch {
-        ClutchMode::Slipping { .. } => {
-            if plant.lockup_ramp.at(t1) <= 0.0 {
-                return false;
-            }
-            let s0 = plant.lockup_slip(&y0);
-            let s1 = plant.lockup_slip(&y1);
-            if s0 == 0.0 || (s1 != 0.0 && s0.signum() == s1.signum()) {
-                return false;
-            }
-            let t_star = if s1 == 0.0 {
+    if let Some(sh) = plant.shift {
+        if sh.off == ClutchMode::Stuck && off_margin(plant, t1, &y1) < 0.0 {
+            consider(
+                locate(plant, stepper, t0, t1, off_margin),
+                ClutchEvent::OffgoingBreak,
+            );
+        }
+        let (s0, s1) = (plant.shift_slips(&y0).1, plant.shift_slips(&y1).1);
+        if crosses(s0, s1) {
+            let t = if s1 == 0.0 {
                 t1
             } else {
-                locate(plant, stepper, t0, t1, |p, _, y| p.lockup_slip(y))
+                locate(plant, stepper, t0, t1, |p, _, y| p.shift_slips(y).1)
             };
-            if t_star < t1 {
-                stepper.truncate(plant, t_star);
-            }
+            consider(t, ClutchEvent::OncomingSync);
+        }
+    }
+    let (t_star, event) = best?;
+    if t_star < t1 {
+        stepper.truncate(plant, t_star);
+    }
+    Some((t_star, event))
+}
+
+/// Switches the clutch mode at the event `(t_star, event)` found by [`find_event`].
+fn apply_event(plant: &mut Plant, stepper: &mut Stepper<NX>, t_star: f64, event: ClutchEvent) {
+    let mut y = *stepper.y();
+    match event {
+        ClutchEvent::LockupSync => {
             // Stick if the clutch can hold what keeping the sides together needs.
             plant.clutch = ClutchMode::Stuck;
-            let mut y = *stepper.y();
             plant.limit(&mut y);
             let need = plant.sample(t_star, &y).lockup_torque_nm;
             if need.abs() > plant.lockup_ramp.at(t_star) {
@@ -881,47 +1130,53 @@ fn clutch_event(plant: &mut Plant, stepper: &mut Stepper<NX>) -> bool {
             } else {
                 stepper.set_state(y);
             }
-            stepper.invalidate();
-            true
         }
-        ClutchMode::Stuck => {
-            let margin = |p: &mut Plant, t: f64, y: &[f64; NX]| {
-                let w_e = y[idx::W_E];
-                let e = &p.m.engine;
-                let inside = (w_e - e.w_min).min(e.w_max - w_e);
-                let held = p.lockup_ramp.at(t) - p.sample(t, y).lockup_torque_nm.abs();
-                // Break free when the torque exceeds the capacity or the engine would leave its
-                // speed range.
-                if inside <= 0.0 {
-                    inside
-                } else {
-                    held
-                }
-            };
-            if margin(plant, t1, &y1) >= 0.0 {
-                return false;
-            }
-            let t_star = locate(plant, stepper, t0, t1, margin);
-            if t_star < t1 {
-                stepper.truncate(plant, t_star);
-            }
-            let y = *stepper.y();
+        ClutchEvent::LockupBreak => {
             let need = plant.sample(t_star, &y).lockup_torque_nm;
             plant.clutch = ClutchMode::Slipping {
                 direction: need.signum(),
             };
-            stepper.invalidate();
-            true
+        }
+        ClutchEvent::OffgoingBreak => {
+            let need = plant.sample(t_star, &y).gear_clutch_nm;
+            if let Some(sh) = plant.shift.as_mut() {
+                sh.off = ClutchMode::Slipping {
+                    direction: need.signum(),
+                };
+            }
+        }
+        ClutchEvent::OncomingSync => {
+            plant.complete_shift(t_star, &mut y);
+            stepper.set_state(y);
         }
     }
+    stepper.invalidate();
 }
 
-/// Running extremes over the samples.
+/// Largest number of shift records open at once (in progress or in their jerk window).
+const OPEN_RECORDS: usize = 4;
+
+/// How long after a shift its jerk is still watched, s.
+const JERK_WINDOW_S: f64 = 0.5;
+
+/// A shift being recorded: its event, and when it ended (NaN while in progress).
+#[derive(Debug, Clone, Copy)]
+struct ShiftRecord {
+    event: ShiftEvent,
+    end_s: f64,
+}
+
+/// Running extremes over the samples, and the shift records with their jerk.
 struct Tracker<'r, R: Recorder + ?Sized> {
     rec: &'r mut R,
     max_speed: f64,
     max_rpm: f64,
     count: usize,
+    /// Previous sample's (time, acceleration).
+    last: Option<(f64, f64)>,
+    /// Open shift records (ring by id).
+    open: [Option<(usize, ShiftRecord)>; OPEN_RECORDS],
+    next_id: usize,
 }
 
 impl<R: Recorder + ?Sized> Tracker<'_, R> {
@@ -929,7 +1184,82 @@ impl<R: Recorder + ?Sized> Tracker<'_, R> {
         self.max_speed = self.max_speed.max(s.vehicle_speed_mps);
         self.max_rpm = self.max_rpm.max(s.engine_speed_rpm);
         self.count += 1;
+        if let Some((t0, a0)) = self.last {
+            let dt = s.time_s - t0;
+            if dt > 0.0 {
+                let jerk = ((s.acceleration_mps2 - a0) / dt).abs();
+                for (_, r) in self.open.iter_mut().flatten() {
+                    if s.time_s > r.event.time_s
+                        && (r.end_s.is_nan() || s.time_s <= r.end_s + JERK_WINDOW_S)
+                        && jerk > r.event.peak_jerk_mps3
+                    {
+                        r.event.peak_jerk_mps3 = jerk;
+                    }
+                }
+            }
+        }
+        self.last = Some((s.time_s, s.acceleration_mps2));
         self.rec.sample(s);
+        self.flush(s.time_s);
+    }
+
+    /// Opens a record; returns its id.
+    fn open(&mut self, event: ShiftEvent) -> usize {
+        let id = self.next_id;
+        self.next_id += 1;
+        let slot = id % OPEN_RECORDS;
+        if let Some((_, r)) = self.open[slot].take() {
+            self.rec.shift(&r.event);
+        }
+        self.open[slot] = Some((
+            id,
+            ShiftRecord {
+                event,
+                end_s: f64::NAN,
+            },
+        ));
+        id
+    }
+
+    /// Ends record `id` at `t` with the clutch energy.
+    fn close(&mut self, id: usize, t: f64, energy_j: f64) {
+        if let Some((i, r)) = self.open[id % OPEN_RECORDS].as_mut() {
+            if *i == id {
+                r.end_s = t;
+                r.event.duration_s = t - r.event.time_s;
+                r.event.clutch_energy_j = energy_j;
+            }
+        }
+    }
+
+    /// Sends the records whose jerk window has passed at `t`, oldest first.
+    fn flush(&mut self, t: f64) {
+        loop {
+            let oldest = self
+                .open
+                .iter()
+                .flatten()
+                .filter(|(_, r)| t > r.end_s + JERK_WINDOW_S)
+                .map(|(i, _)| *i)
+                .min();
+            let Some(id) = oldest else { break };
+            if let Some((_, r)) = self.open[id % OPEN_RECORDS].take() {
+                self.rec.shift(&r.event);
+            }
+        }
+    }
+
+    /// Sends every open record (the end of the run); one still in progress lasts until `t`.
+    fn finish(&mut self, t: f64) {
+        let mut recs: Vec<(usize, ShiftRecord)> =
+            self.open.iter_mut().filter_map(Option::take).collect();
+        recs.sort_by_key(|(i, _)| *i);
+        for (_, mut r) in recs {
+            if r.end_s.is_nan() {
+                r.event.duration_s = t - r.event.time_s;
+            }
+            self.rec.shift(&r.event);
+        }
     }
 }
 
@@ -1245,10 +1575,14 @@ fn run<R: Recorder + ?Sized>(
         command: None,
         clutch: ClutchMode::Slipping { direction: 0.0 },
         lockup_ramp: Ramp::OPEN,
+        shift: None,
+        shift_j: 0.0,
+        completed: None,
     };
+    // The turbine starts on the initial gear's constraint.
+    plant.limit(&mut y0);
     let (ke0, se0) = model.stored_energy(&y0, plant.gear);
     let mut stepper = Stepper::new(cfg.solver.clone(), 0.0, y0).map_err(|e| e.within("solver"))?;
-    let mut shift_j = 0.0;
     let mut shift_count = 0;
 
     rec.begin(n_samples);
@@ -1257,9 +1591,13 @@ fn run<R: Recorder + ?Sized>(
         max_speed: f64::NEG_INFINITY,
         max_rpm: f64::NEG_INFINITY,
         count: 0,
+        last: None,
+        open: [None; OPEN_RECORDS],
+        next_id: 0,
     };
     let eps = 1e-9;
     let sample_time = |k: usize| k as f64 * sp;
+    let events = model.lockup.is_some() || model.shift_clutches.is_some();
 
     if let Some(speed) = trace {
         let cmd = model.drive(&mut driver, &cfg.driver, speed, 0.0, &y0, plant.gear);
@@ -1286,30 +1624,50 @@ fn run<R: Recorder + ?Sized>(
         } else {
             f64::INFINITY
         };
-        let seg_end = t_tick.min(t_bp).min(t_drv).min(duration);
+        // The shift clutches' capacity profiles have kinks at the end of the torque phase and
+        // at the forced synchronisation: land on them.
+        let t_kink = match &plant.shift {
+            Some(sh) => sh
+                .plan
+                .kinks()
+                .into_iter()
+                .find(|&k| k > stepper.t() + eps)
+                .unwrap_or(f64::INFINITY),
+            None => f64::INFINITY,
+        };
+        let seg_end = t_tick.min(t_bp).min(t_drv).min(t_kink).min(duration);
         plant.left_at = seg_end;
         loop {
-            if model.lockup.is_some() {
-                if let ClutchMode::Slipping { direction } = plant.clutch {
-                    let slip = plant.lockup_slip(stepper.y());
-                    if slip != 0.0 && slip.signum() != direction {
-                        plant.clutch = ClutchMode::Slipping {
-                            direction: slip.signum(),
-                        };
-                        stepper.invalidate();
-                    }
-                }
+            if events && plant.orient_clutches(stepper.y()) {
+                stepper.invalidate();
             }
             let mut end = stepper.step(&mut plant, seg_end)?;
-            if model.lockup.is_some() && clutch_event(&mut plant, &mut stepper) {
+            let event = if events {
+                find_event(&mut plant, &mut stepper)
+            } else {
+                None
+            };
+            if event.is_some() {
                 end = StepEnd::Advanced;
             }
             let t_new = stepper.t();
+            // Samples inside the step, in the mode it was taken in.
             while next_sample < n_samples && sample_time(next_sample) < t_new - eps {
                 let ts = sample_time(next_sample);
                 let y = stepper.dense(&mut plant, ts);
                 out.push(&plant.sample(ts, &y));
                 next_sample += 1;
+            }
+            if let Some((t_star, e)) = event {
+                apply_event(&mut plant, &mut stepper, t_star, e);
+            }
+            if let Some(c) = plant.completed.take() {
+                out.close(c.record, c.t, c.energy_j);
+                if model.lockup.is_some() {
+                    // The lock-up schedule counts its delay from the end of the shift.
+                    lockup.shifted(c.t);
+                    plant.lockup_ramp = lockup.ramp;
+                }
             }
             if end == StepEnd::ReachedLimit {
                 break;
@@ -1337,32 +1695,75 @@ fn run<R: Recorder + ?Sized>(
                 }
             };
             let speed = y[idx::W_V] * cfg.vehicle.wheel_radius_m;
-            let change = match prescribed(seg_end) {
-                Some(g) if g != plant.gear => Some((plant.gear, g)),
-                Some(_) => None,
-                None => ctrl.tick(&cfg.shift, throttle, speed),
+            let desired = match prescribed(seg_end) {
+                Some(g) => g,
+                None => {
+                    ctrl.tick(&cfg.shift, throttle, speed);
+                    ctrl.gear()
+                }
             };
-            if let Some((from, to)) = change {
-                // w_g is continuous across the ratio change; the kinetic energy the reflected
-                // inertia loses (J_g,old - J_g,new) w_g^2 / 2 is what the shift takes away.
-                let dj = model.gearbox_inertia[from - 1] - model.gearbox_inertia[to - 1];
-                shift_j += 0.5 * dj * y[idx::W_G] * y[idx::W_G];
-                plant.gear = to;
+            if plant.shift.is_none() && desired != plant.gear {
+                let (from, to) = (plant.gear, desired);
                 shift_count += 1;
                 if model.lockup.is_some() {
                     lockup.shifted(seg_end);
                     plant.lockup_ramp = lockup.ramp;
                     plant.clutch = ClutchMode::Slipping { direction: 0.0 };
                 }
-                stepper.invalidate();
-                out.rec.shift(&ShiftEvent {
+                let mut event = ShiftEvent {
                     time_s: seg_end,
+                    duration_s: 0.0,
+                    clutch_energy_j: 0.0,
+                    peak_jerk_mps3: 0.0,
                     from_gear: from,
                     to_gear: to,
                     vehicle_speed_mps: speed,
                     throttle_pct: throttle,
-                });
-            } else if let Some(lp) = &model.lockup {
+                };
+                let mut y = y;
+                let w_o = plant.w_out(&y);
+                match &model.shift_clutches {
+                    Some(p) => {
+                        let carried = plant.sample(seg_end, &y).gear_clutch_nm;
+                        let (r_off, r_on) =
+                            (model.overall_ratio[from - 1], model.overall_ratio[to - 1]);
+                        let record = out.open(event);
+                        plant.shift = Some(ActiveShift {
+                            from,
+                            to,
+                            r_off,
+                            r_on,
+                            plan: ShiftPlan::new(p, seg_end, carried, w_o, r_off, r_on, model.j_in),
+                            off: ClutchMode::Stuck,
+                            on_direction: (y[idx::W_T] - r_on * w_o).signum(),
+                            loss0: y[idx::E_SHIFT_CLUTCH],
+                            record,
+                        });
+                        if (y[idx::W_T] - r_on * w_o).abs() < 1e-9 {
+                            // Nothing to synchronise (the output stands still).
+                            plant.complete_shift(seg_end, &mut y);
+                            if let Some(c) = plant.completed.take() {
+                                out.close(c.record, c.t, c.energy_j);
+                            }
+                        }
+                    }
+                    None => {
+                        // An instant ratio change: w_g is continuous, the turbine speed jumps,
+                        // and the kinetic energy the turbine side loses,
+                        // J_in (r_old^2 - r_new^2) w_g^2 / 2 (plus any output-side step), is
+                        // what the shift takes away.
+                        let (ke_a, _) = model.stored_energy(&y, from);
+                        plant.gear = to;
+                        plant.limit(&mut y);
+                        let (ke_b, _) = model.stored_energy(&y, to);
+                        plant.shift_j += ke_a - ke_b;
+                        event.clutch_energy_j = ke_a - ke_b;
+                        let id = out.open(event);
+                        out.close(id, seg_end, ke_a - ke_b);
+                    }
+                }
+                stepper.set_state(y);
+            } else if let (Some(lp), None) = (&model.lockup, &plant.shift) {
                 let brake = match plant.command {
                     Some((_, b)) => b,
                     None => {
@@ -1384,6 +1785,7 @@ fn run<R: Recorder + ?Sized>(
             bp_i += 1;
             stepper.invalidate();
         }
+        let y = *stepper.y();
         while next_sample < n_samples && sample_time(next_sample) <= seg_end + eps {
             out.push(&plant.sample(sample_time(next_sample), &y));
             next_sample += 1;
@@ -1392,10 +1794,15 @@ fn run<R: Recorder + ?Sized>(
             break;
         }
     }
+    out.finish(duration);
 
     let y = *stepper.y();
     let (ke1, se1) = model.stored_energy(&y, plant.gear);
+    let fuel_energy_j = cfg.engine.fuel.as_ref().map_or(0.0, |f| {
+        y[idx::FUEL] / 1000.0 * f.lower_heating_value_mj_per_kg * 1e6
+    });
     let energy = EnergyAudit {
+        fuel_energy_j,
         engine_work_j: y[idx::E_ENGINE],
         kinetic_j: ke1 - ke0,
         spring_j: se1 - se0,
@@ -1403,9 +1810,10 @@ fn run<R: Recorder + ?Sized>(
         driveline_damping_j: y[idx::E_DAMPING],
         road_load_j: y[idx::E_ROAD],
         brake_j: y[idx::E_BRAKE],
-        shift_j,
+        shift_j: plant.shift_j,
         limiter_j: y[idx::E_LIMITER] + plant.clamp_j,
         clutch_j: y[idx::E_CLUTCH],
+        shift_clutch_j: y[idx::E_SHIFT_CLUTCH],
         ..Default::default()
     }
     .close();

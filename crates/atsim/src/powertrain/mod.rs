@@ -4,4 +4,5 @@ pub mod clutch;
 pub mod driveline;
 pub mod engine;
 pub mod gearbox;
+pub mod shift_clutch;
 pub mod torque_converter;

@@ -23,6 +23,7 @@ use crate::control::shift::ShiftParams;
 use crate::powertrain::driveline::Driveline;
 use crate::powertrain::engine::{EngineParams, FuelParams, IdleControl, RevLimiter};
 use crate::powertrain::gearbox::{GearboxInertia, GearboxParams};
+use crate::powertrain::shift_clutch::ShiftClutchParams;
 use crate::powertrain::torque_converter::{OverrunRule, TorqueConverterParams};
 use crate::solver::SolverConfig;
 use crate::table::{Extrapolation, Table1d, Table2d};
@@ -342,6 +343,15 @@ pub fn compact() -> VehicleConfig {
             engage_ramp_s: 1.0,
             release_ramp_s: 0.2,
             shift_delay_s: 1.0,
+        }),
+        shift_clutches: Some(ShiftClutchParams {
+            torque_phase_s: 0.15,
+            inertia_phase_s: 0.35,
+            capacity_margin: 0.2,
+            min_torque_nm: 20.0,
+            capacity_nm: 600.0,
+            max_shift_s: 1.5,
+            turbine_inertia_kgm2: None,
         }),
     }
 }

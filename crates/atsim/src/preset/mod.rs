@@ -14,6 +14,7 @@ use crate::control::shift::ShiftParams;
 use crate::powertrain::driveline::Driveline;
 use crate::powertrain::engine::EngineParams;
 use crate::powertrain::gearbox::{GearboxInertia, GearboxParams};
+use crate::powertrain::shift_clutch::ShiftClutchParams;
 use crate::powertrain::torque_converter::{OverrunRule, TorqueConverterParams};
 use crate::solver::SolverConfig;
 use crate::table::{Extrapolation, Table1d, Table2d};
@@ -244,6 +245,7 @@ pub fn sldemo() -> VehicleConfig {
         solver: SolverConfig::FixedDormandPrince { step_s: 0.01 },
         driver: Default::default(),
         lockup: None,
+        shift_clutches: None,
     }
 }
 
@@ -315,6 +317,15 @@ pub fn seed() -> VehicleConfig {
         },
         driver: Default::default(),
         lockup: None,
+        shift_clutches: Some(ShiftClutchParams {
+            torque_phase_s: 0.15,                  // clutch-to-clutch shift (not in the paper)
+            inertia_phase_s: 0.35,
+            capacity_margin: 0.2,
+            min_torque_nm: 20.0,
+            capacity_nm: 1000.0,
+            max_shift_s: 1.5,
+            turbine_inertia_kgm2: Some(0.05),      // turbine and input shaft (not in the paper)
+        }),
     }
 }
 

@@ -318,7 +318,11 @@ fn seed_fixed_and_adaptive_integrators_agree() {
     let sc = maneuver("passing").unwrap();
     let (ra, reca) = run(preset::seed(), &sc);
     let mut fixed = preset::seed();
-    fixed.solver = SolverConfig::FixedDormandPrince { step_s: 0.002 };
+    // In a clutch shift's inertia phase the converter's speed ratio sweeps across several
+    // breakpoints of its (piecewise-linear) tables within 0.3 s; a fixed step does not land on
+    // those kinks, so it converges at low order there: 0.002 s puts the synchronisation of the
+    // 1-2 shift 150 us late, 0.0005 s 28 us.
+    fixed.solver = SolverConfig::FixedDormandPrince { step_s: 0.0005 };
     let (rf, recf) = run(fixed, &sc);
     assert_eq!(shift_times(&reca), shift_times(&recf));
     assert!(
@@ -328,11 +332,22 @@ fn seed_fixed_and_adaptive_integrators_agree() {
         rf.final_speed_mps
     );
     assert!((ra.distance_m - rf.distance_m).abs() < 1e-5 * ra.distance_m);
+    // In gear the two agree to 0.01 rpm; inside an inertia phase the engine moves at
+    // ~3000 rpm/s, so there the comparison is of the shifts' durations.
+    let mut compared = 0;
     for (a, f) in reca.samples.iter().zip(&recf.samples).step_by(97) {
-        assert!(
-            (a.engine_speed_rpm - f.engine_speed_rpm).abs() < 1e-2,
-            "{a:?} {f:?}"
-        );
+        if a.shift_phase == 0 && f.shift_phase == 0 {
+            assert!(
+                (a.engine_speed_rpm - f.engine_speed_rpm).abs() < 1e-2,
+                "{a:?} {f:?}"
+            );
+            compared += 1;
+        }
+    }
+    assert!(compared > 25, "{compared}");
+    for (a, f) in reca.shifts.iter().zip(&recf.shifts) {
+        assert!(a.duration_s > 0.3 && a.duration_s < 0.8, "{a:?}");
+        assert!((a.duration_s - f.duration_s).abs() < 1e-4, "{a:?} {f:?}");
     }
 }
 
@@ -525,4 +540,138 @@ fn a_prescribed_gear_signal_overrides_the_shift_map() {
     let bad = Signal::new(Interpolation::Previous, vec![[0.0, 1.0], [20.0, 7.0]]);
     let err = simulate_cycle_with_gears(&model, &cycle, Some(&bad), &opts, &mut rec).unwrap_err();
     assert!(err.to_string().contains("gear.points[1]"), "{err}");
+}
+
+mod shift_clutches {
+    use super::*;
+    use crate::scenario::cycle::Cycle;
+
+    fn udds(config: VehicleConfig) -> (RunResult, MemoryRecorder) {
+        let model = Model::new(config).unwrap();
+        let mut rec = MemoryRecorder::default();
+        let cycle = Cycle::builtin("udds").unwrap();
+        let r = simulate_cycle(&model, &cycle, &RunOptions::default(), &mut rec).unwrap();
+        (r, rec)
+    }
+
+    #[test]
+    fn the_audit_closes_with_clutch_losses_and_fuel_over_udds() {
+        let (r, rec) = udds(preset::by_name("compact").unwrap());
+        let e = &r.energy;
+        assert!(e.residual_rel < 1e-4, "{e:?}");
+        assert!(e.shift_clutch_j > 1e4, "{e:?}");
+        assert!(e.clutch_j > 0.0, "{e:?}");
+        // The fuel level: chemical energy = shaft work + engine heat, with a plausible
+        // engine efficiency.
+        let fuel = r.fuel.as_ref().unwrap();
+        assert!((e.fuel_energy_j - fuel.fuel_energy_j).abs() < 1e-6 * e.fuel_energy_j);
+        assert!(
+            (e.fuel_energy_j - e.engine_work_j - e.engine_loss_j).abs() < 1e-6 * e.fuel_energy_j
+        );
+        let eff = e.engine_work_j / e.fuel_energy_j;
+        assert!(eff > 0.1 && eff < 0.35, "{eff}");
+        // Every shift took time, dissipated energy in the clutches, and its parts add up.
+        assert_eq!(rec.shifts.len(), r.shift_count);
+        let sum: f64 = rec.shifts.iter().map(|s| s.clutch_energy_j).sum();
+        assert!(
+            (sum - e.shift_clutch_j).abs() < 1e-6 * e.shift_clutch_j,
+            "{sum} vs {e:?}"
+        );
+        for s in &rec.shifts {
+            assert!(s.duration_s > 0.0 && s.duration_s < 1.6, "{s:?}");
+            assert!(s.clutch_energy_j >= 0.0, "{s:?}");
+            assert!(s.peak_jerk_mps3.is_finite(), "{s:?}");
+        }
+    }
+
+    #[test]
+    fn the_gear_column_changes_when_the_oncoming_clutch_sticks() {
+        let (_, rec) = run(preset::seed(), &maneuver("passing").unwrap());
+        let first = rec.shifts[0];
+        let changed = rec
+            .samples
+            .iter()
+            .find(|s| s.gear == 2)
+            .map(|s| s.time_s)
+            .unwrap();
+        let end = first.time_s + first.duration_s;
+        assert!(
+            changed >= end - 1e-9 && changed < end + 0.011,
+            "{changed} vs {end}"
+        );
+        // Torque phase, then inertia phase, then in gear.
+        let phases: Vec<u8> = rec
+            .samples
+            .iter()
+            .filter(|s| s.time_s >= first.time_s && s.time_s <= end + 0.05)
+            .map(|s| s.shift_phase)
+            .collect();
+        let mut order = phases.clone();
+        order.dedup();
+        assert_eq!(order, vec![1, 2, 0], "{phases:?}");
+        // In the inertia phase the engine slows down: the upshift pulls it to the new gear.
+        let before = at(&rec, first.time_s).engine_speed_rpm;
+        let after = at(&rec, end + 0.02).engine_speed_rpm;
+        assert!(after < before - 500.0, "{before} -> {after}");
+    }
+
+    #[test]
+    fn a_longer_inertia_phase_makes_a_longer_softer_shift() {
+        let mut soft = preset::seed();
+        if let Some(c) = soft.shift_clutches.as_mut() {
+            c.inertia_phase_s = 0.7;
+        }
+        let (_, fast) = run(preset::seed(), &maneuver("passing").unwrap());
+        let (_, slow) = run(soft, &maneuver("passing").unwrap());
+        let (a, b) = (fast.shifts[0], slow.shifts[0]);
+        assert!(b.duration_s > a.duration_s + 0.2, "{a:?} {b:?}");
+        // A slower slip heats the on-coming clutch longer (the converter keeps pulling).
+        assert!(b.clutch_energy_j > a.clutch_energy_j, "{a:?} {b:?}");
+    }
+
+    #[test]
+    fn the_benchmark_keeps_its_instant_ratio_change() {
+        let (r, rec) = run(preset::sldemo(), &maneuver("passing").unwrap());
+        assert!(rec.shifts.iter().all(|s| s.duration_s == 0.0));
+        assert_eq!(r.energy.shift_clutch_j, 0.0);
+    }
+
+    #[test]
+    fn a_shift_at_standstill_completes_at_once() {
+        let mut c = preset::by_name("compact").unwrap();
+        c.lockup = None;
+        let sc = Scenario {
+            duration_s: 3.0,
+            throttle_pct: Signal::constant(0.0),
+            brake_nm: Signal::constant(2000.0),
+            grade_pct: Signal::constant(0.0),
+            gear: Some(Signal::new(
+                Interpolation::Previous,
+                vec![[0.0, 2.0], [1.0, 1.0]],
+            )),
+        };
+        let (r, rec) = run(c, &sc);
+        // Nothing turns, so there is (almost) nothing to synchronise.
+        assert_eq!(rec.shifts.len(), 1);
+        assert!(rec.shifts[0].duration_s < 0.05, "{:?}", rec.shifts[0]);
+        assert_eq!(r.final_gear, 1);
+        assert!(r.final_speed_mps.abs() < 1e-12);
+        assert!(r.energy.residual_rel < 1e-4);
+    }
+
+    #[test]
+    fn a_lumped_gearbox_needs_a_turbine_inertia_that_fits() {
+        let mut c = preset::seed();
+        if let Some(s) = c.shift_clutches.as_mut() {
+            s.turbine_inertia_kgm2 = None;
+        }
+        let e = Model::new(c).unwrap_err().to_string();
+        assert!(e.contains("shift_clutches.turbine_inertia_kgm2"), "{e}");
+        let mut c = preset::seed();
+        if let Some(s) = c.shift_clutches.as_mut() {
+            s.turbine_inertia_kgm2 = Some(1.0);
+        }
+        let e = Model::new(c).unwrap_err().to_string();
+        assert!(e.contains("in gear 1"), "{e}");
+    }
 }
