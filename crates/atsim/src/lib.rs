@@ -8,7 +8,8 @@
 //! The modules mirror the machine: [`powertrain`] (engine, converter, gearbox, driveline),
 //! [`vehicle`], [`control`], and around them [`solver`] (our own integrators), [`table`]
 //! (lookups), [`scenario`] (inputs), [`preset`] (built-in cars), [`simulation`] (the loop) and
-//! [`analysis`] (the energy audit).
+//! [`analysis`] (the energy audit); [`design`] holds design tools (the dynamic-programming
+//! least-fuel gear sequence).
 //!
 //! ```
 //! use atsim::{preset, scenario, simulation::{simulate, Model, NullRecorder, RunOptions}};
@@ -23,6 +24,7 @@
 pub mod analysis;
 pub mod config;
 pub mod control;
+pub mod design;
 pub mod error;
 pub mod falsify;
 pub mod optim;

@@ -1,0 +1,867 @@
+//! Least-fuel gear sequence over a drive cycle by dynamic programming: a lower bound for the fuel
+//! of any shift schedule on that cycle, under stated drivability limits.
+//!
+//! # The representation (quasi-static, backward)
+//!
+//! The cycle is resampled (linearly) onto a uniform grid `t_k = t_0 + k h` (`h = step_s`,
+//! default 1 s; the last step ends at the cycle's end). Step `k` is the interval
+//! `[t_k, t_k+1]`, driven in one gear. Its speed, acceleration and grade are
+//!
+//! ```text
+//! v_k = (v(t_k) + v(t_k+1)) / 2         mean speed of the step
+//! a_k = (v(t_k+1) - v(t_k)) / dt_k      forward difference over the step
+//!                                       (= central difference at the step's midpoint)
+//! ```
+//!
+//! so that `sum v_k dt_k` is the trace's (trapezoidal) distance and the kinetic energy changes
+//! exactly as the trace's. In gear `g` (overall ratio `i_S = i_g i_0`):
+//!
+//! ```text
+//! T_w   = (J_v + J_g(g)) a_k / r_w + (F_a + F_r + F_g) r_w     wheel torque demand
+//!                                        (J_v = J_5 + m r_w^2, J_g: GearboxParams::reflected_inertia;
+//!                                         F_r only while moving)
+//! w_t   = v_k / r_w * i_S,   T_t = T_w / i_S                  turbine speed and torque (no gear losses)
+//! dw_e  = i_S a_k / r_w                                       engine acceleration (as if locked)
+//! ```
+//!
+//! i.e. the effective inertia at the wheels is `J_v + J_g(g) + J_e i_S^2`. The engine:
+//!
+//! - **Lock-up** when the car's lock-up schedule could hold the clutch: `g >= min_gear`,
+//!   `v_k > engage_speed_mps[g-1]`, the throttle needed stays at or below `max_throttle_pct` and
+//!   the car is not braking. Then `w_e = w_t`, `T_e = T_t + J_e dw_e`.
+//! - **Converter** otherwise: the steady state `T_t(w_e, w_t) = T_t` of
+//!   [`TorqueConverter::torques`] is solved for `w_e` by bisection (the turbine torque rises
+//!   monotonically with the pump speed at a given turbine speed, on drive and on coast); then
+//!   `T_e = T_b(w_e, w_t) + J_e dw_e`. Beyond the converter's reach (coast: more braking than at
+//!   its last coast speed ratio; drive: more torque than at the engine's top speed) the speed
+//!   saturates there.
+//! - **Braking**: when `T_e` is below the closed-throttle torque `T_ct(n_e)`, the engine runs at
+//!   closed throttle (`T_e = T_ct`) and the brakes take the rest.
+//! - **Standstill** (`v = 0` at both ends of the step): the engine idles in gear against the
+//!   stalled converter, at the speed where the idle controller's torque equals the pump torque
+//!   at `w_t = 0`; every gear is allowed and costs the same.
+//!
+//! The throttle is the torque map inverted at `(n_e, T_e)`
+//! ([`crate::simulation::invert_throttle`]) and the fuel rate `m_f'` is the engine's
+//! ([`Engine::operate`]: fuel map, idle fuel, overrun cut-off above its speed, rev limiter).
+//! Fuel of step `k` in gear `g`: `m_f'(k, g) dt_k`.
+//!
+//! # Limits
+//!
+//! A cell `(k, g)` is infeasible when the engine speed is below `min_engine_speed_rpm` (not in 1st
+//! gear, which may always slip the converter at low speed, nor at standstill), above
+//! `max_engine_speed_rpm` (default: the start of the rev limiter's band, else the engine's
+//! `speed_max_rpm`), or when `T_e > (1 - reserve_pct/100) T_wot(n_e)`. Its violation is the
+//! relative excess summed over the three rules. Where no gear is feasible the gear with the
+//! least violation ("most reserve") is allowed; every step driven in a gear that is not
+//! feasible counts as `infeasible_s`.
+//!
+//! # The dynamic programme
+//!
+//! State `(g, d)`: gear and steps spent in it since the last shift, capped at
+//! `D = ceil(min_dwell_s / h)`. The initial gear is free and counts as established (`d = D`).
+//!
+//! ```text
+//! J_k+1(g, min(d+1, D)) <- J_k(g, d) + c(k+1, g)                     stay
+//! J_k+1(g', 1)          <- J_k(g, D) + c(k+1, g') + shift_penalty_g  shift, g' != g
+//!                                                 (|g' - g| = 1 with single_steps)
+//! c(k, g) = m_f'(k, g) dt_k  (+ 1e6 g (1 + violation) if the cell is infeasible and not the fallback)
+//! ```
+//!
+//! The optimum minimises `fuel + shift_penalty_g * shifts` (the objective) exactly over all gear
+//! sequences on the grid that keep every gear at least `D` steps; with `shift_penalty_g = 0`
+//! (the default) its fuel is at most the fuel of any such sequence evaluated on the same
+//! representation ([`evaluate_gears`], [`schedule_gears`] for a shift map). The costs are
+//! precomputed per cell; the stage loop works in two preallocated cost buffers and one
+//! back-pointer table and allocates nothing.
+//!
+//! # What the bound leaves out
+//!
+//! It is a bound for *this* representation: no shift transients (torque phase, inertia phase,
+//! engine-speed jumps), no lock-up ramps or the delay after a shift, no converter dynamics, a
+//! perfect driver, and the engine's inertia taken as if locked. A forward simulation of the
+//! optimal gear trace ([`crate::simulation::simulate_cycle_with_gears`]) shows how much of it
+//! is reachable.
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::VehicleConfig;
+use crate::control::lockup::LockupParams;
+use crate::control::shift::ShiftParams;
+use crate::error::{non_negative, positive, ParamError};
+use crate::powertrain::engine::Engine;
+use crate::powertrain::gearbox::GearboxParams;
+use crate::powertrain::torque_converter::{ConverterHints, OverrunRule, TorqueConverter};
+use crate::scenario::cycle::Cycle;
+use crate::simulation::invert_throttle;
+use crate::table::Hint2d;
+use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
+use crate::vehicle::Vehicle;
+
+/// Cost added for a step in an infeasible cell, g (times `1 + violation`).
+pub const INFEASIBLE_COST_G: f64 = 1e6;
+
+/// Options of the dynamic programme.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DpOptions {
+    /// Grid step `h`, s.
+    pub step_s: f64,
+    /// Least time in a gear before the next shift, s (rounded up to whole steps).
+    pub min_dwell_s: f64,
+    /// Torque reserve kept below full load, % of the full-load torque.
+    pub reserve_pct: f64,
+    /// Lowest engine speed when moving in gears above 1st, rpm.
+    pub min_engine_speed_rpm: f64,
+    /// Highest engine speed, rpm (none: the rev limiter's band start, else `speed_max_rpm`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_engine_speed_rpm: Option<f64>,
+    /// Fuel-equivalent cost of one shift, g.
+    pub shift_penalty_g: f64,
+    /// Allow only shifts by one gear per step.
+    pub single_steps: bool,
+}
+
+impl Default for DpOptions {
+    fn default() -> Self {
+        DpOptions {
+            step_s: 1.0,
+            min_dwell_s: 3.0,
+            reserve_pct: 10.0,
+            min_engine_speed_rpm: 1000.0,
+            max_engine_speed_rpm: None,
+            shift_penalty_g: 0.0,
+            single_steps: false,
+        }
+    }
+}
+
+impl DpOptions {
+    /// Checks every rule; errors name the field.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        positive("step_s", self.step_s)?;
+        non_negative("min_dwell_s", self.min_dwell_s)?;
+        if self.min_dwell_s / self.step_s > 1e6 {
+            return Err(ParamError::new(
+                "min_dwell_s",
+                self.min_dwell_s,
+                "must be at most 1e6 grid steps",
+            ));
+        }
+        non_negative("reserve_pct", self.reserve_pct)?;
+        if self.reserve_pct >= 100.0 {
+            return Err(ParamError::new(
+                "reserve_pct",
+                self.reserve_pct,
+                "must lie within 0..100 % (exclusive of 100)",
+            ));
+        }
+        non_negative("min_engine_speed_rpm", self.min_engine_speed_rpm)?;
+        if let Some(m) = self.max_engine_speed_rpm {
+            positive("max_engine_speed_rpm", m)?;
+            if m <= self.min_engine_speed_rpm {
+                return Err(ParamError::new(
+                    "max_engine_speed_rpm",
+                    m,
+                    format!(
+                        "must be greater than min_engine_speed_rpm ({})",
+                        self.min_engine_speed_rpm
+                    ),
+                ));
+            }
+        }
+        non_negative("shift_penalty_g", self.shift_penalty_g)?;
+        Ok(())
+    }
+
+    /// `D`: the minimum dwell in whole steps (at least 1).
+    pub fn dwell_steps(&self) -> usize {
+        ((self.min_dwell_s / self.step_s - 1e-9).ceil().max(1.0)) as usize
+    }
+}
+
+/// The engine's operating point in one gear during one step.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Cell {
+    /// Engine speed, rpm.
+    pub engine_speed_rpm: f64,
+    /// Engine torque demanded (closed-throttle torque when braking), N m.
+    pub engine_torque_nm: f64,
+    /// Driver's throttle (the torque map inverted), %.
+    pub throttle_pct: f64,
+    /// Fuel rate, g/s.
+    pub fuel_rate_gps: f64,
+    /// Lock-up clutch engaged.
+    pub locked: bool,
+    /// Within every limit.
+    pub feasible: bool,
+    /// Not feasible, but the gear with the least violation at a step where no gear is feasible.
+    pub fallback: bool,
+    /// Relative excess over the limits (0 when feasible).
+    pub violation: f64,
+}
+
+/// The cycle on the DP's grid with every gear's operating point: what the optimiser and the
+/// evaluators work on.
+#[derive(Debug, Clone)]
+pub struct Problem {
+    /// Grid points, s (one more than steps).
+    grid_s: Vec<f64>,
+    /// Step durations, s.
+    dt_s: Vec<f64>,
+    /// Mean speed per step, m/s.
+    speed_mps: Vec<f64>,
+    /// Forward-difference acceleration per step, m/s^2.
+    accel_mps2: Vec<f64>,
+    gears: usize,
+    /// Row-major `[k * gears + (g - 1)]`.
+    cells: Vec<Cell>,
+    options: DpOptions,
+    max_engine_speed_rpm: f64,
+    density_kg_per_l: f64,
+}
+
+/// The pieces of the car the quasi-static model needs.
+struct Car<'a> {
+    engine: Engine,
+    converter: TorqueConverter,
+    vehicle: Vehicle,
+    gearbox: &'a GearboxParams,
+    lockup: Option<&'a LockupParams>,
+    /// Largest coast speed ratio the converter's braking is sought up to.
+    sr_max: f64,
+    min_rpm: f64,
+    max_rpm: f64,
+    reserve: f64,
+}
+
+/// Bisection iterations of the converter's steady state (brackets < 1000 rad/s: < 1e-12 rad/s).
+const BISECTIONS: usize = 60;
+
+impl Car<'_> {
+    /// Engine torque at `throttle_pct` (before the idle controller) and `w`.
+    fn map(&self, throttle_pct: f64, w: f64) -> f64 {
+        self.engine.torque(throttle_pct, w, &mut Hint2d::default())
+    }
+
+    /// Pump speed at which the turbine torque is `t_req` at turbine speed `w_t`, and the pump
+    /// torque there.
+    fn converter_steady_state(&self, w_t: f64, t_req: f64) -> (f64, f64) {
+        let mut h = ConverterHints::default();
+        let mut f = |w_e: f64| self.converter.torques(w_e, w_t, &mut h).turbine_nm - t_req;
+        let tiny = 1e-3;
+        let (mut lo, mut hi) = if t_req >= 0.0 {
+            let hi = self.engine.w_max.max(w_t);
+            let mut lo = w_t.max(tiny);
+            if f(lo) > 0.0 {
+                lo = (lo / 2.0).max(tiny);
+            }
+            if f(hi) < 0.0 {
+                return self.pump(hi, w_t);
+            }
+            (lo, hi)
+        } else {
+            let hi = w_t.max(tiny);
+            let lo = (w_t / self.sr_max).max(tiny);
+            if f(lo) > 0.0 {
+                return self.pump(lo, w_t);
+            }
+            (lo, hi)
+        };
+        if f(lo) > 0.0 {
+            return self.pump(lo, w_t);
+        }
+        for _ in 0..BISECTIONS {
+            let mid = 0.5 * (lo + hi);
+            if f(mid) > 0.0 {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        self.pump(0.5 * (lo + hi), w_t)
+    }
+
+    fn pump(&self, w_e: f64, w_t: f64) -> (f64, f64) {
+        let t = self
+            .converter
+            .torques(w_e, w_t, &mut ConverterHints::default());
+        (w_e, t.pump_nm)
+    }
+
+    /// Idle in gear at standstill: the speed where the engine (with its idle controller, at
+    /// zero driver throttle) balances the stalled converter's pump torque.
+    fn idle(&self) -> Cell {
+        let p = &self.engine.params;
+        let balance = |w: f64| {
+            let (_, te, _) = self.engine.operate(0.0, w, &mut Hint2d::default());
+            te - self.pump(w, 0.0).1
+        };
+        let w = match &p.idle {
+            Some(i) => {
+                let (mut lo, mut hi) = (self.engine.w_min, rpm_to_rad_s(i.target_speed_rpm));
+                if balance(lo) <= 0.0 {
+                    lo
+                } else if balance(hi) >= 0.0 {
+                    hi
+                } else {
+                    for _ in 0..BISECTIONS {
+                        let mid = 0.5 * (lo + hi);
+                        if balance(mid) > 0.0 {
+                            lo = mid;
+                        } else {
+                            hi = mid;
+                        }
+                    }
+                    0.5 * (lo + hi)
+                }
+            }
+            None => rpm_to_rad_s(p.initial_speed_rpm),
+        };
+        let (_, te, fuel) = self.engine.operate(0.0, w, &mut Hint2d::default());
+        Cell {
+            engine_speed_rpm: rad_s_to_rpm(w),
+            engine_torque_nm: te,
+            throttle_pct: 0.0,
+            fuel_rate_gps: fuel,
+            locked: false,
+            feasible: true,
+            fallback: false,
+            violation: 0.0,
+        }
+    }
+
+    /// The operating point in gear `g` at mean speed `v`, acceleration `a`, grade `grade_pct`.
+    fn cell(&self, v: f64, a: f64, grade_pct: f64, g: usize) -> Cell {
+        let r = self.vehicle.params.wheel_radius_m;
+        let j_e = self.engine.inertia;
+        let i_s = self.gearbox.overall_ratio(g);
+        let j_g = self.gearbox.reflected_inertia(g);
+        let rf = self.vehicle.road_forces(v, grade_pct);
+        let f_road = rf.drag_n + rf.grade_n + if v > 0.0 { rf.rolling_n } else { 0.0 };
+        let t_wheel = (self.vehicle.inertia + j_g) * a / r + f_road * r;
+        let w_t = v / r * i_s;
+        let t_turbine = t_wheel / i_s;
+        let dw_e = i_s * a / r;
+        let map = &self.engine.params.torque_map_nm;
+        if let Some(l) = self.lockup {
+            if g >= l.min_gear && v > l.engage_speed_mps[g - 1] {
+                let w_e = w_t;
+                let t_e = t_turbine + j_e * dw_e;
+                if t_e >= self.map(0.0, w_e) {
+                    let u = invert_throttle(map, rad_s_to_rpm(w_e), t_e);
+                    if u <= l.max_throttle_pct {
+                        return self.finish(g, w_e, t_e, u, true);
+                    }
+                }
+            }
+        }
+        let (w_e, t_b) = self.converter_steady_state(w_t, t_turbine);
+        let t_e = t_b + j_e * dw_e;
+        let closed = self.map(0.0, w_e);
+        if t_e <= closed {
+            self.finish(g, w_e, closed, 0.0, false)
+        } else {
+            let u = invert_throttle(map, rad_s_to_rpm(w_e), t_e);
+            self.finish(g, w_e, t_e, u, false)
+        }
+    }
+
+    fn finish(&self, g: usize, w_e: f64, t_e: f64, u: f64, locked: bool) -> Cell {
+        let (_, _, fuel) = self.engine.operate(u, w_e, &mut Hint2d::default());
+        let n = rad_s_to_rpm(w_e);
+        let wot = self.map(100.0, w_e);
+        let mut violation = 0.0;
+        if g > 1 && n < self.min_rpm {
+            violation += (self.min_rpm - n) / self.min_rpm.max(1.0);
+        }
+        if n > self.max_rpm {
+            violation += (n - self.max_rpm) / self.max_rpm;
+        }
+        let avail = (1.0 - self.reserve) * wot;
+        if t_e > avail {
+            violation += (t_e - avail) / wot.abs().max(1.0);
+        }
+        Cell {
+            engine_speed_rpm: n,
+            engine_torque_nm: t_e,
+            throttle_pct: u,
+            fuel_rate_gps: fuel,
+            locked,
+            feasible: violation == 0.0,
+            fallback: false,
+            violation,
+        }
+    }
+}
+
+/// Linear interpolation of `samples` (times `t`, strictly increasing) at `x`, moving `i`.
+fn interp(t: &[f64], y: &[f64], x: f64, i: &mut usize) -> f64 {
+    let last = t.len() - 1;
+    if x <= t[0] {
+        return y[0];
+    }
+    if x >= t[last] {
+        return y[last];
+    }
+    while *i + 1 < last && t[*i + 1] <= x {
+        *i += 1;
+    }
+    let (t0, t1) = (t[*i], t[*i + 1]);
+    y[*i] + (x - t0) / (t1 - t0) * (y[*i + 1] - y[*i])
+}
+
+impl Problem {
+    /// Builds the representation of `cycle` for the car `config` (which needs a fuel model).
+    pub fn new(
+        config: &VehicleConfig,
+        cycle: &Cycle,
+        options: &DpOptions,
+    ) -> Result<Self, ParamError> {
+        options.validate()?;
+        config.validate()?;
+        let fuel = config.engine.fuel.as_ref().ok_or_else(|| {
+            ParamError::new(
+                "engine.fuel",
+                "(none)",
+                "the gear optimiser needs a car with a fuel model",
+            )
+        })?;
+        let n_t = cycle.time_s.len();
+        if n_t < 2 || cycle.speed_mps.len() != n_t {
+            return Err(ParamError::new(
+                "cycle.time_s",
+                format!("{n_t} samples"),
+                "a cycle needs at least 2 samples and one speed per time",
+            ));
+        }
+        let engine = Engine::new(config.engine.clone()).map_err(|e| e.within("engine"))?;
+        let max_rpm =
+            options
+                .max_engine_speed_rpm
+                .unwrap_or_else(|| match &config.engine.rev_limiter {
+                    Some(r) => (r.cut_speed_rpm - r.band_rpm).min(config.engine.speed_max_rpm),
+                    None => config.engine.speed_max_rpm,
+                });
+        let sr_max = match &config.converter.overrun {
+            OverrunRule::CoastTable { speed_ratio, .. } => {
+                speed_ratio.last().copied().unwrap_or(2.0)
+            }
+            _ => 2.0,
+        };
+        let car = Car {
+            engine,
+            converter: TorqueConverter::new(config.converter.clone())
+                .map_err(|e| e.within("converter"))?,
+            vehicle: Vehicle::new(config.vehicle.clone()).map_err(|e| e.within("vehicle"))?,
+            gearbox: &config.gearbox,
+            lockup: config.lockup.as_ref(),
+            sr_max,
+            min_rpm: options.min_engine_speed_rpm,
+            max_rpm,
+            reserve: options.reserve_pct / 100.0,
+        };
+
+        // The grid.
+        let (t0, t_end) = (cycle.time_s[0], cycle.time_s[n_t - 1]);
+        let h = options.step_s;
+        let mut grid_s = Vec::new();
+        let mut k = 0usize;
+        loop {
+            let t = t0 + k as f64 * h;
+            if t >= t_end - 1e-9 * h {
+                break;
+            }
+            grid_s.push(t);
+            k += 1;
+        }
+        grid_s.push(t_end);
+        let (mut iv, mut ig) = (0, 0);
+        let v: Vec<f64> = grid_s
+            .iter()
+            .map(|&t| interp(&cycle.time_s, &cycle.speed_mps, t, &mut iv).max(0.0))
+            .collect();
+        let grade: Vec<f64> = match &cycle.grade_pct {
+            Some(g) if g.len() == n_t => grid_s
+                .iter()
+                .map(|&t| interp(&cycle.time_s, g, t, &mut ig))
+                .collect(),
+            _ => vec![0.0; grid_s.len()],
+        };
+
+        let steps = grid_s.len() - 1;
+        let gears = config.gearbox.gear_count();
+        let idle = car.idle();
+        let mut dt_s = Vec::with_capacity(steps);
+        let mut speed_mps = Vec::with_capacity(steps);
+        let mut accel_mps2 = Vec::with_capacity(steps);
+        let mut cells = Vec::with_capacity(steps * gears);
+        for k in 0..steps {
+            let dt = grid_s[k + 1] - grid_s[k];
+            let vm = 0.5 * (v[k] + v[k + 1]);
+            let a = (v[k + 1] - v[k]) / dt;
+            let gm = 0.5 * (grade[k] + grade[k + 1]);
+            dt_s.push(dt);
+            speed_mps.push(vm);
+            accel_mps2.push(a);
+            let first = cells.len();
+            for g in 1..=gears {
+                if v[k] <= 0.0 && v[k + 1] <= 0.0 {
+                    cells.push(idle);
+                } else {
+                    cells.push(car.cell(vm, a, gm, g));
+                }
+            }
+            let row = &mut cells[first..];
+            if !row.iter().any(|c| c.feasible) {
+                let best = row
+                    .iter()
+                    .enumerate()
+                    .min_by(|a, b| a.1.violation.total_cmp(&b.1.violation))
+                    .map(|(i, _)| i)
+                    .unwrap_or(0);
+                row[best].fallback = true;
+            }
+        }
+        Ok(Problem {
+            grid_s,
+            dt_s,
+            speed_mps,
+            accel_mps2,
+            gears,
+            cells,
+            options: options.clone(),
+            max_engine_speed_rpm: max_rpm,
+            density_kg_per_l: fuel.density_kg_per_l,
+        })
+    }
+
+    /// Number of steps.
+    pub fn steps(&self) -> usize {
+        self.dt_s.len()
+    }
+
+    /// Number of forward gears.
+    pub fn gear_count(&self) -> usize {
+        self.gears
+    }
+
+    /// Start time of each step, s.
+    pub fn time_s(&self) -> &[f64] {
+        &self.grid_s[..self.steps()]
+    }
+
+    /// Duration of each step, s.
+    pub fn dt_s(&self) -> &[f64] {
+        &self.dt_s
+    }
+
+    /// Mean speed of each step, m/s.
+    pub fn speed_mps(&self) -> &[f64] {
+        &self.speed_mps
+    }
+
+    /// Acceleration of each step, m/s^2.
+    pub fn accel_mps2(&self) -> &[f64] {
+        &self.accel_mps2
+    }
+
+    /// The options it was built with.
+    pub fn options(&self) -> &DpOptions {
+        &self.options
+    }
+
+    /// The engine-speed ceiling in use, rpm.
+    pub fn max_engine_speed_rpm(&self) -> f64 {
+        self.max_engine_speed_rpm
+    }
+
+    /// Distance of the trace on the grid, m.
+    pub fn distance_m(&self) -> f64 {
+        self.speed_mps
+            .iter()
+            .zip(&self.dt_s)
+            .map(|(v, dt)| v * dt)
+            .sum()
+    }
+
+    /// Operating point of step `k` in gear `g` (1-based).
+    pub fn cell(&self, k: usize, g: usize) -> &Cell {
+        &self.cells[k * self.gears + g - 1]
+    }
+
+    /// Cost of step `k` in gear `g` as the optimiser sees it, g.
+    fn cost(&self, k: usize, g: usize) -> f64 {
+        let c = self.cell(k, g);
+        let fuel = c.fuel_rate_gps * self.dt_s[k];
+        if c.feasible || c.fallback {
+            fuel
+        } else {
+            fuel + INFEASIBLE_COST_G * (1.0 + c.violation)
+        }
+    }
+}
+
+/// The dynamic programme on a cost table: the gear sequence (1-based) minimising
+/// `sum_k cost(k, g_k) + shift_penalty * shifts` with every gear kept at least `dwell_steps`
+/// steps before the next shift (the first gear counts as established), and its objective.
+/// With `single_steps` a shift changes the gear by one. See the module docs.
+pub fn solve_costs(
+    steps: usize,
+    gears: usize,
+    dwell_steps: usize,
+    single_steps: bool,
+    shift_penalty: f64,
+    cost: impl Fn(usize, usize) -> f64,
+) -> (Vec<usize>, f64) {
+    if steps == 0 || gears == 0 {
+        return (vec![], 0.0);
+    }
+    let d_cap = dwell_steps.max(1);
+    let states = gears * d_cap;
+    let state = |g: usize, d: usize| (g - 1) * d_cap + (d - 1);
+    let mut now = vec![f64::INFINITY; states];
+    let mut next = vec![f64::INFINITY; states];
+    let mut back = vec![0u32; steps * states];
+    for g in 1..=gears {
+        now[state(g, d_cap)] = cost(0, g);
+    }
+    for k in 1..steps {
+        next.fill(f64::INFINITY);
+        let row = &mut back[k * states..(k + 1) * states];
+        for g in 1..=gears {
+            for d in 1..=d_cap {
+                let s = state(g, d);
+                let j = now[s];
+                if !j.is_finite() {
+                    continue;
+                }
+                let stay = state(g, (d + 1).min(d_cap));
+                let c = j + cost(k, g);
+                if c < next[stay] {
+                    next[stay] = c;
+                    row[stay] = s as u32;
+                }
+                if d < d_cap {
+                    continue;
+                }
+                for g2 in 1..=gears {
+                    if g2 == g || (single_steps && g2.abs_diff(g) != 1) {
+                        continue;
+                    }
+                    let s2 = state(g2, 1);
+                    let c = j + shift_penalty + cost(k, g2);
+                    if c < next[s2] {
+                        next[s2] = c;
+                        row[s2] = s as u32;
+                    }
+                }
+            }
+        }
+        std::mem::swap(&mut now, &mut next);
+    }
+    let (mut s, best) = now
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(b.1))
+        .map(|(i, &j)| (i, j))
+        .unwrap_or((0, f64::INFINITY));
+    let mut path = vec![0; steps];
+    for k in (0..steps).rev() {
+        path[k] = s / d_cap + 1;
+        if k > 0 {
+            s = back[k * states + s] as usize;
+        }
+    }
+    (path, best)
+}
+
+/// A gear sequence on the grid with what it costs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GearPlan {
+    /// Gear of each step (1 = first).
+    pub gear_per_step: Vec<usize>,
+    /// Start time of each step, s.
+    pub time_s: Vec<f64>,
+    /// Engine speed per step, rpm.
+    pub engine_speed_rpm: Vec<f64>,
+    /// Engine torque per step, N m.
+    pub engine_torque_nm: Vec<f64>,
+    /// Fuel rate per step, g/s.
+    pub fuel_rate_gps: Vec<f64>,
+    /// Fuel burnt, g.
+    pub fuel_g: f64,
+    /// Fuel burnt, L.
+    pub fuel_l: f64,
+    /// Distance, m.
+    pub distance_m: f64,
+    /// Consumption, L/100 km.
+    pub l_per_100km: f64,
+    /// Duration, s.
+    pub duration_s: f64,
+    /// Gear changes.
+    pub shifts: usize,
+    /// Fuel-equivalent cost per shift used in the objective, g.
+    pub shift_penalty_g: f64,
+    /// `fuel_g + shift_penalty_g * shifts`, g.
+    pub objective_g: f64,
+    /// Time driven in a gear outside the limits (including unavoidable fallbacks), s.
+    pub infeasible_s: f64,
+    /// Time with the lock-up clutch engaged, s.
+    pub locked_s: f64,
+    /// Shifts that came before the previous gear had been held `min_dwell_s`.
+    pub dwell_violations: usize,
+    /// The options of the representation.
+    pub options: DpOptions,
+}
+
+impl GearPlan {
+    /// Evaluates `gears` (one 1-based gear per step) on `problem`.
+    pub fn evaluate(problem: &Problem, gears: &[usize]) -> Result<GearPlan, ParamError> {
+        let n = problem.steps();
+        if gears.len() != n {
+            return Err(ParamError::new(
+                "gears",
+                format!("{} values", gears.len()),
+                format!("needs one gear per step ({n})"),
+            ));
+        }
+        if let Some((i, g)) = gears
+            .iter()
+            .enumerate()
+            .find(|(_, &g)| g < 1 || g > problem.gears)
+        {
+            return Err(ParamError::new(
+                format!("gears[{i}]"),
+                g,
+                format!("the gearbox has gears 1..={}", problem.gears),
+            ));
+        }
+        let d_cap = problem.options.dwell_steps();
+        let (mut fuel, mut infeasible, mut locked) = (0.0, 0.0, 0.0);
+        let (mut shifts, mut violations, mut held) = (0, 0, d_cap);
+        let mut rpm = Vec::with_capacity(n);
+        let mut torque = Vec::with_capacity(n);
+        let mut rate = Vec::with_capacity(n);
+        for (k, &g) in gears.iter().enumerate() {
+            let c = problem.cell(k, g);
+            let dt = problem.dt_s[k];
+            fuel += c.fuel_rate_gps * dt;
+            if !c.feasible {
+                infeasible += dt;
+            }
+            if c.locked {
+                locked += dt;
+            }
+            if k > 0 && g != gears[k - 1] {
+                shifts += 1;
+                if held < d_cap {
+                    violations += 1;
+                }
+                held = 1;
+            } else if k > 0 {
+                held += 1;
+            }
+            rpm.push(c.engine_speed_rpm);
+            torque.push(c.engine_torque_nm);
+            rate.push(c.fuel_rate_gps);
+        }
+        let distance = problem.distance_m();
+        let fuel_l = fuel / 1000.0 / problem.density_kg_per_l;
+        let penalty = problem.options.shift_penalty_g;
+        Ok(GearPlan {
+            gear_per_step: gears.to_vec(),
+            time_s: problem.time_s().to_vec(),
+            engine_speed_rpm: rpm,
+            engine_torque_nm: torque,
+            fuel_rate_gps: rate,
+            fuel_g: fuel,
+            fuel_l,
+            distance_m: distance,
+            l_per_100km: if distance > 0.0 {
+                fuel_l / (distance / 1e5)
+            } else {
+                0.0
+            },
+            duration_s: problem.dt_s.iter().sum(),
+            shifts,
+            shift_penalty_g: penalty,
+            objective_g: fuel + penalty * shifts as f64,
+            infeasible_s: infeasible,
+            locked_s: locked,
+            dwell_violations: violations,
+            options: problem.options.clone(),
+        })
+    }
+}
+
+/// The least-fuel gear sequence on `problem` (see the module docs).
+pub fn optimize(problem: &Problem) -> GearPlan {
+    let o = &problem.options;
+    let (gears, _) = solve_costs(
+        problem.steps(),
+        problem.gears,
+        o.dwell_steps(),
+        o.single_steps,
+        o.shift_penalty_g,
+        |k, g| problem.cost(k, g),
+    );
+    // The path has one valid gear per step by construction.
+    GearPlan::evaluate(problem, &gears).unwrap_or_else(|e| unreachable!("DP path: {e}"))
+}
+
+/// Fuel of any gear sequence (one 1-based gear per step) on `problem`, g.
+pub fn evaluate_gears(problem: &Problem, gears: &[usize]) -> Result<f64, ParamError> {
+    GearPlan::evaluate(problem, gears).map(|p| p.fuel_g)
+}
+
+/// Linear interpolation in throttle of column `col` (linear extrapolation, as the chart).
+fn threshold(thr: &[f64], rows: &[Vec<f64>], col: usize, u: f64) -> f64 {
+    let n = thr.len();
+    if n == 1 {
+        return rows[0][col];
+    }
+    let i = thr
+        .partition_point(|&b| b <= u)
+        .saturating_sub(1)
+        .min(n - 2);
+    let lambda = (u - thr[i]) / (thr[i + 1] - thr[i]);
+    rows[i][col] + lambda * (rows[i + 1][col] - rows[i][col])
+}
+
+/// The gears a shift map selects on `problem`'s grid: at the start of each step the chart
+/// compares the step's mean speed with the up- and downshift lines at the quasi-static
+/// throttle of the current gear in that step, and moves at most one gear per decision (one
+/// decision per step, no confirmation delay); it starts in `shift.initial_gear`.
+pub fn schedule_gears(problem: &Problem, shift: &ShiftParams) -> Vec<usize> {
+    let n = problem.steps();
+    let gears = problem.gears;
+    let mut g = shift.initial_gear.clamp(1, gears);
+    let mut out = Vec::with_capacity(n);
+    for k in 0..n {
+        let u = problem.cell(k, g).throttle_pct;
+        let v = problem.speed_mps[k];
+        let up = threshold(
+            &shift.upshift_throttle_pct,
+            &shift.upshift_speed_mps,
+            g - 1,
+            u,
+        );
+        let down = threshold(
+            &shift.downshift_throttle_pct,
+            &shift.downshift_speed_mps,
+            g - 1,
+            u,
+        );
+        if v > up && g < gears {
+            g += 1;
+        } else if v < down && g > 1 {
+            g -= 1;
+        }
+        out.push(g);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests;
