@@ -2,6 +2,7 @@
 
 mod check;
 mod falsify;
+mod optimize;
 mod output;
 mod plots;
 mod progress;
@@ -44,6 +45,8 @@ enum Command {
     Check(check::CheckArgs),
     /// Search the benchmark's throttle and brake inputs for a violation of a requirement.
     Falsify(falsify::FalsifyArgs),
+    /// Least-fuel gear sequence over a drive cycle (dynamic programming), against the shift map.
+    OptimizeGears(optimize::OptimizeArgs),
     /// Presets as vehicle files.
     #[command(subcommand)]
     Preset(PresetCommand),
@@ -255,6 +258,7 @@ fn main() -> ExitCode {
         Command::Cycles => cmd_cycles(),
         Command::Check(a) => check::run(a),
         Command::Falsify(a) => falsify::run(a),
+        Command::OptimizeGears(a) => optimize::run(a),
         Command::Preset(PresetCommand::Show { name }) => cmd_preset_show(name),
     };
     match result {

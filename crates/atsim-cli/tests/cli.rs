@@ -640,3 +640,105 @@ fn cycles_are_listed_and_driven() {
     let e = fails(&["run", "--cycle", "bad.csv"], &d);
     assert!(e.contains("bad.csv:3:"), "{e}");
 }
+
+#[test]
+fn optimize_gears_prints_the_bound_and_writes_gears_and_plan() {
+    let d = tmp("optimize");
+    let o = atsim(
+        &[
+            "optimize-gears",
+            "--preset",
+            "compact",
+            "--cycle",
+            "ece15",
+            "--out",
+            "dp",
+        ],
+        &d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    for want in [
+        "DP bound:",
+        "shift map, same representation:",
+        "forward simulation, DP gears:",
+        "% vs the bound",
+        "infeasible",
+        "wrote dp/{gears.csv, plan.json}",
+    ] {
+        assert!(out.contains(want), "missing {want:?} in {out}");
+    }
+    let gears = std::fs::read_to_string(d.join("dp/gears.csv")).unwrap();
+    let mut lines = gears.lines();
+    assert_eq!(
+        lines.next(),
+        Some("time_s,gear,engine_speed_rpm,engine_torque_nm,fuel_rate_gps")
+    );
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), 195, "one row per 1 s step of ECE-15");
+    assert!(rows[10].starts_with("10,"));
+    let plan: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("dp/plan.json")).unwrap()).unwrap();
+    let dp = &plan["dp"];
+    let bound = dp["fuel_g"].as_f64().unwrap();
+    assert!(bound > 0.0);
+    for key in [
+        "l_per_100km",
+        "distance_m",
+        "shifts",
+        "infeasible_s",
+        "gear_per_step",
+    ] {
+        assert!(!dp[key].is_null(), "plan.json dp lacks {key}");
+    }
+    assert_eq!(dp["options"]["min_dwell_s"], 3.0);
+    let map = plan["shift_map"]["fuel_g"].as_f64().unwrap();
+    assert!(map >= bound, "shift map {map} g below the bound {bound} g");
+    let gap = plan["forward_dp_gears"]["gap_to_bound_pct"]
+        .as_f64()
+        .unwrap();
+    assert!(gap.abs() < 10.0, "forward gap {gap} %");
+    // No staging folder is left behind.
+    let leftovers: Vec<_> = std::fs::read_dir(&d)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains("partial"))
+        .collect();
+    assert!(leftovers.is_empty());
+}
+
+#[test]
+fn optimize_gears_bad_input_is_one_line_and_writes_nothing() {
+    let d = tmp("optimize-bad");
+    let e = fails(&["optimize-gears", "--cycle", "nope", "--out", "dp"], &d);
+    assert!(
+        e.contains("unknown cycle 'nope'") && e.contains("udds"),
+        "{e}"
+    );
+    assert!(!d.join("dp").exists());
+    let e = fails(
+        &[
+            "optimize-gears",
+            "--cycle",
+            "udds",
+            "--reserve",
+            "100",
+            "--out",
+            "dp",
+        ],
+        &d,
+    );
+    assert!(e.contains("--reserve = 100"), "{e}");
+    let e = fails(
+        &["optimize-gears", "--cycle", "udds", "--min-dwell", "nan"],
+        &d,
+    );
+    assert!(e.contains("--min-dwell = NaN"), "{e}");
+    let e = fails(
+        &["optimize-gears", "--preset", "seed", "--cycle", "udds"],
+        &d,
+    );
+    assert!(e.contains("engine.fuel") && e.contains("fuel model"), "{e}");
+    assert!(!d.join("dp").exists());
+    assert_eq!(std::fs::read_dir(&d).unwrap().count(), 0);
+}
