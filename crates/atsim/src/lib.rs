@@ -23,6 +23,7 @@
 pub mod analysis;
 pub mod config;
 pub mod control;
+pub mod design;
 pub mod error;
 pub mod falsify;
 pub mod optim;
