@@ -1,6 +1,7 @@
 //! `atsim`: simulate automatic-transmission car powertrains from the shell.
 
 mod check;
+mod design;
 mod falsify;
 mod output;
 mod plots;
@@ -44,6 +45,10 @@ enum Command {
     Check(check::CheckArgs),
     /// Search the benchmark's throttle and brake inputs for a violation of a requirement.
     Falsify(falsify::FalsifyArgs),
+    /// Design a shift map (performance, economy or balanced) from the car's own maps.
+    Shiftmap(design::ShiftmapArgs),
+    /// Performance figures by simulation: 0-100 km/h, 0-400 m, 80-120 km/h kickdown, top speed, start grade.
+    Performance(design::PerformanceArgs),
     /// Presets as vehicle files.
     #[command(subcommand)]
     Preset(PresetCommand),
@@ -256,6 +261,8 @@ fn main() -> ExitCode {
         Command::Check(a) => check::run(a),
         Command::Falsify(a) => falsify::run(a),
         Command::Preset(PresetCommand::Show { name }) => cmd_preset_show(name),
+        Command::Shiftmap(a) => design::run_shiftmap(a),
+        Command::Performance(a) => design::run_performance(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

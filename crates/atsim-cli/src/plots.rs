@@ -118,6 +118,14 @@ pub fn write_figures(
     Ok(names)
 }
 
+/// Draws the shift map of `config` alone (no trajectory), the `shift_map` figure of a run.
+pub fn shift_map_figure(config: &VehicleConfig, format: PlotFormat) -> Result<Vec<u8>> {
+    ensure_font();
+    let rec = MemoryRecorder::default();
+    let ctx = Ctx::new(&rec, config);
+    render(&ctx, Figure::ShiftMap, format).context("cannot draw the shift map")
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Figure {
     Signal(usize),

@@ -3,6 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context, Result};
+use atsim::control::shift::ShiftParams;
 use atsim::scenario::cycle::Cycle;
 use atsim::scenario::{Scenario, MANEUVERS};
 use atsim::simulation::{simulate, simulate_cycle, Model, Recorder, RunOptions, RunResult};
@@ -30,6 +31,35 @@ pub struct Selection {
     /// Simulated time in seconds (default: the scenario's).
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub duration: Option<f64>,
+    /// Shift map file (a TOML file with a `[shift]` table, as `atsim shiftmap` writes) that
+    /// replaces the car's shift map.
+    #[arg(long, value_name = "FILE")]
+    pub shift_map: Option<PathBuf>,
+}
+
+/// The car alone: a preset or a vehicle file, optionally with another shift map.
+#[derive(Args, Clone)]
+pub struct CarSelection {
+    /// Preset (see `atsim list`).
+    #[arg(long, default_value = "seed")]
+    pub preset: String,
+    /// Vehicle file (TOML, as `atsim preset show` prints) instead of a preset.
+    #[arg(long, value_name = "FILE", conflicts_with = "preset")]
+    pub vehicle: Option<PathBuf>,
+}
+
+impl CarSelection {
+    /// The car and its name.
+    pub fn load(&self) -> Result<(atsim::VehicleConfig, String)> {
+        match &self.vehicle {
+            Some(path) => {
+                let c = read_vehicle(path)?;
+                let name = c.name.clone();
+                Ok((c, name))
+            }
+            None => Ok((preset_by_name(&self.preset)?, self.preset.clone())),
+        }
+    }
 }
 
 /// The car, the scenario and their names.
@@ -94,14 +124,14 @@ pub fn check_positive(flag: &str, v: f64) -> Result<()> {
 }
 
 pub fn load(sel: &Selection) -> Result<Loaded> {
-    let (config, preset_name) = match &sel.vehicle {
-        Some(path) => {
-            let c = read_vehicle(path)?;
-            let name = c.name.clone();
-            (c, name)
-        }
-        None => (preset_by_name(&sel.preset)?, sel.preset.clone()),
-    };
+    let (mut config, preset_name) = CarSelection {
+        preset: sel.preset.clone(),
+        vehicle: sel.vehicle.clone(),
+    }
+    .load()?;
+    if let Some(path) = &sel.shift_map {
+        config.shift = read_shift_map(path, config.gearbox.gear_count())?;
+    }
     let model = Model::new(config).map_err(|e| anyhow!("preset '{preset_name}': {e}"))?;
     let cycle = match &sel.cycle {
         Some(spec) => Some(read_cycle(spec)?),
@@ -162,4 +192,33 @@ pub fn read_vehicle(path: &Path) -> Result<atsim::VehicleConfig> {
         &text,
         &path.display().to_string(),
     )?)
+}
+
+/// A shift-map file: only a `[shift]` table with the keys of a vehicle file's `[shift]`.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ShiftFile {
+    shift: ShiftParams,
+}
+
+/// Reads a shift-map file and validates it for a gearbox with `gears` gears; errors name the
+/// file and the key.
+pub fn read_shift_map(path: &Path, gears: usize) -> Result<ShiftParams> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read shift map file '{name}'"))?;
+    parse_shift_map(&text, &name, gears)
+}
+
+/// Parses and validates the text of a shift-map file called `name`.
+pub fn parse_shift_map(text: &str, name: &str, gears: usize) -> Result<ShiftParams> {
+    let f: ShiftFile =
+        toml::from_str(text).map_err(|e| atsim::error::syntax_error(name, text, &e))?;
+    f.shift
+        .validate(gears)
+        .map_err(|error| atsim::error::FileError::Invalid {
+            source_name: name.to_string(),
+            error: error.within("shift"),
+        })?;
+    Ok(f.shift)
 }
