@@ -1,6 +1,7 @@
 //! `atsim`: simulate automatic-transmission car powertrains from the shell.
 
 mod check;
+mod design;
 mod falsify;
 mod optimize;
 mod output;
@@ -47,6 +48,10 @@ enum Command {
     Falsify(falsify::FalsifyArgs),
     /// Least-fuel gear sequence over a drive cycle (dynamic programming), against the shift map.
     OptimizeGears(optimize::OptimizeArgs),
+    /// Design a shift map (performance, economy or balanced) from the car's own maps.
+    Shiftmap(design::ShiftmapArgs),
+    /// Performance figures by simulation: 0-100 km/h, 0-400 m, 80-120 km/h kickdown, top speed, start grade.
+    Performance(design::PerformanceArgs),
     /// Presets as vehicle files.
     #[command(subcommand)]
     Preset(PresetCommand),
@@ -260,6 +265,8 @@ fn main() -> ExitCode {
         Command::Falsify(a) => falsify::run(a),
         Command::OptimizeGears(a) => optimize::run(a),
         Command::Preset(PresetCommand::Show { name }) => cmd_preset_show(name),
+        Command::Shiftmap(a) => design::run_shiftmap(a),
+        Command::Performance(a) => design::run_performance(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

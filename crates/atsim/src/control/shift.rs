@@ -18,6 +18,10 @@
 //!                                   else if speed > down_th       -> steady (abort)
 //! ```
 //!
+//! A shift that would reverse the previous one (up after down, down after up) is held back,
+//! still confirming, until `reversal_delay_s` has passed since the previous shift (0 in the
+//! benchmark): the driver's throttle answer to a shift's torque change must not undo it.
+//!
 //! With `N = confirm_ticks = 2` (the benchmark's TWAIT) a shift fires on the second tick after
 //! the crossing was seen, if the condition still holds. One gear step per confirmation; a step
 //! past the first or last gear is ignored. The first tick, at `t = 0`, only enters the defaults.
@@ -45,12 +49,21 @@ pub struct ShiftParams {
     pub confirm_ticks: u32,
     /// Gear at t = 0 (1-based).
     pub initial_gear: usize,
+    /// A shift that reverses the previous one (an upshift after a downshift or the other way
+    /// round) waits until this long after the previous one, s (0: no wait, the benchmark).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub reversal_delay_s: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl ShiftParams {
     /// Checks every rule, for a gearbox with `gears` forward gears.
     pub fn validate(&self, gears: usize) -> Result<(), ParamError> {
         positive("sample_period_s", self.sample_period_s)?;
+        non_negative("reversal_delay_s", self.reversal_delay_s)?;
         if self.initial_gear < 1 || self.initial_gear > gears {
             return Err(ParamError::new(
                 "initial_gear",
@@ -188,6 +201,9 @@ pub struct ShiftController {
     started: bool,
     hint_up: usize,
     hint_down: usize,
+    /// Ticks since the last shift and its direction (+1 up, -1 down, 0 none yet).
+    since_shift: u64,
+    last_step: i32,
 }
 
 /// Linear interpolation over throttle in column `col` of a row-major table.
@@ -218,6 +234,8 @@ impl ShiftController {
             started: false,
             hint_up: 0,
             hint_down: 0,
+            since_shift: 0,
+            last_step: 0,
         }
     }
 
@@ -297,11 +315,28 @@ impl ShiftController {
                 }
             }
         };
+        self.since_shift = self.since_shift.saturating_add(1);
+        if step != 0
+            && step == -self.last_step
+            && (self.since_shift as f64) * p.sample_period_s < p.reversal_delay_s - 1e-9
+        {
+            // Too soon to undo the last shift: keep confirming.
+            self.selection = if step > 0 {
+                Selection::Upshifting(p.confirm_ticks)
+            } else {
+                Selection::Downshifting(p.confirm_ticks)
+            };
+            step = 0;
+        }
         let from = self.gear;
         if step > 0 && self.gear < self.gears {
             self.gear += 1;
         } else if step < 0 && self.gear > 1 {
             self.gear -= 1;
+        }
+        if self.gear != from {
+            self.since_shift = 0;
+            self.last_step = step;
         }
         (self.gear != from).then_some((from, self.gear))
     }
@@ -320,7 +355,29 @@ mod tests {
             sample_period_s: 0.04,
             confirm_ticks: 2,
             initial_gear: 1,
+            reversal_delay_s: 0.0,
         }
+    }
+
+    #[test]
+    fn a_reversal_waits_for_the_delay() {
+        let mut p = params();
+        p.reversal_delay_s = 1.0;
+        let mut c = ShiftController::new(&p, 2);
+        c.tick(&p, 0.0, 0.0);
+        // Up at 12 m/s: crossing, confirm, shift on the second tick.
+        assert_eq!(c.tick(&p, 0.0, 12.0), None);
+        assert_eq!(c.tick(&p, 0.0, 12.0), None);
+        assert_eq!(c.tick(&p, 0.0, 12.0), Some((1, 2)));
+        // At once below the downshift line: held until 1 s (25 ticks) after the upshift.
+        let mut fired = None;
+        for k in 1..=40 {
+            if let Some(s) = c.tick(&p, 100.0, 10.0) {
+                fired = Some((k, s));
+                break;
+            }
+        }
+        assert_eq!(fired, Some((25, (2, 1))));
     }
 
     #[test]

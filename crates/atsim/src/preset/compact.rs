@@ -244,6 +244,7 @@ fn shift_map() -> ShiftParams {
         downshift_speed_mps: down,
         sample_period_s: 0.04,
         confirm_ticks: 2,
+        reversal_delay_s: 1.5, // a TCU holds a shift before undoing it (estimate)
         initial_gear: 1,
     }
 }

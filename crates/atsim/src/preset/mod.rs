@@ -181,6 +181,7 @@ fn shift_map(period_s: f64) -> ShiftParams {
         downshift_speed_mps: conv(&DOWNSHIFT_MPH),
         sample_period_s: period_s,
         confirm_ticks: 2,
+        reversal_delay_s: 0.0,
         initial_gear: 1,
     }
 }

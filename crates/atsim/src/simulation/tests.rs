@@ -256,6 +256,7 @@ fn constant_torque_car(t0: f64, solver: SolverConfig) -> VehicleConfig {
         downshift_speed_mps: vec![vec![0.0]],
         sample_period_s: 0.04,
         confirm_ticks: 2,
+        reversal_delay_s: 0.0,
         initial_gear: 1,
     };
     c.solver = solver;
