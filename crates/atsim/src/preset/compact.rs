@@ -382,12 +382,13 @@ pub const COMPACT_NOTES: &[(&str, &str)] = &[
     ("vehicle.wheel_inertia_kgm2", "J_5: four 15-inch steel wheels with tyres, ~0.65 kg m^2 each (estimate)"),
     ("vehicle.road_load", "physical: C_d A = 0.31 x 2.0 m^2 = 0.62 m^2 (typical for the body style), air 1.2 kg/m^3, tyre rolling coefficient 0.010"),
     ("vehicle.standstill", "rolling resistance and brake are friction: stick-slip at standstill, a braked car at rest stays at rest"),
-    ("shift", "designed for this car: upshift g -> g+1 when the speed exceeds R_u(throttle) c_g, downshift g+1 -> g below R_d(throttle) c_g,\nc_g = (pi/30) r_w / (i_g i_0) (m/s per turbine rpm in gear g). R_u = 1800, 1900, 2000, 2300, 2700, 3500, 5000, 5600 rpm and\nR_d = 1200, 1250, 1300, 1400, 1600, 2000, 3500, 4700 rpm at throttle 0, 10, 20, 35, 50, 70, 90, 100 %: light-throttle upshifts at\n~1800-2000 turbine rpm, wide open at ~5600 (engine ~6000 with converter slip); R_d < R_u everywhere (no hunting).\nController 0.04 s, TWAIT 2."),
+    ("shift", "designed for this car: upshift g -> g+1 when the speed exceeds R_u(throttle) c_g, downshift g+1 -> g below R_d(throttle) c_g,\nc_g = (pi/30) r_w / (i_g i_0) (m/s per turbine rpm in gear g). R_u = 1800, 1900, 2000, 2300, 2700, 3500, 5000, 5600 rpm and\nR_d = 1200, 1250, 1300, 1400, 1600, 2000, 3500, 4700 rpm at throttle 0, 10, 20, 35, 50, 70, 90, 100 %: light-throttle upshifts at\n~1800-2000 turbine rpm, wide open at ~5600 (engine ~6000 with converter slip); R_d < R_u everywhere (no hunting).\nController 0.04 s, TWAIT 2; a shift that would undo the previous one waits 1.5 s after it (reversal_delay_s)."),
     (
         "lockup",
         "Lock-up clutch (estimates): applied in 3rd above 15 m/s and 4th above 17 m/s, released below 12 / 14 m/s,\non kickdown above 60 % throttle and when braking; 300 N m capacity (1.8 x peak engine torque),\n1 s slip-down ramp when applying, 0.2 s release, 1 s after a shift before applying again.",
     ),
     ("solver", "adaptive Dormand-Prince 5(4), rtol = atol = 1e-6; steps are bounded by the 0.04 s shift ticks and 0.02 s driver ticks anyway"),
+    ("shift_clutches", "clutch-to-clutch shifts (estimates for a 4L60E-class box): torque phase 0.15 s, inertia phase ~0.35 s, off-going clutch\nstarts 20 % above the torque it carries; 600 N m per clutch at the turbine shaft. Turbine side J_in = gearbox.inertia.input_side_kgm2"),
 ];
 
 #[cfg(test)]

@@ -362,6 +362,7 @@ const SEED_NOTES: &[(&str, &str)] = &[
     ("shift.upshift_speed_mps", "column g: the speed above which gear g shifts up; 447040 m/s (1e6 mph) = never"),
     ("shift.downshift_speed_mps", "column g: the speed below which gear g shifts down; 0 = never"),
     ("solver", "adaptive Dormand-Prince 5(4); the alternative is method = \"fixed_dormand_prince\" with step_s"),
+    ("shift_clutches", "clutch-to-clutch shifts (not in the paper; typical values): the on-coming clutch takes the torque over in\ntorque_phase_s, then slows the turbine to the new gear in about inertia_phase_s; remove this table for instant ratio changes.\nThe lumped J_g is split into a turbine side J_in = turbine_inertia_kgm2 and an output side J_g - J_in r^2 per gear"),
 ];
 
 const SLDEMO_NOTES: &[(&str, &str)] = &[
