@@ -203,7 +203,8 @@ fn shift_section(h: &mut String, rec: &MemoryRecorder) {
     }
     h.push_str(
         "<table class=\"shifts\">\n<tr><th>#</th><th>time [s]</th><th>shift</th>\
-         <th>vehicle speed [km/h]</th><th>vehicle speed [m/s]</th><th>throttle [%]</th></tr>\n",
+         <th>vehicle speed [km/h]</th><th>vehicle speed [m/s]</th><th>throttle [%]</th>\
+         <th>duration [s]</th><th>clutch energy [J]</th><th>peak jerk [m/s³]</th></tr>\n",
     );
     for (i, e) in rec.shifts.iter().enumerate() {
         let kind = if e.to_gear > e.from_gear {
@@ -214,6 +215,7 @@ fn shift_section(h: &mut String, rec: &MemoryRecorder) {
         let _ = writeln!(
             h,
             "<tr><td class=\"num\">{}</td><td class=\"num\">{}</td><td>{} → {} ({kind})</td>\
+             <td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td>\
              <td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td></tr>",
             i + 1,
             num(tidy(e.time_s)),
@@ -222,6 +224,9 @@ fn shift_section(h: &mut String, rec: &MemoryRecorder) {
             num(e.vehicle_speed_mps * 3.6),
             num(e.vehicle_speed_mps),
             num(e.throttle_pct),
+            num(tidy(e.duration_s)),
+            num(e.clutch_energy_j),
+            num(e.peak_jerk_mps3),
         );
     }
     h.push_str("</table>\n</section>\n");
@@ -246,6 +251,8 @@ const ENERGY_TERMS: &[(&str, &str, u8)] = &[
     ("driveline_damping_j", "driveline damping", 1),
     ("road_load_j", "road load (aero, rolling, grade)", 1),
     ("brake_j", "brakes", 1),
+    ("clutch_j", "lock-up clutch", 1),
+    ("shift_clutch_j", "shift clutches", 1),
     ("shift_j", "ratio-change step", 1),
     ("limiter_j", "engine-speed limiter", 1),
     ("residual_j", "residual (not accounted for)", 2),
@@ -266,9 +273,21 @@ fn energy_section(h: &mut String, energy: Option<&Value>) {
         .collect();
     // Any further numeric key, after the known ones.
     for (k, v) in map {
-        if k != "residual_rel" && !ENERGY_TERMS.iter().any(|(t, _, _)| t == k) {
+        let fuel_level = k == "fuel_energy_j" || k == "engine_loss_j";
+        if k != "residual_rel" && !fuel_level && !ENERGY_TERMS.iter().any(|(t, _, _)| t == k) {
             rows.push((k.clone(), k.clone(), v.as_f64(), 1));
         }
+    }
+    if let (Some(fuel), Some(e)) = (get("fuel_energy_j").filter(|f| *f > 0.0), engine) {
+        let _ = writeln!(
+            h,
+            "<p>Fuel: {} kJ of chemical energy (lower heating value); {} kJ of it became engine \
+             work ({} %), {} kJ engine heat.</p>",
+            num(fuel / 1e3),
+            num(e / 1e3),
+            num(100.0 * e / fuel),
+            num((fuel - e) / 1e3)
+        );
     }
     h.push_str(
         "<p>Engine work = change of stored energy + every loss + residual. \
