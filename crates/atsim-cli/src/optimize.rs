@@ -9,7 +9,6 @@ use std::time::Instant;
 
 use anyhow::{anyhow, Context, Result};
 use atsim::design::dp::{optimize, schedule_gears, DpOptions, GearPlan, Problem};
-use atsim::scenario::{Interpolation, Signal};
 use atsim::simulation::{
     simulate_cycle, simulate_cycle_with_gears, Model, NullRecorder, RunOptions, RunResult,
 };
@@ -144,17 +143,6 @@ fn forward(r: &RunResult, bound: f64) -> Result<Forward> {
     })
 }
 
-/// The plan's gears as a `previous` signal with a point at each change.
-fn gear_signal(plan: &GearPlan) -> Signal {
-    let mut pts: Vec<[f64; 2]> = Vec::new();
-    for (&t, &g) in plan.time_s.iter().zip(&plan.gear_per_step) {
-        if pts.last().is_none_or(|p| p[1] != g as f64) {
-            pts.push([t, g as f64]);
-        }
-    }
-    Signal::new(Interpolation::Previous, pts)
-}
-
 fn write_gears(path: &Path, plan: &GearPlan) -> Result<()> {
     let f = fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
     let mut w = BufWriter::new(f);
@@ -215,7 +203,7 @@ pub fn run(a: &OptimizeArgs) -> Result<()> {
     let fwd_dp = simulate_cycle_with_gears(
         &model,
         &cycle,
-        Some(&gear_signal(&plan)),
+        Some(&plan.gear_signal()),
         &opts,
         &mut NullRecorder,
     )?;

@@ -93,6 +93,7 @@ use crate::powertrain::engine::Engine;
 use crate::powertrain::gearbox::GearboxParams;
 use crate::powertrain::torque_converter::{ConverterHints, OverrunRule, TorqueConverter};
 use crate::scenario::cycle::Cycle;
+use crate::scenario::{Interpolation, Signal};
 use crate::simulation::invert_throttle;
 use crate::table::Hint2d;
 use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
@@ -716,6 +717,18 @@ pub struct GearPlan {
 }
 
 impl GearPlan {
+    /// The gears as a `previous`-interpolated signal with a point at each change, for
+    /// [`crate::simulation::simulate_cycle_with_gears`].
+    pub fn gear_signal(&self) -> Signal {
+        let mut pts: Vec<[f64; 2]> = Vec::new();
+        for (&t, &g) in self.time_s.iter().zip(&self.gear_per_step) {
+            if pts.last().is_none_or(|p| p[1] != g as f64) {
+                pts.push([t, g as f64]);
+            }
+        }
+        Signal::new(Interpolation::Previous, pts)
+    }
+
     /// Evaluates `gears` (one 1-based gear per step) on `problem`.
     pub fn evaluate(problem: &Problem, gears: &[usize]) -> Result<GearPlan, ParamError> {
         let n = problem.steps();
