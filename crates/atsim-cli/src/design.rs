@@ -52,7 +52,7 @@ fn partial(path: &Path) -> PathBuf {
 
 /// Writes every `(path, bytes)` to a temporary file first and renames them into place only when
 /// all are written; on failure nothing is left behind.
-fn write_all_or_nothing(files: &[(&Path, Vec<u8>)]) -> Result<()> {
+pub fn write_all_or_nothing(files: &[(&Path, Vec<u8>)]) -> Result<()> {
     let mut done: Vec<PathBuf> = Vec::new();
     let cleanup = |done: &[PathBuf]| {
         for p in done {

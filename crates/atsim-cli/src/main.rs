@@ -1,6 +1,7 @@
 //! `atsim`: simulate automatic-transmission car powertrains from the shell.
 
 mod check;
+mod compare;
 mod design;
 mod falsify;
 mod optimize;
@@ -48,6 +49,8 @@ enum Command {
     Falsify(falsify::FalsifyArgs),
     /// Least-fuel gear sequence over a drive cycle (dynamic programming), against the shift map.
     OptimizeGears(optimize::OptimizeArgs),
+    /// Compare the car's shift map, the designed performance/economy/balanced maps and the DP bound over drive cycles.
+    CompareSchedules(compare::CompareArgs),
     /// Design a shift map (performance, economy or balanced) from the car's own maps.
     Shiftmap(design::ShiftmapArgs),
     /// Performance figures by simulation: 0-100 km/h, 0-400 m, 80-120 km/h kickdown, top speed, start grade.
@@ -265,6 +268,7 @@ fn main() -> ExitCode {
         Command::Falsify(a) => falsify::run(a),
         Command::OptimizeGears(a) => optimize::run(a),
         Command::Preset(PresetCommand::Show { name }) => cmd_preset_show(name),
+        Command::CompareSchedules(a) => compare::run(a),
         Command::Shiftmap(a) => design::run_shiftmap(a),
         Command::Performance(a) => design::run_performance(a),
     };

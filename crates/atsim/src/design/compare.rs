@@ -288,13 +288,16 @@ pub fn compare_schedules(
 
     // The schedules.
     let mut names = vec![PRESET_SCHEDULE.to_string()];
+    names.extend(Strategy::ALL.iter().map(|s| s.name().to_string()));
+    let designed: Vec<ShiftParams> = Strategy::ALL
+        .par_iter()
+        .map(|&strategy| {
+            design_shift_map(config, strategy, &options.design)
+                .map_err(|error| CompareError::Design { strategy, error })
+        })
+        .collect::<Result<_, _>>()?;
     let mut maps: Vec<ShiftParams> = vec![config.shift.clone()];
-    for strategy in Strategy::ALL {
-        let shift = design_shift_map(config, strategy, &options.design)
-            .map_err(|error| CompareError::Design { strategy, error })?;
-        names.push(strategy.name().to_string());
-        maps.push(shift);
-    }
+    maps.extend(designed);
     let models = maps
         .iter()
         .map(|shift| {

@@ -1,0 +1,207 @@
+//! `atsim compare-schedules`: the car's shift map, the designed performance, economy and
+//! balanced maps and the DP bound side by side over drive cycles (`atsim::design::compare`);
+//! this module only checks the input and formats the result.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{anyhow, bail, Result};
+use atsim::design::compare::{compare_schedules, CompareOptions, Comparison, DP_SCHEDULE};
+use clap::Args;
+
+use crate::design::write_all_or_nothing;
+use crate::emit;
+use crate::select::{preset_by_name, read_cycle, read_vehicle};
+
+#[derive(Args)]
+pub struct CompareArgs {
+    /// Preset (see `atsim list`); it needs a fuel model.
+    #[arg(long, default_value = "compact")]
+    preset: String,
+    /// Vehicle file (TOML, as `atsim preset show` prints) instead of a preset.
+    #[arg(long, value_name = "FILE", conflicts_with = "preset")]
+    vehicle: Option<PathBuf>,
+    /// Drive cycles, comma-separated: names from `atsim cycles` or CSV files.
+    #[arg(
+        long,
+        value_name = "NAME,...",
+        default_value = "udds,hwfet,wltc_class3b"
+    )]
+    cycles: String,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// Also write the table as CSV (one row per schedule and cycle).
+    #[arg(long, value_name = "FILE.csv")]
+    out: Option<PathBuf>,
+}
+
+/// The CSV columns, in order.
+pub const CSV_HEADER: &str = "schedule,cycle,fuel_g,l_per_100km,shifts,shifts_per_km,lockup_s,lockup_pct,distance_m,duration_s,rep_fuel_g,rep_l_per_100km,rep_shifts,rep_shifts_per_km,rep_lockup_s,rep_infeasible_s,rep_over_bound_pct,sim_vs_rep_pct,zero_to_100_kmh_s,kickdown_80_to_120_kmh_s";
+
+fn opt(v: Option<f64>) -> String {
+    v.map_or(String::new(), |x| x.to_string())
+}
+
+fn csv(c: &Comparison) -> String {
+    let mut s = format!("{CSV_HEADER}\n");
+    for row in &c.schedules {
+        for r in &row.cycles {
+            let (m, p) = (&r.simulated, &r.representation);
+            let _ = writeln!(
+                s,
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                row.schedule,
+                r.cycle,
+                m.fuel_g,
+                m.l_per_100km,
+                m.shifts,
+                m.shifts_per_km,
+                m.lockup_s,
+                m.lockup_pct,
+                m.distance_m,
+                m.duration_s,
+                p.fuel_g,
+                p.l_per_100km,
+                p.shifts,
+                p.shifts_per_km,
+                p.lockup_s,
+                p.infeasible_s,
+                p.over_bound_pct,
+                r.simulated_vs_representation_pct,
+                opt(row.zero_to_100_kmh_s),
+                opt(row.kickdown_80_to_120_kmh_s),
+            );
+        }
+    }
+    s
+}
+
+fn secs(v: Option<f64>, is_dp: bool) -> String {
+    match v {
+        Some(x) => format!("{x:.2}"),
+        None if is_dp => "–".into(),
+        None => "n/r".into(),
+    }
+}
+
+fn table(c: &Comparison, wall_s: f64) -> String {
+    let mut s = format!(
+        "{}: shift schedules on {} (simulated = forward simulation; rep. = the DP's quasi-static representation; dp = the least-fuel gears, simulated with its gear trace) in {:.1} s\n",
+        c.car,
+        c.cycles.join(", "),
+        wall_s
+    );
+    for (k, name) in c.cycles.iter().enumerate() {
+        let first = &c.schedules[0].cycles[k].simulated;
+        let _ = writeln!(
+            s,
+            "{name} ({:.0} s, {:.2} km)",
+            first.duration_s,
+            first.distance_m / 1000.0
+        );
+        let _ = writeln!(
+            s,
+            "  {:<12} {:>8} {:>7} {:>9} {:>9} {:>9} {:>10} {:>10} {:>10} {:>11} {:>10} {:>8} {:>9}",
+            "schedule",
+            "fuel g",
+            "L/100km",
+            "shifts/km",
+            "lock-up s",
+            "lock-up %",
+            "rep. g",
+            "rep. L/100",
+            "rep. sh/km",
+            "over bound",
+            "sim/rep",
+            "0-100 s",
+            "80-120 s"
+        );
+        for row in &c.schedules {
+            let r = &row.cycles[k];
+            let (m, p) = (&r.simulated, &r.representation);
+            let dp = row.schedule == DP_SCHEDULE;
+            let _ = writeln!(
+                s,
+                "  {:<12} {:>8.1} {:>7.2} {:>9.2} {:>9.1} {:>9.1} {:>10.1} {:>10.2} {:>10.2} {:>10.2}% {:>+9.2}% {:>8} {:>9}",
+                row.schedule,
+                m.fuel_g,
+                m.l_per_100km,
+                m.shifts_per_km,
+                m.lockup_s,
+                m.lockup_pct,
+                p.fuel_g,
+                p.l_per_100km,
+                p.shifts_per_km,
+                p.over_bound_pct,
+                r.simulated_vs_representation_pct,
+                secs(row.zero_to_100_kmh_s, dp),
+                secs(row.kickdown_80_to_120_kmh_s, dp),
+            );
+        }
+    }
+    s
+}
+
+fn check_csv_path(path: &Path) -> Result<()> {
+    match path.extension().and_then(|e| e.to_str()) {
+        Some("csv") => Ok(()),
+        _ => bail!("--out = '{}': must end in .csv", path.display()),
+    }
+}
+
+pub fn run(a: &CompareArgs) -> Result<()> {
+    if let Some(p) = &a.out {
+        check_csv_path(p)?;
+    }
+    let (config, name) = match &a.vehicle {
+        Some(path) => {
+            let c = read_vehicle(path)?;
+            let name = c.name.clone();
+            (c, name)
+        }
+        None => (preset_by_name(&a.preset)?, a.preset.clone()),
+    };
+    if config.engine.fuel.is_none() {
+        bail!("'{name}' has no fuel model (engine.fuel): compare-schedules needs a fuel model");
+    }
+    let mut cycles = Vec::new();
+    let mut specs: Vec<&str> = Vec::new();
+    for spec in a.cycles.split(',').map(str::trim) {
+        if spec.is_empty() {
+            bail!(
+                "--cycles = '{}': an empty name in the comma-separated list",
+                a.cycles
+            );
+        }
+        if specs.contains(&spec) {
+            bail!("--cycles = '{}': '{spec}' is given twice", a.cycles);
+        }
+        specs.push(spec);
+        cycles.push(read_cycle(spec)?);
+    }
+    let start = Instant::now();
+    let mut c = compare_schedules(&config, &cycles, &CompareOptions::default())
+        .map_err(|e| anyhow!("'{name}': {e}"))?;
+    let wall = start.elapsed().as_secs_f64();
+    c.car = name;
+    c.cycles = specs.iter().map(|s| s.to_string()).collect();
+    for row in &mut c.schedules {
+        for (r, spec) in row.cycles.iter_mut().zip(&specs) {
+            r.cycle = spec.to_string();
+        }
+    }
+    if let Some(p) = &a.out {
+        write_all_or_nothing(&[(p.as_path(), csv(&c).into_bytes())])?;
+    }
+    let mut text = if a.json {
+        format!("{}\n", serde_json::to_string_pretty(&c)?)
+    } else {
+        table(&c, wall)
+    };
+    if let (Some(p), false) = (&a.out, a.json) {
+        let _ = writeln!(text, "wrote {}", p.display());
+    }
+    emit(&text)
+}

@@ -1,0 +1,176 @@
+//! End-to-end tests of `atsim compare-schedules` (short cycles: debug builds run in CI).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const SCHEDULES: [&str; 5] = ["preset", "performance", "economy", "balanced", "dp"];
+
+fn atsim(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_atsim"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("the binary runs")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("atsim-compare-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn ok(args: &[&str], dir: &Path) -> String {
+    let o = atsim(args, dir);
+    assert!(
+        o.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8(o.stdout).unwrap()
+}
+
+/// Runs a failing command and returns its one-line error.
+fn fails(args: &[&str], dir: &Path) -> String {
+    let o = atsim(args, dir);
+    let e = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(!o.status.success(), "{args:?} should fail");
+    assert!(!e.contains("panicked"), "{args:?} panicked: {e}");
+    assert_eq!(
+        e.trim_end().lines().count(),
+        1,
+        "{args:?}: not one line: {e}"
+    );
+    e
+}
+
+fn files(d: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn table_csv_and_json_have_the_five_schedules() {
+    let d = tmp("happy");
+    let out = ok(
+        &["compare-schedules", "--cycles", "ece15", "--out", "c.csv"],
+        &d,
+    );
+    for s in SCHEDULES {
+        let rows: Vec<&str> = out
+            .lines()
+            .filter(|l| l.split_whitespace().next() == Some(s))
+            .collect();
+        assert_eq!(rows.len(), 1, "{s}: {out}");
+        // The DP has no shift map, so no performance figures.
+        assert_eq!(rows[0].ends_with('–'), s == "dp", "{}", rows[0]);
+    }
+    assert!(out.contains("wrote c.csv"), "{out}");
+    assert_eq!(files(&d), ["c.csv"]);
+
+    let csv = std::fs::read_to_string(d.join("c.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    for unit in [
+        "fuel_g",
+        "l_per_100km",
+        "shifts_per_km",
+        "lockup_s",
+        "lockup_pct",
+        "rep_fuel_g",
+        "rep_over_bound_pct",
+        "zero_to_100_kmh_s",
+        "kickdown_80_to_120_kmh_s",
+    ] {
+        assert!(header.contains(&unit), "{unit} missing: {header:?}");
+    }
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 5);
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (over, fuel) = (col("rep_over_bound_pct"), col("rep_fuel_g"));
+    let bound: f64 = rows[4][fuel].parse().unwrap();
+    for (r, s) in rows.iter().zip(SCHEDULES) {
+        assert_eq!(r.len(), header.len());
+        assert_eq!(r[0], s);
+        assert_eq!(r[1], "ece15");
+        let margin: f64 = r[over].parse().unwrap();
+        let f: f64 = r[fuel].parse().unwrap();
+        assert!(
+            margin >= 0.0 && f >= bound,
+            "{s}: {margin} % {f} g vs {bound} g"
+        );
+    }
+    assert_eq!(rows[4][col("zero_to_100_kmh_s")], "");
+
+    let json: serde_json::Value = serde_json::from_str(&ok(
+        &["compare-schedules", "--cycles", "ece15", "--json"],
+        &d,
+    ))
+    .unwrap();
+    let schedules = json["schedules"].as_array().unwrap();
+    let names: Vec<&str> = schedules
+        .iter()
+        .map(|s| s["schedule"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, SCHEDULES);
+    assert!(schedules[4]["zero_to_100_kmh_s"].is_null());
+    assert!(schedules[1]["zero_to_100_kmh_s"].as_f64().unwrap() > 0.0);
+    assert!(schedules[0]["cycles"][0]["simulated"]["lockup_pct"].is_number());
+}
+
+#[test]
+fn bad_input_gives_one_line_errors_and_no_csv() {
+    let d = tmp("bad");
+    let e = fails(
+        &[
+            "compare-schedules",
+            "--cycles",
+            "ece15,nope",
+            "--out",
+            "c.csv",
+        ],
+        &d,
+    );
+    assert!(
+        e.contains("unknown cycle 'nope'") && e.contains("udds"),
+        "{e}"
+    );
+    let e = fails(
+        &["compare-schedules", "--preset", "nope", "--out", "c.csv"],
+        &d,
+    );
+    assert!(
+        e.contains("unknown preset 'nope'") && e.contains("compact"),
+        "{e}"
+    );
+    let e = fails(
+        &[
+            "compare-schedules",
+            "--preset",
+            "seed",
+            "--cycles",
+            "ece15",
+            "--out",
+            "c.csv",
+        ],
+        &d,
+    );
+    assert!(e.contains("compare-schedules needs a fuel model"), "{e}");
+    let e = fails(
+        &["compare-schedules", "--cycles", "ece15,", "--out", "c.csv"],
+        &d,
+    );
+    assert!(e.contains("--cycles"), "{e}");
+    let e = fails(&["compare-schedules", "--cycles", "ece15,ece15"], &d);
+    assert!(e.contains("twice"), "{e}");
+    let e = fails(
+        &["compare-schedules", "--cycles", "ece15", "--out", "c.txt"],
+        &d,
+    );
+    assert!(e.contains("--out") && e.contains(".csv"), "{e}");
+    assert!(files(&d).is_empty(), "{:?}", files(&d));
+}
