@@ -1,6 +1,7 @@
-//! Our own small explicit Runge-Kutta integrators with event landing.
+//! Our own small Runge-Kutta and Rosenbrock integrators with event landing.
 //!
-//! Two methods share one Butcher tableau, Dormand and Prince's 5(4) pair ([`DORMAND_PRINCE`]):
+//! Two explicit methods share one Butcher tableau, Dormand and Prince's 5(4) pair
+//! ([`DORMAND_PRINCE`]):
 //!
 //! - [`SolverConfig::FixedDormandPrince`]: fixed step `h`, the fifth-order weights, no error
 //!   control: Simulink's `ode5`. Six stages per step; the grid is `t = k h`.
@@ -9,6 +10,23 @@
 //!   `sqrt(mean((e_i / (atol + rtol max(|y0_i|, |y1_i|)))^2)) <= 1`, and the next step is
 //!   chosen by Hairer's PI controller (`h err^(-0.17) err_prev^(0.04)`, safety 0.9). First-same-as-last: the seventh stage of an accepted
 //!   step is the first of the next unless an event invalidated it.
+//!
+//! One linearly implicit method is for the stiff compliant drivelines:
+//!
+//! - [`SolverConfig::Rosenbrock`]: the Rosenbrock-W method ROS34PW2 of Rang and Angermann
+//!   ([`ROS34PW2`]), order 3 with an embedded order-2 error estimate, L-stable and stiffly
+//!   accurate. Each step solves four linear systems with `W = I - gamma h J`. `J` is a
+//!   forward-difference Jacobian over the first [`OdeSystem::FEEDBACK`] states only (the
+//!   quadratures' columns are zero, so only the leading `FEEDBACK` x `FEEDBACK` block of `W` is
+//!   factorised and the quadratures' rows are explicit), together with a forward-difference
+//!   `df/dt`. Being a W-method, it keeps its order with an old Jacobian: `J` is formed after
+//!   [`Stepper::invalidate`] (events, controller ticks) and after a rejection with an old `J`,
+//!   and reused otherwise; `W` is refactorised every attempt. Error control as for the adaptive
+//!   Dormand-Prince (same scaled RMS norm) with a PI controller for the order-2 estimate (`h
+//!   err^(-0.7/3) err_prev^(0.4/3)`, safety 0.9). Dense output is the cubic Hermite
+//!   interpolant of the step's end states and derivatives (third order, like the method).
+//!   Four right-hand sides per step (the end derivative is the next step's first stage) plus
+//!   `FEEDBACK + 1` per Jacobian.
 //!
 //! [`Stepper::step`] advances by one accepted step but never past the limit it is given, and says
 //! whether it landed on it ([`StepEnd`]): the caller lands exactly on controller ticks and input
@@ -122,6 +140,71 @@ const DENSE: [f64; 7] = [
     69997945.0 / 29380423.0,
 ];
 
+/// A Rosenbrock (W-) method in Hairer and Wanner's form: with `W = I - gamma h J`,
+/// `W k_i = h f(t + c_i h, y + sum_j a_ij k_j) + h J sum_j g_ij k_j + h^2 d_i df/dt`, and
+/// `y1 = y + sum_i b_i k_i`.
+#[derive(Debug, Clone, Copy)]
+pub struct RosenbrockTableau<const S: usize> {
+    /// Diagonal coefficient `gamma`.
+    pub gamma: f64,
+    /// Coefficients `a_ij` of the stage states (strictly lower triangular).
+    pub a: [[f64; S]; S],
+    /// Off-diagonal coefficients `gamma_ij` of the Jacobian coupling (strictly lower triangular).
+    pub g: [[f64; S]; S],
+    /// Nodes `c_i = sum_j a_ij`.
+    pub c: [f64; S],
+    /// Time-derivative coefficients `d_i = gamma + sum_j gamma_ij`.
+    pub d: [f64; S],
+    /// Weights of the propagated solution.
+    pub b: [f64; S],
+    /// Weights of the embedded solution.
+    pub b_hat: [f64; S],
+    /// Order of the propagated solution.
+    pub order: u32,
+}
+
+const R_G: f64 = 4.358_665_215_084_59e-1;
+const R_A21: f64 = 8.717_330_430_169_18e-1;
+const R_A31: f64 = 8.445_706_001_536_942e-1;
+const R_A32: f64 = -1.129_906_423_639_798e-1;
+const R_G21: f64 = -8.717_330_430_169_18e-1;
+const R_G31: f64 = -9.033_805_701_304_408e-1;
+const R_G32: f64 = 5.418_067_238_809_532_6e-2;
+const R_G41: f64 = 2.421_238_070_609_534_6e-1;
+const R_G42: f64 = -1.223_250_583_904_514_7;
+const R_G43: f64 = 5.452_602_553_351_021e-1;
+
+/// ROS34PW2, J. Rang and L. Angermann, "New Rosenbrock W-methods of order 3 for partial
+/// differential algebraic equations of index 1", BIT Numer. Math. 45 (2005) 761-787, table 4.2:
+/// four stages, order 3 with an embedded order-2 solution, L-stable, stiffly accurate
+/// (`b_i = a_4i + gamma_4i`, `c_4 = 1`, `d_4 = 0`), and a W-method: the order holds with an
+/// approximate Jacobian.
+pub const ROS34PW2: RosenbrockTableau<4> = RosenbrockTableau {
+    gamma: R_G,
+    a: [
+        [0.0; 4],
+        [R_A21, 0.0, 0.0, 0.0],
+        [R_A31, R_A32, 0.0, 0.0],
+        [0.0, 0.0, 1.0, 0.0],
+    ],
+    g: [
+        [0.0; 4],
+        [R_G21, 0.0, 0.0, 0.0],
+        [R_G31, R_G32, 0.0, 0.0],
+        [R_G41, R_G42, R_G43, 0.0],
+    ],
+    c: [0.0, R_A21, R_A31 + R_A32, 1.0],
+    d: [R_G, R_G + R_G21, R_G + R_G31 + R_G32, 0.0],
+    b: [R_G41, R_G42, 1.0 + R_G43, R_G],
+    b_hat: [
+        3.781_090_314_581_937e-1,
+        -9.604_229_221_242_318e-2,
+        0.5,
+        2.179_332_607_542_295e-1,
+    ],
+    order: 3,
+};
+
 /// Integration method and its settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", deny_unknown_fields, tag = "method")]
@@ -133,6 +216,19 @@ pub enum SolverConfig {
     },
     /// Adaptive Dormand-Prince 5(4) with error control.
     AdaptiveDormandPrince {
+        /// Relative tolerance.
+        rtol: f64,
+        /// Absolute tolerance.
+        atol: f64,
+        /// First step tried, s.
+        initial_step_s: f64,
+        /// Largest step, s.
+        max_step_s: f64,
+        /// Smallest step before giving up, s.
+        min_step_s: f64,
+    },
+    /// Adaptive linearly implicit Rosenbrock-W method ROS34PW2, order 3(2), L-stable.
+    Rosenbrock {
         /// Relative tolerance.
         rtol: f64,
         /// Absolute tolerance.
@@ -157,6 +253,13 @@ impl SolverConfig {
                 initial_step_s,
                 max_step_s,
                 min_step_s,
+            }
+            | SolverConfig::Rosenbrock {
+                rtol,
+                atol,
+                initial_step_s,
+                max_step_s,
+                min_step_s,
             } => {
                 positive("rtol", rtol)?;
                 positive("atol", atol)?;
@@ -173,6 +276,12 @@ impl SolverConfig {
                 Ok(())
             }
         }
+    }
+
+    /// The method chooses its steps (error control): such a method should land on every
+    /// breakpoint of its inputs, kinks included.
+    pub fn is_adaptive(&self) -> bool {
+        !matches!(self, SolverConfig::FixedDormandPrince { .. })
     }
 }
 
@@ -244,7 +353,68 @@ pub struct Stepper<const N: usize> {
     grid_k: u64,
     /// The last fixed step ended on the grid.
     last_on_grid: bool,
+    /// Rosenbrock: finite-difference Jacobian by columns, `jac[j][n] = df_n/dy_j`, for the
+    /// feedback states `j < FEEDBACK` (the quadratures' columns are zero).
+    jac: [[f64; N]; N],
+    /// Rosenbrock: finite-difference `df/dt` at the Jacobian's point.
+    dfdt: [f64; N],
+    /// `jac` and `dfdt` may be used (a W-method tolerates their age).
+    jac_valid: bool,
+    /// `jac` was formed at the current `(t, y)` (recomputing it after a rejection is useless).
+    jac_fresh: bool,
     stats: SolverStats,
+}
+
+/// LU factorisation with partial pivoting of the leading `m` x `m` block of `a` (row-major),
+/// in place; false when it is singular.
+fn lu_factor<const N: usize>(a: &mut [[f64; N]; N], piv: &mut [usize; N], m: usize) -> bool {
+    for k in 0..m {
+        let mut p = k;
+        for r in k + 1..m {
+            if a[r][k].abs() > a[p][k].abs() {
+                p = r;
+            }
+        }
+        piv[k] = p;
+        if a[p][k] == 0.0 || !a[p][k].is_finite() {
+            return false;
+        }
+        if p != k {
+            a.swap(p, k);
+        }
+        let inv = 1.0 / a[k][k];
+        for r in k + 1..m {
+            let l = a[r][k] * inv;
+            a[r][k] = l;
+            if l != 0.0 {
+                for c in k + 1..m {
+                    a[r][c] -= l * a[k][c];
+                }
+            }
+        }
+    }
+    true
+}
+
+/// Solves with the factors of [`lu_factor`]: `x` holds the right-hand side in its first `m`
+/// entries and receives the solution there.
+fn lu_solve<const N: usize>(a: &[[f64; N]; N], piv: &[usize; N], m: usize, x: &mut [f64; N]) {
+    // The factorisation swapped whole rows (multipliers included): permute first.
+    for k in 0..m {
+        x.swap(k, piv[k]);
+    }
+    for k in 0..m {
+        for r in k + 1..m {
+            x[r] -= a[r][k] * x[k];
+        }
+    }
+    for k in (0..m).rev() {
+        let mut acc = x[k];
+        for c in k + 1..m {
+            acc -= a[k][c] * x[c];
+        }
+        x[k] = acc / a[k][k];
+    }
 }
 
 impl<const N: usize> Stepper<N> {
@@ -254,6 +424,11 @@ impl<const N: usize> Stepper<N> {
         let h = match cfg {
             SolverConfig::FixedDormandPrince { step_s } => step_s,
             SolverConfig::AdaptiveDormandPrince {
+                initial_step_s,
+                max_step_s,
+                ..
+            }
+            | SolverConfig::Rosenbrock {
                 initial_step_s,
                 max_step_s,
                 ..
@@ -276,6 +451,10 @@ impl<const N: usize> Stepper<N> {
             grid_origin: t0,
             grid_k: 0,
             last_on_grid: false,
+            jac: [[0.0; N]; N],
+            dfdt: [0.0; N],
+            jac_valid: false,
+            jac_fresh: false,
             stats: SolverStats::default(),
         })
     }
@@ -328,6 +507,8 @@ impl<const N: usize> Stepper<N> {
         self.fsal = false;
         self.k7_valid = false;
         self.h_prev = 0.0;
+        self.jac_valid = false;
+        self.jac_fresh = false;
     }
 
     fn stage_state<S: OdeSystem<N>>(&self, sys: &S, i: usize, h: f64, out: &mut [f64; N]) {
@@ -502,6 +683,209 @@ impl<const N: usize> Stepper<N> {
                     }
                 }
             }
+            SolverConfig::Rosenbrock {
+                rtol,
+                atol,
+                max_step_s,
+                min_step_s,
+                ..
+            } => self.step_rosenbrock(sys, t_limit, rtol, atol, max_step_s, min_step_s),
+        }
+    }
+
+    /// Makes `k[0] = f(t, y)` valid (from the cached end-of-step derivative when there is one).
+    fn ensure_f0<S: OdeSystem<N>>(&mut self, sys: &mut S) {
+        if self.fsal {
+            self.k[0] = self.k[6];
+            self.fsal = false;
+            self.k1_valid = true;
+        }
+        if !self.k1_valid {
+            let mut k0 = [0.0; N];
+            sys.rhs(self.t, &self.y, &mut k0);
+            self.k[0] = k0;
+            self.stats.rhs_evals += 1;
+            self.k1_valid = true;
+        }
+    }
+
+    /// Forms the Jacobian's feedback columns and `df/dt` by forward differences at `(t, y)`
+    /// (`k[0]` must hold `f(t, y)`); perturbed states are limited like stage states, so this is
+    /// the Jacobian of the limited system. `dt_max` keeps the time difference inside the segment.
+    fn jacobian<S: OdeSystem<N>>(&mut self, sys: &mut S, dt_max: f64) {
+        let f0 = self.k[0];
+        let mut f = [0.0; N];
+        for j in 0..S::FEEDBACK.min(N) {
+            // Hairer and Wanner's RODAS increment.
+            let delta = (f64::EPSILON * self.y[j].abs().max(1e-5)).sqrt();
+            let mut yp = self.y;
+            yp[j] += delta;
+            sys.limit(&mut yp);
+            sys.rhs(self.t, &yp, &mut f);
+            for n in 0..N {
+                self.jac[j][n] = (f[n] - f0[n]) / delta;
+            }
+        }
+        let mut dt = f64::EPSILON.sqrt() * self.t.abs().max(1.0);
+        if dt_max > 0.0 {
+            dt = dt.min(dt_max);
+        }
+        sys.rhs(self.t + dt, &self.y, &mut f);
+        for n in 0..N {
+            self.dfdt[n] = (f[n] - f0[n]) / dt;
+        }
+        self.stats.rhs_evals += S::FEEDBACK.min(N) as u64 + 1;
+        self.jac_valid = true;
+        self.jac_fresh = true;
+    }
+
+    /// One attempt of ROS34PW2 with step `h` from `(t, y)`: the stages go to `k[1..=4]`, the
+    /// propagated (limited) state to `y1`; returns the scaled RMS error, infinite when the
+    /// iteration matrix is singular.
+    fn rosenbrock_attempt<S: OdeSystem<N>>(
+        &mut self,
+        sys: &mut S,
+        h: f64,
+        rtol: f64,
+        atol: f64,
+        y1: &mut [f64; N],
+    ) -> f64 {
+        let m = S::FEEDBACK.min(N);
+        let r = &ROS34PW2;
+        let gh = r.gamma * h;
+        // W = I - gamma h J: its feedback block is factorised; the quadratures' rows are then
+        // explicit (their columns of J are zero).
+        let mut w = [[0.0; N]; N];
+        for row in 0..m {
+            for col in 0..m {
+                w[row][col] = -gh * self.jac[col][row];
+            }
+            w[row][row] += 1.0;
+        }
+        let mut piv = [0usize; N];
+        if !lu_factor(&mut w, &mut piv, m) {
+            return f64::INFINITY;
+        }
+        let mut ys = self.y;
+        let mut fi = [0.0; N];
+        for i in 0..4 {
+            if i == 0 {
+                fi = self.k[0];
+            } else {
+                for n in 0..m {
+                    let mut acc = 0.0;
+                    for j in 0..i {
+                        acc += r.a[i][j] * self.k[1 + j][n];
+                    }
+                    ys[n] = self.y[n] + acc;
+                }
+                sys.limit(&mut ys);
+                sys.rhs(self.t + r.c[i] * h, &ys, &mut fi);
+                self.stats.rhs_evals += 1;
+            }
+            // g = sum_j gamma_ij k_j over the feedback states (J's other columns are zero).
+            let mut g = [0.0; N];
+            for j in 0..i {
+                for n in 0..m {
+                    g[n] += r.g[i][j] * self.k[1 + j][n];
+                }
+            }
+            let hd = h * h * r.d[i];
+            let mut x = [0.0; N];
+            for n in 0..N {
+                let mut jg = 0.0;
+                for c in 0..m {
+                    jg += self.jac[c][n] * g[c];
+                }
+                x[n] = h * (fi[n] + jg) + hd * self.dfdt[n];
+            }
+            lu_solve(&w, &piv, m, &mut x);
+            for n in m..N {
+                let mut jk = 0.0;
+                for c in 0..m {
+                    jk += self.jac[c][n] * x[c];
+                }
+                x[n] += gh * jk;
+            }
+            self.k[1 + i] = x;
+        }
+        let mut sum = 0.0;
+        for n in 0..N {
+            let mut acc = 0.0;
+            let mut e = 0.0;
+            for i in 0..4 {
+                acc += r.b[i] * self.k[1 + i][n];
+                e += (r.b[i] - r.b_hat[i]) * self.k[1 + i][n];
+            }
+            y1[n] = self.y[n] + acc;
+            let sc = atol + rtol * self.y[n].abs().max(y1[n].abs());
+            let q = e / sc;
+            sum += q * q;
+        }
+        self.y_raw = *y1;
+        sys.limit(y1);
+        let err = (sum / N as f64).sqrt();
+        if err.is_finite() {
+            err
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    fn step_rosenbrock<S: OdeSystem<N>>(
+        &mut self,
+        sys: &mut S,
+        t_limit: f64,
+        rtol: f64,
+        atol: f64,
+        max_step_s: f64,
+        min_step_s: f64,
+    ) -> Result<StepEnd, SolverError> {
+        let remaining = t_limit - self.t;
+        let mut h = self.h.min(max_step_s);
+        self.ensure_f0(sys);
+        loop {
+            let landing = h >= remaining * (1.0 - 1e-9) || remaining - h < 0.01 * min_step_s;
+            let h_try = if landing { remaining } else { h };
+            if !self.jac_valid {
+                self.jacobian(sys, 0.5 * remaining);
+            }
+            let mut y1 = [0.0; N];
+            let err = self.rosenbrock_attempt(sys, h_try, rtol, atol, &mut y1);
+            // Error estimate of order 2: exponent 1/3; PI control (0.7/3, 0.4/3), safety 0.9.
+            if err <= 1.0 {
+                let fac = (err.max(1e-10).powf(0.7 / 3.0) / self.err_old.powf(0.4 / 3.0) / 0.9)
+                    .clamp(1.0 / 6.0, 5.0);
+                self.err_old = err.max(1e-4);
+                self.h = (h.max(h_try) / fac).min(max_step_s);
+                let t_new = if landing { t_limit } else { self.t + h_try };
+                self.accept(sys, t_new, h_try, y1)?;
+                self.k1_valid = false;
+                self.fsal = false;
+                self.k7_valid = false;
+                self.jac_fresh = false;
+                return Ok(if landing {
+                    StepEnd::ReachedLimit
+                } else {
+                    StepEnd::Advanced
+                });
+            }
+            self.stats.rejected += 1;
+            if !self.jac_fresh {
+                self.jac_valid = false;
+            }
+            let fac = if err.is_finite() {
+                (err.powf(1.0 / 3.0) / 0.9).clamp(1.0, 5.0)
+            } else {
+                5.0
+            };
+            h = h_try / fac;
+            if h < min_step_s {
+                return Err(SolverError::StepSizeUnderflow {
+                    t_s: self.t,
+                    h_s: h,
+                });
+            }
         }
     }
 
@@ -511,6 +895,9 @@ impl<const N: usize> Stepper<N> {
             return self.y;
         }
         let h = self.h_prev;
+        if let SolverConfig::Rosenbrock { .. } = self.cfg {
+            return self.dense_hermite(sys, t);
+        }
         if !self.k7_valid {
             // Fixed-step mode: the last stage is computed only when an output needs it; k[0..6]
             // still belong to the last step (an invalidation would have cleared h_prev).
@@ -535,6 +922,35 @@ impl<const N: usize> Stepper<N> {
             }
             let r5 = h * acc;
             out[n] = y0 + th * (r2 + th1 * (r3 + th * (r4 + th1 * r5)));
+        }
+        sys.limit(&mut out);
+        out
+    }
+
+    /// Rosenbrock dense output: the cubic Hermite interpolant of `(y0, f0)` and `(y1, f1)`
+    /// (third order, like the method); `f1 = f(t, y)` is evaluated on first use and serves as
+    /// the next step's first stage.
+    fn dense_hermite<S: OdeSystem<N>>(&mut self, sys: &mut S, t: f64) -> [f64; N] {
+        let h = self.h_prev;
+        if !self.k7_valid {
+            let mut k6 = [0.0; N];
+            sys.rhs(self.t, &self.y, &mut k6);
+            self.stats.rhs_evals += 1;
+            self.k[6] = k6;
+            self.k7_valid = true;
+            self.fsal = true;
+        }
+        let th = ((t - self.t_prev) / h).clamp(0.0, 1.0);
+        let mut out = [0.0; N];
+        for n in 0..N {
+            let y0 = self.y_prev[n];
+            let dy = self.y[n] - y0;
+            out[n] = y0
+                + th * dy
+                + th * (th - 1.0)
+                    * ((1.0 - 2.0 * th) * dy
+                        + (th - 1.0) * h * self.k[0][n]
+                        + th * h * self.k[6][n]);
         }
         sys.limit(&mut out);
         out

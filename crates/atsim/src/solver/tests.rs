@@ -208,3 +208,169 @@ fn reports_non_finite_states() {
         Err(SolverError::NonFinite { .. })
     ));
 }
+
+fn rosenbrock(rtol: f64, max_step_s: f64) -> SolverConfig {
+    SolverConfig::Rosenbrock {
+        rtol,
+        atol: rtol,
+        initial_step_s: 1e-3,
+        max_step_s,
+        min_step_s: 1e-12,
+    }
+}
+
+/// y' = A y + (0, sin t) with a lightly damped oscillator (eigenvalues -0.5 +- 2i) and a
+/// time-dependent forcing: checks the df/dt term too.
+struct ForcedOscillator;
+impl OdeSystem<2> for ForcedOscillator {
+    fn rhs(&mut self, t: f64, y: &[f64; 2], dy: &mut [f64; 2]) {
+        dy[0] = y[1];
+        dy[1] = -4.25 * y[0] - y[1] + t.sin();
+    }
+}
+
+/// Steps a fixed `h` with the Rosenbrock method (limits on the grid), to measure its order.
+fn rosenbrock_fixed<S: OdeSystem<N>, const N: usize>(
+    sys: &mut S,
+    y0: [f64; N],
+    h: f64,
+    steps: usize,
+) -> [f64; N] {
+    // Loose tolerances: every step is accepted; limits every h fix the step.
+    let cfg = SolverConfig::Rosenbrock {
+        rtol: 1e3,
+        atol: 1e3,
+        initial_step_s: h,
+        max_step_s: h,
+        min_step_s: 1e-12,
+    };
+    let mut st = Stepper::new(cfg, 0.0, y0).unwrap();
+    for k in 1..=steps {
+        assert_eq!(st.step(sys, k as f64 * h).unwrap(), StepEnd::ReachedLimit);
+    }
+    *st.y()
+}
+
+#[test]
+fn rosenbrock_is_third_order() {
+    let reference = run(adaptive(1e-12), &mut ForcedOscillator, [1.0, 0.0], 2.0);
+    let err = |n: usize| {
+        let y = rosenbrock_fixed(&mut ForcedOscillator, [1.0, 0.0], 2.0 / n as f64, n);
+        (y[0] - reference.y()[0]).hypot(y[1] - reference.y()[1])
+    };
+    let (e1, e2) = (err(40), err(80));
+    let order = (e1 / e2).log2();
+    assert!(
+        (2.7..3.4).contains(&order),
+        "observed order {order} ({e1:e}, {e2:e})"
+    );
+}
+
+/// y' = -1000 (y - cos t): stiff, the solution follows cos t closely.
+struct Stiff;
+impl OdeSystem<1> for Stiff {
+    fn rhs(&mut self, t: f64, y: &[f64; 1], dy: &mut [f64; 1]) {
+        dy[0] = -1000.0 * (y[0] - t.cos());
+    }
+}
+
+#[test]
+fn rosenbrock_takes_long_steps_on_a_stiff_problem() {
+    let t_end = 10.0f64;
+    // Exact: the particular solution k (k cos t + sin t) / (k^2 + 1) and the decayed transient.
+    let exact = {
+        let (k, t) = (1000.0f64, t_end);
+        let p = k * (k * t.cos() + t.sin()) / (k * k + 1.0);
+        p + (0.0 - k * k / (k * k + 1.0)) * (-k * t).exp()
+    };
+    let dp = run(adaptive(1e-6), &mut Stiff, [0.0], t_end);
+    let ros = run(rosenbrock(1e-6, 1.0), &mut Stiff, [0.0], t_end);
+    let (e_dp, e_ros) = ((dp.y()[0] - exact).abs(), (ros.y()[0] - exact).abs());
+    assert!(e_ros < 1e-5, "Rosenbrock error {e_ros:e}");
+    assert!(e_dp < 1e-5, "DP5 error {e_dp:e}");
+    assert!(
+        ros.stats().steps * 10 < dp.stats().steps,
+        "Rosenbrock {} steps, DP5 {}",
+        ros.stats().steps,
+        dp.stats().steps
+    );
+}
+
+#[test]
+fn rosenbrock_agrees_with_dormand_prince() {
+    let w = 3.0;
+    let mut sys = Oscillator { w };
+    let ros = run(rosenbrock(1e-9, 1.0), &mut sys, [1.0, 0.0], 10.0);
+    let dp = run(adaptive(1e-11), &mut sys, [1.0, 0.0], 10.0);
+    for n in 0..2 {
+        assert!(
+            (ros.y()[n] - dp.y()[n]).abs() < 1e-6,
+            "{:?} vs {:?}",
+            ros.y(),
+            dp.y()
+        );
+    }
+    // Dense output: the cubic Hermite interpolant inside the last step.
+    let mut st = Stepper::new(rosenbrock(1e-6, 0.1), 0.0, [1.0]).unwrap();
+    st.step(&mut Decay, 1.0).unwrap();
+    st.step(&mut Decay, 1.0).unwrap();
+    let (t0, _) = st.previous();
+    let t = 0.5 * (t0 + st.t());
+    let e = (st.dense(&mut Decay, t)[0] - (-t).exp()).abs();
+    assert!(e < 1e-7, "dense error {e:e}");
+}
+
+/// y' = -y with a quadrature q' = y^2 that the right-hand side does not read.
+struct DecayWithEnergy;
+impl OdeSystem<2> for DecayWithEnergy {
+    const FEEDBACK: usize = 1;
+    fn rhs(&mut self, _t: f64, y: &[f64; 2], dy: &mut [f64; 2]) {
+        dy[0] = -y[0];
+        dy[1] = y[0] * y[0];
+    }
+}
+
+#[test]
+fn rosenbrock_integrates_quadratures() {
+    let st = run(rosenbrock(1e-9, 1.0), &mut DecayWithEnergy, [1.0, 0.0], 3.0);
+    let exact = 0.5 * (1.0 - (-6.0f64).exp());
+    assert!((st.y()[1] - exact).abs() < 1e-7, "{:?}", st.y());
+    assert!((st.y()[0] - (-3.0f64).exp()).abs() < 1e-8);
+}
+
+#[test]
+fn rosenbrock_holds_limits_and_lands() {
+    let st = run(rosenbrock(1e-8, 1.0), &mut Limited, [0.0], 2.0);
+    assert_eq!(st.y()[0], 0.5);
+    let mut st = Stepper::new(rosenbrock(1e-6, 1.0), 0.0, [1.0]).unwrap();
+    for &limit in &[0.04, 0.08, 0.123_456, 1.0] {
+        while st.step(&mut Decay, limit).unwrap() != StepEnd::ReachedLimit {}
+        assert_eq!(st.t(), limit);
+    }
+    assert!(Stepper::new(rosenbrock(0.0, 1.0), 0.0, [0.0]).is_err());
+}
+
+#[test]
+fn lu_solves_with_row_exchanges() {
+    // Pivoting exchanges rows at every stage of this matrix.
+    let a0 = [
+        [1e-3, 2.0, 0.5, 1.0],
+        [0.2, 1e-3, 3.0, 0.1],
+        [0.5, 0.1, 1e-3, 4.0],
+        [5.0, 0.3, 0.2, 1e-3],
+    ];
+    let x_true = [1.0, -2.0, 0.5, 3.0];
+    let mut b = [0.0; 4];
+    for r in 0..4 {
+        for c in 0..4 {
+            b[r] += a0[r][c] * x_true[c];
+        }
+    }
+    let mut a = a0;
+    let mut piv = [0usize; 4];
+    assert!(lu_factor(&mut a, &mut piv, 4));
+    lu_solve(&a, &piv, 4, &mut b);
+    for n in 0..4 {
+        assert!((b[n] - x_true[n]).abs() < 1e-12, "{b:?}");
+    }
+}
