@@ -57,7 +57,7 @@ use crate::powertrain::shift_clutch::{ShiftClutchParams, ShiftPlan};
 use crate::powertrain::torque_converter::{ConverterHints, TorqueConverter};
 use crate::scenario::cycle::Cycle;
 use crate::scenario::{Interpolation, Scenario, Signal};
-use crate::solver::{OdeSystem, SolverConfig, SolverError, SolverStats, StepEnd, Stepper};
+use crate::solver::{OdeSystem, SolverError, SolverStats, StepEnd, Stepper};
 use crate::table::Hint2d;
 use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
 use crate::vehicle::Vehicle;
@@ -1522,7 +1522,7 @@ fn run<R: Recorder + ?Sized>(
     let mut driver = Driver::default();
     let mut lockup = Lockup::default();
     let mut driver_k: u64 = 0;
-    let adaptive = matches!(cfg.solver, SolverConfig::AdaptiveDormandPrince { .. });
+    let adaptive = cfg.solver.is_adaptive();
     let breakpoints: Vec<f64> = scenario
         .breakpoints()
         .into_iter()

@@ -4,6 +4,7 @@ use crate::powertrain::gearbox::GearboxInertia;
 use crate::powertrain::torque_converter::OverrunRule;
 use crate::preset;
 use crate::scenario::{maneuver, Interpolation, Signal};
+use crate::solver::SolverConfig;
 use crate::table::{Extrapolation, Table1d, Table2d};
 use crate::units::{MPS_PER_MPH, STANDARD_GRAVITY};
 use crate::vehicle::{RoadLoad, Standstill};
