@@ -175,10 +175,11 @@ const R_G42: f64 = -1.223_250_583_904_514_7;
 const R_G43: f64 = 5.452_602_553_351_021e-1;
 
 /// ROS34PW2, J. Rang and L. Angermann, "New Rosenbrock W-methods of order 3 for partial
-/// differential algebraic equations of index 1", BIT Numer. Math. 45 (2005) 761-787, table 4.2:
-/// four stages, order 3 with an embedded order-2 solution, L-stable, stiffly accurate
-/// (`b_i = a_4i + gamma_4i`, `c_4 = 1`, `d_4 = 0`), and a W-method: the order holds with an
-/// approximate Jacobian.
+/// differential algebraic equations of index 1", BIT Numer. Math. 45 (2005) 761-787 (the
+/// coefficients as published there, 17 digits): four stages, order 3 with an embedded order-2
+/// solution, L-stable, stiffly accurate (`b_i = a_4i + gamma_4i`, `c_4 = 1`, `d_4 = 0`),
+/// constructed as a W-method (tolerant of an approximate Jacobian; our tests check the order
+/// with the exact finite-difference Jacobian only).
 pub const ROS34PW2: RosenbrockTableau<4> = RosenbrockTableau {
     gamma: R_G,
     a: [
