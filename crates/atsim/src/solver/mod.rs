@@ -367,7 +367,7 @@ pub struct Stepper<const N: usize> {
 }
 
 /// LU factorisation with partial pivoting of the leading `m` x `m` block of `a` (row-major),
-/// in place; false when it is singular.
+/// in place (the diagonal holds the reciprocals of `U`'s); false when it is singular.
 fn lu_factor<const N: usize>(a: &mut [[f64; N]; N], piv: &mut [usize; N], m: usize) -> bool {
     for k in 0..m {
         let mut p = k;
@@ -384,6 +384,8 @@ fn lu_factor<const N: usize>(a: &mut [[f64; N]; N], piv: &mut [usize; N], m: usi
             a.swap(p, k);
         }
         let inv = 1.0 / a[k][k];
+        // The diagonal keeps the pivot's reciprocal: the solves multiply.
+        a[k][k] = inv;
         for r in k + 1..m {
             let l = a[r][k] * inv;
             a[r][k] = l;
@@ -414,7 +416,7 @@ fn lu_solve<const N: usize>(a: &[[f64; N]; N], piv: &[usize; N], m: usize, x: &m
         for c in k + 1..m {
             acc -= a[k][c] * x[c];
         }
-        x[k] = acc / a[k][k];
+        x[k] = acc * a[k][k];
     }
 }
 
