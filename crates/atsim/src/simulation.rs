@@ -122,6 +122,9 @@ pub struct Model {
     j_out: Vec<f64>,
     /// Clutch-to-clutch shifts.
     shift_clutches: Option<ShiftClutchParams>,
+    /// In gear: the inertia of the body holding the output, `J_in r^2 + J_out` (+ `J_v` when
+    /// rigid), and its inverse, per gear.
+    in_gear_inertia: Vec<(f64, f64)>,
 }
 
 impl Model {
@@ -138,7 +141,21 @@ impl Model {
             } => Some((stiffness_nm_per_rad, damping_nms_per_rad)),
         };
         let gearbox_inertia: Vec<f64> = (1..=n).map(|i| g.reflected_inertia(i)).collect();
+        let j_in = config.turbine_inertia_kgm2();
+        let j_v = if compliance.is_some() {
+            0.0
+        } else {
+            config.vehicle.inertia()
+        };
+        let in_gear_inertia = (1..=n)
+            .map(|i| {
+                let r = g.overall_ratio(i);
+                let j = j_in * r * r + config.output_inertia_kgm2(i) + j_v;
+                (j, 1.0 / j)
+            })
+            .collect();
         Ok(Model {
+            in_gear_inertia,
             lockup: config.lockup.clone(),
             inv_engine_inertia: 1.0 / config.engine.inertia_kgm2,
             j_in: config.turbine_inertia_kgm2(),
@@ -783,6 +800,19 @@ impl Plant<'_> {
                 let a_et = (f_e + f_t) / (j_e + j_in);
                 let (a, fr) = out_body(f_o, j_o);
                 (a_et, a_et, a, fr)
+            }
+            (false, Some(rr)) if self.shift.is_none() => {
+                // In gear (the common case): the joined inertia is a constant of the gear.
+                let a_e = m.engine.limited_derivative(w_e, f_e * m.inv_engine_inertia);
+                let drive = rr * f_t + f_o;
+                let (j, inv_j) = m.in_gear_inertia[self.gear - 1];
+                let (a, fr) = if compliant {
+                    (drive * inv_j, 0.0)
+                } else {
+                    let fr = m.vehicle.friction_torque(w_v, drive, capacity, j);
+                    ((drive - fr) * inv_j, fr)
+                };
+                (a_e, rr * a, a, fr)
             }
             (false, Some(rr)) => {
                 let a_e = m.engine.limited_derivative(w_e, f_e * m.inv_engine_inertia);
