@@ -1,40 +1,7 @@
 //! End-to-end tests of the `atsim` binary: what a user sees.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn atsim(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_atsim"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("the binary runs")
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("atsim-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-/// Runs a failing command and returns its one-line error.
-fn fails(args: &[&str], dir: &Path) -> String {
-    let o = atsim(args, dir);
-    let e = stderr(&o);
-    assert!(!o.status.success(), "{args:?} should fail");
-    assert!(!e.contains("panicked"), "{args:?} panicked: {e}");
-    assert_eq!(
-        e.trim_end().lines().count(),
-        1,
-        "{args:?}: not one line: {e}"
-    );
-    e
-}
+mod common;
+use common::*;
 
 #[test]
 fn default_run_writes_the_contract_files() {

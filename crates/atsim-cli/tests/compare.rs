@@ -1,57 +1,9 @@
 //! End-to-end tests of `atsim compare-schedules` (short cycles: debug builds run in CI).
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
+use common::*;
 
 const SCHEDULES: [&str; 5] = ["preset", "performance", "economy", "balanced", "dp"];
-
-fn atsim(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_atsim"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("the binary runs")
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("atsim-compare-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn ok(args: &[&str], dir: &Path) -> String {
-    let o = atsim(args, dir);
-    assert!(
-        o.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8(o.stdout).unwrap()
-}
-
-/// Runs a failing command and returns its one-line error.
-fn fails(args: &[&str], dir: &Path) -> String {
-    let o = atsim(args, dir);
-    let e = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert!(!o.status.success(), "{args:?} should fail");
-    assert!(!e.contains("panicked"), "{args:?} panicked: {e}");
-    assert_eq!(
-        e.trim_end().lines().count(),
-        1,
-        "{args:?}: not one line: {e}"
-    );
-    e
-}
-
-fn files(d: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(d)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    v.sort();
-    v
-}
 
 #[test]
 fn table_csv_and_json_have_the_five_schedules() {

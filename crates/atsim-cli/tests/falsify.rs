@@ -1,42 +1,15 @@
 //! End-to-end tests of `atsim check` and `atsim falsify`.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
+use common::*;
+use std::path::Path;
+use std::process::Output;
 
 use serde_json::Value;
-
-fn atsim(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_atsim"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("the binary runs")
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("atsim-falsify-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 fn json(o: &Output) -> Value {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     serde_json::from_slice(&o.stdout).expect("stdout is JSON")
-}
-
-/// Runs a failing command and returns its one-line error.
-fn fails(args: &[&str], dir: &Path) -> String {
-    let o = atsim(args, dir);
-    let e = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert!(!o.status.success(), "{args:?} should fail");
-    assert!(!e.contains("panicked"), "{args:?} panicked: {e}");
-    assert_eq!(
-        e.trim_end().lines().count(),
-        1,
-        "{args:?}: not one line: {e}"
-    );
-    e
 }
 
 fn requirement<'a>(v: &'a Value, name: &str) -> &'a Value {
