@@ -20,7 +20,6 @@ use atsim::falsify::{
     campaign, falsify, Campaign, Falsification, InputSpace, Instance, ParallelMap, Problem,
     SearchSettings, TraceRecorder, SAMPLE_PERIOD_S,
 };
-use atsim::preset;
 use atsim::scenario::Scenario;
 use atsim::simulation::{simulate, Model, RunOptions};
 use atsim::units::NM_PER_LBF_FT;
@@ -30,13 +29,15 @@ use serde::Serialize;
 
 use crate::check::{builtin, json_value, spec, Requirement};
 use crate::output::Staging;
-use crate::select::names;
 
 #[derive(Args)]
 pub struct FalsifyArgs {
     /// Preset (see `atsim list`).
     #[arg(long, default_value = "sldemo")]
     preset: String,
+    /// Vehicle file (TOML, as `atsim preset show` prints) instead of a preset.
+    #[arg(long, value_name = "FILE", conflicts_with = "preset")]
+    vehicle: Option<std::path::PathBuf>,
     /// Built-in requirement: AT1, AT2, AT51..AT54, AT6a, AT6b, AT6c, AT6abc.
     #[arg(
         long,
@@ -163,8 +164,8 @@ fn scenario_file(space: &InputSpace, u: &[f64], ctx: &Ctx<'_>, title: &str) -> S
     let _ = writeln!(text, "# requirement {}: {}", ctx.req.name, ctx.req.formula);
     let _ = writeln!(
         text,
-        "# reproduce: atsim check --preset {} --scenario THIS_FILE {}",
-        ctx.a.preset,
+        "# reproduce: atsim check {} --scenario THIS_FILE {}",
+        ctx.car_flag(),
         ctx.check_flag()
     );
     text.push_str(&space.scenario(u).to_toml_string());
@@ -195,14 +196,12 @@ pub fn run(a: &FalsifyArgs) -> Result<()> {
         (None, Some(text)) => spec(text, "spec".into())?,
         (None, None) => bail!("give --requirement NAME or --spec FORMULA"),
     };
-    let config = preset::by_name(&a.preset).ok_or_else(|| {
-        anyhow!(
-            "unknown preset '{}'; valid presets: {}",
-            a.preset,
-            names(preset::PRESETS.iter().map(|p| p.name))
-        )
-    })?;
-    let model = Model::new(config).map_err(|e| anyhow!("preset '{}': {e}", a.preset))?;
+    let (config, car) = crate::select::CarSelection {
+        preset: a.preset.clone(),
+        vehicle: a.vehicle.clone(),
+    }
+    .load()?;
+    let model = Model::new(config).map_err(|e| anyhow!("preset '{car}': {e}"))?;
     let space = InputSpace::arch(instance);
     let problem = Problem::new(&model, &req.formula, space.clone())?;
     let mut pool = rayon::ThreadPoolBuilder::new();
@@ -214,6 +213,7 @@ pub fn run(a: &FalsifyArgs) -> Result<()> {
         .map_err(|e| anyhow!("cannot start worker threads: {e}"))?;
     let ctx = Ctx {
         a,
+        car: &car,
         req: &req,
         model: &model,
         space: &space,
@@ -233,6 +233,8 @@ pub fn run(a: &FalsifyArgs) -> Result<()> {
 
 struct Ctx<'a> {
     a: &'a FalsifyArgs,
+    /// The car's name (preset, or the vehicle file's `name`).
+    car: &'a str,
     req: &'a Requirement,
     model: &'a Model,
     space: &'a InputSpace,
@@ -312,7 +314,7 @@ impl Ctx<'_> {
         Header {
             requirement: &self.req.name,
             formula: self.req.formula.to_string(),
-            preset: &self.a.preset,
+            preset: self.car,
             instance: self.space.instance.number(),
             budget: self.settings.budget,
             seed: self.settings.seed,
@@ -327,6 +329,14 @@ impl Ctx<'_> {
                     .unwrap_or_else(|| atsim::optim::default_population(self.space.dim())),
                 bound_margin: self.settings.bound_margin,
             },
+        }
+    }
+
+    /// How the reproducing command names the car.
+    fn car_flag(&self) -> String {
+        match &self.a.vehicle {
+            Some(p) => format!("--vehicle {}", p.display()),
+            None => format!("--preset {}", self.a.preset),
         }
     }
 
@@ -364,8 +374,8 @@ impl Ctx<'_> {
             input: input_json(self.space, &r.best_point),
             scenario_file: file,
             reproduce: format!(
-                "atsim check --preset {} --scenario {dir}/{file} {}",
-                self.a.preset,
+                "atsim check {} --scenario {dir}/{file} {}",
+                self.car_flag(),
                 self.check_flag()
             ),
         };

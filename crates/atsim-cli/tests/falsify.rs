@@ -249,3 +249,41 @@ fn small_campaign() {
     assert!(lines[1].starts_with("0,7,") && lines[3].starts_with("2,9,"));
     assert!(d.join("camp/campaign.json").exists());
 }
+
+#[test]
+fn falsify_takes_a_vehicle_file_and_its_reproduce_line_uses_it() {
+    let d = tmp("vehicle");
+    let car = ok(&["preset", "show", "sldemo"], &d);
+    std::fs::write(d.join("car.toml"), car).unwrap();
+    let o = atsim(
+        &[
+            "falsify",
+            "--vehicle",
+            "car.toml",
+            "--requirement",
+            "AT53",
+            "--out",
+            "f",
+        ],
+        &d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report = json(&o);
+    let line = report["reproduce"].as_str().unwrap();
+    assert!(
+        line.starts_with("atsim check --vehicle car.toml --scenario"),
+        "{line}"
+    );
+    assert_eq!(report["preset"], "sldemo");
+    let e = fails(
+        &[
+            "falsify",
+            "--vehicle",
+            "missing.toml",
+            "--requirement",
+            "AT1",
+        ],
+        &d,
+    );
+    assert!(e.contains("missing.toml"), "{e}");
+}
