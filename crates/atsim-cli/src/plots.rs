@@ -77,12 +77,15 @@ pub const FIGURE_NAMES: &[&str] = &[
     "shift_map",
     "engine_map",
     "converter",
+    "shift_detail",
 ];
 
 /// Size of a single plot, px.
 pub const SINGLE_SIZE: (u32, u32) = (1200, 700);
 /// Size of the overview, px.
 pub const OVERVIEW_SIZE: (u32, u32) = (1200, 1800);
+/// Size of the shift detail, px.
+pub const DETAIL_SIZE: (u32, u32) = (1200, 1100);
 
 const FONT: &str = "sans-serif";
 static FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
@@ -133,10 +136,11 @@ enum Figure {
     ShiftMap,
     EngineMap,
     Converter,
+    ShiftDetail,
 }
 
 impl Figure {
-    const ALL: [Figure; 11] = [
+    const ALL: [Figure; 12] = [
         Figure::Signal(0),
         Figure::Signal(1),
         Figure::Signal(2),
@@ -148,11 +152,13 @@ impl Figure {
         Figure::ShiftMap,
         Figure::EngineMap,
         Figure::Converter,
+        Figure::ShiftDetail,
     ];
 
     fn size(self) -> (u32, u32) {
         match self {
             Figure::Overview => OVERVIEW_SIZE,
+            Figure::ShiftDetail => DETAIL_SIZE,
             _ => SINGLE_SIZE,
         }
     }
@@ -227,6 +233,7 @@ fn draw<DB: DrawingBackend>(
         Figure::ShiftMap => shift_map(root, ctx),
         Figure::EngineMap => engine_map(root, ctx),
         Figure::Converter => converter(root, ctx),
+        Figure::ShiftDetail => shift_detail(root, ctx),
     }
 }
 
@@ -728,6 +735,142 @@ fn overview<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, ctx: &Ctx) -> Dra
 }
 
 // ---------------------------------------------------------------------------------------------
+// Shift detail
+
+/// The shift the detail figure shows: the longest (the most to see), the first of equals.
+fn detail_shift(ctx: &Ctx) -> Option<ShiftEvent> {
+    ctx.rec
+        .shifts
+        .iter()
+        .filter(|e| e.time_s.is_finite() && e.duration_s.is_finite())
+        .fold(None, |best: Option<ShiftEvent>, e| match best {
+            Some(b) if b.duration_s >= e.duration_s => Some(b),
+            _ => Some(*e),
+        })
+}
+
+/// One shift up close: engine and turbine speed, the two clutches' torques and the vehicle's
+/// acceleration, from 0.3 s before the command to 0.7 s after the end.
+fn shift_detail<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, ctx: &Ctx) -> DrawResult<DB> {
+    let Some(e) = detail_shift(ctx) else {
+        let body = titled(root, &format!("Shift detail — {}", ctx.name))?;
+        body.draw(&Text::new(
+            "The run made no gear change.".to_string(),
+            (60, 60),
+            font(22),
+        ))?;
+        return Ok(());
+    };
+    let title = format!(
+        "Shift {}→{} at {} s — {}: {} s, {} kJ in the clutches, peak jerk {} m/s³",
+        e.from_gear,
+        e.to_gear,
+        tick(&e.time_s),
+        ctx.name,
+        format!("{:.2}", e.duration_s),
+        format!("{:.1}", e.clutch_energy_j / 1e3),
+        format!("{:.0}", e.peak_jerk_mps3),
+    );
+    let body = titled(root, &title)?;
+    let (t0, t1) = (e.time_s - 0.3, e.time_s + e.duration_s + 0.7);
+    let window: Vec<&Sample> = ctx
+        .rec
+        .samples
+        .iter()
+        .filter(|s| s.time_s >= t0 && s.time_s <= t1)
+        .collect();
+    type Get = fn(&Sample) -> f64;
+    let panels: [(&str, [(&str, Get, RGBColor); 2]); 3] = [
+        (
+            "speed [rpm]",
+            [
+                ("engine", |s| s.engine_speed_rpm, TAB10[3]),
+                ("turbine", |s| s.turbine_speed_rpm, TAB10[0]),
+            ],
+        ),
+        (
+            "clutch torque [N m]",
+            [
+                ("off-going (gear)", |s| s.gear_clutch_nm, TAB10[1]),
+                ("on-coming", |s| s.oncoming_clutch_nm, TAB10[2]),
+            ],
+        ),
+        (
+            "acceleration [m/s²]",
+            [
+                ("vehicle", |s| s.acceleration_mps2, RGBColor(0, 139, 160)),
+                ("vehicle", |s| s.acceleration_mps2, RGBColor(0, 139, 160)),
+            ],
+        ),
+    ];
+    let x_area = 70;
+    let (plot, side) = body.split_horizontally(DETAIL_SIZE.0 - 240);
+    let panel_h = (DETAIL_SIZE.1 - TITLE_H - x_area) / 3;
+    let areas = plot.split_by_breakpoints::<u32, u32, _, _>([] as [u32; 0], [panel_h, 2 * panel_h]);
+    for (i, (area, (desc, lines))) in areas.iter().zip(panels.iter()).enumerate() {
+        let last = i == 2;
+        let (lo, hi) = value_range(
+            window
+                .iter()
+                .flat_map(|s| lines.iter().map(move |l| (l.1)(s))),
+            true,
+            0.08,
+        );
+        let mut chart = ChartBuilder::on(area)
+            .margin_top(10)
+            .margin_right(20)
+            .margin_left(10)
+            .x_label_area_size(if last { x_area } else { 6 })
+            .y_label_area_size(100)
+            .build_cartesian_2d(t0..t1, lo..hi)?;
+        let mut mesh = chart.configure_mesh();
+        mesh.light_line_style(GRID)
+            .bold_line_style(GRID)
+            .y_desc(*desc)
+            .label_style(font(17))
+            .axis_desc_style(font(20))
+            .y_max_light_lines(1)
+            .x_max_light_lines(1)
+            .y_labels(6)
+            .x_labels(10)
+            .x_label_formatter(&tick)
+            .y_label_formatter(&tick);
+        if last {
+            mesh.x_desc("time [s]");
+        } else {
+            mesh.x_label_formatter(&|_| String::new());
+        }
+        mesh.draw()?;
+        // The command and the end of the shift.
+        for t in [e.time_s, e.time_s + e.duration_s] {
+            chart.draw_series(LineSeries::new(
+                [(t, lo), (t, hi)],
+                SHIFT_LINE.stroke_width(1),
+            ))?;
+        }
+        if lo < 0.0 && hi > 0.0 {
+            chart.draw_series(LineSeries::new(
+                [(t0, 0.0), (t1, 0.0)],
+                RGBColor(160, 160, 160).stroke_width(1),
+            ))?;
+        }
+        for (_, get, color) in lines.iter().take(if last { 1 } else { 2 }) {
+            for run in finite_runs(window.iter().map(|s| (s.time_s, get(s)))) {
+                chart.draw_series(LineSeries::new(run, color.stroke_width(2)))?;
+            }
+        }
+    }
+    let items: Vec<(String, Swatch)> = panels
+        .iter()
+        .take(2)
+        .flat_map(|(_, lines)| lines.iter())
+        .map(|(label, _, c)| (label.to_string(), Swatch::Line(*c, false)))
+        .chain([("command, end".to_string(), Swatch::Line(SHIFT_LINE, false))])
+        .collect();
+    legend(&side, "lines", &items, 20)
+}
+
+// ---------------------------------------------------------------------------------------------
 // Legend
 
 #[derive(Clone)]
@@ -1225,7 +1368,7 @@ mod tests {
         let (rec, config) = short_run();
         let d = tmpdir("svg");
         let names = write_figures(&d, &rec, &config, PlotFormat::Svg).unwrap();
-        assert_eq!(names.len(), 11);
+        assert_eq!(names.len(), 12);
         for (n, title) in names.iter().zip([
             "Throttle",
             "Engine speed",
@@ -1257,7 +1400,7 @@ mod tests {
         // Empty.
         let empty = MemoryRecorder::default();
         for f in [PlotFormat::Png, PlotFormat::Svg] {
-            assert_eq!(write_figures(&d, &empty, &config, f).unwrap().len(), 11);
+            assert_eq!(write_figures(&d, &empty, &config, f).unwrap().len(), 12);
         }
         // One sample, NaN and infinite values, a shift at NaN time, a constant signal.
         let mut rec = MemoryRecorder::default();
@@ -1294,7 +1437,7 @@ mod tests {
             ..Default::default()
         });
         for f in [PlotFormat::Png, PlotFormat::Svg] {
-            assert_eq!(write_figures(&d, &rec, &config, f).unwrap().len(), 11);
+            assert_eq!(write_figures(&d, &rec, &config, f).unwrap().len(), 12);
         }
         let one = MemoryRecorder {
             samples: vec![Sample::default()],
@@ -1304,7 +1447,7 @@ mod tests {
             write_figures(&d, &one, &config, PlotFormat::Png)
                 .unwrap()
                 .len(),
-            11
+            12
         );
         fs::remove_dir_all(&d).ok();
     }
