@@ -737,6 +737,12 @@ fn overview<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, ctx: &Ctx) -> Dra
 // ---------------------------------------------------------------------------------------------
 // Shift detail
 
+/// A panel of the shift detail: its axis label and two lines (label, value, colour).
+type DetailPanel = (
+    &'static str,
+    [(&'static str, fn(&Sample) -> f64, RGBColor); 2],
+);
+
 /// The shift the detail figure shows: the longest (the most to see), the first of equals.
 fn detail_shift(ctx: &Ctx) -> Option<ShiftEvent> {
     ctx.rec
@@ -762,14 +768,14 @@ fn shift_detail<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, ctx: &Ctx) ->
         return Ok(());
     };
     let title = format!(
-        "Shift {}→{} at {} s — {}: {} s, {} kJ in the clutches, peak jerk {} m/s³",
+        "Shift {}→{} at {} s — {}: {:.2} s, {:.1} kJ in the clutches, peak jerk {:.0} m/s³",
         e.from_gear,
         e.to_gear,
         tick(&e.time_s),
         ctx.name,
-        format!("{:.2}", e.duration_s),
-        format!("{:.1}", e.clutch_energy_j / 1e3),
-        format!("{:.0}", e.peak_jerk_mps3),
+        e.duration_s,
+        e.clutch_energy_j / 1e3,
+        e.peak_jerk_mps3,
     );
     let body = titled(root, &title)?;
     let (t0, t1) = (e.time_s - 0.3, e.time_s + e.duration_s + 0.7);
@@ -779,8 +785,7 @@ fn shift_detail<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, ctx: &Ctx) ->
         .iter()
         .filter(|s| s.time_s >= t0 && s.time_s <= t1)
         .collect();
-    type Get = fn(&Sample) -> f64;
-    let panels: [(&str, [(&str, Get, RGBColor); 2]); 3] = [
+    let panels: [DetailPanel; 3] = [
         (
             "speed [rpm]",
             [
