@@ -637,6 +637,9 @@ struct ActiveShift {
     off: ClutchMode,
     /// Direction of the on-coming clutch's slip.
     on_direction: f64,
+    /// A downshift after synchronisation: the on-coming clutch holds and the off-going one
+    /// lets go of its torque, `(sync time, off-going capacity then)`.
+    released_from: Option<(f64, f64)>,
     /// Shift-clutch loss when it started, J.
     loss0: f64,
     /// Record index in the tracker.
@@ -692,11 +695,23 @@ impl Plant<'_> {
     fn stuck_ratio(&self) -> Option<f64> {
         match &self.shift {
             None => Some(self.m.overall_ratio[self.gear - 1]),
+            Some(sh) if sh.released_from.is_some() => Some(sh.r_on),
             Some(sh) => match sh.off {
                 ClutchMode::Stuck => Some(sh.r_off),
                 ClutchMode::Slipping { .. } => None,
             },
         }
+    }
+
+    /// Off-going capacity while it lets go after a downshift's synchronisation, N m.
+    #[inline]
+    fn release_capacity(&self, t: f64, from: (f64, f64)) -> f64 {
+        let tq = self
+            .m
+            .shift_clutches
+            .as_ref()
+            .map_or(1.0, |p| p.torque_phase_s);
+        from.1 * (1.0 - (t - from.0) / tq).clamp(0.0, 1.0)
     }
 
     /// Derivatives and, when `out` is given, the output sample.
@@ -752,6 +767,24 @@ impl Plant<'_> {
         // on-coming one slips until it synchronises.
         let (stuck_r, tau_off_slip, tau_on, r_on, phase) = match &self.shift {
             None => (Some(i_s), 0.0, 0.0, i_s, 0u8),
+            Some(sh) if sh.released_from.is_some() => {
+                // Torque phase of a downshift, after synchronisation: the on-coming clutch
+                // holds (its torque is the stuck one), the off-going one lets go.
+                let c_off = sh
+                    .released_from
+                    .map_or(0.0, |f| self.release_capacity(t, f));
+                let direction = match sh.off {
+                    ClutchMode::Slipping { direction } => direction,
+                    ClutchMode::Stuck => 1.0,
+                };
+                (
+                    Some(sh.r_on),
+                    slipping_torque(c_off, 0.0, direction),
+                    0.0,
+                    sh.r_on,
+                    1,
+                )
+            }
             Some(sh) => {
                 let (c_off, c_on) = sh.plan.capacities(t, tc.turbine_nm);
                 let tau_on = slipping_torque(c_on, 0.0, sh.on_direction);
@@ -767,6 +800,7 @@ impl Plant<'_> {
                 }
             }
         };
+        let released = self.shift.is_some_and(|sh| sh.released_from.is_some());
         let slip_in = tau_off_slip + tau_on;
         let slip_out = i_s * tau_off_slip + r_on * tau_on;
         // Torques on each body other than those of stuck clutches.
@@ -902,8 +936,8 @@ impl Plant<'_> {
                 fuel_g: y[idx::FUEL],
                 lockup_torque_nm: t_c,
                 lockup_locked: lock_stuck,
-                gear_clutch_nm: tau_g + 0.0,
-                oncoming_clutch_nm: tau_on + 0.0,
+                gear_clutch_nm: if released { tau_off_slip } else { tau_g } + 0.0,
+                oncoming_clutch_nm: if released { tau_g } else { tau_on } + 0.0,
                 shift_phase: phase,
             };
         }
@@ -1128,7 +1162,7 @@ fn find_event(plant: &mut Plant, stepper: &mut Stepper<NX>) -> Option<(f64, Clut
             );
         }
         let (s0, s1) = (plant.shift_slips(&y0).1, plant.shift_slips(&y1).1);
-        if crosses(s0, s1) {
+        if sh.released_from.is_none() && crosses(s0, s1) {
             let t = if s1 == 0.0 {
                 t1
             } else {
@@ -1176,7 +1210,23 @@ fn apply_event(plant: &mut Plant, stepper: &mut Stepper<NX>, t_star: f64, event:
             }
         }
         ClutchEvent::OncomingSync => {
-            plant.complete_shift(t_star, &mut y);
+            let s = plant.sample(t_star, &y);
+            let release = match plant.shift {
+                Some(sh) if !sh.plan.up => sh.plan.capacities(t_star, s.turbine_torque_nm).0,
+                _ => 0.0,
+            };
+            match plant.shift.as_mut() {
+                Some(sh) if release > 0.0 => {
+                    // A downshift: the on-coming clutch sticks and the off-going one hands its
+                    // torque over within the torque-phase time.
+                    sh.released_from = Some((t_star, release));
+                    sh.off = ClutchMode::Slipping {
+                        direction: (sh.r_on - sh.r_off).signum(),
+                    };
+                    plant.limit(&mut y);
+                }
+                _ => plant.complete_shift(t_star, &mut y),
+            }
             stepper.set_state(y);
         }
     }
@@ -1628,6 +1678,10 @@ fn run<R: Recorder + ?Sized>(
     let eps = 1e-9;
     let sample_time = |k: usize| k as f64 * sp;
     let events = model.lockup.is_some() || model.shift_clutches.is_some();
+    let release_s = model
+        .shift_clutches
+        .as_ref()
+        .map_or(0.0, |p| p.torque_phase_s);
 
     if let Some(speed) = trace {
         let cmd = model.drive(&mut driver, &cfg.driver, speed, 0.0, &y0, plant.gear);
@@ -1657,12 +1711,15 @@ fn run<R: Recorder + ?Sized>(
         // The shift clutches' capacity profiles have kinks at the end of the torque phase and
         // at the forced synchronisation: land on them.
         let t_kink = match &plant.shift {
-            Some(sh) => sh
-                .plan
-                .kinks()
-                .into_iter()
-                .find(|&k| k > stepper.t() + eps)
-                .unwrap_or(f64::INFINITY),
+            Some(sh) => match sh.released_from {
+                Some((t_sync, _)) => t_sync + release_s,
+                None => sh
+                    .plan
+                    .kinks()
+                    .into_iter()
+                    .find(|&k| k > stepper.t() + eps)
+                    .unwrap_or(f64::INFINITY),
+            },
             None => f64::INFINITY,
         };
         let seg_end = t_tick.min(t_bp).min(t_drv).min(t_kink).min(duration);
@@ -1690,6 +1747,14 @@ fn run<R: Recorder + ?Sized>(
             }
             if let Some((t_star, e)) = event {
                 apply_event(&mut plant, &mut stepper, t_star, e);
+            }
+            if let Some((t_sync, _)) = plant.shift.and_then(|sh| sh.released_from) {
+                if stepper.t() >= t_sync + release_s - eps {
+                    let mut y = *stepper.y();
+                    let t = stepper.t();
+                    plant.complete_shift(t, &mut y);
+                    stepper.set_state(y);
+                }
             }
             if let Some(c) = plant.completed.take() {
                 out.close(c.record, c.t, c.energy_j);
@@ -1766,6 +1831,7 @@ fn run<R: Recorder + ?Sized>(
                             plan: ShiftPlan::new(p, seg_end, carried, w_o, r_off, r_on, model.j_in),
                             off: ClutchMode::Stuck,
                             on_direction: (y[idx::W_T] - r_on * w_o).signum(),
+                            released_from: None,
                             loss0: y[idx::E_SHIFT_CLUTCH],
                             record,
                         });

@@ -23,7 +23,8 @@
 //! ```text
 //! upshift (r_on < r_off)
 //!   torque phase,  f < 1:  C_on  = f T_t^+,                  C_off = (1 - f)(1 + m) T_0
-//!   inertia phase, f >= 1: C_on  = T_t^+ + J_in alpha,       C_off = 0
+//!   inertia phase, f >= 1: C_on  = T_t^+ + b J_in alpha,     C_off = 0
+//!                          (b rises from 0 to 1 over the first 0.05 s)
 //! downshift (r_on > r_off), with D = T_t - J_in alpha (what the clutches must carry so that
 //! the turbine speeds up at alpha)
 //!   release,       f < 1:  C_off = (1 - f)(1 + m) T_0 + f max(D, 0),  C_on = f max(-D, 0)
@@ -32,8 +33,11 @@
 //!
 //! The off-going clutch stays stuck until the torque it must carry exceeds its falling capacity
 //! (then it slips); the on-coming clutch slips until its slip crosses zero, where it is applied
-//! at full pressure and sticks, the off-going one is released and the shift is complete (for a
-//! power-on downshift that is the torque phase, at the end). A shift that has not synchronised
+//! at full pressure and sticks. An upshift is then complete. A downshift that still has
+//! off-going capacity at that moment (power on) goes through its torque phase after
+//! synchronisation: the on-coming clutch holds, and the off-going one, slipping, lets go of its
+//! torque linearly over `t_tq` (`C_off = C_sync (1 - (t - t_sync) / t_tq)`), after which the
+//! shift is complete. A shift that has not synchronised
 //! after `max_shift_s` gets its on-coming capacity ramped to `capacity_nm` within 0.1 s. All
 //! capacities are capped at `capacity_nm`. The capacities are what a shift controller's
 //! feed-forward commands from its input-torque estimate: here the model's own turbine torque.
@@ -89,6 +93,9 @@ impl ShiftClutchParams {
     }
 }
 
+/// How long the upshift's inertia torque `J_in alpha` takes to come in, s.
+pub const BLEND_S: f64 = 0.05;
+
 /// The clutch capacities of one shift in progress.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ShiftPlan {
@@ -142,7 +149,9 @@ impl ShiftPlan {
             if f < 1.0 {
                 (f64::max(1.0 - f, 0.0) * self.start_capacity, f * tp)
             } else {
-                (0.0, tp + self.inertia_torque)
+                // The inertia torque comes in over BLEND_S, not as a step.
+                let g = ((t - self.ramp_end()) / BLEND_S).clamp(0.0, 1.0);
+                (0.0, tp + g * self.inertia_torque)
             }
         } else {
             let d = turbine_nm - self.inertia_torque;
@@ -166,8 +175,13 @@ impl ShiftPlan {
     }
 
     /// Times where the capacities have kinks (the integrator lands on them), in order.
-    pub fn kinks(&self) -> [f64; 3] {
-        [self.ramp_end(), self.t_force, self.t_force + 0.1]
+    pub fn kinks(&self) -> [f64; 4] {
+        [
+            self.ramp_end(),
+            self.ramp_end() + BLEND_S,
+            self.t_force,
+            self.t_force + 0.1,
+        ]
     }
 }
 
@@ -197,7 +211,10 @@ mod tests {
         // Half way through the torque phase.
         let (off, on) = s.capacities(1.1, 100.0);
         assert!((off - 62.5).abs() < 1e-9 && (on - 50.0).abs() < 1e-9);
-        // Inertia phase: turbine torque plus J_in alpha = 0.06 * 3 * 50 / 0.4 = 22.5.
+        // Inertia phase: turbine torque plus J_in alpha = 0.06 * 3 * 50 / 0.4 = 22.5, coming
+        // in over 0.05 s.
+        let (_, on) = s.capacities(1.225, 100.0);
+        assert!((on - 111.25).abs() < 1e-9, "{on}");
         let (off, on) = s.capacities(1.3, 100.0);
         assert_eq!(off, 0.0);
         assert!((on - 122.5).abs() < 1e-9, "{on}");

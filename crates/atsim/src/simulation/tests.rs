@@ -632,6 +632,26 @@ mod shift_clutches {
     }
 
     #[test]
+    fn a_kickdown_hands_over_after_synchronisation() {
+        let (_, rec) = run(preset::seed(), &maneuver("passing").unwrap());
+        let kd = rec.shifts.iter().find(|s| s.to_gear < s.from_gear).copied().unwrap();
+        // After the new gear has synchronised the on-coming clutch holds while the off-going one
+        // lets go of its torque: phase 1 again, with both clutches carrying torque.
+        let after: Vec<&Sample> = rec
+            .samples
+            .iter()
+            .filter(|s| s.time_s > kd.time_s + 0.2 && s.time_s < kd.time_s + kd.duration_s)
+            .collect();
+        let handover: Vec<&&Sample> = after.iter().filter(|s| s.shift_phase == 1).collect();
+        assert!(!handover.is_empty(), "no hand-over phase");
+        assert!(handover
+            .iter()
+            .all(|s| s.gear_clutch_nm > 0.0 && s.oncoming_clutch_nm > 0.0));
+        // Smooth: the acceleration does not step when the gear is caught.
+        assert!(kd.peak_jerk_mps3 < 20.0, "{kd:?}");
+    }
+
+    #[test]
     fn the_benchmark_keeps_its_instant_ratio_change() {
         let (r, rec) = run(preset::sldemo(), &maneuver("passing").unwrap());
         assert!(rec.shifts.iter().all(|s| s.duration_s == 0.0));
@@ -639,7 +659,7 @@ mod shift_clutches {
     }
 
     #[test]
-    fn a_shift_at_standstill_completes_at_once() {
+    fn a_shift_at_standstill_is_only_the_hand_over() {
         let mut c = preset::by_name("compact").unwrap();
         c.lockup = None;
         let sc = Scenario {
@@ -653,9 +673,13 @@ mod shift_clutches {
             )),
         };
         let (r, rec) = run(c, &sc);
-        // Nothing turns, so there is (almost) nothing to synchronise.
+        // Nothing turns, so there is (almost) nothing to synchronise: what remains is the
+        // downshift's hand-over after synchronisation (torque_phase_s), with next to no loss.
         assert_eq!(rec.shifts.len(), 1);
-        assert!(rec.shifts[0].duration_s < 0.05, "{:?}", rec.shifts[0]);
+        let sh = rec.shifts[0];
+        let tq = preset::by_name("compact").unwrap().shift_clutches.unwrap().torque_phase_s;
+        assert!(sh.duration_s < tq + 0.05, "{sh:?}");
+        assert!(sh.clutch_energy_j < 10.0, "{sh:?}");
         assert_eq!(r.final_gear, 1);
         assert!(r.final_speed_mps.abs() < 1e-12);
         assert!(r.energy.residual_rel < 1e-4);
