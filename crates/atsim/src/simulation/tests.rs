@@ -634,7 +634,12 @@ mod shift_clutches {
     #[test]
     fn a_kickdown_hands_over_after_synchronisation() {
         let (_, rec) = run(preset::seed(), &maneuver("passing").unwrap());
-        let kd = rec.shifts.iter().find(|s| s.to_gear < s.from_gear).copied().unwrap();
+        let kd = rec
+            .shifts
+            .iter()
+            .find(|s| s.to_gear < s.from_gear)
+            .copied()
+            .unwrap();
         // After the new gear has synchronised the on-coming clutch holds while the off-going one
         // lets go of its torque: phase 1 again, with both clutches carrying torque.
         let after: Vec<&Sample> = rec
@@ -677,7 +682,11 @@ mod shift_clutches {
         // downshift's hand-over after synchronisation (torque_phase_s), with next to no loss.
         assert_eq!(rec.shifts.len(), 1);
         let sh = rec.shifts[0];
-        let tq = preset::by_name("compact").unwrap().shift_clutches.unwrap().torque_phase_s;
+        let tq = preset::by_name("compact")
+            .unwrap()
+            .shift_clutches
+            .unwrap()
+            .torque_phase_s;
         assert!(sh.duration_s < tq + 0.05, "{sh:?}");
         assert!(sh.clutch_energy_j < 10.0, "{sh:?}");
         assert_eq!(r.final_gear, 1);
