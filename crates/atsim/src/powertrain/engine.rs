@@ -268,88 +268,69 @@ impl Engine {
     }
 }
 
-/// The engine map in files, with unit-suffixed axis names.
-mod torque_map_serde {
-    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+/// A serde adapter module `$m` for a [`Table2d`](crate::table::Table2d) written in files as
+/// `{ $rows = [..], $cols = [..], $vals = [[..]], extrapolation }` (unit-suffixed names); errors
+/// name the key path `$path`.
+macro_rules! table2d_serde {
+    ($(#[$doc:meta])* $m:ident, $rows:ident, $cols:ident, $vals:ident, $path:literal) => {
+        $(#[$doc])*
+        mod $m {
+            use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-    use crate::table::{named, Extrapolation, Table2d};
+            use crate::table::{named, Extrapolation, Table2d};
 
-    #[derive(Serialize, Deserialize)]
-    #[serde(deny_unknown_fields)]
-    struct Spec {
-        throttle_pct: Vec<f64>,
-        speed_rpm: Vec<f64>,
-        torque_nm: Vec<Vec<f64>>,
-        #[serde(default)]
-        extrapolation: Extrapolation,
-    }
+            #[derive(Serialize, Deserialize)]
+            #[serde(deny_unknown_fields)]
+            struct Spec {
+                $rows: Vec<f64>,
+                $cols: Vec<f64>,
+                $vals: Vec<Vec<f64>>,
+                #[serde(default)]
+                extrapolation: Extrapolation,
+            }
 
-    pub fn serialize<S: Serializer>(t: &Table2d, s: S) -> Result<S::Ok, S::Error> {
-        Spec {
-            throttle_pct: t.rows().to_vec(),
-            speed_rpm: t.cols().to_vec(),
-            torque_nm: (0..t.rows().len())
-                .map(|i| (0..t.cols().len()).map(|j| t.at(i, j)).collect())
-                .collect(),
-            extrapolation: t.extrapolation(),
+            pub fn serialize<S: Serializer>(t: &Table2d, s: S) -> Result<S::Ok, S::Error> {
+                Spec {
+                    $rows: t.rows().to_vec(),
+                    $cols: t.cols().to_vec(),
+                    $vals: (0..t.rows().len())
+                        .map(|i| (0..t.cols().len()).map(|j| t.at(i, j)).collect())
+                        .collect(),
+                    extrapolation: t.extrapolation(),
+                }
+                .serialize(s)
+            }
+
+            pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Table2d, D::Error> {
+                let s = Spec::deserialize(d)?;
+                named::table2d(
+                    stringify!($rows),
+                    s.$rows,
+                    stringify!($cols),
+                    s.$cols,
+                    stringify!($vals),
+                    s.$vals,
+                    s.extrapolation,
+                )
+                .map_err(|e| serde::de::Error::custom(format!(concat!($path, ".{}"), e)))
+            }
         }
-        .serialize(s)
-    }
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Table2d, D::Error> {
-        let s = Spec::deserialize(d)?;
-        named::table2d(
-            "throttle_pct",
-            s.throttle_pct,
-            "speed_rpm",
-            s.speed_rpm,
-            "torque_nm",
-            s.torque_nm,
-            s.extrapolation,
-        )
-        .map_err(|e| serde::de::Error::custom(format!("engine.torque_map_nm.{e}")))
-    }
+    };
 }
 
-/// The fuel map in files.
-mod fuel_map_serde {
-    use serde::{Deserialize, Deserializer, Serialize, Serializer};
-
-    use crate::table::{named, Extrapolation, Table2d};
-
-    #[derive(Serialize, Deserialize)]
-    #[serde(deny_unknown_fields)]
-    struct Spec {
-        speed_rpm: Vec<f64>,
-        torque_nm: Vec<f64>,
-        rate_gps: Vec<Vec<f64>>,
-        #[serde(default)]
-        extrapolation: Extrapolation,
-    }
-
-    pub fn serialize<S: Serializer>(t: &Table2d, s: S) -> Result<S::Ok, S::Error> {
-        Spec {
-            speed_rpm: t.rows().to_vec(),
-            torque_nm: t.cols().to_vec(),
-            rate_gps: (0..t.rows().len())
-                .map(|i| (0..t.cols().len()).map(|j| t.at(i, j)).collect())
-                .collect(),
-            extrapolation: t.extrapolation(),
-        }
-        .serialize(s)
-    }
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Table2d, D::Error> {
-        let s = Spec::deserialize(d)?;
-        named::table2d(
-            "speed_rpm",
-            s.speed_rpm,
-            "torque_nm",
-            s.torque_nm,
-            "rate_gps",
-            s.rate_gps,
-            s.extrapolation,
-        )
-        .map_err(|e| serde::de::Error::custom(format!("engine.fuel.rate_map_gps.{e}")))
-    }
-}
+table2d_serde!(
+    /// The engine map in files.
+    torque_map_serde,
+    throttle_pct,
+    speed_rpm,
+    torque_nm,
+    "engine.torque_map_nm"
+);
+table2d_serde!(
+    /// The fuel map in files.
+    fuel_map_serde,
+    speed_rpm,
+    torque_nm,
+    rate_gps,
+    "engine.fuel.rate_map_gps"
+);
