@@ -251,7 +251,7 @@ impl Car<'_> {
         let mut h = ConverterHints::default();
         let mut f = |w_e: f64| self.converter.torques(w_e, w_t, &mut h).turbine_nm - t_req;
         let tiny = 1e-3;
-        let (mut lo, mut hi) = if t_req >= 0.0 {
+        let (lo, hi) = if t_req >= 0.0 {
             let hi = self.engine.w_max.max(w_t);
             let mut lo = w_t.max(tiny);
             if f(lo) > 0.0 {
@@ -272,15 +272,7 @@ impl Car<'_> {
         if f(lo) > 0.0 {
             return self.pump(lo, w_t);
         }
-        for _ in 0..BISECTIONS {
-            let mid = 0.5 * (lo + hi);
-            if f(mid) > 0.0 {
-                hi = mid;
-            } else {
-                lo = mid;
-            }
-        }
-        self.pump(0.5 * (lo + hi), w_t)
+        self.pump(crate::solver::bisect(f, lo, hi, BISECTIONS), w_t)
     }
 
     fn pump(&self, w_e: f64, w_t: f64) -> (f64, f64) {
@@ -300,21 +292,13 @@ impl Car<'_> {
         };
         let w = match &p.idle {
             Some(i) => {
-                let (mut lo, mut hi) = (self.engine.w_min, rpm_to_rad_s(i.target_speed_rpm));
+                let (lo, hi) = (self.engine.w_min, rpm_to_rad_s(i.target_speed_rpm));
                 if balance(lo) <= 0.0 {
                     lo
                 } else if balance(hi) >= 0.0 {
                     hi
                 } else {
-                    for _ in 0..BISECTIONS {
-                        let mid = 0.5 * (lo + hi);
-                        if balance(mid) > 0.0 {
-                            lo = mid;
-                        } else {
-                            hi = mid;
-                        }
-                    }
-                    0.5 * (lo + hi)
+                    crate::solver::bisect(balance, lo, hi, BISECTIONS)
                 }
             }
             None => rpm_to_rad_s(p.initial_speed_rpm),

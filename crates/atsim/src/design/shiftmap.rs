@@ -398,16 +398,7 @@ impl QuasiStatic {
         } else if excess(e.w_max) >= 0.0 {
             e.w_max
         } else {
-            let (mut a, mut b) = (lo, e.w_max);
-            for _ in 0..48 {
-                let m = 0.5 * (a + b);
-                if excess(m) > 0.0 {
-                    a = m;
-                } else {
-                    b = m;
-                }
-            }
-            0.5 * (a + b)
+            crate::solver::bisect(excess, lo, e.w_max, 48)
         };
         let (_, t, fuel) = operate(w_e);
         let tc = pump(w_e);

@@ -960,5 +960,22 @@ impl<const N: usize> Stepper<N> {
     }
 }
 
+/// Bisection for a sign change of `f` in `[a, b]`: `iterations` halvings that keep `a` on the
+/// side where `f > 0` is what it is at `a`; returns the midpoint of the last interval. (The
+/// steady-state solvers of the design tools: converter balance, idle speed.)
+pub fn bisect(mut f: impl FnMut(f64) -> f64, a: f64, b: f64, iterations: usize) -> f64 {
+    let (mut a, mut b) = (a, b);
+    let positive_at_a = f(a) > 0.0;
+    for _ in 0..iterations {
+        let mid = 0.5 * (a + b);
+        if (f(mid) > 0.0) == positive_at_a {
+            a = mid;
+        } else {
+            b = mid;
+        }
+    }
+    0.5 * (a + b)
+}
+
 #[cfg(test)]
 mod tests;
