@@ -23,7 +23,12 @@
 //!   within [`GRADE_TIME_S`]. The model has no tyre-adhesion limit, so this is what the
 //!   powertrain can pull; scenarios allow grades up to 100 %. Also the quasi-static figure
 //!   `max_start_grade_quasi_static_pct`: the grade where the stall force at full throttle in the
-//!   initial gear equals `m g (sin b + f cos b)` (bisection), which has no upper limit.
+//!   initial gear equals `m g (sin b + f cos b)` (bisection), which has no upper limit; and
+//!   the tyre-adhesion figure `max_start_grade_adhesion_pct`, the grade where the driven wheels'
+//!   grip `mu s m g cos b` ([`ADHESION_COEFFICIENT`] on [`DRIVEN_AXLE_SHARE`] of the weight,
+//!   static, load transfer ignored) equals the same resistance, so `tan b = mu s - f`. The
+//!   steepest grade the car really starts on is the smaller of the powertrain and adhesion
+//!   figures.
 //!
 //! A figure that is not reached is `None`, and `notes` says why.
 
@@ -35,6 +40,11 @@ use crate::scenario::{Interpolation, Scenario, Signal};
 use crate::simulation::{
     simulate, simulate_cycle, MemoryRecorder, Model, NullRecorder, RunOptions, Sample, SimError,
 };
+
+/// Tyre-road adhesion coefficient of the start-grade grip estimate (dry asphalt: 0.8-1.0).
+pub const ADHESION_COEFFICIENT: f64 = 0.8;
+/// Share of the weight on the driven axle for that estimate (a front-drive compact at rest).
+pub const DRIVEN_AXLE_SHARE: f64 = 0.6;
 
 /// Length of the full-throttle run, s.
 pub const WOT_RUN_S: f64 = 300.0;
@@ -83,6 +93,9 @@ pub struct PerformanceReport {
     /// Steepest grade on which the steady full-throttle wheel force at rest in the initial
     /// gear (converter at stall) still meets the grade and rolling resistance, %.
     pub max_start_grade_quasi_static_pct: Option<f64>,
+    /// Steepest grade on which the driven wheels' grip still meets the grade and rolling
+    /// resistance (module docs), %.
+    pub max_start_grade_adhesion_pct: Option<f64>,
     /// Why a figure is missing, and remarks.
     pub notes: Vec<String>,
 }
@@ -354,7 +367,7 @@ pub fn performance(model: &Model) -> Result<PerformanceReport, SimError> {
     };
     if max_grade.is_some() {
         notes.push(
-            "max_start_grade_pct: powertrain limit; the model has no tyre-adhesion limit".into(),
+            "max_start_grade_pct: powertrain limit; the simulation has no tyre-adhesion limit (see max_start_grade_adhesion_pct)".into(),
         );
     }
 
@@ -380,6 +393,22 @@ pub fn performance(model: &Model) -> Result<PerformanceReport, SimError> {
         }
     };
 
+    // Grip of the driven wheels against grade and rolling resistance.
+    let v = &model.config().vehicle;
+    let grip = |grade: f64| {
+        let cos_b = 1.0 / (1.0 + (grade / 100.0).powi(2)).sqrt();
+        ADHESION_COEFFICIENT * DRIVEN_AXLE_SHARE * v.mass_kg * v.gravity_mps2 * cos_b
+            - qs.road_force_n(0.0, grade)
+    };
+    let grade_adhesion = if grip(0.0) <= 0.0 {
+        notes.push(
+            "max_start_grade_adhesion_pct: the grip does not overcome rolling resistance".into(),
+        );
+        None
+    } else {
+        Some(crate::solver::bisect(grip, 0.0, 1e4, 60))
+    };
+
     Ok(PerformanceReport {
         zero_to_100_kmh_s: zero_to_100,
         zero_to_400_m_s: zero_to_400,
@@ -394,6 +423,7 @@ pub fn performance(model: &Model) -> Result<PerformanceReport, SimError> {
         top_speed_road_load_gear: best.map(|(_, g)| g),
         max_start_grade_pct: max_grade,
         max_start_grade_quasi_static_pct: grade_qs,
+        max_start_grade_adhesion_pct: grade_adhesion,
         notes,
     })
 }
@@ -446,6 +476,9 @@ mod tests {
         // scenario limit; the stall force says how much more.
         assert_eq!(r.max_start_grade_pct, Some(100.0), "{r:?}");
         assert!(r.max_start_grade_quasi_static_pct.unwrap() > 100.0, "{r:?}");
+        // Grip: tan b = 0.8 * 0.6 - f (0.010) = 0.47.
+        let a = r.max_start_grade_adhesion_pct.unwrap();
+        assert!((a - 47.0).abs() < 0.5, "{a}");
         assert!(
             r.notes.iter().any(|n| n.contains("at least 100 %")),
             "{r:?}"
