@@ -357,17 +357,24 @@ impl InputSpace {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FalsifyError {
     /// A setting broke a rule.
-    #[error("{0}")]
+    #[error(transparent)]
     Invalid(#[from] ParamError),
     /// The requirement could not be evaluated.
-    #[error("{0}")]
+    #[error(transparent)]
     Stl(#[from] StlError),
     /// A simulation failed.
-    #[error("{0}")]
+    #[error(transparent)]
     Sim(#[from] SimError),
     /// The optimiser rejected its configuration.
     #[error("optimiser: {0}")]
-    Optim(#[from] OptimError),
+    Optim(OptimError),
+}
+
+// By hand rather than `#[from]`: the message contains the optimiser's, so no separate source.
+impl From<OptimError> for FalsifyError {
+    fn from(e: OptimError) -> Self {
+        FalsifyError::Optim(e)
+    }
 }
 
 /// Sample period of the runs the requirements are evaluated on, s (the benchmark's step).

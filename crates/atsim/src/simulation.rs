@@ -609,11 +609,19 @@ pub struct TraceMetrics {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
     /// A run option or the scenario broke a rule.
-    #[error("{0}")]
+    #[error(transparent)]
     Invalid(#[from] ParamError),
     /// The integrator failed.
     #[error("integration failed: {0}")]
-    Solver(#[from] SolverError),
+    Solver(SolverError),
+}
+
+// By hand rather than `#[from]`: the message already contains the solver's, so the error has no
+// separate source (a printed chain would repeat it).
+impl From<SolverError> for SimError {
+    fn from(e: SolverError) -> Self {
+        SimError::Solver(e)
+    }
 }
 
 #[derive(Debug, Clone, Copy, Default)]

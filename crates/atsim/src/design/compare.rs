@@ -73,7 +73,7 @@ impl CompareOptions {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CompareError {
     /// The car, a cycle or an option broke a rule (including: the car has no fuel model).
-    #[error("{0}")]
+    #[error(transparent)]
     Invalid(#[from] ParamError),
     /// A shift map could not be designed.
     #[error("{strategy} shift map: {error}")]
