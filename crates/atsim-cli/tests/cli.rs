@@ -718,3 +718,29 @@ fn optimize_gears_bad_input_is_one_line_and_writes_nothing() {
     assert!(!d.join("dp").exists());
     assert_eq!(std::fs::read_dir(&d).unwrap().count(), 0);
 }
+
+#[test]
+fn a_prescribed_gear_runs_and_a_gear_the_box_lacks_is_one_clear_error() {
+    let d = tmp("gear-signal");
+    std::fs::write(
+        d.join("g.toml"),
+        "duration_s = 5\n[throttle_pct]\npoints = [[0, 30]]\n[gear]\ninterpolation = \"previous\"\npoints = [[0, 1], [2, 2]]\n",
+    )
+    .unwrap();
+    ok(&["run", "--scenario", "g.toml", "--plots", "none"], &d);
+    let shifts = std::fs::read_to_string(d.join("out/shifts.csv")).unwrap();
+    assert_eq!(shifts.lines().count(), 2, "{shifts}");
+    assert!(
+        shifts.lines().nth(1).unwrap().starts_with("2,1,2,"),
+        "{shifts}"
+    );
+    std::fs::write(
+        d.join("bad.toml"),
+        "duration_s = 5\n[throttle_pct]\npoints = [[0, 30]]\n[gear]\ninterpolation = \"previous\"\npoints = [[0, 1], [2, 9]]\n",
+    )
+    .unwrap();
+    let e = fails(&["run", "--scenario", "bad.toml", "--out", "o2"], &d);
+    assert!(e.contains("gear.points[1] = 9"), "{e}");
+    assert_eq!(e.matches("gear.points[1]").count(), 1, "said twice: {e}");
+    assert!(!d.join("o2").exists());
+}
