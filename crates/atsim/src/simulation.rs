@@ -711,17 +711,6 @@ impl Plant<'_> {
         }
     }
 
-    /// Off-going capacity while it lets go after a downshift's synchronisation, N m.
-    #[inline]
-    fn release_capacity(&self, t: f64, from: (f64, f64)) -> f64 {
-        let tq = self
-            .m
-            .shift_clutches
-            .as_ref()
-            .map_or(1.0, |p| p.torque_phase_s);
-        from.1 * (1.0 - (t - from.0) / tq).clamp(0.0, 1.0)
-    }
-
     /// Derivatives and, when `out` is given, the output sample.
     #[inline(always)]
     fn eval(&mut self, t: f64, y: &[f64; NX], dy: &mut [f64; NX], out: Option<&mut Sample>) {
@@ -780,7 +769,7 @@ impl Plant<'_> {
                 // holds (its torque is the stuck one), the off-going one lets go.
                 let c_off = sh
                     .released_from
-                    .map_or(0.0, |f| self.release_capacity(t, f));
+                    .map_or(0.0, |(t_sync, c)| sh.plan.release_capacity(t, t_sync, c));
                 let direction = match sh.off {
                     ClutchMode::Slipping { direction } => direction,
                     ClutchMode::Stuck => 1.0,
@@ -1686,10 +1675,6 @@ fn run<R: Recorder + ?Sized>(
     let eps = 1e-9;
     let sample_time = |k: usize| k as f64 * sp;
     let events = model.lockup.is_some() || model.shift_clutches.is_some();
-    let release_s = model
-        .shift_clutches
-        .as_ref()
-        .map_or(0.0, |p| p.torque_phase_s);
 
     if let Some(speed) = trace {
         let cmd = model.drive(&mut driver, &cfg.driver, speed, 0.0, &y0, plant.gear);
@@ -1720,7 +1705,7 @@ fn run<R: Recorder + ?Sized>(
         // at the forced synchronisation: land on them.
         let t_kink = match &plant.shift {
             Some(sh) => match sh.released_from {
-                Some((t_sync, _)) => t_sync + release_s,
+                Some((t_sync, _)) => sh.plan.release_end(t_sync),
                 None => sh
                     .plan
                     .kinks()
@@ -1756,8 +1741,11 @@ fn run<R: Recorder + ?Sized>(
             if let Some((t_star, e)) = event {
                 apply_event(&mut plant, &mut stepper, t_star, e);
             }
-            if let Some((t_sync, _)) = plant.shift.and_then(|sh| sh.released_from) {
-                if stepper.t() >= t_sync + release_s - eps {
+            if let Some(end) = plant.shift.and_then(|sh| {
+                sh.released_from
+                    .map(|(t_sync, _)| sh.plan.release_end(t_sync))
+            }) {
+                if stepper.t() >= end - eps {
                     let mut y = *stepper.y();
                     let t = stepper.t();
                     plant.complete_shift(t, &mut y);

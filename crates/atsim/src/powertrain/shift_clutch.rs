@@ -105,6 +105,8 @@ pub struct ShiftPlan {
     pub up: bool,
     /// `1 / t_tq`.
     inv_torque_phase: f64,
+    /// `t_tq`, s.
+    torque_phase_s: f64,
     /// `(1 + m) T_0`.
     start_capacity: f64,
     /// `J_in alpha`.
@@ -133,6 +135,7 @@ impl ShiftPlan {
             t0,
             up: r_on < r_off,
             inv_torque_phase: 1.0 / p.torque_phase_s,
+            torque_phase_s: p.torque_phase_s,
             start_capacity: ((1.0 + p.capacity_margin) * t0_nm).min(p.capacity_nm),
             inertia_torque: j_in * alpha,
             cap: p.capacity_nm,
@@ -172,6 +175,18 @@ impl ShiftPlan {
     /// When the torque phase (upshift) or release ramp (downshift) ends, s.
     pub fn ramp_end(&self) -> f64 {
         self.t0 + 1.0 / self.inv_torque_phase
+    }
+
+    /// Off-going capacity at `t` while it lets go after a downshift synchronised at `t_sync`
+    /// with capacity `c_sync`: `C_sync (1 - (t - t_sync) / t_tq)`, down to 0, N m.
+    #[inline]
+    pub fn release_capacity(&self, t: f64, t_sync: f64, c_sync: f64) -> f64 {
+        c_sync * (1.0 - (t - t_sync) / self.torque_phase_s).clamp(0.0, 1.0)
+    }
+
+    /// When that release is over (and the downshift complete), s.
+    pub fn release_end(&self, t_sync: f64) -> f64 {
+        t_sync + self.torque_phase_s
     }
 
     /// Times where the capacities have kinks (the integrator lands on them), in order.
