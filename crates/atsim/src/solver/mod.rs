@@ -592,6 +592,31 @@ impl<const N: usize> Stepper<N> {
         Ok(())
     }
 
+    /// Accepts an adaptive step of `h_try` with error `err`: remembers the error for the PI
+    /// controller and the next step `next_h` (what the controller wants, even when a landing
+    /// shortened this one), and says whether the step landed on `t_limit`.
+    #[allow(clippy::too_many_arguments)]
+    fn accept_adaptive<S: OdeSystem<N>>(
+        &mut self,
+        sys: &mut S,
+        err: f64,
+        next_h: f64,
+        h_try: f64,
+        landing: bool,
+        t_limit: f64,
+        y1: [f64; N],
+    ) -> Result<StepEnd, SolverError> {
+        self.err_old = err.max(1e-4);
+        self.h = next_h;
+        let t_new = if landing { t_limit } else { self.t + h_try };
+        self.accept(sys, t_new, h_try, y1)?;
+        Ok(if landing {
+            StepEnd::ReachedLimit
+        } else {
+            StepEnd::Advanced
+        })
+    }
+
     /// Takes one step, not beyond `t_limit` (which must be ahead of the current time).
     pub fn step<S: OdeSystem<N>>(
         &mut self,
@@ -661,19 +686,11 @@ impl<const N: usize> Stepper<N> {
                     };
                     if err <= 1.0 {
                         let fac = (fac11 / self.err_old.powf(0.04) / 0.9).clamp(0.2, 10.0);
-                        self.err_old = err.max(1e-4);
-                        // Keep the step the controller wants even when a landing shortened it.
-                        self.h = (h.max(h_try) / fac).min(max_step_s);
-                        let t_new = if landing { t_limit } else { self.t + h_try };
-                        self.accept(sys, t_new, h_try, y1)?;
                         self.k1_valid = false;
                         self.fsal = true;
                         self.k7_valid = true;
-                        return Ok(if landing {
-                            StepEnd::ReachedLimit
-                        } else {
-                            StepEnd::Advanced
-                        });
+                        let next = (h.max(h_try) / fac).min(max_step_s);
+                        return self.accept_adaptive(sys, err, next, h_try, landing, t_limit, y1);
                     }
                     self.stats.rejected += 1;
                     let fac = (fac11 / 0.9).clamp(1.0, 5.0);
@@ -859,19 +876,12 @@ impl<const N: usize> Stepper<N> {
             if err <= 1.0 {
                 let fac = (err.max(1e-10).powf(0.7 / 3.0) / self.err_old.powf(0.4 / 3.0) / 0.9)
                     .clamp(1.0 / 6.0, 5.0);
-                self.err_old = err.max(1e-4);
-                self.h = (h.max(h_try) / fac).min(max_step_s);
-                let t_new = if landing { t_limit } else { self.t + h_try };
-                self.accept(sys, t_new, h_try, y1)?;
                 self.k1_valid = false;
                 self.fsal = false;
                 self.k7_valid = false;
                 self.jac_fresh = false;
-                return Ok(if landing {
-                    StepEnd::ReachedLimit
-                } else {
-                    StepEnd::Advanced
-                });
+                let next = (h.max(h_try) / fac).min(max_step_s);
+                return self.accept_adaptive(sys, err, next, h_try, landing, t_limit, y1);
             }
             self.stats.rejected += 1;
             if !self.jac_fresh {
