@@ -108,7 +108,7 @@ pub fn write_figures(
     format: PlotFormat,
 ) -> Result<Vec<String>> {
     ensure_font();
-    let ctx = Ctx::new(rec, config);
+    let ctx = Ctx::new(rec, config, format);
     let mut names = Vec::with_capacity(FIGURE_NAMES.len());
     for (i, name) in FIGURE_NAMES.iter().enumerate() {
         let fig = Figure::ALL[i];
@@ -125,7 +125,7 @@ pub fn write_figures(
 pub fn shift_map_figure(config: &VehicleConfig, format: PlotFormat) -> Result<Vec<u8>> {
     ensure_font();
     let rec = MemoryRecorder::default();
-    let ctx = Ctx::new(&rec, config);
+    let ctx = Ctx::new(&rec, config, format);
     render(&ctx, Figure::ShiftMap, format).context("cannot draw the shift map")
 }
 
@@ -246,10 +246,12 @@ struct Ctx<'a> {
     config: &'a VehicleConfig,
     name: String,
     t_end: f64,
+    /// Draw thick lines segment by segment (bitmaps; see [`draw_trace`]).
+    segments: bool,
 }
 
 impl<'a> Ctx<'a> {
-    fn new(rec: &'a MemoryRecorder, config: &'a VehicleConfig) -> Self {
+    fn new(rec: &'a MemoryRecorder, config: &'a VehicleConfig, format: PlotFormat) -> Self {
         let t_end = rec
             .samples
             .iter()
@@ -268,6 +270,7 @@ impl<'a> Ctx<'a> {
             config,
             name,
             t_end,
+            segments: format == PlotFormat::Png,
         }
     }
 
@@ -373,7 +376,7 @@ const GRID: RGBColor = RGBColor(225, 225, 225);
 const SHIFT_LINE: RGBColor = RGBColor(120, 120, 120);
 const TEXT: RGBColor = RGBColor(30, 30, 30);
 
-/// Largest number of points drawn per line (min/max decimation above it).
+/// Largest number of points of the shift map's trajectory.
 const MAX_LINE_POINTS: usize = 4000;
 /// Largest number of scatter markers drawn.
 const MAX_MARKERS: usize = 3000;
@@ -395,36 +398,90 @@ fn finite_runs(points: impl Iterator<Item = (f64, f64)>) -> Vec<Vec<(f64, f64)>>
     runs
 }
 
-/// Keeps at most about `max` points of a line, preserving each bucket's extremes.
-fn decimate(points: Vec<(f64, f64)>, max: usize) -> Vec<(f64, f64)> {
-    if points.len() <= max || max < 8 {
-        return points;
+/// Decimates a line for a plot `columns` pixels wide spanning `x0..x1`: of every run of
+/// consecutive points that fall into one pixel column it keeps the first, the lowest, the
+/// highest and the last, in their original order. What the eye can resolve is unchanged (each
+/// column still spans exactly its minimum to its maximum and joins its neighbours where the data
+/// does), and a line has at most four points per column.
+pub fn decimate_columns(
+    points: &[(f64, f64)],
+    x0: f64,
+    x1: f64,
+    columns: usize,
+) -> Vec<(f64, f64)> {
+    let span = x1 - x0;
+    if columns == 0 || !(span.is_finite() && span > 0.0) || points.len() <= 4 {
+        return points.to_vec();
     }
-    let buckets = max / 2;
-    let per = points.len().div_ceil(buckets);
-    let mut out = Vec::with_capacity(buckets * 2 + 2);
-    for chunk in points.chunks(per) {
+    let col = |x: f64| -> usize {
+        let c = ((x - x0) / span * columns as f64).floor();
+        if c.is_finite() {
+            c.clamp(0.0, (columns - 1) as f64) as usize
+        } else {
+            0
+        }
+    };
+    let mut out = Vec::with_capacity(points.len().min(4 * columns + 4));
+    let mut i = 0;
+    while i < points.len() {
+        let c = col(points[i].0);
+        let mut j = i + 1;
+        while j < points.len() && col(points[j].0) == c {
+            j += 1;
+        }
+        let run = &points[i..j];
         let (mut lo, mut hi) = (0, 0);
-        for (i, p) in chunk.iter().enumerate() {
-            if p.1 < chunk[lo].1 {
-                lo = i;
+        for (k, p) in run.iter().enumerate() {
+            if p.1 < run[lo].1 {
+                lo = k;
             }
-            if p.1 > chunk[hi].1 {
-                hi = i;
+            if p.1 > run[hi].1 {
+                hi = k;
             }
         }
-        let (a, b) = if lo <= hi { (lo, hi) } else { (hi, lo) };
-        out.push(chunk[a]);
-        if b != a {
-            out.push(chunk[b]);
+        let mut keep = [0, lo.min(hi), lo.max(hi), run.len() - 1];
+        keep.sort_unstable();
+        let mut last = usize::MAX;
+        for k in keep {
+            if k != last {
+                out.push(run[k]);
+                last = k;
+            }
         }
-    }
-    if let (Some(&last), Some(&end)) = (out.last(), points.last()) {
-        if last != end {
-            out.push(end);
-        }
+        i = j;
     }
     out
+}
+
+/// Draws a time line into `chart`, decimated per pixel column ([`decimate_columns`]).
+///
+/// Bitmaps get each segment as its own path: plotters turns a thick path into one polygon with
+/// mitred joins, and a long line that reverses direction every pixel (any signal with more
+/// samples than columns) then fills spikes far outside the data. A two-point path is a plain
+/// rectangle and stays within half the stroke width of its points. SVG gets one polyline.
+fn draw_trace<DB, X, Y>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<X, Y>>,
+    ctx: &Ctx,
+    points: &[(f64, f64)],
+    x_range: (f64, f64),
+    style: ShapeStyle,
+) -> DrawResult<DB>
+where
+    DB: DrawingBackend,
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    let columns = chart.plotting_area().dim_in_pixel().0 as usize;
+    let d = decimate_columns(points, x_range.0, x_range.1, columns);
+    if ctx.segments && style.stroke_width > 1 {
+        chart.draw_series(
+            d.windows(2)
+                .map(|w| PathElement::new(vec![w[0], w[1]], style)),
+        )?;
+    } else {
+        chart.draw_series(LineSeries::new(d, style))?;
+    }
+    Ok(())
 }
 
 /// Every `k`-th point so that at most `max` remain.
@@ -620,8 +677,13 @@ where
         finite_runs(pts)
     };
     for run in runs {
-        let run = decimate(run, MAX_LINE_POINTS);
-        chart.draw_series(LineSeries::new(run, sig.color.stroke_width(2)))?;
+        draw_trace(
+            &mut chart,
+            ctx,
+            &run,
+            (0.0, ctx.t_end),
+            sig.color.stroke_width(2),
+        )?;
     }
     Ok(())
 }
@@ -861,7 +923,7 @@ fn shift_detail<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, ctx: &Ctx) ->
         }
         for (_, get, color) in lines.iter().take(if last { 1 } else { 2 }) {
             for run in finite_runs(window.iter().map(|s| (s.time_s, get(s)))) {
-                chart.draw_series(LineSeries::new(run, color.stroke_width(2)))?;
+                draw_trace(&mut chart, ctx, &run, (t0, t1), color.stroke_width(2))?;
             }
         }
     }
@@ -1498,15 +1560,150 @@ mod tests {
             finite_runs([(0.0, 1.0), (1.0, f64::NAN), (2.0, 2.0)].into_iter()).len(),
             2
         );
-        let d = decimate(
-            (0..10_000).map(|i| (i as f64, (i % 7) as f64)).collect(),
-            100,
-        );
-        assert!(d.len() <= 102);
+        let pts: Vec<(f64, f64)> = (0..10_000).map(|i| (i as f64, (i % 7) as f64)).collect();
+        let d = decimate_columns(&pts, 0.0, 10_000.0, 100);
+        assert!(d.len() <= 400, "{}", d.len());
+        assert_eq!(d.first(), pts.first());
+        assert_eq!(d.last(), pts.last());
         assert_eq!(fmt_num(20.0), "20");
         assert_eq!(fmt_num(12.5), "12.5");
         assert_eq!(PlotsArg::None.format(), None);
         assert_eq!(PlotsArg::default().format(), Some(PlotFormat::Png));
+    }
+
+    /// Rows of an RGB PNG that hold at least one pixel of `color`.
+    fn rows_with(png_bytes: &[u8], color: RGBColor) -> Vec<usize> {
+        let mut reader = png::Decoder::new(std::io::Cursor::new(png_bytes))
+            .read_info()
+            .unwrap();
+        let mut buf = vec![0; reader.output_buffer_size()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        assert_eq!(info.color_type, png::ColorType::Rgb);
+        let w = info.width as usize;
+        (0..info.height as usize)
+            .filter(|&r| {
+                buf[r * w * 3..(r + 1) * w * 3]
+                    .chunks(3)
+                    .any(|p| p == [color.0, color.1, color.2])
+            })
+            .collect()
+    }
+
+    /// A 1369 s run at 0.01 s whose throttle is `f(k)`.
+    fn throttle_run(f: impl Fn(usize) -> f64) -> MemoryRecorder {
+        let mut rec = MemoryRecorder::default();
+        for k in 0..=136_900 {
+            rec.samples.push(Sample {
+                time_s: k as f64 * 0.01,
+                gear: 1,
+                throttle_pct: f(k),
+                ..Default::default()
+            });
+        }
+        rec
+    }
+
+    #[test]
+    fn png_lines_stay_within_the_data_band() {
+        ensure_font();
+        let config = atsim::preset::seed();
+        let color = SIGNALS[0].color;
+        // The throttle figure's y range is fixed (-3..105 %) over a plot of about 560 px.
+        let px_per_pct = 560.0 / 108.0;
+        // Flat: one line two pixels thick.
+        let flat = throttle_run(|_| 50.0);
+        let ctx = Ctx::new(&flat, &config, PlotFormat::Png);
+        let png = render(&ctx, Figure::Signal(0), PlotFormat::Png).unwrap();
+        let rows = rows_with(&png, color);
+        assert!(!rows.is_empty());
+        assert!(rows.len() <= 3, "flat signal drawn over rows {rows:?}");
+        // Alternating 40/60 % every sample: every column reaches both, nothing beyond them.
+        let zigzag = throttle_run(|k| if k % 2 == 0 { 40.0 } else { 60.0 });
+        let ctx = Ctx::new(&zigzag, &config, PlotFormat::Png);
+        let png = render(&ctx, Figure::Signal(0), PlotFormat::Png).unwrap();
+        let rows = rows_with(&png, color);
+        let span = (rows[rows.len() - 1] - rows[0]) as f64;
+        assert!(
+            span <= 20.0 * px_per_pct + 6.0,
+            "40..60 % drawn over {span} rows ({}..{})",
+            rows[0],
+            rows[rows.len() - 1]
+        );
+        assert!(
+            span >= 0.8 * 20.0 * 500.0 / 108.0,
+            "extremes lost: {span} rows"
+        );
+        // Contiguous: no stray pixels apart from the band.
+        assert_eq!(rows.len(), rows[rows.len() - 1] - rows[0] + 1);
+    }
+
+    /// Property: for random lines and widths, every pixel column keeps its minimum and maximum,
+    /// the output is a subsequence of the input with its first and last point, and at most four
+    /// points per column remain.
+    #[test]
+    fn decimation_keeps_every_columns_extremes() {
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut rnd = move || {
+            state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for case in 0..300 {
+            let n = 1 + (rnd() * 5000.0) as usize;
+            let columns = 1 + (rnd() * 700.0) as usize;
+            let mut x = 0.0;
+            let pts: Vec<(f64, f64)> = (0..n)
+                .map(|_| {
+                    x += rnd() * if case % 3 == 0 { 5.0 } else { 0.1 };
+                    (x, (rnd() - 0.5) * 1e3)
+                })
+                .collect();
+            let (x0, x1) = (0.0, x.max(1e-9));
+            let d = decimate_columns(&pts, x0, x1, columns);
+            assert_eq!(d.first(), pts.first(), "case {case}");
+            assert_eq!(d.last(), pts.last(), "case {case}");
+            // A subsequence of the input.
+            let mut it = pts.iter();
+            for p in &d {
+                assert!(it.any(|q| q == p), "case {case}: {p:?} not in order");
+            }
+            let col = |x: f64| {
+                ((x - x0) / (x1 - x0) * columns as f64)
+                    .floor()
+                    .clamp(0.0, (columns - 1) as f64) as usize
+            };
+            for c in 0..columns {
+                let ys = |v: &[(f64, f64)]| -> Vec<f64> {
+                    v.iter().filter(|p| col(p.0) == c).map(|p| p.1).collect()
+                };
+                let (orig, kept) = (ys(&pts), ys(&d));
+                assert_eq!(orig.is_empty(), kept.is_empty(), "case {case} column {c}");
+                if orig.is_empty() {
+                    continue;
+                }
+                let min = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+                let max = |v: &[f64]| v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                assert_eq!(
+                    min(&orig),
+                    min(&kept),
+                    "case {case} column {c}: minimum lost"
+                );
+                assert_eq!(
+                    max(&orig),
+                    max(&kept),
+                    "case {case} column {c}: maximum lost"
+                );
+                if n > 4 {
+                    assert!(
+                        kept.len() <= 4,
+                        "case {case} column {c}: {} points",
+                        kept.len()
+                    );
+                }
+            }
+        }
     }
 
     /// Writes every figure of the full passing run to /tmp/atsim-plots for viewing.
