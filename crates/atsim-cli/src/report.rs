@@ -84,7 +84,13 @@ h2 { font-size: 20px; margin: 32px 0 10px; padding-bottom: 4px; border-bottom: 2
 nav { margin: 8px 0 0; font-size: 14px; }
 a { color: #1f5fa8; }
 table { border-collapse: collapse; margin: 6px 0; font-size: 14px; }
-th, td { border: 1px solid #d6d9dd; padding: 4px 10px; text-align: left; }
+th, td { border: 1px solid #d6d9dd; padding: 4px 10px; text-align: left; overflow-wrap: anywhere; }
+h3 { font-size: 17px; margin: 20px 0 6px; }
+h4 { font-size: 15px; margin: 14px 0 4px; }
+table.summary td:first-child { max-width: 360px; }
+table.summary td:nth-child(3) { color: #555; white-space: nowrap; }
+table.summary td:nth-child(4) code { color: #777; font-size: 12px; }
+.scroll { max-height: 340px; overflow: auto; display: inline-block; border: 1px solid #e2e4e8; }
 th { background: #eef1f4; font-weight: 600; }
 tr:nth-child(even) td { background: #fafbfc; }
 td.num { text-align: right; font-variant-numeric: tabular-nums;
@@ -146,7 +152,7 @@ fn num(v: f64) -> String {
 fn json_value(v: &Value) -> (String, bool) {
     match v {
         Value::Null => ("—".into(), false),
-        Value::Bool(b) => (b.to_string(), false),
+        Value::Bool(b) => (if *b { "yes" } else { "no" }.to_string(), false),
         Value::Number(n) => {
             if n.is_f64() {
                 (num(n.as_f64().unwrap_or(f64::NAN)), true)
@@ -155,6 +161,7 @@ fn json_value(v: &Value) -> (String, bool) {
             }
         }
         Value::String(s) => (esc(s), false),
+        Value::Array(a) if a.is_empty() => ("none".into(), false),
         Value::Array(a) => (
             a.iter()
                 .map(|x| json_value(x).0)
@@ -166,29 +173,282 @@ fn json_value(v: &Value) -> (String, bool) {
     }
 }
 
+/// Unit suffixes of the project's unit-suffixed names, longest first, and the unit shown.
+const UNIT_SUFFIXES: &[(&str, &str)] = &[
+    ("l_per_100km", "L/100 km"),
+    ("g_per_km", "g/km"),
+    ("mpg_us", "mpg (US)"),
+    ("mps2", "m/s²"),
+    ("mps3", "m/s³"),
+    ("mps", "m/s"),
+    ("kmh", "km/h"),
+    ("rpm", "rpm"),
+    ("gps", "g/s"),
+    ("nm", "N m"),
+    ("pct", "%"),
+    ("kj", "kJ"),
+    ("j", "J"),
+    ("g", "g"),
+    ("l", "L"),
+    ("km", "km"),
+    ("m", "m"),
+    ("s", "s"),
+];
+
+/// Human labels of the summary's keys (`summary.json`, its `trace` and `fuel` objects).
+const LABELS: &[(&str, &str)] = &[
+    ("name", "phase"),
+    ("preset", "car"),
+    ("maneuver", "manoeuvre or drive cycle"),
+    ("duration_s", "simulated time"),
+    ("sample_period_s", "sample period"),
+    ("final_speed_mps", "final speed"),
+    ("final_speed_kmh", "final speed"),
+    ("max_speed_mps", "highest speed"),
+    ("max_engine_speed_rpm", "highest engine speed"),
+    ("distance_m", "distance"),
+    ("shift_count", "gear changes"),
+    ("final_gear", "final gear"),
+    ("integrator_steps", "integrator steps"),
+    ("rejected_steps", "rejected steps"),
+    ("rhs_evaluations", "right-hand-side evaluations"),
+    ("wall_time_s", "wall-clock time"),
+    ("outputs", "files written"),
+    ("trace", "Following the drive cycle"),
+    ("speed_rmse_kmh", "speed error, root mean square"),
+    ("max_deviation_kmh", "largest speed deviation"),
+    ("max_deviation_time_s", "time of the largest deviation"),
+    (
+        "distance_error_m",
+        "distance driven − distance of the trace",
+    ),
+    ("distance_error_rel", "distance error, relative"),
+    (
+        "time_outside_band_s",
+        "time outside the EPA band (±2 mph, ±1 s)",
+    ),
+    (
+        "time_outside_band_full_throttle_s",
+        "of which with the throttle wide open",
+    ),
+    ("outside_band", "intervals outside the EPA band"),
+    ("fuel", "Fuel"),
+    ("fuel_g", "fuel mass"),
+    ("fuel_l", "fuel volume"),
+    ("l_per_100km", "consumption"),
+    ("mpg_us", "fuel economy"),
+    ("co2_g_per_km", "CO₂"),
+    ("fuel_energy_j", "fuel energy (lower heating value)"),
+    (
+        "engine_efficiency",
+        "mean engine efficiency (engine work / fuel energy)",
+    ),
+    ("phases", "per phase"),
+    (
+        "ftp75_weighted_l_per_100km",
+        "FTP-75 bag-weighted consumption",
+    ),
+    ("ftp75_weighted_mpg_us", "FTP-75 bag-weighted fuel economy"),
+];
+
+/// The entries of `map` in the order of [`LABELS`] (the order of `summary.json`'s fields),
+/// unknown keys after them in their own order.
+fn ordered(map: &serde_json::Map<String, Value>) -> Vec<(&String, &Value)> {
+    let mut v: Vec<(&String, &Value)> = map.iter().collect();
+    v.sort_by_key(|(k, _)| {
+        LABELS
+            .iter()
+            .position(|(l, _)| l == k)
+            .unwrap_or(LABELS.len())
+    });
+    v
+}
+
+/// The unit of a unit-suffixed key (`""` for none).
+fn unit_of(key: &str) -> &'static str {
+    UNIT_SUFFIXES
+        .iter()
+        .find(|(suffix, _)| {
+            key == *suffix
+                || (key.len() > suffix.len()
+                    && key.ends_with(suffix)
+                    && key.as_bytes()[key.len() - suffix.len() - 1] == b'_')
+        })
+        .map(|(_, unit)| *unit)
+        .unwrap_or("")
+}
+
+/// The human label of `key`: from [`LABELS`], else the key without its unit, in words.
+fn label_of(key: &str) -> String {
+    if let Some((_, l)) = LABELS.iter().find(|(k, _)| *k == key) {
+        return (*l).to_string();
+    }
+    let unit = UNIT_SUFFIXES
+        .iter()
+        .find(|(suffix, _)| key.ends_with(&format!("_{suffix}")))
+        .map(|(suffix, _)| suffix.len() + 1)
+        .unwrap_or(0);
+    key[..key.len() - unit].replace('_', " ")
+}
+
 fn summary_section(h: &mut String, summary: &Value) {
     h.push_str("<section id=\"summary\">\n<h2>Summary</h2>\n");
     match summary.as_object() {
         Some(map) if !map.is_empty() => {
-            h.push_str("<table class=\"summary\">\n<tr><th>quantity</th><th>value</th></tr>\n");
-            for (k, v) in map {
-                if k == "energy" && v.is_object() {
+            value_table(h, map, "summary", 0);
+            for (k, v) in ordered(map) {
+                if k == "energy" {
                     continue;
                 }
-                let (text, numeric) = json_value(v);
-                let _ = writeln!(
-                    h,
-                    "<tr><td><code>{}</code></td><td{}>{}</td></tr>",
-                    esc(k),
-                    if numeric { " class=\"num\"" } else { "" },
-                    text
-                );
+                if let Some(sub) = v.as_object() {
+                    let _ = writeln!(
+                        h,
+                        "<h3 id=\"summary-{0}\">{1}</h3>",
+                        esc(k),
+                        esc(&label_of(k))
+                    );
+                    value_table(h, sub, "summary sub", 1);
+                }
             }
-            h.push_str("</table>\n");
         }
         _ => h.push_str("<p class=\"note\">No summary available.</p>\n"),
     }
     h.push_str("</section>\n");
+}
+
+/// Rows per table above which a table scrolls in a box of its own.
+const SCROLL_ROWS: usize = 12;
+
+/// A table of the scalar entries of `map` (quantity, value, unit, key); arrays of objects and
+/// of number tuples follow as tables of their own, nested objects (below the top level) as
+/// sub-tables. `energy` is left out (the energy audit shows it).
+fn value_table(h: &mut String, map: &serde_json::Map<String, Value>, class: &str, depth: usize) {
+    let _ = writeln!(
+        h,
+        "<table class=\"{class}\">\n<tr><th>quantity</th><th>value</th><th>unit</th><th>key</th></tr>"
+    );
+    for (k, v) in ordered(map) {
+        if k == "energy" || v.is_object() || is_table_array(v) {
+            continue;
+        }
+        let (text, numeric) = json_value(v);
+        let _ = writeln!(
+            h,
+            "<tr><td>{}</td><td{}>{}</td><td>{}</td><td><code>{}</code></td></tr>",
+            esc(&label_of(k)),
+            if numeric { " class=\"num\"" } else { "" },
+            text,
+            esc(unit_of(k)),
+            esc(k),
+        );
+    }
+    h.push_str("</table>\n");
+    for (k, v) in ordered(map) {
+        match v {
+            Value::Object(sub) if depth > 0 && depth < 4 => {
+                let _ = writeln!(h, "<h4>{}</h4>", esc(&label_of(k)));
+                value_table(h, sub, class, depth + 1);
+            }
+            Value::Array(a) if is_table_array(v) => array_table(h, k, a),
+            _ => {}
+        }
+    }
+}
+
+/// An array shown as a table: non-empty, every element an object or an array.
+fn is_table_array(v: &Value) -> bool {
+    match v {
+        Value::Array(a) => {
+            !a.is_empty() && (a.iter().all(Value::is_object) || a.iter().all(Value::is_array))
+        }
+        _ => false,
+    }
+}
+
+/// An array of objects (one row each, a column per key) or of tuples (the EPA-band intervals
+/// `[start_s, end_s, full-throttle fraction]`, else numbered columns).
+fn array_table(h: &mut String, key: &str, a: &[Value]) {
+    let _ = writeln!(h, "<h4>{} ({})</h4>", esc(&label_of(key)), a.len());
+    let scroll = a.len() > SCROLL_ROWS;
+    if scroll {
+        h.push_str("<div class=\"scroll\">");
+    }
+    let _ = write!(h, "<table class=\"array\" data-key=\"{}\">\n<tr>", esc(key));
+    if a.iter().all(Value::is_object) {
+        let mut cols: Vec<&str> = Vec::new();
+        for o in a.iter().filter_map(Value::as_object) {
+            for (k, _) in ordered(o) {
+                if !cols.contains(&k.as_str()) {
+                    cols.push(k);
+                }
+            }
+        }
+        for c in &cols {
+            let unit = unit_of(c);
+            let _ = if unit.is_empty() {
+                write!(h, "<th>{}</th>", esc(&label_of(c)))
+            } else {
+                write!(h, "<th>{} [{}]</th>", esc(&label_of(c)), esc(unit))
+            };
+        }
+        h.push_str("</tr>\n");
+        for o in a.iter().filter_map(Value::as_object) {
+            h.push_str("<tr>");
+            for c in &cols {
+                let (text, numeric) = o.get(*c).map(json_value).unwrap_or(("—".into(), false));
+                let _ = write!(
+                    h,
+                    "<td{}>{text}</td>",
+                    if numeric { " class=\"num\"" } else { "" }
+                );
+            }
+            h.push_str("</tr>\n");
+        }
+    } else if key == "outside_band" {
+        h.push_str(
+            "<th>start [s]</th><th>end [s]</th><th>duration [s]</th>\
+             <th>at full throttle [%]</th></tr>\n",
+        );
+        for row in a.iter().filter_map(Value::as_array) {
+            let x = |i: usize| row.get(i).and_then(Value::as_f64).unwrap_or(f64::NAN);
+            let _ = writeln!(
+                h,
+                "<tr><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td>\
+                 <td class=\"num\">{}</td></tr>",
+                num(tidy(x(0))),
+                num(tidy(x(1))),
+                num(tidy(x(1) - x(0))),
+                num(100.0 * x(2)),
+            );
+        }
+    } else {
+        let width = a
+            .iter()
+            .filter_map(Value::as_array)
+            .map(Vec::len)
+            .max()
+            .unwrap_or(0);
+        for i in 0..width {
+            let _ = write!(h, "<th>{}</th>", i + 1);
+        }
+        h.push_str("</tr>\n");
+        for row in a.iter().filter_map(Value::as_array) {
+            h.push_str("<tr>");
+            for x in row {
+                let (text, numeric) = json_value(x);
+                let _ = write!(
+                    h,
+                    "<td{}>{text}</td>",
+                    if numeric { " class=\"num\"" } else { "" }
+                );
+            }
+            h.push_str("</tr>\n");
+        }
+    }
+    h.push_str("</table>\n");
+    if scroll {
+        h.push_str("</div>\n");
+    }
 }
 
 fn shift_section(h: &mut String, rec: &MemoryRecorder) {
@@ -625,6 +885,61 @@ mod tests {
         assert!(render_report(&summary, &rec, &config, &d, &["x.gif".into()]).is_err());
         assert!(render_report(&summary, &rec, &config, &d, &["missing.png".into()]).is_err());
         fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn cycle_summary_is_tables_of_named_values_with_units() {
+        let config = atsim::preset::compact();
+        let rec = MemoryRecorder::default();
+        let band: Vec<[f64; 3]> = (0..30)
+            .map(|i| [i as f64 * 10.0, i as f64 * 10.0 + 1.5, 0.5])
+            .collect();
+        let summary = serde_json::json!({
+            "preset": "compact", "maneuver": "ftp75", "duration_s": 1874.0,
+            "outputs": ["signals.csv", "shifts.csv", "summary.json"],
+            "trace": {"speed_rmse_kmh": 0.2, "time_outside_band_s": 45.0, "outside_band": band},
+            "fuel": {"fuel_g": 881.5, "l_per_100km": 6.62, "mpg_us": 35.5, "engine_efficiency": 0.189,
+                     "phases": [{"name": "bag1", "fuel_g": 270.7, "distance_m": 5781.4, "l_per_100km": 6.25},
+                                {"name": "bag2", "fuel_g": 340.1, "distance_m": 6216.4, "l_per_100km": 7.30}],
+                     "ftp75_weighted_l_per_100km": 6.80},
+            "energy": {"engine_work_j": 1.0},
+        });
+        let html = render_report(&summary, &rec, &config, Path::new("."), &[]).unwrap();
+        let sec = &html[html.find("id=\"summary\"").unwrap()..html.find("id=\"shifts\"").unwrap()];
+        // No raw JSON, no wide cells.
+        assert!(
+            !sec.contains("{&quot;") && !sec.contains("[[") && !sec.contains("{\""),
+            "{sec}"
+        );
+        for cell in sec.split("<td").skip(1) {
+            let text = &cell[cell.find('>').unwrap() + 1..cell.find("</td>").unwrap()];
+            assert!(text.len() < 120, "wide cell: {text}");
+        }
+        // Human labels and units.
+        for want in [
+            "<td>consumption</td><td class=\"num\">6.62</td><td>L/100 km</td>",
+            "<td>fuel economy</td><td class=\"num\">35.5</td><td>mpg (US)</td>",
+            "<td>fuel mass</td><td class=\"num\">881.5</td><td>g</td>",
+            "<td>speed error, root mean square</td><td class=\"num\">0.2</td><td>km/h</td>",
+            "<td>time outside the EPA band (±2 mph, ±1 s)</td><td class=\"num\">45</td><td>s</td>",
+            "<h3 id=\"summary-fuel\">Fuel</h3>",
+            "<h3 id=\"summary-trace\">Following the drive cycle</h3>",
+            "<th>phase</th><th>distance [m]</th><th>fuel mass [g]</th><th>consumption [L/100 km]</th>",
+            "<td>bag2</td><td class=\"num\">6216.4</td><td class=\"num\">340.1</td>",
+            "<h4>intervals outside the EPA band (30)</h4>",
+            "<td class=\"num\">290</td><td class=\"num\">291.5</td><td class=\"num\">1.5</td><td class=\"num\">50</td>",
+        ] {
+            assert!(sec.contains(want), "missing {want}");
+        }
+        // 30 intervals scroll in a box of their own; energy stays out of the summary.
+        assert!(
+            sec.contains("<div class=\"scroll\"><table class=\"array\" data-key=\"outside_band\">")
+        );
+        assert!(!sec.contains("engine_work_j"));
+        assert_eq!(unit_of("co2_g_per_km"), "g/km");
+        assert_eq!(unit_of("max_speed_mps"), "m/s");
+        assert_eq!(unit_of("shift_count"), "");
+        assert_eq!(label_of("peak_jerk_mps3"), "peak jerk");
     }
 
     /// Writes a full passing run's report to /tmp/atsim-plots/report.html for viewing.
