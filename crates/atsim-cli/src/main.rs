@@ -8,6 +8,7 @@ mod optimize;
 mod output;
 mod plots;
 mod progress;
+mod reference;
 mod report;
 mod select;
 
@@ -73,14 +74,13 @@ enum PresetCommand {
 struct RunArgs {
     #[command(flatten)]
     sel: Selection,
-    /// Output sample period in seconds.
-    #[arg(
-        long,
-        value_name = "S",
-        default_value_t = 0.01,
-        allow_negative_numbers = true
-    )]
-    sample_period: f64,
+    /// Output sample period in seconds (default 0.01; 0.1 for drive cycles).
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    sample_period: Option<f64>,
+    /// The gear change shown by the `shift_detail` figure: the N-th of the run (1-based;
+    /// default: the longest).
+    #[arg(long, value_name = "N")]
+    shift_detail: Option<usize>,
     /// Output folder (replaced when the run completes).
     #[arg(long, value_name = "DIR", default_value = "out")]
     out: PathBuf,
@@ -110,10 +110,18 @@ struct BenchArgs {
 }
 
 fn cmd_run(a: &RunArgs) -> Result<()> {
-    check_positive("--sample-period", a.sample_period)?;
+    let sample_period = a.sample_period.unwrap_or(if a.sel.cycle.is_some() {
+        output::CYCLE_SAMPLE_PERIOD_S
+    } else {
+        output::SAMPLE_PERIOD_S
+    });
+    check_positive("--sample-period", sample_period)?;
+    if a.shift_detail == Some(0) {
+        bail!("--shift-detail = 0: gear changes are counted from 1");
+    }
     let l = load(&a.sel)?;
     let opts = RunOptions {
-        sample_period_s: a.sample_period,
+        sample_period_s: sample_period,
         duration_s: None,
     };
     let mut rec = progress::Progress::new(MemoryRecorder::default());
@@ -122,12 +130,20 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
     let wall = start.elapsed().as_secs_f64();
     let rec = rec.finish();
     let r = result?;
+    if let Some(n) = a.shift_detail {
+        plots::check_shift_detail(n, &rec)?;
+    }
+    let reference = l.cycle.as_ref().map(reference::Reference::new);
     let staging = output::Staging::new(&a.out)?;
     let mut summary =
-        output::Summary::new(&l.preset_name, &l.maneuver_name, a.sample_period, &r, wall);
-    output::write_tables(&staging, &rec, a.format, &mut summary)?;
+        output::Summary::new(&l.preset_name, &l.maneuver_name, sample_period, &r, wall);
+    output::write_tables(&staging, &rec, a.format, reference.as_ref(), &mut summary)?;
+    let fig_opts = plots::FigureOptions {
+        reference: reference.as_ref(),
+        shift_detail: a.shift_detail,
+    };
     let figures = match a.plots.format() {
-        Some(f) => plots::write_figures(&staging.path(""), &rec, l.model.config(), f)?,
+        Some(f) => plots::write_figures(&staging.path(""), &rec, l.model.config(), f, &fig_opts)?,
         None => vec![],
     };
     summary.outputs.extend(figures.iter().cloned());
@@ -157,6 +173,9 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
         r.final_speed_mps * 3.6,
         r.energy.residual_rel
     ))?;
+    if let Some(line) = output::cycle_line(&r) {
+        emit(&line)?;
+    }
     emit(&format!(
         "wrote {}/{{{}}}\n",
         a.out.display(),

@@ -9,6 +9,8 @@ use anyhow::{Context, Result};
 use atsim::simulation::{MemoryRecorder, RunResult, Sample};
 use serde::Serialize;
 
+use crate::reference::Reference;
+
 pub use atsim::simulation::SIGNAL_COLUMNS;
 use atsim::simulation::{SAMPLE_COLUMNS, SAMPLE_COLUMN_COUNT};
 
@@ -89,10 +91,52 @@ impl<'a> Summary<'a> {
     }
 }
 
-fn write_signals(path: &Path, rec: &MemoryRecorder) -> Result<()> {
+/// Default output sample period of `run`, s.
+pub const SAMPLE_PERIOD_S: f64 = 0.01;
+/// Default output sample period of `run --cycle`, s (a 1369 s UDDS gives 13 691 rows).
+pub const CYCLE_SAMPLE_PERIOD_S: f64 = 0.1;
+
+/// The second stdout line of a drive-cycle run: fuel (when the car has a fuel model) and how
+/// well the driver followed the trace. `None` for runs without a trace.
+pub fn cycle_line(r: &RunResult) -> Option<String> {
+    let t = r.trace.as_ref()?;
+    let mut parts = Vec::new();
+    if let Some(f) = &r.fuel {
+        let per_km = |l: f64, m: f64| {
+            if l.is_finite() && m.is_finite() {
+                format!("{l:.2} L/100 km ({m:.1} mpg US)")
+            } else {
+                "no L/100 km (no distance driven)".to_string()
+            }
+        };
+        let mut p = format!(
+            "fuel {}, {:.1} g",
+            per_km(f.l_per_100km, f.mpg_us),
+            f.fuel_g
+        );
+        if let (Some(l), Some(m)) = (f.ftp75_weighted_l_per_100km, f.ftp75_weighted_mpg_us) {
+            p += &format!(", FTP-75 weighted {}", per_km(l, m));
+        }
+        parts.push(p);
+    }
+    parts.push(format!(
+        "trace RMSE {:.2} km/h, {:.1} s outside the EPA band ({:.1} s of it at full throttle)",
+        t.speed_rmse_kmh, t.time_outside_band_s, t.time_outside_band_full_throttle_s
+    ));
+    Some(format!("{}\n", parts.join("; ")))
+}
+
+/// Name of the extra `signals` column of drive-cycle runs: the cycle's target speed.
+pub const TARGET_SPEED_COLUMN: &str = "target_speed_mps";
+
+fn write_signals(path: &Path, rec: &MemoryRecorder, reference: Option<&Reference>) -> Result<()> {
     let f = fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
     let mut w = BufWriter::with_capacity(1 << 16, f);
-    writeln!(w, "{}", SIGNAL_COLUMNS.join(","))?;
+    write!(w, "{}", SIGNAL_COLUMNS.join(","))?;
+    if reference.is_some() {
+        write!(w, ",{TARGET_SPEED_COLUMN}")?;
+    }
+    w.write_all(b"\n")?;
     for s in &rec.samples {
         let v = sample_values(s);
         for (i, x) in v.iter().enumerate() {
@@ -106,6 +150,9 @@ fn write_signals(path: &Path, rec: &MemoryRecorder) -> Result<()> {
             } else {
                 write!(w, "{x}")?;
             }
+        }
+        if let Some(r) = reference {
+            write!(w, ",{}", r.target_mps(s.time_s))?;
         }
         w.write_all(b"\n")?;
     }
@@ -208,21 +255,23 @@ impl Drop for Staging {
 }
 
 /// Writes the tables of a run (`signals`, `shifts` in `format`) into `staging` and records
-/// their names in the summary's `outputs`.
+/// their names in the summary's `outputs`. With a drive cycle's `reference`, `signals` gets a
+/// last column [`TARGET_SPEED_COLUMN`].
 pub fn write_tables(
     staging: &Staging,
     rec: &MemoryRecorder,
     format: Format,
+    reference: Option<&Reference>,
     summary: &mut Summary,
 ) -> Result<()> {
     let ext = match format {
         Format::Csv => {
-            write_signals(&staging.path("signals.csv"), rec)?;
+            write_signals(&staging.path("signals.csv"), rec, reference)?;
             write_shifts(&staging.path("shifts.csv"), rec)?;
             "csv"
         }
         Format::Parquet => {
-            write_parquet(staging, rec)?;
+            write_parquet(staging, rec, reference)?;
             "parquet"
         }
     };
@@ -304,7 +353,11 @@ mod parquet_out {
 }
 
 #[cfg(feature = "parquet")]
-fn write_parquet(staging: &Staging, rec: &MemoryRecorder) -> Result<()> {
+fn write_parquet(
+    staging: &Staging,
+    rec: &MemoryRecorder,
+    reference: Option<&Reference>,
+) -> Result<()> {
     use parquet_out::Column;
     let mut cols: Vec<Column> = Vec::with_capacity(SIGNAL_COLUMNS.len());
     for (i, name) in SIGNAL_COLUMNS.iter().enumerate() {
@@ -329,6 +382,12 @@ fn write_parquet(staging: &Staging, rec: &MemoryRecorder) -> Result<()> {
                     .collect(),
             ));
         }
+    }
+    if let Some(r) = reference {
+        cols.push(Column::F64(
+            TARGET_SPEED_COLUMN,
+            rec.samples.iter().map(|s| r.target_mps(s.time_s)).collect(),
+        ));
     }
     parquet_out::write(&staging.path("signals.parquet"), "signals", &cols)?;
     let shifts = vec![
@@ -369,6 +428,10 @@ fn write_parquet(staging: &Staging, rec: &MemoryRecorder) -> Result<()> {
 }
 
 #[cfg(not(feature = "parquet"))]
-fn write_parquet(_staging: &Staging, _rec: &MemoryRecorder) -> Result<()> {
+fn write_parquet(
+    _staging: &Staging,
+    _rec: &MemoryRecorder,
+    _reference: Option<&Reference>,
+) -> Result<()> {
     anyhow::bail!("--format parquet: this atsim was built without the `parquet` feature")
 }

@@ -22,6 +22,8 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
+use crate::reference::Reference;
+
 /// Image format of the figures.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PlotFormat {
@@ -73,6 +75,8 @@ pub const FIGURE_NAMES: &[&str] = &[
     "vehicle_speed",
     "traction_torque",
     "acceleration",
+    "brake",
+    "fuel_rate",
     "overview",
     "shift_map",
     "engine_map",
@@ -99,6 +103,27 @@ fn ensure_font() {
     });
 }
 
+/// What a run adds to its figures besides its samples.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct FigureOptions<'a> {
+    /// The drive cycle (target speed and EPA band in the vehicle-speed plots).
+    pub reference: Option<&'a Reference>,
+    /// The gear change the `shift_detail` figure shows (1-based; default the longest).
+    pub shift_detail: Option<usize>,
+}
+
+/// Checks `run --shift-detail N` against the run's gear changes.
+pub fn check_shift_detail(n: usize, rec: &MemoryRecorder) -> Result<()> {
+    let count = rec.shifts.len();
+    if count == 0 {
+        anyhow::bail!("--shift-detail = {n}: the run made no gear change");
+    }
+    if n == 0 || n > count {
+        anyhow::bail!("--shift-detail = {n}: the run made {count} gear changes, choose 1..{count}");
+    }
+    Ok(())
+}
+
 /// Writes every figure of the run into `dir` and returns the file names written, in the order
 /// of [`FIGURE_NAMES`].
 pub fn write_figures(
@@ -106,9 +131,11 @@ pub fn write_figures(
     rec: &MemoryRecorder,
     config: &VehicleConfig,
     format: PlotFormat,
+    opts: &FigureOptions,
 ) -> Result<Vec<String>> {
     ensure_font();
-    let ctx = Ctx::new(rec, config, format);
+    let mut ctx = Ctx::new(rec, config, format);
+    ctx.set_options(opts);
     let mut names = Vec::with_capacity(FIGURE_NAMES.len());
     for (i, name) in FIGURE_NAMES.iter().enumerate() {
         let fig = Figure::ALL[i];
@@ -140,7 +167,7 @@ enum Figure {
 }
 
 impl Figure {
-    const ALL: [Figure; 12] = [
+    const ALL: [Figure; 14] = [
         Figure::Signal(0),
         Figure::Signal(1),
         Figure::Signal(2),
@@ -148,6 +175,8 @@ impl Figure {
         Figure::Signal(4),
         Figure::Signal(5),
         Figure::Signal(6),
+        Figure::Signal(7),
+        Figure::Signal(8),
         Figure::Overview,
         Figure::ShiftMap,
         Figure::EngineMap,
@@ -248,6 +277,10 @@ struct Ctx<'a> {
     t_end: f64,
     /// Draw thick lines segment by segment (bitmaps; see [`draw_trace`]).
     segments: bool,
+    /// Per sample of a cycle run: (time s, target km/h, band low km/h, band high km/h).
+    reference_kmh: Vec<(f64, f64, f64, f64)>,
+    /// `--shift-detail`.
+    shift_detail: Option<usize>,
 }
 
 impl<'a> Ctx<'a> {
@@ -271,6 +304,29 @@ impl<'a> Ctx<'a> {
             name,
             t_end,
             segments: format == PlotFormat::Png,
+            reference_kmh: Vec::new(),
+            shift_detail: None,
+        }
+    }
+
+    fn set_options(&mut self, opts: &FigureOptions) {
+        self.shift_detail = opts.shift_detail;
+        if let Some(r) = opts.reference {
+            self.reference_kmh = self
+                .rec
+                .samples
+                .iter()
+                .filter(|s| s.time_s.is_finite())
+                .map(|s| {
+                    let (lo, hi) = r.band_mps(s.time_s);
+                    (
+                        s.time_s,
+                        r.target_mps(s.time_s) * 3.6,
+                        lo.max(0.0) * 3.6,
+                        hi * 3.6,
+                    )
+                })
+                .collect();
         }
     }
 
@@ -290,9 +346,11 @@ struct Signal {
     /// Include zero in the range.
     zero: bool,
     gear: bool,
+    /// Draw the cycle's target speed and EPA band (km/h) with it.
+    target: bool,
 }
 
-const SIGNALS: [Signal; 7] = [
+const SIGNALS: [Signal; 9] = [
     Signal {
         title: "Throttle",
         y_desc: "throttle [%]",
@@ -301,6 +359,7 @@ const SIGNALS: [Signal; 7] = [
         fixed: Some((-3.0, 105.0)),
         zero: true,
         gear: false,
+        target: false,
     },
     Signal {
         title: "Engine speed",
@@ -310,6 +369,7 @@ const SIGNALS: [Signal; 7] = [
         fixed: None,
         zero: true,
         gear: false,
+        target: false,
     },
     Signal {
         title: "Engine torque",
@@ -319,6 +379,7 @@ const SIGNALS: [Signal; 7] = [
         fixed: None,
         zero: true,
         gear: false,
+        target: false,
     },
     Signal {
         title: "Gear",
@@ -328,6 +389,7 @@ const SIGNALS: [Signal; 7] = [
         fixed: None,
         zero: false,
         gear: true,
+        target: false,
     },
     Signal {
         title: "Vehicle speed",
@@ -337,6 +399,7 @@ const SIGNALS: [Signal; 7] = [
         fixed: None,
         zero: true,
         gear: false,
+        target: true,
     },
     Signal {
         title: "Traction torque",
@@ -346,6 +409,7 @@ const SIGNALS: [Signal; 7] = [
         fixed: None,
         zero: true,
         gear: false,
+        target: false,
     },
     Signal {
         title: "Acceleration",
@@ -355,6 +419,27 @@ const SIGNALS: [Signal; 7] = [
         fixed: None,
         zero: true,
         gear: false,
+        target: false,
+    },
+    Signal {
+        title: "Brake",
+        y_desc: "brake torque [N m]",
+        get: |s| s.brake_nm,
+        color: TAB10[6],
+        fixed: None,
+        zero: true,
+        gear: false,
+        target: false,
+    },
+    Signal {
+        title: "Fuel rate",
+        y_desc: "fuel rate [g/s]",
+        get: |s| s.fuel_rate_gps,
+        color: TAB10[8],
+        fixed: None,
+        zero: true,
+        gear: false,
+        target: false,
     },
 ];
 
@@ -590,7 +675,18 @@ fn time_panel<DB: DrawingBackend>(
     } else {
         let (lo, hi) = match sig.fixed {
             Some(r) => r,
-            None => value_range(ctx.rec.samples.iter().map(sig.get), sig.zero, 0.06),
+            None => {
+                let reference = ctx
+                    .reference_kmh
+                    .iter()
+                    .filter(|_| sig.target)
+                    .flat_map(|r| [r.1, r.3]);
+                value_range(
+                    ctx.rec.samples.iter().map(sig.get).chain(reference),
+                    sig.zero,
+                    0.06,
+                )
+            }
         };
         time_panel_in(area, ctx, sig, opts, lo..hi)
     }
@@ -613,7 +709,14 @@ where
         None => area.clone(),
     };
     let mut chart = ChartBuilder::on(&area)
-        .margin_top(opts.margin_top + if opts.shift_labels { 24 } else { 0 })
+        .margin_top(
+            opts.margin_top
+                + if opts.shift_labels {
+                    4 + LABEL_ROW_H as u32 * LABEL_ROWS as u32
+                } else {
+                    0
+                },
+        )
         .margin_right(30)
         .margin_left(10)
         .margin_bottom(if opts.x_labels { 10 } else { 0 })
@@ -676,6 +779,10 @@ where
     } else {
         finite_runs(pts)
     };
+    let reference = sig.target && !ctx.reference_kmh.is_empty();
+    if reference {
+        draw_band(&mut chart, ctx)?;
+    }
     for run in runs {
         draw_trace(
             &mut chart,
@@ -685,11 +792,89 @@ where
             sig.color.stroke_width(2),
         )?;
     }
+    if reference {
+        let target: Vec<(f64, f64)> = ctx.reference_kmh.iter().map(|r| (r.0, r.1)).collect();
+        for run in finite_runs(target.into_iter()) {
+            draw_trace(
+                &mut chart,
+                ctx,
+                &run,
+                (0.0, ctx.t_end),
+                TARGET.stroke_width(1),
+            )?;
+        }
+        if opts.caption.is_some() {
+            let items = [
+                ("vehicle speed", Swatch::Line(sig.color, false)),
+                ("cycle target", Swatch::Line(TARGET, false)),
+                ("EPA band (±2 mph, ±1 s)", Swatch::Line(BAND, false)),
+            ];
+            let (px, _) = chart.plotting_area().get_base_pixel();
+            let (pw, _) = chart.plotting_area().dim_in_pixel();
+            let (ax, ay) = area.get_base_pixel();
+            let (lx, ly) = (
+                px - ax + pw as i32 - 250,
+                chart.backend_coord(&(0.0, y_hi)).1 - ay + 8,
+            );
+            area.draw(&Rectangle::new(
+                [(lx - 6, ly - 4), (lx + 240, ly + 26 * items.len() as i32)],
+                WHITE.mix(0.85).filled(),
+            ))?;
+            for (k, (label, sw)) in items.iter().enumerate() {
+                let y = ly + 26 * k as i32;
+                if let Swatch::Line(c, _) = sw {
+                    let w = if *c == BAND { 10 } else { 3 };
+                    area.draw(&PathElement::new(
+                        [(lx, y + 9), (lx + 36, y + 9)],
+                        c.stroke_width(w),
+                    ))?;
+                }
+                area.draw(&Text::new(label.to_string(), (lx + 46, y), font(17)))?;
+            }
+        }
+    }
     Ok(())
 }
 
+/// Colour of the cycle's target speed.
+const TARGET: RGBColor = RGBColor(20, 20, 20);
+/// Colour of the EPA tolerance band.
+const BAND: RGBColor = RGBColor(196, 228, 196);
+
+/// The EPA band of a cycle run as one filled polygon: per pixel column the band's highest upper
+/// and lowest lower edge ([`decimate_columns`]), upper edge forward, lower edge back.
+fn draw_band<DB, X, Y>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<X, Y>>,
+    ctx: &Ctx,
+) -> DrawResult<DB>
+where
+    DB: DrawingBackend,
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    let columns = chart.plotting_area().dim_in_pixel().0 as usize;
+    let edge = |f: fn(&(f64, f64, f64, f64)) -> f64| -> Vec<Vec<(f64, f64)>> {
+        finite_runs(ctx.reference_kmh.iter().map(|r| (r.0, f(r))))
+    };
+    let (hi, lo) = (edge(|r| r.3), edge(|r| r.2));
+    if hi.len() != 1 || lo.len() != 1 {
+        return Ok(());
+    }
+    let up = decimate_columns(&hi[0], 0.0, ctx.t_end, columns);
+    let down = decimate_columns(&lo[0], 0.0, ctx.t_end, columns);
+    let poly: Vec<(f64, f64)> = up.into_iter().chain(down.into_iter().rev()).collect();
+    chart.draw_series(std::iter::once(Polygon::new(poly, BAND.filled())))?;
+    Ok(())
+}
+
+/// Rows of shift labels above a time plot.
+const LABEL_ROWS: usize = 2;
+/// Height of a row of shift labels, px.
+const LABEL_ROW_H: i32 = 20;
+
 /// Vertical dashed lines at the shift instants, optionally labelled ("1→2") above the plot.
-/// Shifts too close to label apart share one label ("4→3→2").
+/// A quick sequence shares one label ("4→3→2"); labels that fit in neither of two staggered rows
+/// are left out.
 fn shift_lines<DB, X, Y>(
     chart: &mut ChartContext<'_, DB, Cartesian2d<X, Y>>,
     area: &DrawingArea<DB, Shift>,
@@ -740,16 +925,16 @@ where
         }
         t
     };
-    // Greedy grouping left to right: a shift joins the group before it when its label would
-    // touch that group's label.
+    // Grouping left to right: a shift that continues the group before it (its from-gear is the
+    // group's last to-gear) joins it when their own labels would touch, up to three shifts
+    // ("4→3→2→1"); labels that still collide are thinned below.
     let mut groups: Vec<(Vec<&ShiftEvent>, i32, i32)> = Vec::new(); // (shifts, px_first, px_last)
     for e in shifts {
         let px = chart.backend_coord(&(e.time_s, y_hi)).0 - bx;
         let own = width(&text_of(&[e]));
-        if let Some((g, p0, p1)) = groups.last_mut() {
-            let gw = width(&text_of(g));
-            let right = (*p0 + *p1) / 2 + gw / 2;
-            if px - own / 2 < right + 8 {
+        if let Some((g, _, p1)) = groups.last_mut() {
+            let chained = g.last().is_some_and(|l| l.to_gear == e.from_gear);
+            if chained && g.len() < 3 && px - *p1 < own + 8 {
                 g.push(e);
                 *p1 = px;
                 continue;
@@ -757,17 +942,18 @@ where
         }
         groups.push((vec![e], px, px));
     }
-    let mut prev_right = i32::MIN;
+    // Two staggered rows; a label that fits in neither is dropped (its dashed line stays), so
+    // a dense run shows as many labels as fit and none overlap.
+    let mut row_right = [i32::MIN; LABEL_ROWS];
     for (g, p0, p1) in &groups {
         let text = text_of(g);
         let w = width(&text);
-        let mut cx = (p0 + p1) / 2;
-        if cx - w / 2 < prev_right + 6 {
-            cx = prev_right + 6 + w / 2;
+        let cx = ((p0 + p1) / 2).clamp(w / 2 + 2, (aw as i32 - w / 2 - 2).max(w / 2 + 2));
+        if let Some(row) = (0..LABEL_ROWS).find(|&r| cx - w / 2 >= row_right[r] + 16) {
+            row_right[row] = cx + w / 2;
+            let y = top - 4 - LABEL_ROW_H * row as i32;
+            area.draw(&Text::new(text, (cx, y), label_font.clone()))?;
         }
-        cx = cx.clamp(w / 2 + 2, (aw as i32 - w / 2 - 2).max(w / 2 + 2));
-        prev_right = cx + w / 2;
-        area.draw(&Text::new(text, (cx, top - 4), label_font.clone()))?;
     }
     Ok(())
 }
@@ -805,22 +991,35 @@ type DetailPanel = (
     [(&'static str, fn(&Sample) -> f64, RGBColor); 2],
 );
 
-/// The shift the detail figure shows: the longest (the most to see), the first of equals.
-fn detail_shift(ctx: &Ctx) -> Option<ShiftEvent> {
+/// The shift the detail figure shows and its number (1-based): the one `--shift-detail` chose,
+/// else the longest (the most to see), the first of equals.
+fn detail_shift(ctx: &Ctx) -> Option<(usize, ShiftEvent)> {
+    let ok = |e: &ShiftEvent| e.time_s.is_finite() && e.duration_s.is_finite();
+    if let Some(n) = ctx.shift_detail {
+        return n
+            .checked_sub(1)
+            .and_then(|i| ctx.rec.shifts.get(i))
+            .filter(|e| ok(e))
+            .map(|e| (n, *e));
+    }
     ctx.rec
         .shifts
         .iter()
-        .filter(|e| e.time_s.is_finite() && e.duration_s.is_finite())
-        .fold(None, |best: Option<ShiftEvent>, e| match best {
-            Some(b) if b.duration_s >= e.duration_s => Some(b),
-            _ => Some(*e),
-        })
+        .enumerate()
+        .filter(|(_, e)| ok(e))
+        .fold(
+            None,
+            |best: Option<(usize, ShiftEvent)>, (i, e)| match best {
+                Some(b) if b.1.duration_s >= e.duration_s => Some(b),
+                _ => Some((i + 1, *e)),
+            },
+        )
 }
 
 /// One shift up close: engine and turbine speed, the two clutches' torques and the vehicle's
 /// acceleration, from 0.3 s before the command to 0.7 s after the end.
 fn shift_detail<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, ctx: &Ctx) -> DrawResult<DB> {
-    let Some(e) = detail_shift(ctx) else {
+    let Some((number, e)) = detail_shift(ctx) else {
         let body = titled(root, &format!("Shift detail — {}", ctx.name))?;
         body.draw(&Text::new(
             "The run made no gear change.".to_string(),
@@ -830,7 +1029,8 @@ fn shift_detail<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, ctx: &Ctx) ->
         return Ok(());
     };
     let title = format!(
-        "Shift {}→{} at {} s — {}: {:.2} s, {:.1} kJ in the clutches, peak jerk {:.0} m/s³",
+        "Shift {number} of {}, {}→{} at {} s — {}: {:.2} s, {:.1} kJ, peak jerk {:.0} m/s³",
+        ctx.rec.shifts.len(),
         e.from_gear,
         e.to_gear,
         tick(&e.time_s),
@@ -1410,8 +1610,22 @@ mod tests {
         assert!(!rec.shifts.is_empty());
         let a = tmpdir("a");
         let b = tmpdir("b");
-        let names = write_figures(&a, &rec, &config, PlotFormat::Png).unwrap();
-        let names_b = write_figures(&b, &rec, &config, PlotFormat::Png).unwrap();
+        let names = write_figures(
+            &a,
+            &rec,
+            &config,
+            PlotFormat::Png,
+            &FigureOptions::default(),
+        )
+        .unwrap();
+        let names_b = write_figures(
+            &b,
+            &rec,
+            &config,
+            PlotFormat::Png,
+            &FigureOptions::default(),
+        )
+        .unwrap();
         assert_eq!(names, names_b);
         let expected: Vec<String> = FIGURE_NAMES.iter().map(|n| format!("{n}.png")).collect();
         assert_eq!(names, expected);
@@ -1434,8 +1648,15 @@ mod tests {
     fn svg_figures_are_well_formed() {
         let (rec, config) = short_run();
         let d = tmpdir("svg");
-        let names = write_figures(&d, &rec, &config, PlotFormat::Svg).unwrap();
-        assert_eq!(names.len(), 12);
+        let names = write_figures(
+            &d,
+            &rec,
+            &config,
+            PlotFormat::Svg,
+            &FigureOptions::default(),
+        )
+        .unwrap();
+        assert_eq!(names.len(), FIGURE_NAMES.len());
         for (n, title) in names.iter().zip([
             "Throttle",
             "Engine speed",
@@ -1444,6 +1665,8 @@ mod tests {
             "Vehicle speed",
             "Traction torque",
             "Acceleration",
+            "Brake",
+            "Fuel rate",
             "Run overview",
             "Shift map",
             "Engine torque map",
@@ -1467,7 +1690,12 @@ mod tests {
         // Empty.
         let empty = MemoryRecorder::default();
         for f in [PlotFormat::Png, PlotFormat::Svg] {
-            assert_eq!(write_figures(&d, &empty, &config, f).unwrap().len(), 12);
+            assert_eq!(
+                write_figures(&d, &empty, &config, f, &FigureOptions::default())
+                    .unwrap()
+                    .len(),
+                FIGURE_NAMES.len()
+            );
         }
         // One sample, NaN and infinite values, a shift at NaN time, a constant signal.
         let mut rec = MemoryRecorder::default();
@@ -1504,17 +1732,28 @@ mod tests {
             ..Default::default()
         });
         for f in [PlotFormat::Png, PlotFormat::Svg] {
-            assert_eq!(write_figures(&d, &rec, &config, f).unwrap().len(), 12);
+            assert_eq!(
+                write_figures(&d, &rec, &config, f, &FigureOptions::default())
+                    .unwrap()
+                    .len(),
+                FIGURE_NAMES.len()
+            );
         }
         let one = MemoryRecorder {
             samples: vec![Sample::default()],
             shifts: vec![],
         };
         assert_eq!(
-            write_figures(&d, &one, &config, PlotFormat::Png)
-                .unwrap()
-                .len(),
-            12
+            write_figures(
+                &d,
+                &one,
+                &config,
+                PlotFormat::Png,
+                &FigureOptions::default()
+            )
+            .unwrap()
+            .len(),
+            FIGURE_NAMES.len()
         );
         fs::remove_dir_all(&d).ok();
     }
@@ -1543,7 +1782,14 @@ mod tests {
             });
         }
         let d = tmpdir("close");
-        write_figures(&d, &rec, &config, PlotFormat::Svg).unwrap();
+        write_figures(
+            &d,
+            &rec,
+            &config,
+            PlotFormat::Svg,
+            &FigureOptions::default(),
+        )
+        .unwrap();
         let gear = fs::read_to_string(d.join("gear.svg")).unwrap();
         assert!(gear.contains("4→3→2→1"), "one label for the sequence");
         fs::remove_dir_all(&d).ok();
@@ -1720,7 +1966,21 @@ mod tests {
         simulate(&model, &sc, &RunOptions::default(), &mut rec).unwrap();
         let d = std::path::PathBuf::from("/tmp/atsim-plots");
         fs::create_dir_all(&d).unwrap();
-        write_figures(&d, &rec, &config, PlotFormat::Png).unwrap();
-        write_figures(&d, &rec, &config, PlotFormat::Svg).unwrap();
+        write_figures(
+            &d,
+            &rec,
+            &config,
+            PlotFormat::Png,
+            &FigureOptions::default(),
+        )
+        .unwrap();
+        write_figures(
+            &d,
+            &rec,
+            &config,
+            PlotFormat::Svg,
+            &FigureOptions::default(),
+        )
+        .unwrap();
     }
 }

@@ -826,7 +826,7 @@ mod tests {
         config.description = "<script>alert(1)</script> & \"quotes\"".into();
         for format in [PlotFormat::Png, PlotFormat::Svg] {
             let d = tmpdir(format.extension());
-            let figs = write_figures(&d, &rec, &config, format).unwrap();
+            let figs = write_figures(&d, &rec, &config, format, &Default::default()).unwrap();
             let path = d.join("report.html");
             write_report(&path, &summary, &rec, &config, &d, &figs).unwrap();
             let html = fs::read_to_string(&path).unwrap();
@@ -962,7 +962,7 @@ mod tests {
             Ok("svg") => PlotFormat::Svg,
             _ => PlotFormat::Png,
         };
-        let figs = write_figures(&d, &rec, &config, format).unwrap();
+        let figs = write_figures(&d, &rec, &config, format, &Default::default()).unwrap();
         write_report(&d.join("report.html"), &summary, &rec, &config, &d, &figs).unwrap();
     }
 }
