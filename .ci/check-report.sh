@@ -3,11 +3,14 @@
 #
 # usage: .ci/check-report.sh REPORT.html [SCREENSHOT.png]
 #
-# The report itself has no script. This check loads a copy of it with a small probe appended
-# that, on the page's load event, records on <html> how many images there are, which of them
-# failed to decode (not complete or naturalWidth 0), how many tables and how much text the page
-# shows; Chromium's --dump-dom prints the resulting DOM and the probe's attributes are checked
-# here. With a second argument it also saves a full-width screenshot (for a person to look at).
+# This check loads a copy of the report with a small probe appended that, on the page's load
+# event (after the report's own scripts ran), records on <html> how many images there are, which
+# of them failed to decode (not complete or naturalWidth 0), how many tables and how much text
+# the page shows, and how many interactive uPlot panels were drawn (their canvas elements);
+# Chromium's --dump-dom prints the resulting DOM and the probe's attributes are checked here.
+# A report with interactive plots (<div id="uplots" data-panels="N">) fails unless all N panels
+# rendered a canvas and the report's set-up script recorded no error. With a second argument it
+# also saves a full-width screenshot (for a person to look at).
 #
 # Exit status: 0 page fine, 1 page broken or empty, 2 usage, 127 no Chromium found.
 set -euo pipefail
@@ -51,6 +54,10 @@ window.addEventListener('load', function () {
   r.setAttribute('data-probe-broken', bad.join(' '));
   r.setAttribute('data-probe-tables', String(document.querySelectorAll('table').length));
   r.setAttribute('data-probe-text', String((document.body.innerText || '').trim().length));
+  var box = document.getElementById('uplots');
+  r.setAttribute('data-probe-panels', box ? box.getAttribute('data-panels') : 'none');
+  r.setAttribute('data-probe-uplots', String(document.querySelectorAll('#uplots .uplot').length));
+  r.setAttribute('data-probe-canvases', String(document.querySelectorAll('#uplots .uplot canvas').length));
   r.setAttribute('data-probe-done', 'yes');
 });
 </script>
@@ -83,6 +90,16 @@ expected_images=$({ grep -o '<img ' "$report" || true; } | wc -l)
 [[ ${text:-0} -ge 200 ]] || problem "the page shows almost no text (${text:-0} characters)"
 grep -q 'id="summary"' "$work/dom.html" || problem "no summary section"
 grep -q '<table class="summary"' "$work/dom.html" || problem "no summary table"
+panels=$(attr panels)
+uplots=$(attr uplots)
+canvases=$(attr canvases)
+if [[ -n $panels && $panels != none ]]; then
+  js_error=$({ grep -o 'data-interactive-error="[^"]*"' "$work/dom.html" || true; } | head -n 1)
+  [[ -z $js_error ]] || problem "interactive plots failed: $js_error"
+  [[ ${uplots:-0} -eq $panels ]] || problem "${uplots:-0} of $panels interactive plots rendered"
+  [[ ${canvases:-0} -ge $panels ]] || problem "${canvases:-0} canvases for $panels interactive plots"
+  grep -q "data-interactive=\"$panels\"" "$work/dom.html" || problem "the interactive set-up did not finish"
+fi
 
 if [[ -n $shot ]]; then
   if ! timeout 180 "$browser" "${flags[@]}" --window-size=1280,4000 --screenshot="$shot" \
@@ -94,4 +111,4 @@ fi
 if [[ $fail -ne 0 ]]; then
   exit 1
 fi
-echo "check-report: $report OK ($images images, $tables tables, $text characters of text)"
+echo "check-report: $report OK ($images images, $tables tables, ${uplots:-0} interactive plots, $text characters of text)"

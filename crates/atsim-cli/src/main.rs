@@ -4,6 +4,7 @@ mod check;
 mod compare;
 mod design;
 mod falsify;
+mod interactive;
 mod optimize;
 mod output;
 mod plots;
@@ -157,6 +158,7 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
         &json,
         &rec,
         l.model.config(),
+        reference.as_ref(),
         &staging.path(""),
         &figures,
     )?;

@@ -463,8 +463,6 @@ const TEXT: RGBColor = RGBColor(30, 30, 30);
 
 /// Largest number of points of the shift map's trajectory.
 const MAX_LINE_POINTS: usize = 4000;
-/// Largest number of scatter markers drawn.
-const MAX_MARKERS: usize = 3000;
 
 /// Splits `(x, y)` points into runs of finite points (lines break at NaN or infinity).
 fn finite_runs(points: impl Iterator<Item = (f64, f64)>) -> Vec<Vec<(f64, f64)>> {
@@ -1144,7 +1142,7 @@ fn shift_detail<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, ctx: &Ctx) ->
 enum Swatch {
     Line(RGBColor, bool),
     Marker(RGBColor, bool),
-    Dot(RGBColor),
+    Square(RGBColor),
 }
 
 /// A legend drawn into its own area (never over the data).
@@ -1179,10 +1177,11 @@ fn legend<DB: DrawingBackend>(
             Swatch::Marker(c, up) => {
                 area.draw(&marker((x0 + 18, cy), *c, *up))?;
             }
-            Swatch::Dot(c) => {
-                for k in 0..4 {
-                    area.draw(&Circle::new((x0 + 4 + k * 9, cy), 2, c.mix(0.6).filled()))?;
-                }
+            Swatch::Square(c) => {
+                area.draw(&Rectangle::new(
+                    [(x0 + 10, cy - 8), (x0 + 26, cy + 8)],
+                    c.filled(),
+                ))?;
             }
         }
         area.draw(&Text::new(label.clone(), (x0 + 46, y), font(17)))?;
@@ -1396,12 +1395,126 @@ fn ramp(u: f64) -> RGBColor {
     )
 }
 
+/// BSFC levels drawn when they lie in the map, g/kWh.
+const BSFC_LEVELS: &[f64] = &[
+    230.0, 240.0, 250.0, 260.0, 270.0, 280.0, 300.0, 325.0, 350.0, 400.0, 450.0, 500.0, 600.0,
+    800.0,
+];
+/// Most BSFC contour levels in one figure.
+const MAX_BSFC_LEVELS: usize = 9;
+
+/// Brake-specific fuel consumption on a grid over the fuel map's speed range and positive
+/// torques up to full load: `(speeds, torques, bsfc[i][j])` with
+///
+/// ```text
+/// BSFC(n, T) = m_f'(n, T) 3.6e6 / (T w),  w = 2 pi n / 60      g/kWh
+/// ```
+///
+/// NaN above the full-load (100 % throttle) torque and outside the fuel map.
+fn bsfc_grid(config: &VehicleConfig) -> Option<(Vec<f64>, Vec<f64>, Vec<Vec<f64>>)> {
+    let fuel = config.engine.fuel.as_ref()?;
+    let m = &fuel.rate_map_gps;
+    let torque = &config.engine.torque_map_nm;
+    let (n_lo, n_hi) = (*m.rows().first()?, *m.rows().last()?);
+    let t_hi = *m.cols().last()?;
+    let full_throttle = *torque.rows().last()?;
+    let wot = |n: f64| torque.eval(full_throttle, n);
+    let peak = (0..=100)
+        .map(|k| wot(n_lo + (n_hi - n_lo) * k as f64 / 100.0))
+        .fold(0.0_f64, f64::max)
+        .min(t_hi);
+    if !(peak > 0.0 && n_hi > n_lo) {
+        return None;
+    }
+    let (nx, ny) = (120, 80);
+    let speeds: Vec<f64> = (0..=nx)
+        .map(|i| n_lo + (n_hi - n_lo) * i as f64 / nx as f64)
+        .collect();
+    let torques: Vec<f64> = (0..=ny)
+        .map(|j| peak * (0.03 + 0.97 * j as f64 / ny as f64))
+        .collect();
+    let z = speeds
+        .iter()
+        .map(|&n| {
+            let limit = wot(n);
+            torques
+                .iter()
+                .map(|&t| {
+                    if t > limit * 1.0001 {
+                        return f64::NAN;
+                    }
+                    let w = n * std::f64::consts::PI / 30.0;
+                    let b = m.eval(n, t) * 3.6e6 / (t * w);
+                    if b.is_finite() && b > 0.0 {
+                        b
+                    } else {
+                        f64::NAN
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    Some((speeds, torques, z))
+}
+
+/// Marching squares: the segments of the `level` contour of `z` over the grid `xs` x `ys`
+/// (cells with a NaN corner are skipped; saddles are split by the cell mean).
+fn contour_segments(xs: &[f64], ys: &[f64], z: &[Vec<f64>], level: f64) -> Vec<[(f64, f64); 2]> {
+    let mut out = Vec::new();
+    for i in 0..xs.len().saturating_sub(1) {
+        for j in 0..ys.len().saturating_sub(1) {
+            // Corners counter-clockwise from (i, j).
+            let c = [
+                (xs[i], ys[j], z[i][j]),
+                (xs[i + 1], ys[j], z[i + 1][j]),
+                (xs[i + 1], ys[j + 1], z[i + 1][j + 1]),
+                (xs[i], ys[j + 1], z[i][j + 1]),
+            ];
+            if c.iter().any(|p| !p.2.is_finite()) {
+                continue;
+            }
+            let cross = |a: (f64, f64, f64), b: (f64, f64, f64)| -> Option<(f64, f64)> {
+                if (a.2 < level) == (b.2 < level) {
+                    return None;
+                }
+                let u = (level - a.2) / (b.2 - a.2);
+                Some((a.0 + u * (b.0 - a.0), a.1 + u * (b.1 - a.1)))
+            };
+            let e: Vec<(f64, f64)> = (0..4).filter_map(|k| cross(c[k], c[(k + 1) % 4])).collect();
+            match e.len() {
+                2 => out.push([e[0], e[1]]),
+                4 => {
+                    let mean = c.iter().map(|p| p.2).sum::<f64>() / 4.0;
+                    // Edges 0..3 cross in order; pair them by which side the centre is on.
+                    if (mean < level) == (c[0].2 < level) {
+                        out.push([e[0], e[3]]);
+                        out.push([e[1], e[2]]);
+                    } else {
+                        out.push([e[0], e[1]]);
+                        out.push([e[2], e[3]]);
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+    out
+}
+
+/// The engine map: full-load torque, BSFC contours from the car's fuel map (labelled in g/kWh)
+/// and the run's operating points as a density (time spent per cell, log-scaled shade).
 fn engine_map<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, ctx: &Ctx) -> DrawResult<DB> {
-    let body = titled(
-        root,
-        &format!("Engine torque map and operating points — {}", ctx.name),
-    )?;
-    let (plot, side) = body.split_horizontally(SINGLE_SIZE.0 - 200);
+    let bsfc = bsfc_grid(ctx.config);
+    let title = if bsfc.is_some() {
+        format!(
+            "Engine map: BSFC [g/kWh] and operating points — {}",
+            ctx.name
+        )
+    } else {
+        format!("Engine torque map and operating points — {}", ctx.name)
+    };
+    let body = titled(root, &title)?;
+    let (plot, side) = body.split_horizontally(SINGLE_SIZE.0 - 220);
     let map = &ctx.config.engine.torque_map_nm;
     let rows = map.rows();
     let cols = map.cols();
@@ -1417,6 +1530,7 @@ fn engine_map<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, ctx: &Ctx) -> D
         false,
         0.03,
     );
+    let x_lo = x_lo.max(0.0);
     let map_vals = (0..rows.len()).flat_map(|i| (0..cols.len()).map(move |j| map.at(i, j)));
     let (y_lo, y_hi) = value_range(map_vals.chain(op.iter().map(|p| p.1)), true, 0.05);
     let mut chart = ChartBuilder::on(&plot)
@@ -1424,7 +1538,7 @@ fn engine_map<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, ctx: &Ctx) -> D
         .margin_right(20)
         .x_label_area_size(70)
         .y_label_area_size(100)
-        .build_cartesian_2d(x_lo.max(0.0)..x_hi, y_lo..y_hi)?;
+        .build_cartesian_2d(x_lo..x_hi, y_lo..y_hi)?;
     chart
         .configure_mesh()
         .light_line_style(GRID)
@@ -1438,15 +1552,128 @@ fn engine_map<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, ctx: &Ctx) -> D
         .x_label_formatter(&tick)
         .y_label_formatter(&tick)
         .draw()?;
+
+    // Operating points: time per cell of a 90 x 60 grid, shaded by log(1 + count).
+    let mut items = Vec::new();
+    let (nx, ny) = (90usize, 60usize);
+    let mut counts = vec![0u32; nx * ny];
+    for &(n, t) in &op {
+        let i = ((n - x_lo) / (x_hi - x_lo) * nx as f64).floor();
+        let j = ((t - y_lo) / (y_hi - y_lo) * ny as f64).floor();
+        if (0.0..nx as f64).contains(&i) && (0.0..ny as f64).contains(&j) {
+            counts[i as usize * ny + j as usize] += 1;
+        }
+    }
+    let top = counts.iter().copied().max().unwrap_or(0);
+    if top > 0 {
+        let scale = (1.0 + top as f64).ln();
+        let (dx, dy) = ((x_hi - x_lo) / nx as f64, (y_hi - y_lo) / ny as f64);
+        chart.draw_series(
+            counts
+                .iter()
+                .enumerate()
+                .filter(|(_, &c)| c > 0)
+                .map(|(k, &c)| {
+                    let (i, j) = ((k / ny) as f64, (k % ny) as f64);
+                    let u = (1.0 + c as f64).ln() / scale;
+                    let shade = density_color(u);
+                    Rectangle::new(
+                        [
+                            (x_lo + i * dx, y_lo + j * dy),
+                            (x_lo + (i + 1.0) * dx, y_lo + (j + 1.0) * dy),
+                        ],
+                        shade.filled(),
+                    )
+                }),
+        )?;
+        items.push((
+            "operating points,".to_string(),
+            Swatch::Square(density_color(0.15)),
+        ));
+        items.push((
+            "time per cell (log)".to_string(),
+            Swatch::Square(density_color(1.0)),
+        ));
+    }
     if y_lo < 0.0 && y_hi > 0.0 {
         chart.draw_series(LineSeries::new(
-            [(x_lo.max(0.0), 0.0), (x_hi, 0.0)],
+            [(x_lo, 0.0), (x_hi, 0.0)],
             RGBColor(160, 160, 160).stroke_width(1),
         ))?;
     }
-    let mut items = Vec::new();
+
+    // BSFC contours with their labels.
+    if let Some((xs, ys, z)) = &bsfc {
+        let best = z
+            .iter()
+            .flatten()
+            .copied()
+            .filter(|v| v.is_finite())
+            .fold(f64::INFINITY, f64::min);
+        let levels: Vec<f64> = BSFC_LEVELS
+            .iter()
+            .copied()
+            .filter(|&l| l > best)
+            .take(MAX_BSFC_LEVELS)
+            .collect();
+        let color = RGBColor(70, 70, 70);
+        let label_font = font(14).pos(Pos::new(HPos::Center, VPos::Center));
+        for &level in &levels {
+            let segs = contour_segments(xs, ys, z, level);
+            if segs.is_empty() {
+                continue;
+            }
+            chart.draw_series(
+                segs.iter()
+                    .map(|s| PathElement::new(vec![s[0], s[1]], color.stroke_width(1))),
+            )?;
+            // The label: on the segment nearest the middle of this contour's speed range, in its
+            // lower half of torques (clear of the full-load line).
+            let mid = |s: &[(f64, f64); 2]| ((s[0].0 + s[1].0) / 2.0, (s[0].1 + s[1].1) / 2.0);
+            let (t_min, t_max) = segs
+                .iter()
+                .map(|s| mid(s).1)
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |a, t| {
+                    (a.0.min(t), a.1.max(t))
+                });
+            let target_t = t_min + 0.35 * (t_max - t_min);
+            let n_mid = segs.iter().map(|s| mid(s).0).sum::<f64>() / segs.len() as f64;
+            let p = segs
+                .iter()
+                .map(mid)
+                .min_by(|a, b| {
+                    let d = |p: &(f64, f64)| {
+                        ((p.0 - n_mid) / (x_hi - x_lo)).abs()
+                            + ((p.1 - target_t) / (y_hi - y_lo)).abs()
+                    };
+                    d(a).total_cmp(&d(b))
+                })
+                .unwrap_or((n_mid, target_t));
+            let text = fmt_num(level);
+            let (tw, th) = plot
+                .estimate_text_size(&text, &label_font)
+                .map(|(w, h)| (w as i32, h as i32))
+                .unwrap_or((24, 14));
+            chart.draw_series(std::iter::once(
+                EmptyElement::at(p)
+                    + Rectangle::new(
+                        [(-tw / 2 - 3, -th / 2 - 2), (tw / 2 + 3, th / 2 + 2)],
+                        WHITE.mix(0.85).filled(),
+                    )
+                    + Text::new(text, (0, 0), label_font.clone()),
+            ))?;
+        }
+        if !levels.is_empty() {
+            items.push(("BSFC [g/kWh]".to_string(), Swatch::Line(color, false)));
+        }
+    }
+
+    // Torque lines per throttle (thin where the BSFC contours are drawn).
+    let width = if bsfc.is_some() { 1 } else { 2 };
     let nr = rows.len();
+    let mut lines = Vec::new();
     for (i, &thr) in rows.iter().enumerate() {
+        let full = i + 1 == nr;
         let c = ramp(if nr > 1 {
             i as f64 / (nr - 1) as f64
         } else {
@@ -1454,23 +1681,32 @@ fn engine_map<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, ctx: &Ctx) -> D
         });
         let pts = (0..cols.len()).map(|j| (cols[j], map.at(i, j)));
         for run in finite_runs(pts) {
-            chart.draw_series(LineSeries::new(run.clone(), c.stroke_width(2)))?;
-            chart.draw_series(run.into_iter().map(|p| Circle::new(p, 3, c.filled())))?;
+            let w = if full { 3 } else { width };
+            chart.draw_series(LineSeries::new(run.clone(), c.stroke_width(w)))?;
+            if bsfc.is_none() {
+                chart.draw_series(run.into_iter().map(|p| Circle::new(p, 3, c.filled())))?;
+            }
         }
-        items.push((format!("{} %", fmt_num(thr)), Swatch::Line(c, false)));
+        lines.push((
+            format!("{} % throttle", fmt_num(thr)),
+            Swatch::Line(c, false),
+        ));
     }
     // Highest throttle first, as the lines lie in the plot.
-    items.reverse();
-    let op_color = RGBColor(0, 0, 0);
-    chart.draw_series(
-        thin(&op, MAX_MARKERS)
-            .into_iter()
-            .map(|p| Circle::new(p, 2, op_color.mix(0.3).filled())),
-    )?;
-    if !op.is_empty() {
-        items.push(("operating points".into(), Swatch::Dot(op_color)));
-    }
-    legend(&side, "throttle", &items, 20)
+    lines.reverse();
+    items.extend(lines);
+    legend(&side, "engine map", &items, 20)
+}
+
+/// Shade of the operating-point density, `u` in 0..1 (light to dark purple).
+fn density_color(u: f64) -> RGBColor {
+    let u = if u.is_finite() {
+        u.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let mix = |a: f64, b: f64| (a + u * (b - a)).round() as u8;
+    RGBColor(mix(222.0, 63.0), mix(214.0, 0.0), mix(240.0, 125.0))
 }
 
 /// A short number: integers without decimals, else up to 3 significant decimals.
@@ -1950,6 +2186,49 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn contours_of_a_paraboloid_are_circles() {
+        let g: Vec<f64> = (0..=60).map(|i| -1.5 + 3.0 * i as f64 / 60.0).collect();
+        let z: Vec<Vec<f64>> = g
+            .iter()
+            .map(|&x| g.iter().map(|&y| x * x + y * y).collect())
+            .collect();
+        let segs = contour_segments(&g, &g, &z, 1.0);
+        assert!(segs.len() > 50);
+        for s in &segs {
+            for p in s {
+                let r = (p.0 * p.0 + p.1 * p.1).sqrt();
+                assert!((r - 1.0).abs() < 0.01, "{p:?} at radius {r}");
+            }
+        }
+        // NaN cells are left out.
+        let mut holed = z.clone();
+        for row in holed.iter_mut().take(30) {
+            row.fill(f64::NAN);
+        }
+        let half = contour_segments(&g, &g, &holed, 1.0);
+        assert!(half.len() < segs.len() && half.iter().all(|s| s[0].0 >= 0.0 && s[1].0 >= 0.0));
+    }
+
+    #[test]
+    fn bsfc_of_the_compact_car() {
+        let (n, t, z) = bsfc_grid(&atsim::preset::compact()).unwrap();
+        let (mut best, mut at) = (f64::INFINITY, (0.0, 0.0));
+        for (i, row) in z.iter().enumerate() {
+            for (j, &b) in row.iter().enumerate() {
+                if b < best {
+                    best = b;
+                    at = (n[i], t[j]);
+                }
+            }
+        }
+        // ADVISOR FC_SI95 (Saturn 1.9 L): best about 250 g/kWh at mid speed and high load.
+        assert!((230.0..275.0).contains(&best), "best BSFC {best} at {at:?}");
+        assert!((1500.0..4500.0).contains(&at.0) && at.1 > 60.0, "{at:?}");
+        // Nothing above full load; no fuel map, no contours.
+        assert!(bsfc_grid(&atsim::preset::seed()).is_none());
     }
 
     /// Writes every figure of the full passing run to /tmp/atsim-plots for viewing.

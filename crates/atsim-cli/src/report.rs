@@ -1,9 +1,10 @@
-//! `report.html`: one self-contained page per run — the summary, the shift table, the energy
-//! audit as a table and a bar chart, every figure and the full parameter set (TOML).
+//! `report.html`: one self-contained page per run — the summary (tables of named values with
+//! units), the shift table, the energy audit as a table and a bar chart, interactive time plots
+//! ([`crate::interactive`]), every figure and the full parameter set (TOML).
 //!
 //! Nothing is fetched: the style sheet is inline, figures are embedded as `data:` URIs (PNG and
-//! SVG alike, base64), the bar chart is inline SVG, and the page has no script. It opens from the
-//! file alone in any browser.
+//! SVG alike, base64), the bar chart is inline SVG, the plotting library and the samples are
+//! inline scripts. It opens from the file alone in any browser, offline.
 
 use std::fmt::Write as _;
 use std::fs;
@@ -14,19 +15,23 @@ use atsim::simulation::MemoryRecorder;
 use atsim::VehicleConfig;
 use serde_json::Value;
 
+use crate::reference::Reference;
+
 /// Writes the report of a run to `path`.
 ///
-/// `summary_json` is the run's `summary.json` value; `figures` are file names inside
-/// `figures_dir` (as [`crate::plots::write_figures`] returns them), embedded in that order.
+/// `summary_json` is the run's `summary.json` value; `reference` the drive cycle of a cycle run;
+/// `figures` are file names inside `figures_dir` (as [`crate::plots::write_figures`] returns
+/// them), embedded in that order.
 pub fn write_report(
     path: &Path,
     summary_json: &Value,
     rec: &MemoryRecorder,
     config: &VehicleConfig,
+    reference: Option<&Reference>,
     figures_dir: &Path,
     figures: &[String],
 ) -> Result<()> {
-    let html = render_report(summary_json, rec, config, figures_dir, figures)?;
+    let html = render_report(summary_json, rec, config, reference, figures_dir, figures)?;
     fs::write(path, html).with_context(|| format!("cannot write {}", path.display()))
 }
 
@@ -35,6 +40,7 @@ pub fn render_report(
     summary_json: &Value,
     rec: &MemoryRecorder,
     config: &VehicleConfig,
+    reference: Option<&Reference>,
     figures_dir: &Path,
     figures: &[String],
 ) -> Result<String> {
@@ -52,7 +58,8 @@ pub fn render_report(
          <title>{t}</title>\n<style>\n{CSS}</style>\n</head>\n<body>\n<main>\n<h1>{t}</h1>\n\
          <p class=\"lead\">{d}</p>\n\
          <nav><a href=\"#summary\">Summary</a> · <a href=\"#shifts\">Shifts</a> · \
-         <a href=\"#energy\">Energy audit</a> · <a href=\"#figures\">Figures</a> · \
+         <a href=\"#energy\">Energy audit</a> · <a href=\"#interactive\">Time plots</a> · \
+         <a href=\"#figures\">Figures</a> · \
          <a href=\"#parameters\">Parameters</a></nav>\n",
         t = esc(&title),
         d = esc(&config.description),
@@ -61,12 +68,15 @@ pub fn render_report(
     summary_section(&mut h, summary_json);
     shift_section(&mut h, rec);
     energy_section(&mut h, summary_json.get("energy"));
+    crate::interactive::section(&mut h, rec, reference);
     figure_section(&mut h, figures_dir, figures)?;
     parameter_section(&mut h, config);
 
     let _ = write!(
         h,
-        "<footer>Written by atsim {}. This page is self-contained: it loads nothing.</footer>\n\
+        "<footer>Written by atsim {}. This page is self-contained: it loads nothing. \
+         Interactive plots: uPlot 1.6.32 by Leon Sorokin, MIT licence (inlined with its \
+         notice).</footer>\n\
          </main>\n</body>\n</html>\n",
         esc(env!("CARGO_PKG_VERSION"))
     );
@@ -87,10 +97,13 @@ table { border-collapse: collapse; margin: 6px 0; font-size: 14px; }
 th, td { border: 1px solid #d6d9dd; padding: 4px 10px; text-align: left; overflow-wrap: anywhere; }
 h3 { font-size: 17px; margin: 20px 0 6px; }
 h4 { font-size: 15px; margin: 14px 0 4px; }
-table.summary td:first-child { max-width: 360px; }
+table.summary td:first-child { min-width: 180px; max-width: 360px; }
+table.summary td:nth-child(2) { max-width: 520px; }
 table.summary td:nth-child(3) { color: #555; white-space: nowrap; }
-table.summary td:nth-child(4) code { color: #777; font-size: 12px; }
+table.summary td:nth-child(4) code { color: #777; font-size: 12px; white-space: nowrap; }
 .scroll { max-height: 340px; overflow: auto; display: inline-block; border: 1px solid #e2e4e8; }
+.scroll.tall { max-height: 560px; }
+.scroll table { margin: 0; }
 th { background: #eef1f4; font-weight: 600; }
 tr:nth-child(even) td { background: #fafbfc; }
 td.num { text-align: right; font-variant-numeric: tabular-nums;
@@ -461,6 +474,10 @@ fn shift_section(h: &mut String, rec: &MemoryRecorder) {
         h.push_str("<p class=\"note\">The run made no gear change.</p>\n</section>\n");
         return;
     }
+    let scroll = rec.shifts.len() > SHIFT_SCROLL_ROWS;
+    if scroll {
+        h.push_str("<div class=\"scroll tall\">");
+    }
     h.push_str(
         "<table class=\"shifts\">\n<tr><th>#</th><th>time [s]</th><th>shift</th>\
          <th>vehicle speed [km/h]</th><th>vehicle speed [m/s]</th><th>throttle [%]</th>\
@@ -489,8 +506,15 @@ fn shift_section(h: &mut String, rec: &MemoryRecorder) {
             num(e.peak_jerk_mps3),
         );
     }
-    h.push_str("</table>\n</section>\n");
+    h.push_str("</table>\n");
+    if scroll {
+        h.push_str("</div>\n");
+    }
+    h.push_str("</section>\n");
 }
+
+/// Shift-table rows above which the table scrolls in a box of its own.
+const SHIFT_SCROLL_ROWS: usize = 20;
 
 /// A time on a k * period grid without its last-bit noise.
 fn tidy(t: f64) -> f64 {
@@ -828,7 +852,7 @@ mod tests {
             let d = tmpdir(format.extension());
             let figs = write_figures(&d, &rec, &config, format, &Default::default()).unwrap();
             let path = d.join("report.html");
-            write_report(&path, &summary, &rec, &config, &d, &figs).unwrap();
+            write_report(&path, &summary, &rec, &config, None, &d, &figs).unwrap();
             let html = fs::read_to_string(&path).unwrap();
             assert!(html.starts_with("<!DOCTYPE html>"));
             assert!(html.trim_end().ends_with("</html>"));
@@ -858,7 +882,9 @@ mod tests {
             // Parameters, escaped.
             assert!(html.contains("final_drive_ratio = 3.07"));
             assert!(html.contains("&lt;script&gt;alert(1)&lt;/script&gt; &amp; "));
-            assert!(!html.contains("<script"));
+            // Only the interactive plots' three scripts (data, library, set-up).
+            assert_eq!(html.matches("<script").count(), 3);
+            assert!(html.contains("<div id=\"uplots\" data-panels=\"9\">"));
             // Nothing fetched.
             assert!(!html.contains("http://") && !html.contains("https://"));
             assert!(!html.contains(" src=\"http") && !html.contains("url("));
@@ -872,18 +898,18 @@ mod tests {
         let config = atsim::preset::seed();
         let rec = MemoryRecorder::default();
         let path = d.join("report.html");
-        write_report(&path, &Value::Null, &rec, &config, &d, &[]).unwrap();
+        write_report(&path, &Value::Null, &rec, &config, None, &d, &[]).unwrap();
         let html = fs::read_to_string(&path).unwrap();
         assert!(html.contains("made no gear change"));
         assert!(html.contains("No energy audit available"));
         assert!(html.contains("No figures were written"));
         // A NaN (null in JSON) energy term and an unknown figure type.
         let summary = serde_json::json!({"energy": {"engine_work_j": null, "kinetic_j": 1.0}});
-        let html = render_report(&summary, &rec, &config, &d, &[]).unwrap();
+        let html = render_report(&summary, &rec, &config, None, &d, &[]).unwrap();
         assert!(html.contains("<code>kinetic_j</code>"));
         fs::write(d.join("x.gif"), b"GIF89a").unwrap();
-        assert!(render_report(&summary, &rec, &config, &d, &["x.gif".into()]).is_err());
-        assert!(render_report(&summary, &rec, &config, &d, &["missing.png".into()]).is_err());
+        assert!(render_report(&summary, &rec, &config, None, &d, &["x.gif".into()]).is_err());
+        assert!(render_report(&summary, &rec, &config, None, &d, &["missing.png".into()]).is_err());
         fs::remove_dir_all(&d).ok();
     }
 
@@ -904,7 +930,7 @@ mod tests {
                      "ftp75_weighted_l_per_100km": 6.80},
             "energy": {"engine_work_j": 1.0},
         });
-        let html = render_report(&summary, &rec, &config, Path::new("."), &[]).unwrap();
+        let html = render_report(&summary, &rec, &config, None, Path::new("."), &[]).unwrap();
         let sec = &html[html.find("id=\"summary\"").unwrap()..html.find("id=\"shifts\"").unwrap()];
         // No raw JSON, no wide cells.
         assert!(
@@ -963,6 +989,15 @@ mod tests {
             _ => PlotFormat::Png,
         };
         let figs = write_figures(&d, &rec, &config, format, &Default::default()).unwrap();
-        write_report(&d.join("report.html"), &summary, &rec, &config, &d, &figs).unwrap();
+        write_report(
+            &d.join("report.html"),
+            &summary,
+            &rec,
+            &config,
+            None,
+            &d,
+            &figs,
+        )
+        .unwrap();
     }
 }
