@@ -9,7 +9,8 @@
 # the page shows, and how many interactive uPlot panels were drawn (their canvas elements);
 # Chromium's --dump-dom prints the resulting DOM and the probe's attributes are checked here.
 # A report with interactive plots (<div id="uplots" data-panels="N">) fails unless all N panels
-# rendered a canvas and the report's set-up script recorded no error. With a second argument it
+# rendered a canvas, the report's set-up script recorded no error and zooming the first panel
+# zooms the last one to the same time span. With a second argument it
 # also saves a full-width screenshot (for a person to look at).
 #
 # Exit status: 0 page fine, 1 page broken or empty, 2 usage, 127 no Chromium found.
@@ -58,6 +59,18 @@ window.addEventListener('load', function () {
   r.setAttribute('data-probe-panels', box ? box.getAttribute('data-panels') : 'none');
   r.setAttribute('data-probe-uplots', String(document.querySelectorAll('#uplots .uplot').length));
   r.setAttribute('data-probe-canvases', String(document.querySelectorAll('#uplots .uplot canvas').length));
+  // Linked zoom: zooming the first panel must zoom the last one to the same span.
+  var P = window.atsimPlots || [];
+  if (P.length > 1) {
+    var x = P[0].scales.x, lo = x.min + 0.25 * (x.max - x.min), hi = x.min + 0.5 * (x.max - x.min);
+    P[0].setScale('x', { min: lo, max: hi });
+    // uPlot commits scale changes asynchronously.
+    setTimeout(function () {
+      var y = P[P.length - 1].scales.x;
+      var ok = Math.abs(y.min - lo) < 1e-6 * (1 + Math.abs(lo)) && Math.abs(y.max - hi) < 1e-6 * (1 + Math.abs(hi));
+      r.setAttribute('data-probe-linked', ok ? 'yes' : 'no: ' + y.min + '..' + y.max + ' for ' + lo + '..' + hi);
+    }, 300);
+  }
   r.setAttribute('data-probe-done', 'yes');
 });
 </script>
@@ -99,6 +112,9 @@ if [[ -n $panels && $panels != none ]]; then
   [[ ${uplots:-0} -eq $panels ]] || problem "${uplots:-0} of $panels interactive plots rendered"
   [[ ${canvases:-0} -ge $panels ]] || problem "${canvases:-0} canvases for $panels interactive plots"
   grep -q "data-interactive=\"$panels\"" "$work/dom.html" || problem "the interactive set-up did not finish"
+  if [[ $panels -gt 1 ]]; then
+    [[ $(attr linked) == yes ]] || problem "zooming one interactive plot does not zoom the others"
+  fi
 fi
 
 if [[ -n $shot ]]; then

@@ -288,7 +288,8 @@ const PANEL_CSS: &str = "\
 ";
 
 /// Draws the panels from the inline JSON; records on `<html>` how many were drawn
-/// (`data-interactive`) or why none could be (`data-interactive-error`).
+/// (`data-interactive`) or why none could be (`data-interactive-error`). The uPlot instances are
+/// `window.atsimPlots` (for the page's checks and the curious).
 const INIT_JS: &str = r#"(function () {
   var root = document.documentElement;
   var box = document.getElementById('uplots');
@@ -342,6 +343,7 @@ const INIT_JS: &str = r#"(function () {
         plots.forEach(function (u) { u.setSize({ width: width(), height: 210 }); });
       }, 100);
     });
+    window.atsimPlots = plots;
     root.setAttribute('data-interactive', String(plots.length));
   } catch (e) {
     root.setAttribute('data-interactive-error', String(e));
