@@ -246,6 +246,13 @@ fn panels(rec: &MemoryRecorder, reference: Option<&Reference>) -> Vec<Panel> {
             s.fuel_rate_gps
         }),
     ]
+    .into_iter()
+    // Flat zero panels are left out: a run that never braked, a car without a fuel model.
+    .filter(|p| {
+        !matches!(p.title, "Brake" | "Fuel rate")
+            || p.series[0].y.iter().any(|y| y.is_some_and(|v| v != 0.0))
+    })
+    .collect()
 }
 
 /// Writes the interactive section (`<section id="interactive">`) of a run into `h`.
@@ -426,6 +433,8 @@ mod tests {
                 gear: 1 + k % 3,
                 vehicle_speed_kmh: (k % 100) as f64,
                 engine_speed_rpm: if k == 7777 { 9999.0 } else { 1000.0 },
+                brake_nm: (k % 7) as f64,
+                fuel_rate_gps: 0.5,
                 ..Default::default()
             });
         }
@@ -460,6 +469,14 @@ mod tests {
         assert!(speed.as_array().unwrap().iter().any(|y| y == 9999.0));
         assert_eq!(panels[4]["band"], serde_json::json!([3, 4]));
         assert_eq!(panels[4]["series"].as_array().unwrap().len(), 4);
+        // Never braked, no fuel: those two panels are left out.
+        for x in &mut rec.samples {
+            x.brake_nm = 0.0;
+            x.fuel_rate_gps = 0.0;
+        }
+        let mut h = String::new();
+        section(&mut h, &rec, None);
+        assert!(h.contains("data-panels=\"7\"") && !h.contains("\"Brake\""));
         // No run, no plots.
         let mut h = String::new();
         section(&mut h, &MemoryRecorder::default(), None);

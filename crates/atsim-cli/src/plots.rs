@@ -956,16 +956,27 @@ where
     Ok(())
 }
 
+/// Whether the overview shows `sig`: always, except the brake of a run that never braked and the
+/// fuel rate of a car without a fuel model (flat zero panels).
+fn in_overview(ctx: &Ctx, sig: &Signal) -> bool {
+    match sig.title {
+        "Brake" => ctx.rec.samples.iter().any(|s| s.brake_nm != 0.0),
+        "Fuel rate" => ctx.config.engine.fuel.is_some(),
+        _ => true,
+    }
+}
+
 fn overview<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, ctx: &Ctx) -> DrawResult<DB> {
     let title_h = TITLE_H;
     let body = titled(root, &format!("Run overview — {}", ctx.name))?;
-    let n = SIGNALS.len() as u32;
+    let shown: Vec<&Signal> = SIGNALS.iter().filter(|s| in_overview(ctx, s)).collect();
+    let n = shown.len() as u32;
     let x_area = 70;
     let panel_h = (OVERVIEW_SIZE.1 - title_h - x_area) / n;
     let breaks: Vec<u32> = (1..n).map(|i| i * panel_h).collect();
     let panels = body.split_by_breakpoints::<u32, u32, _, _>([] as [u32; 0], breaks);
-    for (i, (panel, sig)) in panels.iter().zip(SIGNALS.iter()).enumerate() {
-        let last = i + 1 == SIGNALS.len();
+    for (i, (panel, sig)) in panels.iter().zip(shown.iter()).enumerate() {
+        let last = i + 1 == shown.len();
         let opts = PanelOpts {
             caption: None,
             x_labels: last,

@@ -884,7 +884,8 @@ mod tests {
             assert!(html.contains("&lt;script&gt;alert(1)&lt;/script&gt; &amp; "));
             // Only the interactive plots' three scripts (data, library, set-up).
             assert_eq!(html.matches("<script").count(), 3);
-            assert!(html.contains("<div id=\"uplots\" data-panels=\"9\">"));
+            // Seven panels: the seed car has no fuel model and this run does not brake.
+            assert!(html.contains("<div id=\"uplots\" data-panels=\"7\">"));
             // Nothing fetched.
             assert!(!html.contains("http://") && !html.contains("https://"));
             assert!(!html.contains(" src=\"http") && !html.contains("url("));
