@@ -1406,6 +1406,9 @@ fn ramp(u: f64) -> RGBColor {
     )
 }
 
+/// Values on a grid: `(xs, ys, z[i][j])` at `(xs[i], ys[j])`.
+type Grid = (Vec<f64>, Vec<f64>, Vec<Vec<f64>>);
+
 /// BSFC levels drawn when they lie in the map, g/kWh.
 const BSFC_LEVELS: &[f64] = &[
     230.0, 240.0, 250.0, 260.0, 270.0, 280.0, 300.0, 325.0, 350.0, 400.0, 450.0, 500.0, 600.0,
@@ -1422,7 +1425,7 @@ const MAX_BSFC_LEVELS: usize = 9;
 /// ```
 ///
 /// NaN above the full-load (100 % throttle) torque and outside the fuel map.
-fn bsfc_grid(config: &VehicleConfig) -> Option<(Vec<f64>, Vec<f64>, Vec<Vec<f64>>)> {
+fn bsfc_grid(config: &VehicleConfig) -> Option<Grid> {
     let fuel = config.engine.fuel.as_ref()?;
     let m = &fuel.rate_map_gps;
     let torque = &config.engine.torque_map_nm;
