@@ -9,8 +9,8 @@
 # the page shows, and how many interactive uPlot panels were drawn (their canvas elements);
 # Chromium's --dump-dom prints the resulting DOM and the probe's attributes are checked here.
 # A report with interactive plots (<div id="uplots" data-panels="N">) fails unless all N panels
-# rendered a canvas, the report's set-up script recorded no error and zooming the first panel
-# zooms the last one to the same time span. With a second argument it
+# rendered a canvas, the report's set-up script recorded no error, a drag across the first panel
+# zooms every panel to the same time span and a double-click zooms them out again. With a second argument it
 # also saves a full-width screenshot (for a person to look at).
 #
 # Exit status: 0 page fine, 1 page broken or empty, 2 usage, 127 no Chromium found.
@@ -59,17 +59,39 @@ window.addEventListener('load', function () {
   r.setAttribute('data-probe-panels', box ? box.getAttribute('data-panels') : 'none');
   r.setAttribute('data-probe-uplots', String(document.querySelectorAll('#uplots .uplot').length));
   r.setAttribute('data-probe-canvases', String(document.querySelectorAll('#uplots .uplot canvas').length));
-  // Linked zoom: zooming the first panel must zoom the last one to the same span.
+  // Linked zoom, as a person does it: drag across the first panel (from 100 px to 300 px),
+  // then every panel must show the same zoomed span; a double-click must zoom all out again.
   var P = window.atsimPlots || [];
   if (P.length > 1) {
-    var x = P[0].scales.x, lo = x.min + 0.25 * (x.max - x.min), hi = x.min + 0.5 * (x.max - x.min);
-    P[0].setScale('x', { min: lo, max: hi });
-    // uPlot commits scale changes asynchronously.
-    setTimeout(function () {
-      var y = P[P.length - 1].scales.x;
-      var ok = Math.abs(y.min - lo) < 1e-6 * (1 + Math.abs(lo)) && Math.abs(y.max - hi) < 1e-6 * (1 + Math.abs(hi));
-      r.setAttribute('data-probe-linked', ok ? 'yes' : 'no: ' + y.min + '..' + y.max + ' for ' + lo + '..' + hi);
-    }, 300);
+    var over = document.querySelector('#uplots .u-over'), rect = over.getBoundingClientRect();
+    var ev = function (type, x, target) {
+      (target || over).dispatchEvent(new MouseEvent(type, { clientX: rect.left + x, clientY: rect.top + 20,
+        movementX: 5, movementY: 0, bubbles: true, view: window, button: 0, buttons: 1 }));
+    };
+    var span = function (u) { return [u.scales.x.min, u.scales.x.max]; };
+    var same = function (a, b) { return Math.abs(a[0] - b[0]) < 1e-6 && Math.abs(a[1] - b[1]) < 1e-6; };
+    var full = span(P[0]), zoomed = null, linked = false;
+    // uPlot handles the mouse asynchronously: one step every 50 ms.
+    var steps = [
+      function () { ev('mouseenter', 100); ev('mousemove', 100); },
+      function () { ev('mousedown', 100); },
+      function () { ev('mousemove', 200); },
+      function () { ev('mousemove', 300); },
+      function () { ev('mouseup', 300, document); },
+      function () {
+        zoomed = span(P[0]);
+        linked = P.every(function (u) { return same(span(u), zoomed); });
+        ev('dblclick', 150);
+      },
+      function () {
+        var narrower = zoomed[1] - zoomed[0] < 0.9 * (full[1] - full[0]);
+        var reset = P.every(function (u) { return same(span(u), full); });
+        r.setAttribute('data-probe-zoom', narrower && reset ? 'yes' : 'no');
+        r.setAttribute('data-probe-linked', linked ? 'yes' : 'no');
+      }
+    ];
+    var k = 0;
+    (function next() { steps[k++](); if (k < steps.length) { setTimeout(next, 50); } })();
   }
   r.setAttribute('data-probe-done', 'yes');
 });
@@ -113,6 +135,7 @@ if [[ -n $panels && $panels != none ]]; then
   [[ ${canvases:-0} -ge $panels ]] || problem "${canvases:-0} canvases for $panels interactive plots"
   grep -q "data-interactive=\"$panels\"" "$work/dom.html" || problem "the interactive set-up did not finish"
   if [[ $panels -gt 1 ]]; then
+    [[ $(attr zoom) == yes ]] || problem "dragging across an interactive plot does not zoom it, or a double-click does not zoom out"
     [[ $(attr linked) == yes ]] || problem "zooming one interactive plot does not zoom the others"
   fi
 fi

@@ -303,7 +303,6 @@ const INIT_JS: &str = r#"(function () {
   try {
     var data = JSON.parse(document.getElementById('uplot-data').textContent);
     var plots = [];
-    var syncing = false;
     var width = function () { return Math.max(360, Math.min(box.clientWidth || 1200, 1210)); };
     data.panels.forEach(function (p, k) {
       var el = document.createElement('div');
@@ -320,22 +319,13 @@ const INIT_JS: &str = r#"(function () {
         width: width(),
         height: 210,
         scales: { x: { time: false } },
+        // One sync key: the cursor, the drag selection and so the zoom are shared.
         cursor: { sync: { key: 'atsim' }, drag: { x: true, y: false } },
         axes: [
           { label: k + 1 === data.panels.length ? 'time [s]' : '', size: k + 1 === data.panels.length ? 50 : 30 },
           { label: p.y, size: 70 }
         ],
-        series: series,
-        hooks: {
-          setScale: [function (u, key) {
-            if (key !== 'x' || syncing) { return; }
-            syncing = true;
-            plots.forEach(function (o) {
-              if (o !== u) { o.setScale('x', { min: u.scales.x.min, max: u.scales.x.max }); }
-            });
-            syncing = false;
-          }]
-        }
+        series: series
       };
       if (p.band) {
         opts.bands = [{ series: p.band, fill: 'rgba(44, 160, 44, 0.18)' }];
