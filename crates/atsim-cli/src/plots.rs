@@ -2131,6 +2131,18 @@ mod tests {
         );
         // Contiguous: no stray pixels apart from the band.
         assert_eq!(rows.len(), rows[rows.len() - 1] - rows[0] + 1);
+        // In the overview the throttle stays inside its own (first) panel.
+        let png = render(&ctx, Figure::Overview, PlotFormat::Png).unwrap();
+        let shown = SIGNALS.iter().filter(|s| in_overview(&ctx, s)).count() as u32;
+        let panel_h = (OVERVIEW_SIZE.1 - TITLE_H - 70) / shown;
+        let rows = rows_with(&png, color);
+        assert!(!rows.is_empty());
+        assert!(
+            rows[rows.len() - 1] < (TITLE_H + panel_h) as usize,
+            "throttle drawn down to row {} (its panel ends at {})",
+            rows[rows.len() - 1],
+            TITLE_H + panel_h
+        );
     }
 
     /// Property: for random lines and widths, every pixel column keeps its minimum and maximum,
