@@ -538,10 +538,11 @@ pub fn decimate_columns(
 
 /// Draws a time line into `chart`, decimated per pixel column ([`decimate_columns`]).
 ///
-/// Bitmaps get each segment as its own path: plotters turns a thick path into one polygon with
-/// mitred joins, and a long line that reverses direction every pixel (any signal with more
-/// samples than columns) then fills spikes far outside the data. A two-point path is a plain
-/// rectangle and stays within half the stroke width of its points. SVG gets one polyline.
+/// Bitmaps get each segment as its own path: plotters turns a thick path into one outline
+/// polygon with mitred joins, and for a line that reverses direction at nearly every pixel (any
+/// signal with more samples than columns, decimated or not) that polygon folds over itself and
+/// fills spikes far outside the data. A two-point path is a plain rectangle and stays within
+/// half the stroke width of its points. SVG gets one polyline.
 fn draw_trace<DB, X, Y>(
     chart: &mut ChartContext<'_, DB, Cartesian2d<X, Y>>,
     ctx: &Ctx,
