@@ -1602,11 +1602,11 @@ fn engine_map<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, ctx: &Ctx) -> D
                 }),
         )?;
         items.push((
-            "operating points,".to_string(),
+            "run: brief stay".to_string(),
             Swatch::Square(density_color(0.15)),
         ));
         items.push((
-            "time per cell (log)".to_string(),
+            "run: long stay".to_string(),
             Swatch::Square(density_color(1.0)),
         ));
     }
