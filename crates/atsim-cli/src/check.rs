@@ -11,7 +11,7 @@
 use anyhow::{anyhow, bail, Result};
 use atsim::analysis::stl::{Formula, Robustness, BUILTIN_NAMES};
 use atsim::falsify::TraceRecorder;
-use atsim::simulation::{simulate, RunOptions};
+use atsim::simulation::RunOptions;
 use clap::Args;
 use serde::Serialize;
 
@@ -39,7 +39,7 @@ pub struct CheckArgs {
         long,
         value_name = "S",
         default_value_t = 0.01,
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     sample_period: f64,
 }
@@ -79,6 +79,17 @@ struct CheckOutput<'a> {
 pub struct Requirement {
     pub name: String,
     pub formula: Formula,
+}
+
+impl Requirement {
+    /// How an error names the requirement: the built-in's name or `--spec`.
+    pub fn label(&self) -> String {
+        if self.name.starts_with("spec") {
+            "--spec".to_string()
+        } else {
+            format!("requirement {}", self.name)
+        }
+    }
 }
 
 /// The built-in requirement `name` (case-insensitive).
@@ -133,6 +144,23 @@ fn requirements(a: &CheckArgs) -> Result<Vec<Requirement>> {
     Ok(out)
 }
 
+/// Refuses a verdict that rests on an empty window: a formula whose robustness at time 0 is
+/// infinite looks past the end of the trace (`eventually[31,40] rpm > 0` on a 30 s run), so the
+/// trace says nothing about it. `check` and `falsify` share this rule.
+pub fn within_trace(r: &Requirement, robustness: f64, duration_s: f64, what: &str) -> Result<()> {
+    if robustness.is_infinite() {
+        bail!(
+            "{} '{}': the formula looks {} s ahead but {what} lasts {} s, so its verdict rests on an empty window; shorten its windows{}",
+            r.label(),
+            r.formula,
+            r.formula.horizon_s(),
+            duration_s,
+            if what == "the run" { " or lengthen the run (--duration)" } else { "" }
+        );
+    }
+    Ok(())
+}
+
 fn verdict(r: &Requirement, rob: Robustness) -> Verdict {
     Verdict {
         name: r.name.clone(),
@@ -161,13 +189,14 @@ pub fn run(a: &CheckArgs) -> Result<()> {
         sample_period_s: a.sample_period,
         duration_s: None,
     };
-    let run = simulate(&l.model, &l.scenario, &opts, &mut rec)?;
+    let run = l.simulate(&opts, &mut rec)?;
     let mut verdicts = Vec::with_capacity(reqs.len());
     for r in &reqs {
         let rob = r
             .formula
             .robustness(&rec)
             .map_err(|e| anyhow!("{}: {e}", r.name))?;
+        within_trace(r, rob.value, run.duration_s, "the run")?;
         verdicts.push(verdict(r, rob));
     }
     let out = CheckOutput {
@@ -177,8 +206,7 @@ pub fn run(a: &CheckArgs) -> Result<()> {
         sample_period_s: a.sample_period,
         requirements: verdicts,
     };
-    println!("{}", serde_json::to_string_pretty(&out)?);
-    Ok(())
+    crate::emit(&format!("{}\n", serde_json::to_string_pretty(&out)?))
 }
 
 #[cfg(test)]

@@ -51,35 +51,50 @@ pub struct FalsifyArgs {
     spec: Option<String>,
     /// ARCH input instance: 1 (piecewise-linear, points every 2 s) or 2 (piecewise-constant,
     /// 5 s apart).
-    #[arg(long, value_name = "N", default_value_t = 2)]
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 2,
+        allow_hyphen_values = true
+    )]
     instance: u32,
     /// Largest number of simulations per search.
-    #[arg(long, value_name = "N", default_value_t = 300)]
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 300,
+        allow_hyphen_values = true
+    )]
     budget: usize,
     /// Seed (trial i of a campaign uses seed + i).
-    #[arg(long, value_name = "S", default_value_t = 1)]
+    #[arg(
+        long,
+        value_name = "S",
+        default_value_t = 1,
+        allow_hyphen_values = true
+    )]
     seed: u64,
     /// Run T independent trials (the ARCH protocol) and report statistics.
-    #[arg(long, value_name = "T")]
+    #[arg(long, value_name = "T", allow_hyphen_values = true)]
     trials: Option<usize>,
     /// Output folder (replaced when the search completes).
     #[arg(long, value_name = "DIR", default_value = "falsify-out")]
     out: PathBuf,
     /// Worker threads (default: one per core).
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
     jobs: Option<usize>,
     /// Uniform random points evaluated before CMA-ES starts (from the best of them).
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
     initial_samples: Option<usize>,
     /// CMA-ES initial step size as a fraction of the input range.
-    #[arg(long, value_name = "X", allow_negative_numbers = true)]
+    #[arg(long, value_name = "X", allow_hyphen_values = true)]
     sigma0: Option<f64>,
     /// CMA-ES population size (default 4 + floor(3 ln n)).
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
     population: Option<usize>,
     /// Margin by which the search box extends beyond the input ranges (fraction of the range;
     /// points outside are clipped onto the bounds).
-    #[arg(long, value_name = "X", allow_negative_numbers = true)]
+    #[arg(long, value_name = "X", allow_hyphen_values = true)]
     bound_margin: Option<f64>,
 }
 
@@ -204,6 +219,11 @@ pub fn run(a: &FalsifyArgs) -> Result<()> {
     let model = Model::new(config).map_err(|e| anyhow!("preset '{car}': {e}"))?;
     let space = InputSpace::arch(instance);
     let problem = Problem::new(&model, &req.formula, space.clone())?;
+    // A formula that looks past the 30 s inputs has the same verdict for every input: refuse it
+    // as `check` does, from the centre of the input box.
+    let centre = vec![0.5; space.dim()];
+    let rob = full_run_robustness(&model, &space.scenario(&centre), &req.formula)?;
+    crate::check::within_trace(&req, rob, space.horizon_s, "every falsification input")?;
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(j) = a.jobs {
         pool = pool.num_threads(j);
@@ -403,7 +423,7 @@ impl Ctx<'_> {
         let json = serde_json::to_string_pretty(&out)?;
         write_file(&staging, "falsification.json", &(json.clone() + "\n"))?;
         staging.commit()?;
-        println!("{json}");
+        crate::emit(&format!("{json}\n"))?;
         eprintln!(
             "{}: {} after {} simulations in {:.2} s, robustness {full}; wrote {dir}/{{{file}, falsification.json}}",
             self.req.name,
@@ -480,7 +500,10 @@ impl Ctx<'_> {
             }
         }
         staging.commit()?;
-        println!("{}", serde_json::to_string_pretty(&summary(None))?);
+        crate::emit(&format!(
+            "{}\n",
+            serde_json::to_string_pretty(&summary(None))?
+        ))?;
         eprint!(
             "{}",
             table(

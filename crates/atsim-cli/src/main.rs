@@ -78,7 +78,7 @@ struct RunArgs {
         long,
         value_name = "S",
         default_value_t = 0.01,
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     sample_period: f64,
     /// Output folder (replaced when the run completes).
@@ -97,14 +97,19 @@ struct BenchArgs {
     #[command(flatten)]
     sel: Selection,
     /// Number of timed runs.
-    #[arg(long, value_name = "N", default_value_t = 100)]
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 100,
+        allow_hyphen_values = true
+    )]
     runs: usize,
     /// Output sample period in seconds (samples are computed, then discarded).
     #[arg(
         long,
         value_name = "S",
         default_value_t = 0.01,
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     sample_period: f64,
 }
@@ -257,8 +262,96 @@ fn cmd_preset_show(name: &str) -> Result<()> {
     emit(&config.to_toml(preset::notes(name)))
 }
 
+/// Exit status of a command-line usage error (clap's convention); every other error is 1.
+const USAGE_EXIT: u8 = 2;
+
+/// A usage error as one line: clap's message, its tip if any, and where the help is.
+/// `--help` and `--version` print their text and exit 0.
+fn usage_error(e: clap::Error) -> ExitCode {
+    use clap::error::ErrorKind;
+    if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) {
+        let _ = e.print();
+        return ExitCode::SUCCESS;
+    }
+    if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
+        use clap::CommandFactory as _;
+        let names: Vec<String> = Cli::command()
+            .get_subcommands()
+            .map(|c| c.get_name().to_string())
+            .collect();
+        eprintln!(
+            "error: a command is required: one of {}; see atsim --help",
+            names.join(", ")
+        );
+        return ExitCode::from(USAGE_EXIT);
+    }
+    // clap's text: `error: MESSAGE`, indented details, `tip:` lines, then `Usage: ...`.
+    let text = e.render().to_string();
+    let mut parts: Vec<String> = Vec::new();
+    let mut tips: Vec<&str> = Vec::new();
+    for line in text.lines().map(str::trim) {
+        if line.starts_with("Usage:") || line.starts_with("For more information") {
+            break;
+        }
+        if let Some(t) = line.strip_prefix("tip: ") {
+            tips.push(t);
+        } else if !line.is_empty() {
+            parts.push(line.strip_prefix("error: ").unwrap_or(line).to_string());
+        }
+    }
+    let first = if parts.is_empty() {
+        "invalid command line".to_string()
+    } else {
+        parts.join(" ")
+    };
+    let first = first.as_str();
+    let command = {
+        use clap::CommandFactory as _;
+        let cmd = Cli::command();
+        let names: Vec<String> = cmd
+            .get_subcommands()
+            .map(|c| c.get_name().to_string())
+            .collect();
+        std::env::args()
+            .skip(1)
+            .find(|a| names.iter().any(|n| n == a))
+            .map_or("atsim".to_string(), |n| format!("atsim {n}"))
+    };
+    let tip = if tips.is_empty() {
+        String::new()
+    } else {
+        format!(" ({})", tips.join("; "))
+    };
+    eprintln!(
+        "error: {}{}; see {command} --help",
+        shorten_line(first),
+        shorten_line(&tip)
+    );
+    ExitCode::from(USAGE_EXIT)
+}
+
+/// The last guard against echoing huge values: any word longer than 120 characters is cut.
+fn shorten_line(text: &str) -> String {
+    const MAX: usize = 120;
+    text.split(' ')
+        .map(|w| {
+            let n = w.chars().count();
+            if n > MAX {
+                let head: String = w.chars().take(40).collect();
+                format!("{head}... ({n} characters)")
+            } else {
+                w.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => return usage_error(e),
+    };
     let result = match &cli.command {
         Command::Run(a) => cmd_run(a),
         Command::List => cmd_list(),
@@ -275,7 +368,9 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            let text = format!("{e:#}");
+            let one_line = text.lines().map(str::trim).collect::<Vec<_>>().join(" ");
+            eprintln!("error: {}", shorten_line(&one_line));
             ExitCode::FAILURE
         }
     }

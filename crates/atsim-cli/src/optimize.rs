@@ -35,7 +35,7 @@ pub struct OptimizeArgs {
         long,
         value_name = "S",
         default_value_t = 3.0,
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     min_dwell: f64,
     /// Torque reserve below full load, %.
@@ -43,7 +43,7 @@ pub struct OptimizeArgs {
         long,
         value_name = "PCT",
         default_value_t = 10.0,
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     reserve: f64,
     /// Lowest engine speed when moving above 1st gear, rpm.
@@ -51,7 +51,7 @@ pub struct OptimizeArgs {
         long,
         value_name = "RPM",
         default_value_t = 1000.0,
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     min_engine_speed: f64,
     /// Fuel-equivalent cost of one shift, g.
@@ -59,7 +59,7 @@ pub struct OptimizeArgs {
         long,
         value_name = "G",
         default_value_t = 0.0,
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     shift_penalty: f64,
     /// Allow only shifts by one gear.
@@ -70,7 +70,7 @@ pub struct OptimizeArgs {
         long,
         value_name = "S",
         default_value_t = 1.0,
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     step: f64,
     /// Write gears.csv and plan.json into this folder (replaced when complete).

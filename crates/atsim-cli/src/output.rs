@@ -139,26 +139,67 @@ fn write_shifts(path: &Path, rec: &MemoryRecorder) -> Result<()> {
 }
 
 /// A folder being filled; [`Staging::commit`] moves it to its final place.
+///
+/// The commit is crash-safe and safe against concurrent runs on one `DEST`:
+///
+/// - each run fills its own `.DEST.partial-PID-N` beside `DEST`;
+/// - the commit holds an exclusive lock on the sibling `.DEST.lock` (an OS file lock, released
+///   when the process ends, however it ends; the file is deleted when the commit is done), moves the old `DEST` to `.DEST.old-PID-N`, moves
+///   the new folder to `DEST` and deletes the backup;
+/// - under the same lock it first repairs what a crash left: a missing `DEST` with a backup
+///   beside it gets the newest backup back, any other backup is deleted (a backup exists only
+///   during a commit, which holds the lock), and partial folders of processes that are no
+///   longer running are deleted.
+///
+/// Concurrent runs therefore commit one after the other, each replacing `DEST` whole.
 pub struct Staging {
     tmp: PathBuf,
     dest: PathBuf,
     committed: bool,
 }
 
+/// Counter that keeps the staging names of one process apart.
+static STAGING_SERIAL: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// The folder `dest` is in, and its file name.
+fn split_dest(dest: &Path) -> (PathBuf, String) {
+    let parent = match dest.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = dest
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    (parent, name)
+}
+
+/// Whether the process `pid` is running (Linux: `/proc/PID`). Where that cannot be told, every
+/// process counts as running, so that nothing of another run is deleted.
+fn process_alive(pid: u32) -> bool {
+    if pid == std::process::id() {
+        return true;
+    }
+    let proc_root = Path::new("/proc");
+    if !proc_root.join("self").exists() {
+        return true;
+    }
+    proc_root.join(pid.to_string()).exists()
+}
+
+/// The PID in a `PREFIX-PID-N` or `PREFIX-PID` name.
+fn pid_of(rest: &str) -> Option<u32> {
+    rest.split('-').next()?.parse().ok()
+}
+
 impl Staging {
     /// Creates a fresh temporary folder beside `dest`.
     pub fn new(dest: &Path) -> Result<Self> {
-        let parent = match dest.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
+        let (parent, name) = split_dest(dest);
         fs::create_dir_all(&parent)
             .with_context(|| format!("cannot create folder {}", parent.display()))?;
-        let name = dest
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "out".into());
-        let tmp = parent.join(format!(".{name}.partial-{}", std::process::id()));
+        let serial = STAGING_SERIAL.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let tmp = parent.join(format!(".{name}.partial-{}-{serial}", std::process::id()));
         if tmp.exists() {
             fs::remove_dir_all(&tmp).ok();
         }
@@ -175,8 +216,12 @@ impl Staging {
         self.tmp.join(file)
     }
 
-    /// Replaces `dest` with the completed folder.
+    /// Replaces `dest` with the completed folder (see the type's documentation).
     pub fn commit(mut self) -> Result<()> {
+        let (parent, name) = split_dest(&self.dest);
+        let lock_path = parent.join(format!(".{name}.lock"));
+        let lock = CommitLock::acquire(&lock_path)?;
+        recover(&parent, &name, &self.dest)?;
         if self.dest.exists() {
             if !self.dest.is_dir() {
                 anyhow::bail!(
@@ -184,19 +229,140 @@ impl Staging {
                     self.dest.display()
                 );
             }
-            let old = self.tmp.with_extension("old");
+            let serial = STAGING_SERIAL.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            let old = parent.join(format!(".{name}.old-{}-{serial}", std::process::id()));
             fs::rename(&self.dest, &old)
                 .with_context(|| format!("cannot move the old {} aside", self.dest.display()))?;
-            fs::rename(&self.tmp, &self.dest)
-                .with_context(|| format!("cannot move results to {}", self.dest.display()))?;
+            if let Err(e) = fs::rename(&self.tmp, &self.dest) {
+                // Put the old folder back; the new one is deleted by `drop`.
+                let _ = fs::rename(&old, &self.dest);
+                return Err(e)
+                    .with_context(|| format!("cannot move results to {}", self.dest.display()));
+            }
             fs::remove_dir_all(&old).ok();
         } else {
             fs::rename(&self.tmp, &self.dest)
                 .with_context(|| format!("cannot move results to {}", self.dest.display()))?;
         }
         self.committed = true;
+        drop(lock);
         Ok(())
     }
+}
+
+/// An exclusive lock on a lock file that exists only while it is held.
+///
+/// Whoever holds the lock deletes the file before unlocking it; a waiter that then gets the lock
+/// on the deleted file sees that the path no longer names its file and tries again.
+struct CommitLock {
+    /// Holds the lock until it is dropped.
+    _file: fs::File,
+    path: PathBuf,
+}
+
+impl CommitLock {
+    fn acquire(path: &Path) -> Result<Self> {
+        loop {
+            let file = fs::OpenOptions::new()
+                .create(true)
+                .truncate(false)
+                .write(true)
+                .open(path)
+                .with_context(|| format!("cannot open the lock file {}", path.display()))?;
+            file.lock()
+                .with_context(|| format!("cannot lock {}", path.display()))?;
+            if same_file(&file, path) {
+                return Ok(CommitLock {
+                    _file: file,
+                    path: path.to_path_buf(),
+                });
+            }
+        }
+    }
+}
+
+impl Drop for CommitLock {
+    /// Deletes the lock file while the lock is still held (the lock goes with `file` after this).
+    fn drop(&mut self) {
+        if cfg!(unix) {
+            fs::remove_file(&self.path).ok();
+        }
+    }
+}
+
+/// Whether `path` still names the open `file`.
+#[cfg(unix)]
+fn same_file(file: &fs::File, path: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt as _;
+    match (file.metadata(), fs::metadata(path)) {
+        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+        _ => false,
+    }
+}
+
+/// Elsewhere the lock file is kept (never deleted), so the open file is always the named one.
+#[cfg(not(unix))]
+fn same_file(_file: &fs::File, _path: &Path) -> bool {
+    true
+}
+
+/// Repairs what an interrupted commit into `parent/name` left (call with the lock held): restores
+/// a missing `dest` from the newest backup, deletes other backups and the partial folders of
+/// processes that have ended.
+fn recover(parent: &Path, name: &str, dest: &Path) -> Result<()> {
+    let backup_prefix = format!(".{name}.old-");
+    let partial_prefix = format!(".{name}.partial-");
+    let mut backups: Vec<(std::time::SystemTime, PathBuf)> = Vec::new();
+    let entries = match fs::read_dir(parent) {
+        Ok(e) => e,
+        Err(_) => return Ok(()),
+    };
+    for entry in entries.flatten() {
+        let file_name = entry.file_name().to_string_lossy().into_owned();
+        let path = entry.path();
+        if let Some(rest) = file_name.strip_prefix(&backup_prefix) {
+            if pid_of(rest).is_some() || rest.is_empty() {
+                let modified = entry
+                    .metadata()
+                    .and_then(|m| m.modified())
+                    .unwrap_or(std::time::UNIX_EPOCH);
+                backups.push((modified, path));
+            }
+        } else if let Some(rest) = file_name.strip_prefix(&partial_prefix) {
+            if pid_of(rest).is_some_and(|pid| !process_alive(pid)) {
+                fs::remove_dir_all(&path).ok();
+            }
+        }
+    }
+    // The former fixed backup name `.DEST.old` too.
+    let legacy = parent.join(format!(".{name}.old"));
+    if legacy.is_dir() {
+        let modified = fs::metadata(&legacy)
+            .and_then(|m| m.modified())
+            .unwrap_or(std::time::UNIX_EPOCH);
+        backups.push((modified, legacy));
+    }
+    backups.sort();
+    if !dest.exists() {
+        if let Some((_, newest)) = backups.pop() {
+            fs::rename(&newest, dest).with_context(|| {
+                format!(
+                    "cannot restore {} from the backup {}",
+                    dest.display(),
+                    newest.display()
+                )
+            })?;
+            eprintln!(
+                "note: restored {} from the backup {} that an interrupted run left",
+                dest.display(),
+                newest.display()
+            );
+        }
+    }
+    for (_, b) in backups {
+        fs::remove_dir_all(&b).ok();
+    }
+    Ok(())
 }
 
 impl Drop for Staging {

@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context, Result};
 use atsim::control::shift::ShiftParams;
+use atsim::error::shorten;
 use atsim::scenario::cycle::Cycle;
 use atsim::scenario::{Scenario, MANEUVERS};
 use atsim::simulation::{simulate, simulate_cycle, Model, Recorder, RunOptions, RunResult};
@@ -29,7 +30,7 @@ pub struct Selection {
     #[arg(long, value_name = "NAME|FILE", conflicts_with = "maneuver")]
     pub cycle: Option<String>,
     /// Simulated time in seconds (default: the scenario's).
-    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
     pub duration: Option<f64>,
     /// Shift map file (a TOML file with a `[shift]` table, as `atsim shiftmap` writes) that
     /// replaces the car's shift map.
@@ -102,7 +103,8 @@ pub fn read_cycle(spec: &str) -> Result<Cycle> {
     let path = Path::new(spec);
     if !path.exists() && !spec.ends_with(".csv") {
         bail!(
-            "unknown cycle '{spec}'; valid cycles: {} (or a CSV file time_s,speed_mps[,grade_pct])",
+            "unknown cycle '{}'; valid cycles: {} (or a CSV file time_s,speed_mps[,grade_pct])",
+            shorten(spec.to_string()),
             names(atsim::scenario::cycle::BUILTIN.iter().map(|c| c.name))
         );
     }
@@ -119,7 +121,10 @@ pub fn check_positive(flag: &str, v: f64) -> Result<()> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        bail!("{flag} = {v}: must be a finite number greater than 0")
+        bail!(
+            "{flag} = {}: must be a finite number greater than 0",
+            shorten(v.to_string())
+        )
     }
 }
 
@@ -143,7 +148,8 @@ pub fn load(sel: &Selection) -> Result<Loaded> {
             let name = name.as_deref().unwrap_or("passing");
             let s = scenario::maneuver(name).ok_or_else(|| {
                 anyhow!(
-                    "unknown maneuver '{name}'; valid maneuvers: {}",
+                    "unknown maneuver '{}'; valid maneuvers: {}",
+                    shorten(name.to_string()),
                     names(MANEUVERS.iter().map(|m| m.name))
                 )
             })?;
@@ -178,7 +184,8 @@ pub fn read_scenario(path: &Path) -> Result<Scenario> {
 pub fn preset_by_name(name: &str) -> Result<atsim::VehicleConfig> {
     preset::by_name(name).ok_or_else(|| {
         anyhow!(
-            "unknown preset '{name}'; valid presets: {}",
+            "unknown preset '{}'; valid presets: {}",
+            shorten(name.to_string()),
             names(preset::PRESETS.iter().map(|p| p.name))
         )
     })

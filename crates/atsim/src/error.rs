@@ -28,7 +28,7 @@ impl ParamError {
     ) -> Self {
         ParamError {
             field: field.into(),
-            value: value.to_string(),
+            value: shorten(value.to_string()),
             rule: rule.into(),
         }
     }
@@ -44,6 +44,24 @@ impl ParamError {
         };
         self
     }
+}
+
+/// The longest value an error echoes in full, characters.
+pub const MAX_ECHO_CHARS: usize = 40;
+
+/// `value` as an error echoes it: in full up to [`MAX_ECHO_CHARS`], a long number in
+/// exponent notation (`1e308`, not 309 digits), anything else cut to its first characters with
+/// the length said (`xxxx... (100000 characters)`).
+pub fn shorten(value: String) -> String {
+    let n = value.chars().count();
+    if n <= MAX_ECHO_CHARS {
+        return value;
+    }
+    if let Ok(x) = value.trim().parse::<f64>() {
+        return format!("{x:e}");
+    }
+    let head: String = value.chars().take(MAX_ECHO_CHARS - 8).collect();
+    format!("{head}... ({n} characters)")
 }
 
 /// Checks that `v` is finite and strictly positive.
@@ -134,5 +152,24 @@ pub fn syntax_error(source_name: &str, text: &str, e: &toml::de::Error) -> FileE
         line,
         column,
         message: e.message().trim().replace('\n', " "),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn long_values_are_shortened() {
+        assert_eq!(shorten("0.5".into()), "0.5");
+        let big = format!("{}", 1e308_f64);
+        assert!(big.len() > 300);
+        assert_eq!(ParamError::new("x", 1e308, "rule").value, "1e308");
+        let e = ParamError::new("name", "y".repeat(100_000), "rule");
+        assert_eq!(
+            e.value,
+            format!("{}... (100000 characters)", "y".repeat(32))
+        );
+        assert!(e.to_string().len() < 100);
     }
 }
