@@ -178,6 +178,10 @@ pub fn run(a: &CheckArgs) -> Result<()> {
     check_positive("--sample-period", a.sample_period)?;
     let reqs = requirements(a)?;
     let l = load(&a.sel)?;
+    l.check_work(
+        a.sample_period,
+        std::mem::size_of::<atsim::simulation::Sample>(),
+    )?;
     if !a.requirements.is_empty() && l.preset_name != "sldemo" {
         eprintln!(
             "note: the built-in requirements are the ARCH-COMP AT benchmark's, meant for --preset sldemo (this run uses '{}')",

@@ -98,6 +98,16 @@ pub struct FalsifyArgs {
     bound_margin: Option<f64>,
 }
 
+/// Most trials of a campaign.
+const MAX_TRIALS: usize = 10_000;
+/// Most simulations one command may ask for (trials x budget).
+const MAX_SIMULATIONS: f64 = 1e7;
+
+/// Most worker threads: 8 per core.
+pub fn max_jobs() -> usize {
+    8 * std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
 /// Evaluates batches on rayon's pool.
 struct Rayon;
 
@@ -136,6 +146,12 @@ fn input_json(space: &InputSpace, u: &[f64]) -> InputJson {
 fn settings(a: &FalsifyArgs) -> Result<SearchSettings> {
     if a.budget == 0 {
         bail!("--budget = 0: must be at least 1 simulation");
+    }
+    if a.budget as f64 > MAX_SIMULATIONS {
+        bail!(
+            "--budget = {}: must be at most {MAX_SIMULATIONS:e} simulations",
+            a.budget
+        );
     }
     let mut s = SearchSettings::new(a.budget, a.seed);
     if let Some(k) = a.initial_samples {
@@ -197,8 +213,23 @@ pub fn run(a: &FalsifyArgs) -> Result<()> {
     if a.trials == Some(0) {
         bail!("--trials = 0: must be at least 1");
     }
-    if a.jobs == Some(0) {
-        bail!("--jobs = 0: must be at least 1");
+    if let Some(t) = a.trials {
+        if t > MAX_TRIALS {
+            bail!("--trials = {t}: must be at most {MAX_TRIALS}");
+        }
+        let sims = t as f64 * a.budget as f64;
+        if sims > MAX_SIMULATIONS {
+            bail!(
+                "--trials {t} x --budget {}: up to {sims:e} simulations, more than the limit of {MAX_SIMULATIONS:e}",
+                a.budget
+            );
+        }
+    }
+    if let Some(j) = a.jobs {
+        let limit = max_jobs();
+        if j == 0 || j > limit {
+            bail!("--jobs = {j}: must lie within 1..={limit} (8 threads per core)");
+        }
     }
     let instance = Instance::from_number(a.instance).map_err(|e| anyhow!("--{e}"))?;
     let req = match (&a.requirement, &a.spec) {
@@ -216,8 +247,15 @@ pub fn run(a: &FalsifyArgs) -> Result<()> {
         vehicle: a.vehicle.clone(),
     }
     .load()?;
-    let model = Model::new(config).map_err(|e| anyhow!("preset '{car}': {e}"))?;
     let space = InputSpace::arch(instance);
+    crate::select::check_work(
+        &config,
+        space.horizon_s,
+        SAMPLE_PERIOD_S,
+        "the sample period",
+        0,
+    )?;
+    let model = Model::new(config).map_err(|e| anyhow!("preset '{car}': {e}"))?;
     let problem = Problem::new(&model, &req.formula, space.clone())?;
     // A formula that looks past the 30 s inputs has the same verdict for every input: refuse it
     // as `check` does, from the centre of the input box.

@@ -117,6 +117,10 @@ struct BenchArgs {
 fn cmd_run(a: &RunArgs) -> Result<()> {
     check_positive("--sample-period", a.sample_period)?;
     let l = load(&a.sel)?;
+    l.check_work(
+        a.sample_period,
+        std::mem::size_of::<atsim::simulation::Sample>(),
+    )?;
     let opts = RunOptions {
         sample_period_s: a.sample_period,
         duration_s: None,
@@ -181,12 +185,19 @@ fn cmd_list() -> Result<()> {
     emit(&out)
 }
 
+/// Most timed runs of `bench`.
+const MAX_BENCH_RUNS: usize = 100_000;
+
 fn cmd_bench(a: &BenchArgs) -> Result<()> {
     check_positive("--sample-period", a.sample_period)?;
     if a.runs == 0 {
         bail!("--runs = 0: must be at least 1");
     }
+    if a.runs > MAX_BENCH_RUNS {
+        bail!("--runs = {}: must be at most {MAX_BENCH_RUNS}", a.runs);
+    }
     let l = load(&a.sel)?;
+    l.check_work(a.sample_period, 0)?;
     let opts = RunOptions {
         sample_period_s: a.sample_period,
         duration_s: None,
@@ -247,9 +258,11 @@ fn cmd_cycles() -> Result<()> {
     emit(&out)
 }
 
-/// Writes `text` to stdout; a closed pipe (`atsim ... | head`) is not an error.
+/// Writes `text` to stdout; a closed pipe (`atsim ... | head`) is not an error. The last guard
+/// of every printed result: text with a NaN or infinite number is refused, not printed.
 pub fn emit(text: &str) -> Result<()> {
     use std::io::Write as _;
+    output::refuse_non_finite(text)?;
     let mut out = std::io::stdout().lock();
     match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),

@@ -165,6 +165,35 @@ fn write_gears(path: &Path, plan: &GearPlan) -> Result<()> {
     Ok(())
 }
 
+/// Most memory the DP may take, bytes.
+const MAX_DP_BYTES: f64 = 2.0 * (1u64 << 30) as f64;
+
+/// Refuses a DP grid that would not fit in memory: per grid step and gear a cell and one back
+/// pointer per dwell state (see `atsim::design::dp`).
+fn check_dp_size(
+    config: &atsim::VehicleConfig,
+    cycle: &atsim::scenario::cycle::Cycle,
+    o: &DpOptions,
+) -> Result<()> {
+    let duration = cycle.stats().duration_s;
+    let steps = (duration / o.step_s).ceil() + 1.0;
+    let gears = config.gearbox.gear_count() as f64;
+    let per_state =
+        4.0 * o.dwell_steps() as f64 + std::mem::size_of::<atsim::design::dp::Cell>() as f64;
+    let bytes = steps * gears * per_state;
+    if bytes > MAX_DP_BYTES {
+        anyhow::bail!(
+            "--step = {} (--min-dwell {}) over {duration} s: {steps:.0} grid steps x {} dwell states x {gears} gears, about {:.1} GB, more than the limit of {:.1} GB",
+            o.step_s,
+            o.min_dwell_s,
+            o.dwell_steps(),
+            bytes / 1e9,
+            MAX_DP_BYTES / 1e9
+        );
+    }
+    Ok(())
+}
+
 pub fn run(a: &OptimizeArgs) -> Result<()> {
     let (config, preset_name) = match &a.vehicle {
         Some(path) => {
@@ -187,6 +216,14 @@ pub fn run(a: &OptimizeArgs) -> Result<()> {
     if let Err(e) = options.validate() {
         anyhow::bail!("{} = {}: {}", flag(&e.field), e.value, e.rule);
     }
+    check_dp_size(&config, &cycle, &options)?;
+    crate::select::check_work(
+        &config,
+        cycle.stats().duration_s,
+        1.0,
+        "the forward runs' sample period",
+        0,
+    )?;
     let start = Instant::now();
     let problem =
         Problem::new(&config, &cycle, &options).map_err(|e| anyhow!("'{preset_name}': {e}"))?;

@@ -31,6 +31,32 @@ pub fn tidy_time(t: f64) -> f64 {
     }
 }
 
+/// Refuses result text that shows a NaN or an infinite number (`NaN`, `inf`, `-inf` as words;
+/// the `inf` of an STL interval such as `[5,inf]` is not a number).
+pub fn refuse_non_finite(text: &str) -> Result<()> {
+    let b = text.as_bytes();
+    let is_word = |c: Option<u8>| c.is_some_and(|c| c.is_ascii_alphanumeric() || c == b'_');
+    for word in ["NaN", "inf"] {
+        for (i, _) in text.match_indices(word) {
+            let before = i.checked_sub(1).map(|j| b[j]);
+            let after = b.get(i + word.len()).copied();
+            if is_word(before) || is_word(after) {
+                continue;
+            }
+            if word == "inf" && before == Some(b',') && after == Some(b']') {
+                continue;
+            }
+            let line = text[..i].lines().count().max(1);
+            let shown = text.lines().nth(line - 1).unwrap_or("").trim();
+            anyhow::bail!(
+                "a result is not a finite number ({word} in '{}'): the input is outside what the model computes; nothing was printed",
+                atsim::error::shorten(shown.to_string())
+            );
+        }
+    }
+    Ok(())
+}
+
 /// `summary.json`.
 #[derive(Debug, Serialize)]
 pub struct Summary<'a> {
@@ -537,4 +563,17 @@ fn write_parquet(staging: &Staging, rec: &MemoryRecorder) -> Result<()> {
 #[cfg(not(feature = "parquet"))]
 fn write_parquet(_staging: &Staging, _rec: &MemoryRecorder) -> Result<()> {
     anyhow::bail!("--format parquet: this atsim was built without the `parquet` feature")
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn non_finite_results_are_refused() {
+        use super::refuse_non_finite as r;
+        assert!(r("fuel 6.80 L/100 km, always[5,inf] rpm < 9000, information\n").is_ok());
+        assert!(r("fuel NaN L/100 km\n").is_err());
+        assert!(r("speed: inf km/h").is_err());
+        assert!(r("x = -inf\n").is_err());
+        assert!(r("{\"robustness\": \"inf\"}").is_err());
+    }
 }

@@ -76,6 +76,26 @@ pub struct Loaded {
 }
 
 impl Loaded {
+    /// The simulated time of the selection, s.
+    pub fn duration_s(&self) -> f64 {
+        match &self.cycle {
+            Some(c) => self.duration.unwrap_or_else(|| c.stats().duration_s),
+            None => self.scenario.duration_s,
+        }
+    }
+
+    /// Refuses what would not fit (see [`check_work`]); `bytes_per_sample` is 0 when the
+    /// samples are not kept.
+    pub fn check_work(&self, sample_period_s: f64, bytes_per_sample: usize) -> Result<()> {
+        check_work(
+            self.model.config(),
+            self.duration_s(),
+            sample_period_s,
+            "--sample-period",
+            bytes_per_sample,
+        )
+    }
+
     /// Runs the selection.
     pub fn simulate<R: Recorder + ?Sized>(
         &self,
@@ -108,9 +128,92 @@ pub fn read_cycle(spec: &str) -> Result<Cycle> {
             names(atsim::scenario::cycle::BUILTIN.iter().map(|c| c.name))
         );
     }
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read cycle file '{spec}'"))?;
+    let text = read_input(path, "cycle file")?;
     Ok(Cycle::from_csv_str(&text, spec)?)
+}
+
+/// Largest input file, bytes (a cycle at 0.01 s over 24 h is about 100 MB; every real input is far
+/// smaller).
+pub const MAX_INPUT_BYTES: u64 = 128 << 20;
+
+/// Reads the text of an input file (`what`: "cycle file", ...): a regular file of at most
+/// [`MAX_INPUT_BYTES`]; a FIFO, a device or a folder is refused before it is opened, so that
+/// nothing blocks or reads without end.
+pub fn read_input(path: &Path, what: &str) -> Result<String> {
+    use std::io::Read as _;
+    let shown = path.display().to_string();
+    let meta = std::fs::metadata(path).with_context(|| format!("cannot read {what} '{shown}'"))?;
+    if !meta.is_file() {
+        bail!("cannot read {what} '{shown}': not a regular file (a folder, FIFO or device)");
+    }
+    if meta.len() > MAX_INPUT_BYTES {
+        bail!(
+            "{what} '{shown}': {} bytes, more than the limit of {MAX_INPUT_BYTES} bytes",
+            meta.len()
+        );
+    }
+    let f = std::fs::File::open(path).with_context(|| format!("cannot read {what} '{shown}'"))?;
+    let mut bytes = Vec::new();
+    f.take(MAX_INPUT_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .with_context(|| format!("cannot read {what} '{shown}'"))?;
+    if bytes.len() as u64 > MAX_INPUT_BYTES {
+        bail!("{what} '{shown}': more than the limit of {MAX_INPUT_BYTES} bytes");
+    }
+    String::from_utf8(bytes).map_err(|e| {
+        anyhow!(
+            "cannot read {what} '{shown}': not UTF-8 text (invalid byte at offset {})",
+            e.utf8_error().valid_up_to()
+        )
+    })
+}
+
+/// Most integrator steps or controller ticks a run may take.
+pub const MAX_STEPS: f64 = 1e8;
+/// Most memory the samples of one run may take, bytes.
+pub const MAX_SAMPLE_BYTES: f64 = 2.0 * (1u64 << 30) as f64;
+
+/// Refuses a run of `duration_s` that would not fit: more than [`MAX_STEPS`] fixed steps or
+/// controller ticks, or (when the samples are kept, `bytes_per_sample > 0`) samples taking more
+/// than [`MAX_SAMPLE_BYTES`]. `period_flag` names what sets the sample period.
+pub fn check_work(
+    config: &atsim::VehicleConfig,
+    duration_s: f64,
+    sample_period_s: f64,
+    period_flag: &str,
+    bytes_per_sample: usize,
+) -> Result<()> {
+    let ticks = |period: f64| duration_s / period;
+    let mut counts = vec![(
+        "[shift] sample_period_s",
+        config.shift.sample_period_s,
+        ticks(config.shift.sample_period_s),
+    )];
+    if let atsim::solver::SolverConfig::FixedDormandPrince { step_s } = config.solver {
+        counts.push(("[solver] step_s", step_s, ticks(step_s)));
+    }
+    for (what, period, n) in counts {
+        if n > MAX_STEPS {
+            bail!(
+                "{what} = {period} over {duration_s} s: {n:.3e} steps, more than the limit of {MAX_STEPS:e}"
+            );
+        }
+    }
+    let samples = ticks(sample_period_s) + 1.0;
+    if samples > MAX_STEPS {
+        bail!(
+            "{period_flag} = {sample_period_s} over {duration_s} s: {samples:.3e} samples, more than the limit of {MAX_STEPS:e}"
+        );
+    }
+    let bytes = samples * bytes_per_sample as f64;
+    if bytes > MAX_SAMPLE_BYTES {
+        bail!(
+            "{period_flag} = {sample_period_s} over {duration_s} s: {samples:.3e} samples, about {:.1} GB in memory, more than the limit of {:.1} GB",
+            bytes / 1e9,
+            MAX_SAMPLE_BYTES / 1e9
+        );
+    }
+    Ok(())
 }
 
 pub fn names<'a>(it: impl Iterator<Item = &'a str>) -> String {
@@ -158,6 +261,13 @@ pub fn load(sel: &Selection) -> Result<Loaded> {
     };
     if let Some(d) = sel.duration {
         check_positive("--duration", d)?;
+        if d > scenario::MAX_DURATION_S {
+            bail!(
+                "--duration = {}: must be at most {} s (24 h)",
+                shorten(d.to_string()),
+                scenario::MAX_DURATION_S
+            );
+        }
         scenario.duration_s = d;
     }
     let maneuver_name = match &sel.cycle {
@@ -175,8 +285,7 @@ pub fn load(sel: &Selection) -> Result<Loaded> {
 }
 
 pub fn read_scenario(path: &Path) -> Result<Scenario> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read scenario file '{}'", path.display()))?;
+    let text = read_input(path, "scenario file")?;
     Ok(Scenario::from_toml_str(&text, &path.display().to_string())?)
 }
 
@@ -193,8 +302,7 @@ pub fn preset_by_name(name: &str) -> Result<atsim::VehicleConfig> {
 
 /// Reads and validates a vehicle file.
 pub fn read_vehicle(path: &Path) -> Result<atsim::VehicleConfig> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read vehicle file '{}'", path.display()))?;
+    let text = read_input(path, "vehicle file")?;
     Ok(atsim::VehicleConfig::from_toml_str(
         &text,
         &path.display().to_string(),
@@ -212,8 +320,7 @@ struct ShiftFile {
 /// file and the key.
 pub fn read_shift_map(path: &Path, gears: usize) -> Result<ShiftParams> {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read shift map file '{name}'"))?;
+    let text = read_input(path, "shift map file")?;
     parse_shift_map(&text, &name, gears)
 }
 

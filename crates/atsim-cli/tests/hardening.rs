@@ -197,3 +197,197 @@ fn huge_values_are_shortened_in_errors() {
     let e = fails(&["run", "--sample-period", &format!("{}", -1e308)], &d);
     assert!(e.len() < 200 && e.contains("-1e308"), "{e}");
 }
+
+/// `preset show NAME` with the line that starts with `key =` (first after `after`) replaced.
+fn edited_preset(d: &std::path::Path, preset: &str, after: &str, key: &str, value: &str) -> String {
+    let text = ok(&["preset", "show", preset], d);
+    let start = text.find(after).expect("section");
+    let rel = text[start..].find(&format!("\n{key} =")).expect("key") + start + 1;
+    let end = rel + text[rel..].find('\n').unwrap();
+    let out = format!("{}{key} = {value}{}", &text[..rel], &text[end..]);
+    let name = format!("{preset}-{key}-{}.toml", out.len());
+    std::fs::write(d.join(&name), out).unwrap();
+    name
+}
+
+#[test]
+fn non_physical_parameters_are_refused() {
+    let d = tmp("nonphysical");
+    let f = edited_preset(&d, "compact", "[solver]", "rtol", "1000");
+    let e = fails(&["run", "--vehicle", &f, "--plots", "none"], &d);
+    assert!(e.contains("solver.rtol = 1000: must lie within"), "{e}");
+    let text = ok(&["preset", "show", "compact"], &d);
+    let at = text.find("[converter.torque_ratio]").unwrap();
+    let text = format!(
+        "{}{}",
+        &text[..at],
+        text[at..].replacen("values = [2.0,", "values = [-2.0,", 1)
+    );
+    std::fs::write(d.join("tr.toml"), text).unwrap();
+    let e = fails(&["run", "--vehicle", "tr.toml", "--plots", "none"], &d);
+    assert!(
+        e.contains("converter.torque_ratio.values[0] = -2: torque ratios must be"),
+        "{e}"
+    );
+    // Cycles a car cannot drive, in optimize-gears and run alike.
+    for (name, csv, want) in [
+        (
+            "tiny.csv",
+            "time_s,speed_mps\n0,0\n10,1e-300\n20,1e-300\n",
+            "at least 1 m",
+        ),
+        (
+            "fast.csv",
+            "time_s,speed_mps\n0,0\n1000,1e4\n",
+            "fast.csv:3:1: speed_mps = 10000",
+        ),
+        (
+            "huge.csv",
+            "time_s,speed_mps\n0,0\n1000,1e308\n",
+            "speed_mps = 1e308",
+        ),
+        ("jump.csv", "time_s,speed_mps\n0,0\n1,30\n", "30 m/s^2"),
+        (
+            "long.csv",
+            "time_s,speed_mps\n0,0\n100,10\n1e9,10\n",
+            "time_s = 1000000000",
+        ),
+    ] {
+        std::fs::write(d.join(name), csv).unwrap();
+        for cmd in ["optimize-gears", "run"] {
+            let e = fails(&[cmd, "--preset", "compact", "--cycle", name], &d);
+            assert!(e.contains(want), "{cmd} {name}: {e}");
+        }
+    }
+    assert!(!d.join("out").exists());
+    // A capped figure is no figure.
+    let out = ok(&["performance", "--preset", "seed", "--json"], &d);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(v["max_start_grade_quasi_static_pct"].is_null(), "{out}");
+    assert!(out.contains("no figure"), "{out}");
+    assert!(!ok(&["performance", "--preset", "seed"], &d).contains("10000.0 %"));
+}
+
+#[test]
+fn cycle_files_carry_their_unit_and_may_start_with_a_byte_order_mark() {
+    let d = tmp("units");
+    std::fs::write(
+        d.join("kmh.csv"),
+        "\u{feff}time_s,speed_kmh\n0,0\n10,36\n20,36\n30,0\n",
+    )
+    .unwrap();
+    std::fs::write(
+        d.join("mps.csv"),
+        "time_s,speed_mps\n0,0\n10,10\n20,10\n30,0\n",
+    )
+    .unwrap();
+    let a = ok(
+        &[
+            "run", "--preset", "compact", "--cycle", "kmh.csv", "--plots", "none", "--out", "a",
+        ],
+        &d,
+    );
+    let b = ok(
+        &[
+            "run", "--preset", "compact", "--cycle", "mps.csv", "--plots", "none", "--out", "b",
+        ],
+        &d,
+    );
+    let speed = |s: &str| {
+        s.split("final speed ")
+            .nth(1)
+            .unwrap()
+            .split(' ')
+            .next()
+            .unwrap()
+            .to_string()
+    };
+    assert_eq!(speed(&a), speed(&b));
+    std::fs::write(d.join("dup.csv"), "time_s,speed_mps,time_s\n0,0,0\n1,1,1\n").unwrap();
+    let e = fails(&["run", "--cycle", "dup.csv"], &d);
+    assert!(e.contains("time_s: the column appears twice"), "{e}");
+}
+
+#[test]
+fn work_and_memory_beyond_the_limits_are_refused_before_starting() {
+    let d = tmp("limits");
+    let f = edited_preset(&d, "compact", "[shift]", "sample_period_s", "1e-9");
+    let e = fails(&["run", "--vehicle", &f], &d);
+    assert!(
+        e.contains("shift.sample_period_s = 0.000000001: must lie within"),
+        "{e}"
+    );
+    let f = edited_preset(&d, "sldemo", "[solver]", "step_s", "5e-324");
+    let e = fails(&["run", "--vehicle", &f], &d);
+    assert!(e.contains("solver.step_s = 5e-324"), "{e}");
+    let f = edited_preset(&d, "sldemo", "[solver]", "step_s", "1e-5");
+    let e = fails(
+        &[
+            "check",
+            "--vehicle",
+            &f,
+            "--duration",
+            "20000",
+            "--requirements",
+            "AT1",
+        ],
+        &d,
+    );
+    assert!(
+        e.contains("2.000e9 steps, more than the limit of 1e8"),
+        "{e}"
+    );
+    for (args, want) in [
+        (
+            &["run", "--sample-period", "1e-6", "--plots", "none"][..],
+            "GB in memory, more than the limit",
+        ),
+        (
+            &["run", "--duration", "1e9"],
+            "--duration = 1000000000: must be at most 86400 s",
+        ),
+        (
+            &["falsify", "--requirement", "AT1", "--trials", "1000000000"],
+            "--trials = 1000000000: must be at most",
+        ),
+        (
+            &[
+                "falsify",
+                "--requirement",
+                "AT1",
+                "--trials",
+                "5000",
+                "--budget",
+                "100000",
+            ],
+            "more than the limit of 1e7",
+        ),
+        (
+            &["falsify", "--requirement", "AT1", "--jobs", "1000000"],
+            "--jobs = 1000000: must lie within 1..=",
+        ),
+        (
+            &["optimize-gears", "--cycle", "udds", "--step", "0.001"],
+            "GB, more than the limit",
+        ),
+        (&["run", "--scenario", "/dev/zero"], "not a regular file"),
+        (
+            &["bench", "--runs", "1000000000"],
+            "--runs = 1000000000: must be at most",
+        ),
+    ] {
+        let e = fails(args, &d);
+        assert!(e.contains(want), "{args:?}: {e}");
+    }
+    // A FIFO is refused without blocking on it.
+    let fifo = d.join("fifo.toml");
+    let made = Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .is_ok_and(|s| s.success());
+    if made {
+        let e = fails(&["run", "--scenario", "fifo.toml"], &d);
+        assert!(e.contains("not a regular file"), "{e}");
+    }
+    assert!(!d.join("out").exists() && !d.join("falsify-out").exists());
+}

@@ -77,6 +77,24 @@ pub fn positive(field: &str, v: f64) -> Result<(), ParamError> {
     }
 }
 
+/// Shortest controller period (shift chart, driver), s: a finer one is a hang, not a result.
+pub const MIN_CONTROL_PERIOD_S: f64 = 1e-3;
+/// Longest controller period, s.
+pub const MAX_CONTROL_PERIOD_S: f64 = 10.0;
+
+/// Checks that `v` is finite and lies within `lo..=hi` (`what` says why, e.g. "a sane step").
+pub fn within(field: &str, v: f64, lo: f64, hi: f64, what: &str) -> Result<(), ParamError> {
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(ParamError::new(
+            field,
+            v,
+            format!("must lie within {lo:?}..={hi:?} ({what})"),
+        ))
+    }
+}
+
 /// Checks that `v` is finite and not negative.
 pub fn non_negative(field: &str, v: f64) -> Result<(), ParamError> {
     if v.is_finite() && v >= 0.0 {

@@ -68,7 +68,13 @@ impl Default for DriverParams {
 impl DriverParams {
     /// Checks every rule.
     pub fn validate(&self) -> Result<(), ParamError> {
-        positive("sample_period_s", self.sample_period_s)?;
+        crate::error::within(
+            "sample_period_s",
+            self.sample_period_s,
+            crate::error::MIN_CONTROL_PERIOD_S,
+            crate::error::MAX_CONTROL_PERIOD_S,
+            "s, a controller period",
+        )?;
         positive("look_ahead_s", self.look_ahead_s)?;
         positive("proportional_time_s", self.proportional_time_s)?;
         positive("integral_time_s", self.integral_time_s)?;

@@ -29,7 +29,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{finite, non_negative, positive, ParamError};
+use crate::error::{finite, non_negative, ParamError};
 
 /// Shift-map and chart parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -62,7 +62,13 @@ fn is_zero(x: &f64) -> bool {
 impl ShiftParams {
     /// Checks every rule, for a gearbox with `gears` forward gears.
     pub fn validate(&self, gears: usize) -> Result<(), ParamError> {
-        positive("sample_period_s", self.sample_period_s)?;
+        crate::error::within(
+            "sample_period_s",
+            self.sample_period_s,
+            crate::error::MIN_CONTROL_PERIOD_S,
+            crate::error::MAX_CONTROL_PERIOD_S,
+            "s, a controller period",
+        )?;
         non_negative("reversal_delay_s", self.reversal_delay_s)?;
         if self.initial_gear < 1 || self.initial_gear > gears {
             return Err(ParamError::new(

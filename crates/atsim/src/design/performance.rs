@@ -379,7 +379,11 @@ pub fn performance(model: &Model) -> Result<PerformanceReport, SimError> {
     } else {
         let (mut lo, mut hi) = (0.0, 1e4);
         if stall > qs.road_force_n(0.0, hi) {
-            Some(hi)
+            // More than the weight: no grade stops the car, and the search's cap is no figure.
+            notes.push(format!(
+                "max_start_grade_quasi_static_pct: the stall force ({stall:.0} N) exceeds the resistance of every grade up to {hi} % (more than the car's weight), so there is no figure"
+            ));
+            None
         } else {
             for _ in 0..60 {
                 let m = 0.5 * (lo + hi);

@@ -88,11 +88,19 @@ impl TorqueConverterParams {
     /// Checks every rule.
     pub fn validate(&self) -> Result<(), ParamError> {
         let k = &self.capacity_factor_rpm_per_sqrt_nm;
-        if let Some(i) = k.y().iter().position(|&v| v <= 0.0) {
+        if let Some(i) = k.y().iter().position(|&v| !(v.is_finite() && v > 0.0)) {
             return Err(ParamError::new(
-                format!("capacity_factor_rpm_per_sqrt_nm.y[{i}]"),
+                format!("capacity_factor_rpm_per_sqrt_nm.values[{i}]"),
                 k.y()[i],
                 "capacity factors must be greater than 0",
+            ));
+        }
+        let tr = &self.torque_ratio;
+        if let Some(i) = tr.y().iter().position(|&v| !(v.is_finite() && v > 0.0)) {
+            return Err(ParamError::new(
+                format!("torque_ratio.values[{i}]"),
+                tr.y()[i],
+                "torque ratios must be finite and greater than 0 (the turbine torque has the sign of the pump torque)",
             ));
         }
         if self.overrun != OverrunRule::Benchmark {
@@ -516,6 +524,17 @@ mod tests {
         assert!((t.pump_nm / t.turbine_nm - 1.2).abs() < 1e-12);
         let loss = t.pump_nm * we - t.turbine_nm * we * 1.2;
         assert!(loss.abs() < 1e-9);
+    }
+
+    #[test]
+    fn non_positive_ratios_and_capacities_are_refused() {
+        let mut p = preset::compact().converter;
+        let (x, mut y) = (p.torque_ratio.x().to_vec(), p.torque_ratio.y().to_vec());
+        y[1] = -2.0;
+        p.torque_ratio = Table1d::new(x, y, p.torque_ratio.extrapolation()).unwrap();
+        let e = p.validate().unwrap_err();
+        assert_eq!(e.field, "torque_ratio.values[1]");
+        assert!(e.to_string().contains("= -2"), "{e}");
     }
 
     #[test]

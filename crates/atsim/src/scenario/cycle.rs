@@ -235,6 +235,21 @@ pub const BUILTIN: &[BuiltinCycle] = &[
     },
 ];
 
+/// Highest cycle speed, m/s (360 km/h).
+pub const MAX_SPEED_MPS: f64 = 100.0;
+/// Largest acceleration or deceleration between two samples of a cycle, m/s^2 (about 1 g).
+pub const MAX_ACCELERATION_MPS2: f64 = 10.0;
+pub use super::MAX_DURATION_S;
+/// Least distance a cycle covers, m.
+pub const MIN_DISTANCE_M: f64 = 1.0;
+
+/// The speed columns a cycle file may have: name, factor to m/s, unit.
+const SPEED_COLUMNS: [(&str, f64, &str); 3] = [
+    ("speed_mps", 1.0, "m/s"),
+    ("speed_kmh", crate::units::MPS_PER_KMH, "km/h"),
+    ("speed_mph", crate::units::MPS_PER_MPH, "mph"),
+];
+
 /// A speed trace.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Cycle {
@@ -275,12 +290,25 @@ impl Cycle {
         Some(c)
     }
 
-    /// Parses and validates CSV text with a `time_s,speed_mps[,grade_pct]` header.
+    /// Parses and validates CSV text with a `time_s,speed_mps[,grade_pct]` header (the speed
+    /// column may be `speed_kmh` or `speed_mph` instead; a UTF-8 byte-order mark is skipped).
+    ///
+    /// Besides the syntax, the trace must be one a car can drive: speeds within
+    /// 0..=[`MAX_SPEED_MPS`], accelerations between samples within +-[`MAX_ACCELERATION_MPS2`],
+    /// a duration of at most [`MAX_DURATION_S`], times from 0 up, and at least [`MIN_DISTANCE_M`]
+    /// covered (fuel per distance needs a distance). Errors name the line, the value and the rule.
     pub fn from_csv_str(text: &str, source_name: &str) -> Result<Cycle, FileError> {
         let invalid = |field: String, value: String, rule: &str| FileError::Invalid {
             source_name: source_name.to_string(),
             error: ParamError::new(field, value, rule),
         };
+        let at_line = |line: usize, message: String| FileError::Syntax {
+            source_name: source_name.to_string(),
+            line,
+            column: 1,
+            message,
+        };
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let mut lines = text
             .lines()
             .enumerate()
@@ -294,93 +322,135 @@ impl Cycle {
         })?;
         let cols: Vec<&str> = header.split(',').map(|c| c.trim()).collect();
         let find = |n: &str| cols.iter().position(|c| *c == n);
-        let (it, iv) = match (find("time_s"), find("speed_mps")) {
-            (Some(a), Some(b)) => (a, b),
+        let speeds: Vec<(usize, &(&str, f64, &str))> = SPEED_COLUMNS
+            .iter()
+            .filter_map(|sc| find(sc.0).map(|i| (i, sc)))
+            .collect();
+        let (it, (iv, &(speed_name, to_mps, unit))) = match (find("time_s"), speeds.as_slice()) {
+            (Some(a), [one]) => (a, *one),
+            (_, [_, _, ..]) => {
+                return Err(invalid(
+                    "header".into(),
+                    header.to_string(),
+                    "give the speed once: one of speed_mps, speed_kmh, speed_mph",
+                ))
+            }
             _ => {
                 return Err(invalid(
                     "header".into(),
                     header.to_string(),
-                    "needs the columns time_s and speed_mps (optionally grade_pct)",
+                    "needs the columns time_s and speed_mps (or speed_kmh, speed_mph; optionally grade_pct)",
                 ))
             }
         };
-        if let Some(unknown) = cols
-            .iter()
-            .find(|c| !["time_s", "speed_mps", "grade_pct"].contains(c))
-        {
+        if let Some(unknown) = cols.iter().find(|c| {
+            !["time_s", "grade_pct"].contains(c) && !SPEED_COLUMNS.iter().any(|(n, _, _)| n == *c)
+        }) {
             return Err(invalid(
                 "header".into(),
                 unknown.to_string(),
-                "unknown column; the columns are time_s, speed_mps and optionally grade_pct",
+                "unknown column; the columns are time_s, one of speed_mps, speed_kmh, speed_mph, and optionally grade_pct",
             ));
         }
+        for (i, c) in cols.iter().enumerate() {
+            if cols[..i].contains(c) {
+                return Err(invalid(
+                    "header".into(),
+                    c.to_string(),
+                    "the column appears twice",
+                ));
+            }
+        }
+        let max_speed = MAX_SPEED_MPS / to_mps;
         let ig = find("grade_pct");
         let (mut t, mut v, mut g) = (vec![], vec![], vec![]);
         for (lineno, line) in lines {
+            let line_no = lineno + 1;
             let fields: Vec<&str> = line.split(',').map(|f| f.trim()).collect();
             let at = |i: usize, name: &str| -> Result<f64, FileError> {
                 let s = fields.get(i).copied().unwrap_or("");
-                let x: f64 = s.parse().map_err(|_| FileError::Syntax {
-                    source_name: source_name.to_string(),
-                    line: lineno + 1,
-                    column: 1,
-                    message: format!("{name} = '{s}': not a number"),
+                let x: f64 = s.parse().map_err(|_| {
+                    at_line(
+                        line_no,
+                        format!(
+                            "{name} = '{}': not a number",
+                            crate::error::shorten(s.into())
+                        ),
+                    )
                 })?;
                 if !x.is_finite() {
-                    return Err(FileError::Syntax {
-                        source_name: source_name.to_string(),
-                        line: lineno + 1,
-                        column: 1,
-                        message: format!("{name} = {x}: must be a finite number"),
-                    });
+                    return Err(at_line(
+                        line_no,
+                        format!("{name} = {x}: must be a finite number"),
+                    ));
                 }
                 Ok(x)
             };
             if fields.len() != cols.len() {
-                return Err(FileError::Syntax {
-                    source_name: source_name.to_string(),
-                    line: lineno + 1,
-                    column: 1,
-                    message: format!(
+                return Err(at_line(
+                    line_no,
+                    format!(
                         "{} fields, but the header has {} columns",
                         fields.len(),
                         cols.len()
                     ),
-                });
+                ));
             }
             let ti = at(it, "time_s")?;
-            let vi = at(iv, "speed_mps")?;
+            let raw = at(iv, speed_name)?;
+            let show = |x: f64| crate::error::shorten(x.to_string());
+            if !(0.0..=MAX_DURATION_S).contains(&ti) {
+                return Err(at_line(
+                    line_no,
+                    format!(
+                        "time_s = {}: must lie within 0..={MAX_DURATION_S} s (a cycle of at most {} h)",
+                        show(ti),
+                        MAX_DURATION_S / 3600.0
+                    ),
+                ));
+            }
             if let Some(&prev) = t.last() {
                 if ti <= prev {
-                    return Err(FileError::Syntax {
-                        source_name: source_name.to_string(),
-                        line: lineno + 1,
-                        column: 1,
-                        message: format!(
+                    return Err(at_line(
+                        line_no,
+                        format!(
                             "time_s = {ti}: times must be strictly increasing (the one before is {prev})"
                         ),
-                    });
+                    ));
                 }
             }
-            if vi < 0.0 {
-                return Err(FileError::Syntax {
-                    source_name: source_name.to_string(),
-                    line: lineno + 1,
-                    column: 1,
-                    message: format!("speed_mps = {vi}: must be >= 0"),
-                });
+            if !(0.0..=max_speed).contains(&raw) {
+                return Err(at_line(
+                    line_no,
+                    format!(
+                        "{speed_name} = {}: must lie within 0..={max_speed:.0} {unit} (what a car drives)",
+                        show(raw)
+                    ),
+                ));
+            }
+            let vi = raw * to_mps;
+            if let (Some(&t0), Some(&v0)) = (t.last(), v.last()) {
+                let a: f64 = (vi - v0) / (ti - t0);
+                if a.abs() > MAX_ACCELERATION_MPS2 {
+                    return Err(at_line(
+                        line_no,
+                        format!(
+                            "{speed_name} = {}: {} m/s^2 from the sample before; accelerations must lie within +-{MAX_ACCELERATION_MPS2} m/s^2 (what a car does)",
+                            show(raw),
+                            show((a * 100.0).round() / 100.0)
+                        ),
+                    ));
+                }
             }
             t.push(ti);
             v.push(vi);
             if let Some(ig) = ig {
                 let gi = at(ig, "grade_pct")?;
                 if !(-100.0..=100.0).contains(&gi) {
-                    return Err(FileError::Syntax {
-                        source_name: source_name.to_string(),
-                        line: lineno + 1,
-                        column: 1,
-                        message: format!("grade_pct = {gi}: must lie within -100..100 %"),
-                    });
+                    return Err(at_line(
+                        line_no,
+                        format!("grade_pct = {}: must lie within -100..100 %", show(gi)),
+                    ));
                 }
                 g.push(gi);
             }
@@ -392,13 +462,22 @@ impl Cycle {
                 "a cycle needs at least 2 samples",
             ));
         }
-        Ok(Cycle {
+        let c = Cycle {
             name: source_name.to_string(),
             time_s: t,
             speed_mps: v,
             grade_pct: ig.map(|_| g),
             phases: vec![],
-        })
+        };
+        let d = c.stats().distance_m;
+        if d < MIN_DISTANCE_M {
+            return Err(invalid(
+                speed_name.into(),
+                format!("a distance of {} m", crate::error::shorten(d.to_string())),
+                "a cycle must move the car at least 1 m (fuel per distance needs a distance)",
+            ));
+        }
+        Ok(c)
     }
 
     /// Duration, distance and top speed.
@@ -469,6 +548,24 @@ mod tests {
                 "grade_pct = 300",
             ),
             ("time_s,speed_mps\n0,0,5\n", "fields"),
+            (
+                "time_s,speed_mps,speed_mps\n0,0,0\n1,1,1\n",
+                "appears twice",
+            ),
+            ("time_s,speed_mps,speed_kmh\n0,0,0\n1,1,1\n", "speed once"),
+            (
+                "time_s,speed_mps\n0,0\n1,1e4\n",
+                "speed_mps = 10000: must lie within 0..=100 m/s",
+            ),
+            ("time_s,speed_mps\n0,0\n1,1e308\n", "speed_mps = 1e308"),
+            ("time_s,speed_kmh\n0,0\n10,400\n", "0..=360 km/h"),
+            ("time_s,speed_mps\n0,0\n1,20\n", "20 m/s^2"),
+            ("time_s,speed_mps\n0,1e-300\n10,1e-300\n", "at least 1 m"),
+            (
+                "time_s,speed_mps\n0,0\n1e9,0\n",
+                "time_s = 1000000000: must lie within 0..=86400 s",
+            ),
+            ("time_s,speed_mps\n-5,0\n10,1\n", "time_s = -5"),
         ];
         for (text, want) in cases {
             let e = Cycle::from_csv_str(text, "c.csv").unwrap_err().to_string();
@@ -478,5 +575,11 @@ mod tests {
             Cycle::from_csv_str("time_s,speed_mps,grade_pct\n0,0,1\n10,5,2\n", "c.csv").unwrap();
         assert_eq!(c.grade_pct, Some(vec![1.0, 2.0]));
         assert_eq!(c.stats().distance_m, 25.0);
+        // Units in the header, a byte-order mark, comments.
+        let kmh =
+            Cycle::from_csv_str("\u{feff}time_s,speed_kmh\n0,0\n# x\n10,36\n", "c.csv").unwrap();
+        assert_eq!(kmh.speed_mps, vec![0.0, 10.0]);
+        let mph = Cycle::from_csv_str("time_s,speed_mph\n0,0\n10,10\n", "c.csv").unwrap();
+        assert!((mph.speed_mps[1] - 4.4704).abs() < 1e-12);
     }
 }

@@ -41,6 +41,9 @@ use serde::{Deserialize, Serialize};
 use crate::error::{syntax_error, ParamError};
 use crate::units::NM_PER_LBF_FT;
 
+/// Longest scenario or drive cycle, s (24 h): beyond it a run is a hang, not a test.
+pub const MAX_DURATION_S: f64 = 86_400.0;
+
 /// How a signal goes from one point to the next.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -218,6 +221,13 @@ impl Scenario {
                 "duration_s",
                 self.duration_s,
                 "must be a finite number greater than 0",
+            ));
+        }
+        if self.duration_s > MAX_DURATION_S {
+            return Err(ParamError::new(
+                "duration_s",
+                self.duration_s,
+                format!("must be at most {MAX_DURATION_S} s (24 h)"),
             ));
         }
         self.throttle_pct.validate(

@@ -41,7 +41,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{positive, ParamError};
+use crate::error::{within, ParamError};
 
 /// A system of ordinary differential equations `dy/dt = f(t, y)` with `N` states.
 pub trait OdeSystem<const N: usize> {
@@ -243,11 +243,25 @@ pub enum SolverConfig {
     },
 }
 
+/// Loosest tolerance a solver accepts: beyond it the error control controls nothing
+/// (`rtol = 1000` gave -24 361 km/h).
+pub const MAX_TOLERANCE: f64 = 0.1;
+/// Smallest fixed step and smallest `max_step_s`, s: a finer step is a hang, not a result.
+pub const MIN_STEP_S: f64 = 1e-5;
+/// Largest fixed step, s.
+pub const MAX_FIXED_STEP_S: f64 = 1.0;
+/// Largest adaptive step, s.
+pub const MAX_STEP_S: f64 = 100.0;
+
 impl SolverConfig {
-    /// Checks every rule.
+    /// Checks every rule: tolerances within (0, [`MAX_TOLERANCE`]] (relative at least 1e-12),
+    /// a fixed step within [`MIN_STEP_S`]..=[`MAX_FIXED_STEP_S`], adaptive steps at most
+    /// [`MAX_STEP_S`] and `min_step_s <= max_step_s`.
     pub fn validate(&self) -> Result<(), ParamError> {
         match *self {
-            SolverConfig::FixedDormandPrince { step_s } => positive("step_s", step_s),
+            SolverConfig::FixedDormandPrince { step_s } => {
+                within("step_s", step_s, MIN_STEP_S, MAX_FIXED_STEP_S, "s")
+            }
             SolverConfig::AdaptiveDormandPrince {
                 rtol,
                 atol,
@@ -262,11 +276,48 @@ impl SolverConfig {
                 max_step_s,
                 min_step_s,
             } => {
-                positive("rtol", rtol)?;
-                positive("atol", atol)?;
-                positive("initial_step_s", initial_step_s)?;
-                positive("max_step_s", max_step_s)?;
-                positive("min_step_s", min_step_s)?;
+                within("rtol", rtol, 1e-12, MAX_TOLERANCE, "a relative tolerance")?;
+                within("atol", atol, 1e-15, MAX_TOLERANCE, "an absolute tolerance")?;
+                within("max_step_s", max_step_s, MIN_STEP_S, MAX_STEP_S, "s")?;
+                within("initial_step_s", initial_step_s, 1e-15, MAX_STEP_S, "s")?;
+                within("min_step_s", min_step_s, 1e-15, MAX_STEP_S, "s")?;
+                if min_step_s > max_step_s {
+                    return Err(ParamError::new(
+                        "min_step_s",
+                        min_step_s,
+                        format!("must not exceed max_step_s ({max_step_s})"),
+                    ));
+                }
+                Ok(())
+            }
+        }
+    }
+
+    /// Checks only that every setting is a finite number greater than 0 and
+    /// `min_step_s <= max_step_s`: what the stepper needs to run at all.
+    pub fn validate_numbers(&self) -> Result<(), ParamError> {
+        let p = crate::error::positive;
+        match *self {
+            SolverConfig::FixedDormandPrince { step_s } => p("step_s", step_s),
+            SolverConfig::AdaptiveDormandPrince {
+                rtol,
+                atol,
+                initial_step_s,
+                max_step_s,
+                min_step_s,
+            }
+            | SolverConfig::Rosenbrock {
+                rtol,
+                atol,
+                initial_step_s,
+                max_step_s,
+                min_step_s,
+            } => {
+                p("rtol", rtol)?;
+                p("atol", atol)?;
+                p("initial_step_s", initial_step_s)?;
+                p("max_step_s", max_step_s)?;
+                p("min_step_s", min_step_s)?;
                 if min_step_s > max_step_s {
                     return Err(ParamError::new(
                         "min_step_s",
@@ -422,8 +473,11 @@ fn lu_solve<const N: usize>(a: &[[f64; N]; N], piv: &[usize; N], m: usize, x: &m
 
 impl<const N: usize> Stepper<N> {
     /// A stepper at `(t0, y0)`; the fixed-step grid starts at `t0`.
+    ///
+    /// The stepper itself needs only positive, finite settings ([`SolverConfig::validate_numbers`]);
+    /// a car's solver table is held to the sane bounds of [`SolverConfig::validate`].
     pub fn new(cfg: SolverConfig, t0: f64, y0: [f64; N]) -> Result<Self, ParamError> {
-        cfg.validate()?;
+        cfg.validate_numbers()?;
         let h = match cfg {
             SolverConfig::FixedDormandPrince { step_s } => step_s,
             SolverConfig::AdaptiveDormandPrince {
