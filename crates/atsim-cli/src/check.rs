@@ -1,12 +1,14 @@
-//! `atsim check`: evaluates STL requirements on one run and prints JSON.
+//! `atsim check`: evaluates STL requirements on one run.
 //!
-//! The run is chosen as for `atsim run` (`--preset/--vehicle`, `--maneuver/--scenario`,
+//! The run is chosen as for `atsim run` (`--preset/--vehicle`, `--maneuver/--scenario/--cycle`,
 //! `--duration`) and sampled every `--sample-period` seconds (0.01 s, the grid `atsim falsify`
-//! uses). Requirements are built-in names (`--requirements AT1,AT2,...` or `all`) and/or
+//! uses). Requirements are built-in names (`--requirement AT1,AT2,...` or `all`) and/or
 //! formulas (`--spec "always[0,20] (speed_mph < 120)"`, repeatable). For each, the JSON gives
 //! the canonical formula, the robustness at time 0 (`"inf"`/`"-inf"` as strings when a window
 //! is empty), whether it holds (robustness > 0) and the time of the sample that decides it.
-//! The exit status is 0 whether or not the requirements hold; 1 on bad input.
+//! It prints a table, or with `--json` one JSON object. A formula whose verdict rests on an
+//! empty window (it looks past the end of the run) is an error. The exit status is 0 whether or
+//! not the requirements hold; 1 on bad input.
 
 use anyhow::{anyhow, bail, Result};
 use atsim::analysis::stl::{Formula, Robustness, BUILTIN_NAMES};
@@ -24,7 +26,8 @@ pub struct CheckArgs {
     /// Built-in requirements, comma-separated: AT1, AT2, AT51..AT54, AT6a, AT6b, AT6c, AT6abc,
     /// or `all`.
     #[arg(
-        long,
+        long = "requirement",
+        alias = "requirements",
         value_name = "NAMES",
         value_delimiter = ',',
         required_unless_present = "spec"
@@ -42,6 +45,9 @@ pub struct CheckArgs {
         allow_hyphen_values = true
     )]
     sample_period: f64,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
 }
 
 /// A robustness value in JSON: a number, or `"inf"` / `"-inf"`.
@@ -95,7 +101,7 @@ impl Requirement {
 /// The built-in requirement `name` (case-insensitive).
 pub fn builtin(name: &str) -> Result<Requirement> {
     let name = name.trim();
-    let formula = Formula::builtin(name).map_err(|e| anyhow!("--requirements: {e}"))?;
+    let formula = Formula::builtin(name).map_err(|e| anyhow!("--requirement: {e}"))?;
     let canonical = BUILTIN_NAMES
         .iter()
         .find(|n| n.eq_ignore_ascii_case(name))
@@ -122,7 +128,7 @@ fn requirements(a: &CheckArgs) -> Result<Vec<Requirement>> {
             }
         } else if n.trim().is_empty() {
             bail!(
-                "--requirements: empty name; valid: {}",
+                "--requirement: empty name; valid: {}",
                 BUILTIN_NAMES.join(", ")
             );
         } else {
@@ -139,7 +145,7 @@ fn requirements(a: &CheckArgs) -> Result<Vec<Requirement>> {
         out.push(spec(text, name)?);
     }
     if out.is_empty() {
-        bail!("nothing to check: give --requirements NAMES or --spec FORMULA");
+        bail!("nothing to check: give --requirement NAMES or --spec FORMULA");
     }
     Ok(out)
 }
@@ -210,7 +216,44 @@ pub fn run(a: &CheckArgs) -> Result<()> {
         sample_period_s: a.sample_period,
         requirements: verdicts,
     };
-    crate::emit(&format!("{}\n", serde_json::to_string_pretty(&out)?))
+    if a.json {
+        crate::emit(&format!("{}\n", serde_json::to_string_pretty(&out)?))
+    } else {
+        crate::emit(&table(&out))
+    }
+}
+
+/// The human table of a check.
+fn table(c: &CheckOutput<'_>) -> String {
+    use std::fmt::Write as _;
+    let mut s = format!(
+        "{} / {}: {} s sampled every {} s\n",
+        c.preset, c.maneuver, c.duration_s, c.sample_period_s
+    );
+    let _ = writeln!(
+        s,
+        "{:<12} {:<5} {:>14} {:>11}  formula",
+        "requirement", "holds", "robustness", "decided at"
+    );
+    for v in &c.requirements {
+        let rob = v
+            .robustness
+            .as_f64()
+            .map_or_else(|| v.robustness.to_string(), |x| format!("{x:.6}"));
+        let at = v
+            .decisive_time_s
+            .map_or("-".to_string(), |t| format!("{t} s"));
+        let _ = writeln!(
+            s,
+            "{:<12} {:<5} {:>14} {:>11}  {}",
+            v.name,
+            if v.holds { "yes" } else { "no" },
+            rob,
+            at,
+            v.formula
+        );
+    }
+    s
 }
 
 #[cfg(test)]

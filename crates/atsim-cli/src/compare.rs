@@ -17,14 +17,15 @@ use crate::select::{preset_by_name, read_cycle, read_vehicle};
 #[derive(Args)]
 pub struct CompareArgs {
     /// Preset (see `atsim list`); it needs a fuel model.
-    #[arg(long, default_value = "compact")]
+    #[arg(long, default_value = crate::select::DEFAULT_PRESET)]
     preset: String,
     /// Vehicle file (TOML, as `atsim preset show` prints) instead of a preset.
     #[arg(long, value_name = "FILE", conflicts_with = "preset")]
     vehicle: Option<PathBuf>,
     /// Drive cycles, comma-separated: names from `atsim cycles` or CSV files.
     #[arg(
-        long,
+        long = "cycle",
+        alias = "cycles",
         value_name = "NAME,...",
         default_value = "udds,hwfet,wltc_class3b"
     )]
@@ -164,19 +165,19 @@ pub fn run(a: &CompareArgs) -> Result<()> {
         None => (preset_by_name(&a.preset)?, a.preset.clone()),
     };
     if config.engine.fuel.is_none() {
-        bail!("'{name}' has no fuel model (engine.fuel): compare-schedules needs a fuel model");
+        bail!("'{name}' has no fuel model (engine.fuel): compare-schedules needs one (--preset compact has one)");
     }
     let mut cycles = Vec::new();
     let mut specs: Vec<&str> = Vec::new();
     for spec in a.cycles.split(',').map(str::trim) {
         if spec.is_empty() {
             bail!(
-                "--cycles = '{}': an empty name in the comma-separated list",
+                "--cycle = '{}': an empty name in the comma-separated list",
                 a.cycles
             );
         }
         if specs.contains(&spec) {
-            bail!("--cycles = '{}': '{spec}' is given twice", a.cycles);
+            bail!("--cycle = '{}': '{spec}' is given twice", a.cycles);
         }
         specs.push(spec);
         cycles.push(read_cycle(spec)?);

@@ -3,10 +3,10 @@
 //! One search (no `--trials`) writes into `--out DIR`:
 //! `counterexample.toml` (or `best.toml` when the budget ran out first: the least robust input
 //! found), a scenario file that `atsim run --preset P --scenario FILE` and
-//! `atsim check --preset P --scenario FILE --requirements NAME` reproduce exactly, and
-//! `falsification.json` (also printed on stdout). With `--trials T` it runs the ARCH protocol
-//! (trial `i` with seed `S + i`), prints the campaign's JSON on stdout and a table on stderr,
-//! and writes `campaign.json`, `trials.csv` and `counterexamples/trial-NN.toml` for each
+//! `atsim check --preset P --scenario FILE --requirement NAME` reproduce exactly, and
+//! `falsification.json` (printed with `--json`; otherwise one line says what was found). With
+//! `--trials T` it runs the ARCH protocol (trial `i` with seed `S + i`), prints a table (with
+//! `--json` the campaign's JSON), and writes `campaign.json`, `trials.csv` and `counterexamples/trial-NN.toml` for each
 //! successful trial. The folder is written atomically. The exit status is 0 whether or not a
 //! counterexample was found (see `"falsified"`); 1 on bad input.
 
@@ -33,7 +33,7 @@ use crate::output::Staging;
 #[derive(Args)]
 pub struct FalsifyArgs {
     /// Preset (see `atsim list`).
-    #[arg(long, default_value = "sldemo")]
+    #[arg(long, default_value = crate::select::DEFAULT_PRESET)]
     preset: String,
     /// Vehicle file (TOML, as `atsim preset show` prints) instead of a preset.
     #[arg(long, value_name = "FILE", conflicts_with = "preset")]
@@ -41,6 +41,7 @@ pub struct FalsifyArgs {
     /// Built-in requirement: AT1, AT2, AT51..AT54, AT6a, AT6b, AT6c, AT6abc.
     #[arg(
         long,
+        alias = "requirements",
         value_name = "NAME",
         required_unless_present = "spec",
         conflicts_with = "spec"
@@ -96,6 +97,9 @@ pub struct FalsifyArgs {
     /// points outside are clipped onto the bounds).
     #[arg(long, value_name = "X", allow_hyphen_values = true)]
     bound_margin: Option<f64>,
+    /// Print one JSON object instead of a line or table.
+    #[arg(long)]
+    json: bool,
 }
 
 /// Most trials of a campaign.
@@ -233,12 +237,7 @@ pub fn run(a: &FalsifyArgs) -> Result<()> {
     }
     let instance = Instance::from_number(a.instance).map_err(|e| anyhow!("--{e}"))?;
     let req = match (&a.requirement, &a.spec) {
-        (Some(n), _) => builtin(n).map_err(|e| {
-            anyhow!(
-                "{}",
-                e.to_string().replace("--requirements", "--requirement")
-            )
-        })?,
+        (Some(n), _) => builtin(n)?,
         (None, Some(text)) => spec(text, "spec".into())?,
         (None, None) => bail!("give --requirement NAME or --spec FORMULA"),
     };
@@ -400,7 +399,7 @@ impl Ctx<'_> {
 
     fn check_flag(&self) -> String {
         match &self.a.requirement {
-            Some(_) => format!("--requirements {}", self.req.name),
+            Some(_) => format!("--requirement {}", self.req.name),
             None => format!("--spec '{}'", self.req.formula),
         }
     }
@@ -461,15 +460,17 @@ impl Ctx<'_> {
         let json = serde_json::to_string_pretty(&out)?;
         write_file(&staging, "falsification.json", &(json.clone() + "\n"))?;
         staging.commit()?;
-        crate::emit(&format!("{json}\n"))?;
-        eprintln!(
-            "{}: {} after {} simulations in {:.2} s, robustness {full}; wrote {dir}/{{{file}, falsification.json}}",
-            self.req.name,
-            if r.falsified { "falsified" } else { "not falsified" },
-            r.simulations,
-            r.wall_time_s
-        );
-        Ok(())
+        if self.a.json {
+            crate::emit(&format!("{json}\n"))
+        } else {
+            crate::emit(&format!(
+                "{}: {} after {} simulations in {:.2} s, robustness {full}; wrote {dir}/{{{file}, falsification.json}}\n",
+                self.req.name,
+                if r.falsified { "falsified" } else { "not falsified" },
+                r.simulations,
+                r.wall_time_s
+            ))
+        }
     }
 
     fn campaign(&self, c: &Campaign) -> Result<()> {
@@ -538,20 +539,19 @@ impl Ctx<'_> {
             }
         }
         staging.commit()?;
-        crate::emit(&format!(
-            "{}\n",
-            serde_json::to_string_pretty(&summary(None))?
-        ))?;
-        eprint!(
-            "{}",
-            table(
+        if self.a.json {
+            crate::emit(&format!(
+                "{}\n",
+                serde_json::to_string_pretty(&summary(None))?
+            ))
+        } else {
+            crate::emit(&table(
                 &self.req.name,
                 self.space.instance.number(),
                 self.settings.budget,
-                c
-            )
-        );
-        Ok(())
+                c,
+            ))
+        }
     }
 }
 

@@ -38,12 +38,12 @@ enum Command {
     /// Simulate a manoeuvre or scenario and write signals.csv, shifts.csv and summary.json.
     Run(RunArgs),
     /// List the presets and manoeuvres.
-    List,
+    List(JsonFlag),
     /// List the built-in drive cycles: name, duration, distance, top speed.
-    Cycles,
-    /// Time the simulation in-process (no files written) and print JSON.
+    Cycles(JsonFlag),
+    /// Time the simulation in-process (no files written).
     Bench(BenchArgs),
-    /// Evaluate STL requirements (built-in AT1..AT6abc or --spec) on a run and print JSON.
+    /// Evaluate STL requirements (built-in AT1..AT6abc or --spec) on a run.
     Check(check::CheckArgs),
     /// Search the benchmark's throttle and brake inputs for a violation of a requirement.
     Falsify(falsify::FalsifyArgs),
@@ -70,6 +70,13 @@ enum PresetCommand {
 }
 
 #[derive(Args)]
+struct JsonFlag {
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
 struct RunArgs {
     #[command(flatten)]
     sel: Selection,
@@ -90,6 +97,9 @@ struct RunArgs {
     /// Figures: the paper's Figs. 11-17, overview, shift map, engine map, converter.
     #[arg(long, value_enum, default_value_t = plots::PlotsArg::Png)]
     plots: plots::PlotsArg,
+    /// Print the summary (summary.json) instead of two lines.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -112,6 +122,9 @@ struct BenchArgs {
         allow_hyphen_values = true
     )]
     sample_period: f64,
+    /// Print one JSON object instead of a line.
+    #[arg(long)]
+    json: bool,
 }
 
 fn cmd_run(a: &RunArgs) -> Result<()> {
@@ -155,6 +168,9 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
     )?;
     output::write_summary(&staging, &mut summary)?;
     staging.commit()?;
+    if a.json {
+        return emit(&format!("{}\n", serde_json::to_string_pretty(&summary)?));
+    }
     emit(&format!(
         "{} / {}: {} s simulated in {:.2} ms ({} steps), {} shifts, final speed {:.1} km/h, energy residual {:.1e}\n",
         l.preset_name,
@@ -173,7 +189,16 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
     ))
 }
 
-fn cmd_list() -> Result<()> {
+fn cmd_list(a: &JsonFlag) -> Result<()> {
+    if a.json {
+        let item = |name: &str, description: &str| serde_json::json!({ "name": name, "description": description });
+        let j = serde_json::json!({
+            "default_preset": select::DEFAULT_PRESET,
+            "presets": preset::PRESETS.iter().map(|p| item(p.name, p.description)).collect::<Vec<_>>(),
+            "maneuvers": MANEUVERS.iter().map(|m| item(m.name, m.description)).collect::<Vec<_>>(),
+        });
+        return emit(&format!("{}\n", serde_json::to_string_pretty(&j)?));
+    }
     let mut out = String::from("presets:\n");
     for p in preset::PRESETS {
         out += &format!("  {:<22} {}\n", p.name, p.description);
@@ -229,12 +254,44 @@ fn cmd_bench(a: &BenchArgs) -> Result<()> {
         "rhs_evaluations": first.solver.rhs_evals,
         "simulated_s": first.duration_s,
     });
-    emit(&format!("{out}\n"))
+    if a.json {
+        return emit(&format!("{}\n", serde_json::to_string_pretty(&out)?));
+    }
+    emit(&format!(
+        "{} / {}: {} runs of {} s, median {:.3} ms (min {:.3}, max {:.3}), {} steps, {} RHS evaluations\n",
+        l.preset_name,
+        l.maneuver_name,
+        a.runs,
+        first.duration_s,
+        median * 1e3,
+        times[0] * 1e3,
+        times[n - 1] * 1e3,
+        first.solver.steps,
+        first.solver.rhs_evals
+    ))
 }
 
-fn cmd_cycles() -> Result<()> {
+fn cmd_cycles(a: &JsonFlag) -> Result<()> {
     use atsim::scenario::cycle::{Cycle, BUILTIN};
     use std::fmt::Write as _;
+    if a.json {
+        let list: Vec<serde_json::Value> = BUILTIN
+            .iter()
+            .filter_map(|b| {
+                let s = Cycle::builtin(b.name)?.stats();
+                Some(serde_json::json!({
+                    "name": b.name,
+                    "aliases": atsim::scenario::cycle::aliases_of(b.name),
+                    "duration_s": s.duration_s,
+                    "distance_km": s.distance_m / 1000.0,
+                    "top_speed_kmh": s.top_speed_mps * 3.6,
+                    "description": b.description,
+                }))
+            })
+            .collect();
+        let j = serde_json::json!({ "cycles": list });
+        return emit(&format!("{}\n", serde_json::to_string_pretty(&j)?));
+    }
     let mut out = String::new();
     writeln!(
         out,
@@ -251,7 +308,14 @@ fn cmd_cycles() -> Result<()> {
                 s.duration_s,
                 s.distance_m / 1000.0,
                 s.top_speed_mps * 3.6,
-                b.description
+                {
+                    let aliases = atsim::scenario::cycle::aliases_of(b.name);
+                    if aliases.is_empty() {
+                        b.description.to_string()
+                    } else {
+                        format!("{} (also: {})", b.description, aliases.join(", "))
+                    }
+                }
             )?;
         }
     }
@@ -367,9 +431,9 @@ fn main() -> ExitCode {
     };
     let result = match &cli.command {
         Command::Run(a) => cmd_run(a),
-        Command::List => cmd_list(),
+        Command::List(a) => cmd_list(a),
         Command::Bench(a) => cmd_bench(a),
-        Command::Cycles => cmd_cycles(),
+        Command::Cycles(a) => cmd_cycles(a),
         Command::Check(a) => check::run(a),
         Command::Falsify(a) => falsify::run(a),
         Command::OptimizeGears(a) => optimize::run(a),

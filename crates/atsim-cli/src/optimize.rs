@@ -22,7 +22,7 @@ use crate::select::{preset_by_name, read_cycle, read_vehicle};
 #[derive(Args)]
 pub struct OptimizeArgs {
     /// Preset (see `atsim list`); it needs a fuel model.
-    #[arg(long, default_value = "compact")]
+    #[arg(long, default_value = crate::select::DEFAULT_PRESET)]
     preset: String,
     /// Vehicle file (TOML, as `atsim preset show` prints) instead of a preset.
     #[arg(long, value_name = "FILE", conflicts_with = "preset")]
@@ -76,6 +76,9 @@ pub struct OptimizeArgs {
     /// Write gears.csv and plan.json into this folder (replaced when complete).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// Print one JSON object (plan.json's content) instead of a table.
+    #[arg(long)]
+    json: bool,
 }
 
 /// The flag that sets a `DpOptions` field.
@@ -216,6 +219,9 @@ pub fn run(a: &OptimizeArgs) -> Result<()> {
     if let Err(e) = options.validate() {
         anyhow::bail!("{} = {}: {}", flag(&e.field), e.value, e.rule);
     }
+    if config.engine.fuel.is_none() {
+        anyhow::bail!("'{preset_name}' has no fuel model (engine.fuel): optimize-gears needs one (--preset compact has one)");
+    }
     check_dp_size(&config, &cycle, &options)?;
     crate::select::check_work(
         &config,
@@ -272,6 +278,9 @@ pub fn run(a: &OptimizeArgs) -> Result<()> {
         staging.commit()?;
     }
 
+    if a.json {
+        return emit(&format!("{}\n", serde_json::to_string_pretty(&report)?));
+    }
     let o = &options;
     let r = &report;
     let mut text = format!(

@@ -11,10 +11,13 @@ use atsim::simulation::{simulate, simulate_cycle, Model, Recorder, RunOptions, R
 use atsim::{preset, scenario};
 use clap::Args;
 
+/// The preset every command uses when neither `--preset` nor `--vehicle` is given.
+pub const DEFAULT_PRESET: &str = "seed";
+
 #[derive(Args, Clone)]
 pub struct Selection {
     /// Preset (see `atsim list`).
-    #[arg(long, default_value = "seed")]
+    #[arg(long, default_value = DEFAULT_PRESET)]
     pub preset: String,
     /// Vehicle file (TOML, as `atsim preset show` prints) instead of a preset.
     #[arg(long, value_name = "FILE", conflicts_with = "preset")]
@@ -42,7 +45,7 @@ pub struct Selection {
 #[derive(Args, Clone)]
 pub struct CarSelection {
     /// Preset (see `atsim list`).
-    #[arg(long, default_value = "seed")]
+    #[arg(long, default_value = DEFAULT_PRESET)]
     pub preset: String,
     /// Vehicle file (TOML, as `atsim preset show` prints) instead of a preset.
     #[arg(long, value_name = "FILE", conflicts_with = "preset")]
@@ -123,7 +126,7 @@ pub fn read_cycle(spec: &str) -> Result<Cycle> {
     let path = Path::new(spec);
     if !path.exists() && !spec.ends_with(".csv") {
         bail!(
-            "unknown cycle '{}'; valid cycles: {} (or a CSV file time_s,speed_mps[,grade_pct])",
+            "unknown cycle '{}'; valid cycles: {} (any case; aliases in `atsim cycles`), or a CSV file time_s,speed_mps[,grade_pct]",
             shorten(spec.to_string()),
             names(atsim::scenario::cycle::BUILTIN.iter().map(|c| c.name))
         );
@@ -270,9 +273,10 @@ pub fn load(sel: &Selection) -> Result<Loaded> {
         }
         scenario.duration_s = d;
     }
-    let maneuver_name = match &sel.cycle {
-        Some(spec) => spec.clone(),
-        None => maneuver_name,
+    let maneuver_name = match (&sel.cycle, &cycle) {
+        (Some(spec), Some(c)) if atsim::scenario::cycle::builtin(spec).is_some() => c.name.clone(),
+        (Some(spec), _) => spec.clone(),
+        (None, _) => maneuver_name,
     };
     Ok(Loaded {
         preset_name,

@@ -171,7 +171,10 @@ fn list_and_bench() {
     ] {
         assert!(out.contains(name), "list lacks {name}");
     }
-    let o = atsim(&["bench", "--preset", "sldemo", "--runs", "3"], &d);
+    let o = atsim(
+        &["bench", "--preset", "sldemo", "--runs", "3", "--json"],
+        &d,
+    );
     assert!(o.status.success());
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(j["runs"], 3);

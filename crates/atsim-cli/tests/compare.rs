@@ -9,7 +9,15 @@ const SCHEDULES: [&str; 5] = ["preset", "performance", "economy", "balanced", "d
 fn table_csv_and_json_have_the_five_schedules() {
     let d = tmp("happy");
     let out = ok(
-        &["compare-schedules", "--cycles", "ece15", "--out", "c.csv"],
+        &[
+            "compare-schedules",
+            "--preset",
+            "compact",
+            "--cycle",
+            "ece15",
+            "--out",
+            "c.csv",
+        ],
         &d,
     );
     for s in SCHEDULES {
@@ -59,7 +67,14 @@ fn table_csv_and_json_have_the_five_schedules() {
     assert_eq!(rows[4][col("zero_to_100_kmh_s")], "");
 
     let json: serde_json::Value = serde_json::from_str(&ok(
-        &["compare-schedules", "--cycles", "ece15", "--json"],
+        &[
+            "compare-schedules",
+            "--preset",
+            "compact",
+            "--cycle",
+            "ece15",
+            "--json",
+        ],
         &d,
     ))
     .unwrap();
@@ -80,7 +95,9 @@ fn bad_input_gives_one_line_errors_and_no_csv() {
     let e = fails(
         &[
             "compare-schedules",
-            "--cycles",
+            "--preset",
+            "compact",
+            "--cycle",
             "ece15,nope",
             "--out",
             "c.csv",
@@ -104,23 +121,48 @@ fn bad_input_gives_one_line_errors_and_no_csv() {
             "compare-schedules",
             "--preset",
             "seed",
-            "--cycles",
+            "--cycle",
             "ece15",
             "--out",
             "c.csv",
         ],
         &d,
     );
-    assert!(e.contains("compare-schedules needs a fuel model"), "{e}");
+    assert!(e.contains("compare-schedules needs one"), "{e}");
     let e = fails(
-        &["compare-schedules", "--cycles", "ece15,", "--out", "c.csv"],
+        &[
+            "compare-schedules",
+            "--preset",
+            "compact",
+            "--cycle",
+            "ece15,",
+            "--out",
+            "c.csv",
+        ],
         &d,
     );
-    assert!(e.contains("--cycles"), "{e}");
-    let e = fails(&["compare-schedules", "--cycles", "ece15,ece15"], &d);
+    assert!(e.contains("--cycle"), "{e}");
+    let e = fails(
+        &[
+            "compare-schedules",
+            "--preset",
+            "compact",
+            "--cycle",
+            "ece15,ece15",
+        ],
+        &d,
+    );
     assert!(e.contains("twice"), "{e}");
     let e = fails(
-        &["compare-schedules", "--cycles", "ece15", "--out", "c.txt"],
+        &[
+            "compare-schedules",
+            "--preset",
+            "compact",
+            "--cycle",
+            "ece15",
+            "--out",
+            "c.txt",
+        ],
         &d,
     );
     assert!(e.contains("--out") && e.contains(".csv"), "{e}");

@@ -27,6 +27,7 @@ fn full_throttle_violates_at1_and_at2() {
     let v = json(&atsim(
         &[
             "check",
+            "--json",
             "--preset",
             "sldemo",
             "--maneuver",
@@ -57,6 +58,7 @@ fn spec_formulas_are_checked() {
     let v = json(&atsim(
         &[
             "check",
+            "--json",
             "--preset",
             "sldemo",
             "--maneuver",
@@ -73,6 +75,7 @@ fn spec_formulas_are_checked() {
     let at1 = json(&atsim(
         &[
             "check",
+            "--json",
             "--preset",
             "sldemo",
             "--maneuver",
@@ -91,23 +94,40 @@ fn spec_formulas_are_checked() {
 fn check_bad_inputs() {
     let d = tmp("bad-check");
     let e = fails(
-        &["check", "--preset", "sldemo", "--requirements", "AT7"],
+        &[
+            "check",
+            "--json",
+            "--preset",
+            "sldemo",
+            "--requirements",
+            "AT7",
+        ],
         &d,
     );
     assert!(e.contains("AT7") && e.contains("AT6abc"), "{e}");
-    let e = fails(&["check", "--spec", "always[0,20 speed_mph < 1"], &d);
+    let e = fails(
+        &["check", "--json", "--spec", "always[0,20 speed_mph < 1"],
+        &d,
+    );
     assert!(e.contains("position 12"), "{e}");
-    let e = fails(&["check", "--spec", "always speed < 1"], &d);
+    let e = fails(&["check", "--json", "--spec", "always speed < 1"], &d);
     assert!(
         e.contains("unknown signal `speed`") && e.contains("speed_mph"),
         "{e}"
     );
     let e = fails(
-        &["check", "--requirements", "AT1", "--sample-period", "0"],
+        &[
+            "check",
+            "--json",
+            "--requirements",
+            "AT1",
+            "--sample-period",
+            "0",
+        ],
         &d,
     );
     assert!(e.contains("--sample-period"), "{e}");
-    let o = atsim(&["check", "--preset", "sldemo"], &d);
+    let o = atsim(&["check", "--json", "--preset", "sldemo"], &d);
     assert!(!o.status.success());
 }
 
@@ -148,6 +168,7 @@ fn falsify_at1_and_reproduce() {
     let v = json(&atsim(
         &[
             "falsify",
+            "--json",
             "--preset",
             "sldemo",
             "--requirement",
@@ -183,6 +204,7 @@ fn falsify_at1_and_reproduce() {
     let c = json(&atsim(
         &[
             "check",
+            "--json",
             "--preset",
             "sldemo",
             "--scenario",
@@ -213,13 +235,16 @@ fn falsify_at1_and_reproduce() {
     assert!(d.join("run/signals.csv").exists());
 }
 
-/// A tiny campaign: JSON statistics, the table on stderr and the per-trial CSV.
+/// A tiny campaign: JSON statistics, the table without `--json` and the per-trial CSV.
 #[test]
 fn small_campaign() {
     let d = tmp("campaign");
     let o = atsim(
         &[
             "falsify",
+            "--json",
+            "--preset",
+            "sldemo",
             "--requirement",
             "AT53",
             "--budget",
@@ -237,7 +262,25 @@ fn small_campaign() {
     assert_eq!(v["trials"], 3);
     let successes = v["successes"].as_u64().unwrap();
     assert_eq!(v["success_rate"].as_f64(), Some(successes as f64 / 3.0));
-    let table = String::from_utf8_lossy(&o.stderr);
+    // Without --json: the table.
+    let table = ok(
+        &[
+            "falsify",
+            "--preset",
+            "sldemo",
+            "--requirement",
+            "AT53",
+            "--budget",
+            "30",
+            "--seed",
+            "7",
+            "--trials",
+            "3",
+            "--out",
+            "camp",
+        ],
+        &d,
+    );
     assert!(
         table.contains("median sims") && table.contains("AT53"),
         "{table}"
@@ -258,6 +301,7 @@ fn falsify_takes_a_vehicle_file_and_its_reproduce_line_uses_it() {
     let o = atsim(
         &[
             "falsify",
+            "--json",
             "--vehicle",
             "car.toml",
             "--requirement",
@@ -278,6 +322,7 @@ fn falsify_takes_a_vehicle_file_and_its_reproduce_line_uses_it() {
     let e = fails(
         &[
             "falsify",
+            "--json",
             "--vehicle",
             "missing.toml",
             "--requirement",

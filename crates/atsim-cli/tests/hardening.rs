@@ -25,15 +25,31 @@ fn check_simulates_the_cycle_it_names() {
             "udds",
             "--spec",
             "always (rpm < 4000)",
+            "--json",
         ],
         &d,
     );
     let r = robustness(&out);
     // UDDS peaks near 3240 rpm (the passing manoeuvre, which was checked before, at 5321 rpm).
+    // A case and an alias of the name give the same run.
     assert!((700.0..800.0).contains(&r), "{out}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["maneuver"], "udds");
     assert_eq!(v["duration_s"], 1369.0);
+    let table = ok(
+        &[
+            "check",
+            "--preset",
+            "compact",
+            "--cycle",
+            "LA4",
+            "--spec",
+            "always (rpm < 4000)",
+        ],
+        &d,
+    );
+    assert!(table.starts_with("compact / udds: 1369 s"), "{table}");
+    assert!(table.contains(&format!("{r:.6}")), "{table}");
 }
 
 #[test]
@@ -367,7 +383,15 @@ fn work_and_memory_beyond_the_limits_are_refused_before_starting() {
             "--jobs = 1000000: must lie within 1..=",
         ),
         (
-            &["optimize-gears", "--cycle", "udds", "--step", "0.001"],
+            &[
+                "optimize-gears",
+                "--preset",
+                "compact",
+                "--cycle",
+                "udds",
+                "--step",
+                "0.001",
+            ],
             "GB, more than the limit",
         ),
         (&["run", "--scenario", "/dev/zero"], "not a regular file"),

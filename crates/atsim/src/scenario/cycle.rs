@@ -276,9 +276,52 @@ pub struct CycleStats {
     pub top_speed_mps: f64,
 }
 
-/// The built-in cycle `name`.
+/// Other names of built-in cycles: `(alias, name)`. Names and aliases match case-insensitively
+/// and ignoring `-`, `_` and spaces (`UDDS`, `FTP-75`, `wltc_Class3b`).
+pub const ALIASES: &[(&str, &str)] = &[
+    ("wltc", "wltc_class3b"),
+    ("wltp", "wltc_class3b"),
+    ("wltc3b", "wltc_class3b"),
+    ("wltc3a", "wltc_class3a"),
+    ("wltc2", "wltc_class2"),
+    ("wltc1", "wltc_class1_low_medium"),
+    ("ftp", "ftp75"),
+    ("ftp72", "udds"),
+    ("la4", "udds"),
+    ("hfet", "hwfet"),
+    ("highway", "hwfet"),
+    ("ece", "ece15"),
+    ("udc", "ece15"),
+    ("jp1015", "jp_10_15"),
+    ("1015", "jp_10_15"),
+    ("us06hwy", "us06_highway"),
+];
+
+/// `name` lower-cased without `-`, `_` and spaces.
+fn normalise(name: &str) -> String {
+    name.chars()
+        .filter(|c| !matches!(c, '-' | '_' | ' '))
+        .flat_map(char::to_lowercase)
+        .collect()
+}
+
+/// The built-in cycle `name` (or an alias, see [`ALIASES`]).
 pub fn builtin(name: &str) -> Option<&'static BuiltinCycle> {
-    BUILTIN.iter().find(|c| c.name == name)
+    let key = normalise(name);
+    let target = ALIASES
+        .iter()
+        .find(|(a, _)| normalise(a) == key)
+        .map_or(key, |(_, n)| normalise(n));
+    BUILTIN.iter().find(|c| normalise(c.name) == target)
+}
+
+/// The aliases of the built-in cycle `name`.
+pub fn aliases_of(name: &str) -> Vec<&'static str> {
+    ALIASES
+        .iter()
+        .filter(|(_, n)| *n == name)
+        .map(|(a, _)| *a)
+        .collect()
 }
 
 impl Cycle {
@@ -530,6 +573,29 @@ mod tests {
             }
         }
         assert_eq!(BUILTIN.len(), 25);
+    }
+
+    #[test]
+    fn names_match_case_insensitively_and_aliases_resolve() {
+        for (given, name) in [
+            ("UDDS", "udds"),
+            ("wltc", "wltc_class3b"),
+            ("WLTC_Class3b", "wltc_class3b"),
+            ("FTP-75", "ftp75"),
+            ("ftp", "ftp75"),
+            ("Artemis-Urban", "artemis_urban"),
+            ("jp-10-15", "jp_10_15"),
+        ] {
+            assert_eq!(builtin(given).map(|b| b.name), Some(name), "{given}");
+        }
+        assert!(builtin("nope").is_none());
+        for (alias, name) in ALIASES {
+            assert!(builtin(name).is_some(), "{alias} -> {name}");
+        }
+        // No two distinct built-ins collide once normalised.
+        for a in BUILTIN {
+            assert_eq!(builtin(a.name).map(|b| b.name), Some(a.name));
+        }
     }
 
     #[test]
