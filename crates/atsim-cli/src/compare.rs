@@ -186,6 +186,7 @@ pub fn run(a: &CompareArgs) -> Result<()> {
     let mut c = compare_schedules(&config, &cycles, &CompareOptions::default())
         .map_err(|e| anyhow!("'{name}': {e}"))?;
     let wall = start.elapsed().as_secs_f64();
+    crate::finite::check("the comparison", &c)?;
     c.car = name;
     c.cycles = specs.iter().map(|s| s.to_string()).collect();
     for row in &mut c.schedules {

@@ -252,6 +252,7 @@ pub fn run_performance(a: &PerformanceArgs) -> Result<()> {
     }
     let model = Model::new(config).map_err(|e| anyhow!("preset '{name}': {e}"))?;
     let r = performance(&model)?;
+    crate::finite::check("performance", &r)?;
     if a.json {
         let mut j = serde_json::to_value(&r)?;
         if let Some(o) = j.as_object_mut() {

@@ -451,6 +451,7 @@ impl Ctx<'_> {
                 r.simulations
             )
         };
+        crate::finite::check("falsification.json", &out)?;
         let staging = Staging::new(&self.a.out)?;
         write_file(
             &staging,
@@ -501,6 +502,7 @@ impl Ctx<'_> {
             })
             .collect();
 
+        crate::finite::check("campaign.json", &summary(None))?;
         let staging = Staging::new(&self.a.out)?;
         let mut csv = String::from(
             "trial,seed,falsified,simulations,simulations_run,robustness,wall_time_s\n",

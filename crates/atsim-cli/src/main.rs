@@ -4,6 +4,7 @@ mod check;
 mod compare;
 mod design;
 mod falsify;
+mod finite;
 mod optimize;
 mod output;
 mod plots;

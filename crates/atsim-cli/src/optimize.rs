@@ -270,6 +270,7 @@ pub fn run(a: &OptimizeArgs) -> Result<()> {
         outputs: vec!["gears.csv", "plan.json"],
     };
 
+    crate::finite::check("the plan", &report)?;
     if let Some(dir) = &a.out {
         let staging = Staging::new(dir)?;
         write_gears(&staging.path("gears.csv"), &plan)?;

@@ -426,6 +426,7 @@ pub fn write_tables(
 /// Writes `summary.json` (listing itself among the outputs).
 pub fn write_summary(staging: &Staging, summary: &mut Summary) -> Result<()> {
     summary.outputs.push("summary.json".into());
+    crate::finite::check("summary.json", summary)?;
     let json = serde_json::to_string_pretty(summary)?;
     fs::write(staging.path("summary.json"), json + "\n").context("cannot write summary.json")?;
     Ok(())

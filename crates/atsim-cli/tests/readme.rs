@@ -131,7 +131,10 @@ fn compare(expected: &[String], actual: &str) -> Result<(), String> {
             return Err(format!("line {}: expected `{e}`, output ended", i + 1));
         };
         if !line_matches(e.trim_end(), a) {
-            return Err(format!("line {}:\n  expected `{e}`\n  got      `{a}`", i + 1));
+            return Err(format!(
+                "line {}:\n  expected `{e}`\n  got      `{a}`",
+                i + 1
+            ));
         }
     }
     if actual.len() > expected.len() {
@@ -169,7 +172,11 @@ fn readme_examples_run_as_shown() {
         }
     }
     let examples = examples(&blocks);
-    assert!(examples.len() >= 8, "only {} examples found", examples.len());
+    assert!(
+        examples.len() >= 8,
+        "only {} examples found",
+        examples.len()
+    );
     let mut failures = Vec::new();
     for ex in &examples {
         let o = Command::new(env!("CARGO_BIN_EXE_atsim"))
@@ -182,20 +189,13 @@ fn readme_examples_run_as_shown() {
             String::from_utf8_lossy(&o.stdout),
             String::from_utf8_lossy(&o.stderr)
         );
-        let wants_error = ex
-            .expected
-            .first()
-            .is_some_and(|l| l.starts_with("error:"));
+        let wants_error = ex.expected.first().is_some_and(|l| l.starts_with("error:"));
         if o.status.success() == wants_error {
             failures.push(format!(
                 "README.md:{}: `$ {}` {} (status {:?}):\n{output}",
                 ex.line,
                 ex.command,
-                if wants_error {
-                    "should fail"
-                } else {
-                    "failed"
-                },
+                if wants_error { "should fail" } else { "failed" },
                 o.status.code()
             ));
             continue;
