@@ -81,6 +81,9 @@ struct CheckOutput<'a> {
     requirements: Vec<Verdict>,
 }
 
+/// The longest formula an error echoes in full, characters.
+const MAX_FORMULA_ECHO: usize = 200;
+
 /// A named requirement.
 pub struct Requirement {
     pub name: String,
@@ -114,8 +117,9 @@ pub fn builtin(name: &str) -> Result<Requirement> {
 
 /// The formula `text` given with `--spec`.
 pub fn spec(text: &str, name: String) -> Result<Requirement> {
-    let formula = Formula::parse(text).map_err(|e| anyhow!("--spec '{text}': {e}"))?;
-    atsim::falsify::check_signals(&formula).map_err(|e| anyhow!("--spec '{text}': {e}"))?;
+    let shown = atsim::error::shorten_to(text.to_string(), MAX_FORMULA_ECHO);
+    let formula = Formula::parse(text).map_err(|e| anyhow!("--spec '{shown}': {e}"))?;
+    atsim::falsify::check_signals(&formula).map_err(|e| anyhow!("--spec '{shown}': {e}"))?;
     Ok(Requirement { name, formula })
 }
 
@@ -158,7 +162,7 @@ pub fn within_trace(r: &Requirement, robustness: f64, duration_s: f64, what: &st
         bail!(
             "{} '{}': the formula looks {} s ahead but {what} lasts {} s, so its verdict rests on an empty window; shorten its windows{}",
             r.label(),
-            r.formula,
+            atsim::error::shorten_to(r.formula.to_string(), MAX_FORMULA_ECHO),
             r.formula.horizon_s(),
             duration_s,
             if what == "the run" { " or lengthen the run (--duration)" } else { "" }

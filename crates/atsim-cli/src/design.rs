@@ -50,6 +50,34 @@ fn partial(path: &Path) -> PathBuf {
     path.with_file_name(format!(".{name}.partial-{}", std::process::id()))
 }
 
+/// Deletes the `.NAME.partial-PID` files beside `path` that processes no longer running left
+/// (a design killed while writing).
+fn remove_stale_partials(path: &Path) {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let prefix = format!(".{name}.partial-");
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let Ok(entries) = std::fs::read_dir(&dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let file_name = e.file_name().to_string_lossy().into_owned();
+        if let Some(pid) = file_name
+            .strip_prefix(&prefix)
+            .and_then(|rest| rest.parse::<u32>().ok())
+        {
+            if !crate::output::process_alive(pid) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+}
+
 /// Writes every `(path, bytes)` to a temporary file first and renames them into place only when
 /// all are written; on failure nothing is left behind.
 pub fn write_all_or_nothing(files: &[(&Path, Vec<u8>)]) -> Result<()> {
@@ -59,6 +87,9 @@ pub fn write_all_or_nothing(files: &[(&Path, Vec<u8>)]) -> Result<()> {
             let _ = std::fs::remove_file(p);
         }
     };
+    for (path, _) in files {
+        remove_stale_partials(path);
+    }
     for (path, bytes) in files {
         let tmp = partial(path);
         if let Err(e) = std::fs::write(&tmp, bytes) {

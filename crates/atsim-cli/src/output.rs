@@ -202,7 +202,7 @@ fn split_dest(dest: &Path) -> (PathBuf, String) {
 
 /// Whether the process `pid` is running (Linux: `/proc/PID`). Where that cannot be told, every
 /// process counts as running, so that nothing of another run is deleted.
-fn process_alive(pid: u32) -> bool {
+pub fn process_alive(pid: u32) -> bool {
     if pid == std::process::id() {
         return true;
     }

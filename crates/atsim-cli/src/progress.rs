@@ -49,7 +49,7 @@ impl<R: Recorder> Recorder for Progress<R> {
     fn sample(&mut self, s: &Sample) {
         self.inner.sample(s);
         self.count += 1;
-        if self.enabled && self.count % 1024 == 0 {
+        if self.enabled && self.count.is_multiple_of(1024) {
             match &self.bar {
                 Some(bar) => bar.set_position(self.count as u64),
                 None if self.start.elapsed() > Duration::from_secs(1) => {

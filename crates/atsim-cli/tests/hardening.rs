@@ -212,6 +212,28 @@ fn huge_values_are_shortened_in_errors() {
     assert!(e.len() < 300 && e.contains("100000 characters"), "{e}");
     let e = fails(&["run", "--sample-period", &format!("{}", -1e308)], &d);
     assert!(e.len() < 200 && e.contains("-1e308"), "{e}");
+    let spec = "rpm < 1 and ".repeat(10_000) + "(";
+    let e = fails(&["check", "--spec", &spec], &d);
+    assert!(e.len() < 400 && e.contains("(120001 characters)"), "{e}");
+}
+
+#[test]
+fn a_killed_shift_map_design_leaves_nothing_behind_for_long() {
+    let d = tmp("stale-design");
+    std::fs::write(d.join(".eco.toml.partial-99999999"), "half").unwrap();
+    ok(
+        &[
+            "shiftmap",
+            "--preset",
+            "compact",
+            "--strategy",
+            "economy",
+            "--out",
+            "eco.toml",
+        ],
+        &d,
+    );
+    assert_eq!(files(&d), ["eco.toml"]);
 }
 
 /// `preset show NAME` with the line that starts with `key =` (first after `after`) replaced.

@@ -53,14 +53,20 @@ pub const MAX_ECHO_CHARS: usize = 40;
 /// exponent notation (`1e308`, not 309 digits), anything else cut to its first characters with
 /// the length said (`xxxx... (100000 characters)`).
 pub fn shorten(value: String) -> String {
+    shorten_to(value, MAX_ECHO_CHARS)
+}
+
+/// [`shorten`] with another limit `max` (at least 16 characters), for texts such as formulas.
+pub fn shorten_to(value: String, max: usize) -> String {
+    let max = max.max(16);
     let n = value.chars().count();
-    if n <= MAX_ECHO_CHARS {
+    if n <= max {
         return value;
     }
     if let Ok(x) = value.trim().parse::<f64>() {
         return format!("{x:e}");
     }
-    let head: String = value.chars().take(MAX_ECHO_CHARS - 8).collect();
+    let head: String = value.chars().take(max - 8).collect();
     format!("{head}... ({n} characters)")
 }
 
