@@ -24,9 +24,10 @@ pub struct ShiftmapArgs {
     /// Shift-map file to write (TOML with a `[shift]` table).
     #[arg(long, value_name = "FILE.toml")]
     out: PathBuf,
-    /// Also draw the map (.png or .svg).
-    #[arg(long, value_name = "FILE.png")]
-    plot: Option<PathBuf>,
+    /// Also draw the map: `png` or `svg` beside the file (`eco.toml` -> `eco.png`), `none`
+    /// (default), or a path ending in .png or .svg (`--plot FILE` is the old name).
+    #[arg(long = "plots", alias = "plot", value_name = "png|svg|none|FILE")]
+    plots: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -165,11 +166,24 @@ fn shift_toml(shift: &ShiftParams, car: &str, strategy: Strategy, o: &DesignOpti
     s
 }
 
-fn plot_format(path: &Path) -> Result<PlotFormat> {
-    match path.extension().and_then(|e| e.to_str()) {
-        Some("png") => Ok(PlotFormat::Png),
-        Some("svg") => Ok(PlotFormat::Svg),
-        _ => bail!("--plot = '{}': must end in .png or .svg", path.display()),
+/// Where the figure goes and its format: `--plots png|svg` beside `out`, `none`, or a file.
+fn plot_target(plots: Option<&Path>, out: &Path) -> Result<Option<(PathBuf, PlotFormat)>> {
+    let Some(p) = plots else {
+        return Ok(None);
+    };
+    match p.to_str() {
+        Some("none") => return Ok(None),
+        Some("png") => return Ok(Some((out.with_extension("png"), PlotFormat::Png))),
+        Some("svg") => return Ok(Some((out.with_extension("svg"), PlotFormat::Svg))),
+        _ => {}
+    }
+    match p.extension().and_then(|e| e.to_str()) {
+        Some("png") => Ok(Some((p.to_path_buf(), PlotFormat::Png))),
+        Some("svg") => Ok(Some((p.to_path_buf(), PlotFormat::Svg))),
+        _ => bail!(
+            "--plots = '{}': must be png, svg, none or a file name ending in .png or .svg",
+            atsim::error::shorten(p.display().to_string())
+        ),
     }
 }
 
@@ -180,11 +194,7 @@ pub fn run_shiftmap(a: &ShiftmapArgs) -> Result<()> {
             a.strategy
         )
     })?;
-    let plot = a
-        .plot
-        .as_deref()
-        .map(|p| plot_format(p).map(|f| (p, f)))
-        .transpose()?;
+    let plot = plot_target(a.plots.as_deref(), &a.out)?;
     let (config, name) = a.car.load()?;
     let opts = DesignOptions::default();
     // The file must read back as it will be used.
@@ -196,18 +206,18 @@ pub fn run_shiftmap(a: &ShiftmapArgs) -> Result<()> {
         bail!("the shift map does not read back as designed");
     }
     let mut files: Vec<(&Path, Vec<u8>)> = vec![(a.out.as_path(), text.into_bytes())];
-    if let Some((path, format)) = plot {
+    if let Some((path, format)) = &plot {
         let mut c = config.clone();
         c.name = format!("{name}, {strategy} schedule");
         c.shift = shift.clone();
-        files.push((path, shift_map_figure(&c, format)?));
+        files.push((path.as_path(), shift_map_figure(&c, *format)?));
     }
     write_all_or_nothing(&files)?;
     let mut out = format!(
         "{name}: {strategy} shift map written to {}",
         a.out.display()
     );
-    if let Some((p, _)) = plot {
+    if let Some((p, _)) = &plot {
         let _ = write!(out, " (figure {})", p.display());
     }
     out.push('\n');

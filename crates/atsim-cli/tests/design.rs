@@ -19,7 +19,7 @@ fn shiftmap_writes_a_file_that_run_accepts_and_that_takes_effect() {
                 s,
                 "--out",
                 &file,
-                "--plot",
+                "--plots",
                 &png,
             ],
             &d,
@@ -193,7 +193,7 @@ fn bad_input_gives_one_line_errors_and_no_output() {
         ],
         &d,
     );
-    assert!(e.contains("--plot = 'x.jpg'") && e.contains(".png"), "{e}");
+    assert!(e.contains("--plots = 'x.jpg'") && e.contains(".png"), "{e}");
     let e = fails(
         &[
             "shiftmap",

@@ -230,10 +230,13 @@ fn a_killed_shift_map_design_leaves_nothing_behind_for_long() {
             "economy",
             "--out",
             "eco.toml",
+            "--plots",
+            "png",
         ],
         &d,
     );
-    assert_eq!(files(&d), ["eco.toml"]);
+    // `--plots png` draws the map beside the file, as `run --plots png` does in its folder.
+    assert_eq!(files(&d), ["eco.png", "eco.toml"]);
 }
 
 /// `preset show NAME` with the line that starts with `key =` (first after `after`) replaced.
