@@ -28,6 +28,9 @@ pub struct ShiftmapArgs {
     /// (default), or a path ending in .png or .svg (`--plot FILE` is the old name).
     #[arg(long = "plots", alias = "plot", value_name = "png|svg|none|FILE")]
     plots: Option<PathBuf>,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -213,6 +216,28 @@ pub fn run_shiftmap(a: &ShiftmapArgs) -> Result<()> {
         files.push((path.as_path(), shift_map_figure(&c, *format)?));
     }
     write_all_or_nothing(&files)?;
+    if a.json {
+        let upshifts: Vec<serde_json::Value> = (1..gears)
+            .map(|g| {
+                serde_json::json!({
+                    "from_gear": g,
+                    "to_gear": g + 1,
+                    "at_0_pct_kmh": 3.6 * upshift_speed_mps(&shift, g, 0.0),
+                    "at_50_pct_kmh": 3.6 * upshift_speed_mps(&shift, g, 50.0),
+                    "at_100_pct_kmh": 3.6 * upshift_speed_mps(&shift, g, 100.0),
+                })
+            })
+            .collect();
+        let j = serde_json::json!({
+            "preset": name,
+            "strategy": strategy.to_string(),
+            "shift_map_file": a.out.display().to_string(),
+            "figure": plot.as_ref().map(|(p, _)| p.display().to_string()),
+            "upshift_speeds": upshifts,
+        });
+        crate::finite::check("the shift map", &j)?;
+        return emit(&format!("{}\n", serde_json::to_string_pretty(&j)?));
+    }
     let mut out = format!(
         "{name}: {strategy} shift map written to {}",
         a.out.display()

@@ -440,3 +440,88 @@ fn work_and_memory_beyond_the_limits_are_refused_before_starting() {
     }
     assert!(!d.join("out").exists() && !d.join("falsify-out").exists());
 }
+
+#[test]
+fn every_command_prints_one_json_object_with_json() {
+    let d = tmp("json");
+    let commands: &[&[&str]] = &[
+        &["list", "--json"],
+        &["cycles", "--json"],
+        &[
+            "run",
+            "--preset",
+            "sldemo",
+            "--duration",
+            "2",
+            "--plots",
+            "none",
+            "--json",
+        ],
+        &[
+            "bench",
+            "--preset",
+            "sldemo",
+            "--duration",
+            "2",
+            "--runs",
+            "2",
+            "--json",
+        ],
+        &[
+            "check",
+            "--preset",
+            "sldemo",
+            "--requirement",
+            "AT1",
+            "--json",
+        ],
+        &[
+            "falsify",
+            "--preset",
+            "sldemo",
+            "--requirement",
+            "AT53",
+            "--budget",
+            "5",
+            "--json",
+        ],
+        &[
+            "optimize-gears",
+            "--preset",
+            "compact",
+            "--cycle",
+            "ece15",
+            "--json",
+        ],
+        &[
+            "shiftmap",
+            "--preset",
+            "compact",
+            "--strategy",
+            "economy",
+            "--out",
+            "m.toml",
+            "--json",
+        ],
+    ];
+    for args in commands {
+        let out = ok(args, &d);
+        let v: serde_json::Value =
+            serde_json::from_str(&out).unwrap_or_else(|e| panic!("{args:?}: {e}: {out}"));
+        assert!(v.is_object(), "{args:?}");
+        // And without --json, no JSON object.
+        let plain: Vec<&str> = args.iter().copied().filter(|a| *a != "--json").collect();
+        let text = ok(&plain, &d);
+        assert!(!text.trim_start().starts_with('{'), "{plain:?}: {text}");
+    }
+    let v: serde_json::Value = serde_json::from_str(&ok(&["list", "--json"], &d)).unwrap();
+    assert_eq!(v["default_preset"], "seed");
+    let v: serde_json::Value = serde_json::from_str(&ok(&["cycles", "--json"], &d)).unwrap();
+    let wltc = v["cycles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["name"] == "wltc_class3b")
+        .unwrap();
+    assert!(wltc["aliases"].as_array().unwrap().contains(&"wltc".into()));
+}
