@@ -193,7 +193,7 @@ pub fn run(a: &CheckArgs) -> Result<()> {
         std::mem::size_of::<atsim::simulation::Sample>(),
     )?;
     if !a.requirements.is_empty() && l.preset_name != "sldemo" {
-        eprintln!(
+        crate::note!(
             "note: the built-in requirements are the ARCH-COMP AT benchmark's, meant for --preset sldemo (this run uses '{}')",
             l.preset_name
         );

@@ -182,6 +182,9 @@ pub fn run(a: &CompareArgs) -> Result<()> {
         specs.push(spec);
         cycles.push(read_cycle(spec)?);
     }
+    for c in &cycles {
+        crate::select::check_work(&config, c.stats().duration_s, 0.1, "the sample period", 0)?;
+    }
     let start = Instant::now();
     let mut c = compare_schedules(&config, &cycles, &CompareOptions::default())
         .map_err(|e| anyhow!("'{name}': {e}"))?;

@@ -316,6 +316,8 @@ pub fn run_performance(a: &PerformanceArgs) -> Result<()> {
     if let Some(path) = &a.shift_map {
         config.shift = read_shift_map(path, config.gearbox.gear_count())?;
     }
+    // The longest run of `performance` is the 300 s top-speed run.
+    crate::select::check_work(&config, 300.0, 0.01, "the sample period", 0)?;
     let model = Model::new(config).map_err(|e| anyhow!("preset '{name}': {e}"))?;
     let r = performance(&model)?;
     crate::finite::check("performance", &r)?;

@@ -413,7 +413,7 @@ impl Ctx<'_> {
         let scenario = self.space.scenario(&r.best_point);
         let full = full_run_robustness(self.model, &scenario, &self.req.formula)?;
         if full.to_bits() != r.robustness.to_bits() && r.robustness.is_finite() {
-            eprintln!(
+            crate::note!(
                 "warning: robustness on the full run {full} differs from the search's {}",
                 r.robustness
             );

@@ -1,5 +1,14 @@
 //! `atsim`: simulate automatic-transmission car powertrains from the shell.
 
+/// `eprintln!` that never panics: a closed standard error (`2>&-`) loses the text, nothing else.
+#[macro_export]
+macro_rules! note {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
 mod check;
 mod compare;
 mod design;
@@ -357,7 +366,7 @@ fn usage_error(e: clap::Error) -> ExitCode {
             .get_subcommands()
             .map(|c| c.get_name().to_string())
             .collect();
-        eprintln!(
+        crate::note!(
             "error: a command is required: one of {}; see atsim --help",
             names.join(", ")
         );
@@ -400,7 +409,7 @@ fn usage_error(e: clap::Error) -> ExitCode {
     } else {
         format!(" ({})", tips.join("; "))
     };
-    eprintln!(
+    crate::note!(
         "error: {}{}; see {command} --help",
         shorten_line(first),
         shorten_line(&tip)
@@ -448,7 +457,7 @@ fn main() -> ExitCode {
         Err(e) => {
             let text = format!("{e:#}");
             let one_line = text.lines().map(str::trim).collect::<Vec<_>>().join(" ");
-            eprintln!("error: {}", shorten_line(&one_line));
+            crate::note!("error: {}", shorten_line(&one_line));
             ExitCode::FAILURE
         }
     }

@@ -378,7 +378,7 @@ fn recover(parent: &Path, name: &str, dest: &Path) -> Result<()> {
                     newest.display()
                 )
             })?;
-            eprintln!(
+            crate::note!(
                 "note: restored {} from the backup {} that an interrupted run left",
                 dest.display(),
                 newest.display()
