@@ -525,3 +525,45 @@ fn every_command_prints_one_json_object_with_json() {
         .unwrap();
     assert!(wltc["aliases"].as_array().unwrap().contains(&"wltc".into()));
 }
+
+#[test]
+fn old_flag_names_still_work() {
+    let d = tmp("aliases");
+    let new = ok(&["check", "--preset", "sldemo", "--requirement", "AT2"], &d);
+    let old = ok(
+        &["check", "--preset", "sldemo", "--requirements", "AT2"],
+        &d,
+    );
+    assert_eq!(new, old);
+    let out = ok(
+        &[
+            "falsify",
+            "--preset",
+            "sldemo",
+            "--requirements",
+            "AT53",
+            "--budget",
+            "5",
+        ],
+        &d,
+    );
+    assert!(out.starts_with("AT53: "), "{out}");
+    ok(
+        &[
+            "shiftmap",
+            "--preset",
+            "compact",
+            "--strategy",
+            "economy",
+            "--out",
+            "m.toml",
+            "--plot",
+            "m.svg",
+        ],
+        &d,
+    );
+    assert!(d.join("m.svg").exists());
+    // The canonical names are the ones --help shows.
+    let help = ok(&["check", "--help"], &d);
+    assert!(help.contains("--requirement <NAMES>") && !help.contains("--requirements"));
+}
