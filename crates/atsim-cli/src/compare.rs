@@ -3,14 +3,13 @@
 //! this module only checks the input and formats the result.
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{anyhow, bail, Result};
 use atsim::design::compare::{compare_schedules, CompareOptions, Comparison, DP_SCHEDULE};
 use clap::Args;
 
-use crate::design::write_all_or_nothing;
 use crate::emit;
 use crate::select::{preset_by_name, read_cycle, read_vehicle};
 
@@ -33,8 +32,9 @@ pub struct CompareArgs {
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
-    /// Also write the table as CSV (one row per schedule and cycle).
-    #[arg(long, value_name = "FILE.csv")]
+    /// Also write the table as CSV (one row per schedule and cycle) to `DIR/comparison.csv`,
+    /// the folder replaced whole when complete (the old form `--out FILE.csv` writes that file).
+    #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
 }
 
@@ -145,17 +145,11 @@ fn table(c: &Comparison, wall_s: f64) -> String {
     s
 }
 
-fn check_csv_path(path: &Path) -> Result<()> {
-    match path.extension().and_then(|e| e.to_str()) {
-        Some("csv") => Ok(()),
-        _ => bail!("--out = '{}': must end in .csv", path.display()),
-    }
-}
-
 pub fn run(a: &CompareArgs) -> Result<()> {
-    if let Some(p) = &a.out {
-        check_csv_path(p)?;
-    }
+    let target = a
+        .out
+        .as_deref()
+        .map(|p| crate::design::OutTarget::new(p, "csv"));
     let (config, name) = match &a.vehicle {
         Some(path) => {
             let c = read_vehicle(path)?;
@@ -197,16 +191,16 @@ pub fn run(a: &CompareArgs) -> Result<()> {
             r.cycle = spec.to_string();
         }
     }
-    if let Some(p) = &a.out {
-        write_all_or_nothing(&[(p.as_path(), csv(&c).into_bytes())])?;
+    if let Some(t) = &target {
+        t.write(&[(t.file("comparison.csv"), csv(&c).into_bytes())])?;
     }
     let mut text = if a.json {
         format!("{}\n", serde_json::to_string_pretty(&c)?)
     } else {
         table(&c, wall)
     };
-    if let (Some(p), false) = (&a.out, a.json) {
-        let _ = writeln!(text, "wrote {}", p.display());
+    if let (Some(t), false) = (&target, a.json) {
+        let _ = writeln!(text, "wrote {}", t.file("comparison.csv").display());
     }
     emit(&text)
 }

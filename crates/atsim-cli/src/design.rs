@@ -21,11 +21,13 @@ pub struct ShiftmapArgs {
     /// Design goal: performance, economy or balanced.
     #[arg(long)]
     strategy: String,
-    /// Shift-map file to write (TOML with a `[shift]` table).
-    #[arg(long, value_name = "FILE.toml")]
+    /// Output folder: `DIR/shift_map.toml` (a TOML file with a `[shift]` table) and the figure,
+    /// replaced whole when complete. The old form `--out FILE.toml` writes that file.
+    #[arg(long, value_name = "DIR")]
     out: PathBuf,
-    /// Also draw the map: `png` or `svg` beside the file (`eco.toml` -> `eco.png`), `none`
-    /// (default), or a path ending in .png or .svg (`--plot FILE` is the old name).
+    /// Also draw the map: `png` or `svg` (`DIR/shift_map.png`; beside `FILE.toml` in the old
+    /// form), `none` (default), or with `--out FILE.toml` a path ending in .png or .svg (`--plot
+    /// FILE` is the old name).
     #[arg(long = "plots", alias = "plot", value_name = "png|svg|none|FILE")]
     plots: Option<PathBuf>,
     /// Print one JSON object instead of a table.
@@ -52,6 +54,58 @@ fn partial(path: &Path) -> PathBuf {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     path.with_file_name(format!(".{name}.partial-{}", std::process::id()))
+}
+
+/// Where a command that writes one result file puts it: `--out DIR` (the convention) gives
+/// `DIR/NAME` in a folder committed like `run`'s; the old form `--out FILE.EXT` (a path ending
+/// in the file's extension that is not a folder) that file.
+pub enum OutTarget {
+    /// A folder, committed whole.
+    Folder(PathBuf),
+    /// A single file, renamed into place.
+    File(PathBuf),
+}
+
+impl OutTarget {
+    /// Resolves `out` for a result file with extension `ext`.
+    pub fn new(out: &Path, ext: &str) -> OutTarget {
+        if !out.is_dir() && out.extension().and_then(|e| e.to_str()) == Some(ext) {
+            OutTarget::File(out.to_path_buf())
+        } else {
+            OutTarget::Folder(out.to_path_buf())
+        }
+    }
+
+    /// The path of result file `name` (in the folder, or the file itself).
+    pub fn file(&self, name: &str) -> PathBuf {
+        match self {
+            OutTarget::Folder(d) => d.join(name),
+            OutTarget::File(f) => f.clone(),
+        }
+    }
+
+    /// Writes `files` (names within the folder, or in the old form paths) all or nothing.
+    pub fn write(&self, files: &[(PathBuf, Vec<u8>)]) -> Result<()> {
+        match self {
+            OutTarget::Folder(d) => {
+                let staging = crate::output::Staging::new(d)?;
+                for (name, bytes) in files {
+                    let rel = name.file_name().map(PathBuf::from).unwrap_or_default();
+                    let p = staging.path(&rel.to_string_lossy());
+                    std::fs::write(&p, bytes)
+                        .with_context(|| format!("cannot write {}", p.display()))?;
+                }
+                staging.commit()
+            }
+            OutTarget::File(_) => {
+                let refs: Vec<(&Path, Vec<u8>)> = files
+                    .iter()
+                    .map(|(p, b)| (p.as_path(), b.clone()))
+                    .collect();
+                write_all_or_nothing(&refs)
+            }
+        }
+    }
 }
 
 /// Deletes the `.NAME.partial-PID` files beside `path` that processes no longer running left
@@ -169,16 +223,24 @@ fn shift_toml(shift: &ShiftParams, car: &str, strategy: Strategy, o: &DesignOpti
     s
 }
 
-/// Where the figure goes and its format: `--plots png|svg` beside `out`, `none`, or a file.
-fn plot_target(plots: Option<&Path>, out: &Path) -> Result<Option<(PathBuf, PlotFormat)>> {
+/// Where the figure goes and its format: `--plots png|svg` beside the map, `none`, or (old
+/// form only) a file.
+fn plot_target(plots: Option<&Path>, out: &OutTarget) -> Result<Option<(PathBuf, PlotFormat)>> {
     let Some(p) = plots else {
         return Ok(None);
     };
+    let map = out.file("shift_map.toml");
     match p.to_str() {
         Some("none") => return Ok(None),
-        Some("png") => return Ok(Some((out.with_extension("png"), PlotFormat::Png))),
-        Some("svg") => return Ok(Some((out.with_extension("svg"), PlotFormat::Svg))),
+        Some("png") => return Ok(Some((map.with_extension("png"), PlotFormat::Png))),
+        Some("svg") => return Ok(Some((map.with_extension("svg"), PlotFormat::Svg))),
         _ => {}
+    }
+    if matches!(out, OutTarget::Folder(_)) {
+        bail!(
+            "--plots = '{}': with --out DIR it must be png, svg or none (a figure file name goes with the old form --out FILE.toml)",
+            atsim::error::shorten(p.display().to_string())
+        );
     }
     match p.extension().and_then(|e| e.to_str()) {
         Some("png") => Ok(Some((p.to_path_buf(), PlotFormat::Png))),
@@ -197,25 +259,27 @@ pub fn run_shiftmap(a: &ShiftmapArgs) -> Result<()> {
             a.strategy
         )
     })?;
-    let plot = plot_target(a.plots.as_deref(), &a.out)?;
+    let target = OutTarget::new(&a.out, "toml");
+    let map_path = target.file("shift_map.toml");
+    let plot = plot_target(a.plots.as_deref(), &target)?;
     let (config, name) = a.car.load()?;
     let opts = DesignOptions::default();
     // The file must read back as it will be used.
     let shift = design_shift_map(&config, strategy, &opts).map_err(|e| anyhow!("{name}: {e}"))?;
     let text = shift_toml(&shift, &name, strategy, &opts);
     let gears = config.gearbox.gear_count();
-    let back = parse_shift_map(&text, &a.out.display().to_string(), gears)?;
+    let back = parse_shift_map(&text, &map_path.display().to_string(), gears)?;
     if back != shift {
         bail!("the shift map does not read back as designed");
     }
-    let mut files: Vec<(&Path, Vec<u8>)> = vec![(a.out.as_path(), text.into_bytes())];
+    let mut files: Vec<(PathBuf, Vec<u8>)> = vec![(map_path.clone(), text.into_bytes())];
     if let Some((path, format)) = &plot {
         let mut c = config.clone();
         c.name = format!("{name}, {strategy} schedule");
         c.shift = shift.clone();
-        files.push((path.as_path(), shift_map_figure(&c, *format)?));
+        files.push((path.clone(), shift_map_figure(&c, *format)?));
     }
-    write_all_or_nothing(&files)?;
+    target.write(&files)?;
     if a.json {
         let upshifts: Vec<serde_json::Value> = (1..gears)
             .map(|g| {
@@ -231,7 +295,7 @@ pub fn run_shiftmap(a: &ShiftmapArgs) -> Result<()> {
         let j = serde_json::json!({
             "preset": name,
             "strategy": strategy.to_string(),
-            "shift_map_file": a.out.display().to_string(),
+            "shift_map_file": map_path.display().to_string(),
             "figure": plot.as_ref().map(|(p, _)| p.display().to_string()),
             "upshift_speeds": upshifts,
         });
@@ -240,7 +304,7 @@ pub fn run_shiftmap(a: &ShiftmapArgs) -> Result<()> {
     }
     let mut out = format!(
         "{name}: {strategy} shift map written to {}",
-        a.out.display()
+        map_path.display()
     );
     if let Some((p, _)) = &plot {
         let _ = write!(out, " (figure {})", p.display());

@@ -322,7 +322,14 @@ struct ShiftFile {
 
 /// Reads a shift-map file and validates it for a gearbox with `gears` gears; errors name the
 /// file and the key.
+/// A folder (as `atsim shiftmap --out DIR` writes) means its `shift_map.toml`.
 pub fn read_shift_map(path: &Path, gears: usize) -> Result<ShiftParams> {
+    let in_folder = path.join("shift_map.toml");
+    let path = if path.is_dir() {
+        in_folder.as_path()
+    } else {
+        path
+    };
     let name = path.display().to_string();
     let text = read_input(path, "shift map file")?;
     parse_shift_map(&text, &name, gears)

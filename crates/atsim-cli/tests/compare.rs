@@ -16,7 +16,7 @@ fn table_csv_and_json_have_the_five_schedules() {
             "--cycle",
             "ece15",
             "--out",
-            "c.csv",
+            "cmp",
         ],
         &d,
     );
@@ -29,10 +29,11 @@ fn table_csv_and_json_have_the_five_schedules() {
         // The DP has no shift map, so no performance figures.
         assert_eq!(rows[0].ends_with('–'), s == "dp", "{}", rows[0]);
     }
-    assert!(out.contains("wrote c.csv"), "{out}");
-    assert_eq!(files(&d), ["c.csv"]);
+    assert!(out.contains("wrote cmp/comparison.csv"), "{out}");
+    assert_eq!(files(&d), ["cmp"]);
+    assert_eq!(files(&d.join("cmp")), ["comparison.csv"]);
 
-    let csv = std::fs::read_to_string(d.join("c.csv")).unwrap();
+    let csv = std::fs::read_to_string(d.join("cmp/comparison.csv")).unwrap();
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     for unit in [
@@ -153,18 +154,5 @@ fn bad_input_gives_one_line_errors_and_no_csv() {
         &d,
     );
     assert!(e.contains("twice"), "{e}");
-    let e = fails(
-        &[
-            "compare-schedules",
-            "--preset",
-            "compact",
-            "--cycle",
-            "ece15",
-            "--out",
-            "c.txt",
-        ],
-        &d,
-    );
-    assert!(e.contains("--out") && e.contains(".csv"), "{e}");
     assert!(files(&d).is_empty(), "{:?}", files(&d));
 }

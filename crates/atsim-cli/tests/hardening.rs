@@ -567,3 +567,86 @@ fn old_flag_names_still_work() {
     let help = ok(&["check", "--help"], &d);
     assert!(help.contains("--requirement <NAMES>") && !help.contains("--requirements"));
 }
+
+#[test]
+fn out_is_a_folder_for_the_one_file_commands_too() {
+    let d = tmp("out-folder");
+    let out = ok(
+        &[
+            "shiftmap",
+            "--preset",
+            "compact",
+            "--strategy",
+            "balanced",
+            "--out",
+            "bal",
+            "--plots",
+            "svg",
+        ],
+        &d,
+    );
+    assert!(
+        out.contains("written to bal/shift_map.toml (figure bal/shift_map.svg)"),
+        "{out}"
+    );
+    assert_eq!(files(&d), ["bal"]);
+    assert_eq!(files(&d.join("bal")), ["shift_map.svg", "shift_map.toml"]);
+    // The folder reads back as the shift map, in every command that takes one.
+    let by_dir = ok(
+        &[
+            "run",
+            "--preset",
+            "compact",
+            "--duration",
+            "5",
+            "--plots",
+            "none",
+            "--shift-map",
+            "bal",
+            "--out",
+            "a",
+        ],
+        &d,
+    );
+    let by_file = ok(
+        &[
+            "run",
+            "--preset",
+            "compact",
+            "--duration",
+            "5",
+            "--plots",
+            "none",
+            "--shift-map",
+            "bal/shift_map.toml",
+            "--out",
+            "b",
+        ],
+        &d,
+    );
+    let tail = |s: &str| {
+        s.lines()
+            .next()
+            .unwrap()
+            .split(" ms ")
+            .nth(1)
+            .unwrap()
+            .to_string()
+    };
+    assert_eq!(tail(&by_dir), tail(&by_file));
+    let e = fails(
+        &[
+            "shiftmap",
+            "--preset",
+            "compact",
+            "--strategy",
+            "balanced",
+            "--out",
+            "bal",
+            "--plots",
+            "x.png",
+        ],
+        &d,
+    );
+    assert!(e.contains("--plots = 'x.png'"), "{e}");
+}
