@@ -1,17 +1,19 @@
-//! `atsim check`: evaluates STL requirements on one run and prints JSON.
+//! `atsim check`: evaluates STL requirements on one run.
 //!
-//! The run is chosen as for `atsim run` (`--preset/--vehicle`, `--maneuver/--scenario`,
+//! The run is chosen as for `atsim run` (`--preset/--vehicle`, `--maneuver/--scenario/--cycle`,
 //! `--duration`) and sampled every `--sample-period` seconds (0.01 s, the grid `atsim falsify`
-//! uses). Requirements are built-in names (`--requirements AT1,AT2,...` or `all`) and/or
+//! uses). Requirements are built-in names (`--requirement AT1,AT2,...` or `all`) and/or
 //! formulas (`--spec "always[0,20] (speed_mph < 120)"`, repeatable). For each, the JSON gives
 //! the canonical formula, the robustness at time 0 (`"inf"`/`"-inf"` as strings when a window
 //! is empty), whether it holds (robustness > 0) and the time of the sample that decides it.
-//! The exit status is 0 whether or not the requirements hold; 1 on bad input.
+//! It prints a table, or with `--json` one JSON object. A formula whose verdict rests on an
+//! empty window (it looks past the end of the run) is an error. The exit status is 0 whether or
+//! not the requirements hold; 1 on bad input.
 
 use anyhow::{anyhow, bail, Result};
 use atsim::analysis::stl::{Formula, Robustness, BUILTIN_NAMES};
 use atsim::falsify::TraceRecorder;
-use atsim::simulation::{simulate, RunOptions};
+use atsim::simulation::RunOptions;
 use clap::Args;
 use serde::Serialize;
 
@@ -24,7 +26,8 @@ pub struct CheckArgs {
     /// Built-in requirements, comma-separated: AT1, AT2, AT51..AT54, AT6a, AT6b, AT6c, AT6abc,
     /// or `all`.
     #[arg(
-        long,
+        long = "requirement",
+        alias = "requirements",
         value_name = "NAMES",
         value_delimiter = ',',
         required_unless_present = "spec"
@@ -39,9 +42,12 @@ pub struct CheckArgs {
         long,
         value_name = "S",
         default_value_t = 0.01,
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     sample_period: f64,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
 }
 
 /// A robustness value in JSON: a number, or `"inf"` / `"-inf"`.
@@ -75,16 +81,30 @@ struct CheckOutput<'a> {
     requirements: Vec<Verdict>,
 }
 
+/// The longest formula an error echoes in full, characters.
+const MAX_FORMULA_ECHO: usize = 200;
+
 /// A named requirement.
 pub struct Requirement {
     pub name: String,
     pub formula: Formula,
 }
 
+impl Requirement {
+    /// How an error names the requirement: the built-in's name or `--spec`.
+    pub fn label(&self) -> String {
+        if self.name.starts_with("spec") {
+            "--spec".to_string()
+        } else {
+            format!("requirement {}", self.name)
+        }
+    }
+}
+
 /// The built-in requirement `name` (case-insensitive).
 pub fn builtin(name: &str) -> Result<Requirement> {
     let name = name.trim();
-    let formula = Formula::builtin(name).map_err(|e| anyhow!("--requirements: {e}"))?;
+    let formula = Formula::builtin(name).map_err(|e| anyhow!("--requirement: {e}"))?;
     let canonical = BUILTIN_NAMES
         .iter()
         .find(|n| n.eq_ignore_ascii_case(name))
@@ -97,8 +117,9 @@ pub fn builtin(name: &str) -> Result<Requirement> {
 
 /// The formula `text` given with `--spec`.
 pub fn spec(text: &str, name: String) -> Result<Requirement> {
-    let formula = Formula::parse(text).map_err(|e| anyhow!("--spec '{text}': {e}"))?;
-    atsim::falsify::check_signals(&formula).map_err(|e| anyhow!("--spec '{text}': {e}"))?;
+    let shown = atsim::error::shorten_to(text.to_string(), MAX_FORMULA_ECHO);
+    let formula = Formula::parse(text).map_err(|e| anyhow!("--spec '{shown}': {e}"))?;
+    atsim::falsify::check_signals(&formula).map_err(|e| anyhow!("--spec '{shown}': {e}"))?;
     Ok(Requirement { name, formula })
 }
 
@@ -111,7 +132,7 @@ fn requirements(a: &CheckArgs) -> Result<Vec<Requirement>> {
             }
         } else if n.trim().is_empty() {
             bail!(
-                "--requirements: empty name; valid: {}",
+                "--requirement: empty name; valid: {}",
                 BUILTIN_NAMES.join(", ")
             );
         } else {
@@ -128,9 +149,26 @@ fn requirements(a: &CheckArgs) -> Result<Vec<Requirement>> {
         out.push(spec(text, name)?);
     }
     if out.is_empty() {
-        bail!("nothing to check: give --requirements NAMES or --spec FORMULA");
+        bail!("nothing to check: give --requirement NAMES or --spec FORMULA");
     }
     Ok(out)
+}
+
+/// Refuses a verdict that rests on an empty window: a formula whose robustness at time 0 is
+/// infinite looks past the end of the trace (`eventually[31,40] rpm > 0` on a 30 s run), so the
+/// trace says nothing about it. `check` and `falsify` share this rule.
+pub fn within_trace(r: &Requirement, robustness: f64, duration_s: f64, what: &str) -> Result<()> {
+    if robustness.is_infinite() {
+        bail!(
+            "{} '{}': the formula looks {} s ahead but {what} lasts {} s, so its verdict rests on an empty window; shorten its windows{}",
+            r.label(),
+            atsim::error::shorten_to(r.formula.to_string(), MAX_FORMULA_ECHO),
+            r.formula.horizon_s(),
+            duration_s,
+            if what == "the run" { " or lengthen the run (--duration)" } else { "" }
+        );
+    }
+    Ok(())
 }
 
 fn verdict(r: &Requirement, rob: Robustness) -> Verdict {
@@ -150,8 +188,12 @@ pub fn run(a: &CheckArgs) -> Result<()> {
     check_positive("--sample-period", a.sample_period)?;
     let reqs = requirements(a)?;
     let l = load(&a.sel)?;
+    l.check_work(
+        a.sample_period,
+        std::mem::size_of::<atsim::simulation::Sample>(),
+    )?;
     if !a.requirements.is_empty() && l.preset_name != "sldemo" {
-        eprintln!(
+        crate::note!(
             "note: the built-in requirements are the ARCH-COMP AT benchmark's, meant for --preset sldemo (this run uses '{}')",
             l.preset_name
         );
@@ -161,13 +203,14 @@ pub fn run(a: &CheckArgs) -> Result<()> {
         sample_period_s: a.sample_period,
         duration_s: None,
     };
-    let run = simulate(&l.model, &l.scenario, &opts, &mut rec)?;
+    let run = l.simulate(&opts, &mut rec)?;
     let mut verdicts = Vec::with_capacity(reqs.len());
     for r in &reqs {
         let rob = r
             .formula
             .robustness(&rec)
             .map_err(|e| anyhow!("{}: {e}", r.name))?;
+        within_trace(r, rob.value, run.duration_s, "the run")?;
         verdicts.push(verdict(r, rob));
     }
     let out = CheckOutput {
@@ -177,8 +220,44 @@ pub fn run(a: &CheckArgs) -> Result<()> {
         sample_period_s: a.sample_period,
         requirements: verdicts,
     };
-    println!("{}", serde_json::to_string_pretty(&out)?);
-    Ok(())
+    if a.json {
+        crate::emit(&format!("{}\n", serde_json::to_string_pretty(&out)?))
+    } else {
+        crate::emit(&table(&out))
+    }
+}
+
+/// The human table of a check.
+fn table(c: &CheckOutput<'_>) -> String {
+    use std::fmt::Write as _;
+    let mut s = format!(
+        "{} / {}: {} s sampled every {} s\n",
+        c.preset, c.maneuver, c.duration_s, c.sample_period_s
+    );
+    let _ = writeln!(
+        s,
+        "{:<12} {:<5} {:>14} {:>11}  formula",
+        "requirement", "holds", "robustness", "decided at"
+    );
+    for v in &c.requirements {
+        let rob = v
+            .robustness
+            .as_f64()
+            .map_or_else(|| v.robustness.to_string(), |x| format!("{x:.6}"));
+        let at = v
+            .decisive_time_s
+            .map_or("-".to_string(), |t| format!("{t} s"));
+        let _ = writeln!(
+            s,
+            "{:<12} {:<5} {:>14} {:>11}  {}",
+            v.name,
+            if v.holds { "yes" } else { "no" },
+            rob,
+            at,
+            v.formula
+        );
+    }
+    s
 }
 
 #[cfg(test)]

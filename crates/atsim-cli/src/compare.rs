@@ -3,28 +3,28 @@
 //! this module only checks the input and formats the result.
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{anyhow, bail, Result};
 use atsim::design::compare::{compare_schedules, CompareOptions, Comparison, DP_SCHEDULE};
 use clap::Args;
 
-use crate::design::write_all_or_nothing;
 use crate::emit;
 use crate::select::{preset_by_name, read_cycle, read_vehicle};
 
 #[derive(Args)]
 pub struct CompareArgs {
     /// Preset (see `atsim list`); it needs a fuel model.
-    #[arg(long, default_value = "compact")]
+    #[arg(long, default_value = crate::select::DEFAULT_PRESET)]
     preset: String,
     /// Vehicle file (TOML, as `atsim preset show` prints) instead of a preset.
     #[arg(long, value_name = "FILE", conflicts_with = "preset")]
     vehicle: Option<PathBuf>,
     /// Drive cycles, comma-separated: names from `atsim cycles` or CSV files.
     #[arg(
-        long,
+        long = "cycle",
+        alias = "cycles",
         value_name = "NAME,...",
         default_value = "udds,hwfet,wltc_class3b"
     )]
@@ -32,8 +32,9 @@ pub struct CompareArgs {
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
-    /// Also write the table as CSV (one row per schedule and cycle).
-    #[arg(long, value_name = "FILE.csv")]
+    /// Also write the table as CSV (one row per schedule and cycle) to `DIR/comparison.csv`,
+    /// the folder replaced whole when complete (the old form `--out FILE.csv` writes that file).
+    #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
 }
 
@@ -144,17 +145,11 @@ fn table(c: &Comparison, wall_s: f64) -> String {
     s
 }
 
-fn check_csv_path(path: &Path) -> Result<()> {
-    match path.extension().and_then(|e| e.to_str()) {
-        Some("csv") => Ok(()),
-        _ => bail!("--out = '{}': must end in .csv", path.display()),
-    }
-}
-
 pub fn run(a: &CompareArgs) -> Result<()> {
-    if let Some(p) = &a.out {
-        check_csv_path(p)?;
-    }
+    let target = a
+        .out
+        .as_deref()
+        .map(|p| crate::design::OutTarget::new(p, "csv"));
     let (config, name) = match &a.vehicle {
         Some(path) => {
             let c = read_vehicle(path)?;
@@ -164,27 +159,31 @@ pub fn run(a: &CompareArgs) -> Result<()> {
         None => (preset_by_name(&a.preset)?, a.preset.clone()),
     };
     if config.engine.fuel.is_none() {
-        bail!("'{name}' has no fuel model (engine.fuel): compare-schedules needs a fuel model");
+        bail!("'{name}' has no fuel model (engine.fuel): compare-schedules needs one (--preset compact has one)");
     }
     let mut cycles = Vec::new();
     let mut specs: Vec<&str> = Vec::new();
     for spec in a.cycles.split(',').map(str::trim) {
         if spec.is_empty() {
             bail!(
-                "--cycles = '{}': an empty name in the comma-separated list",
+                "--cycle = '{}': an empty name in the comma-separated list",
                 a.cycles
             );
         }
         if specs.contains(&spec) {
-            bail!("--cycles = '{}': '{spec}' is given twice", a.cycles);
+            bail!("--cycle = '{}': '{spec}' is given twice", a.cycles);
         }
         specs.push(spec);
         cycles.push(read_cycle(spec)?);
+    }
+    for c in &cycles {
+        crate::select::check_work(&config, c.stats().duration_s, 0.1, "the sample period", 0)?;
     }
     let start = Instant::now();
     let mut c = compare_schedules(&config, &cycles, &CompareOptions::default())
         .map_err(|e| anyhow!("'{name}': {e}"))?;
     let wall = start.elapsed().as_secs_f64();
+    crate::finite::check("the comparison", &c)?;
     c.car = name;
     c.cycles = specs.iter().map(|s| s.to_string()).collect();
     for row in &mut c.schedules {
@@ -192,16 +191,16 @@ pub fn run(a: &CompareArgs) -> Result<()> {
             r.cycle = spec.to_string();
         }
     }
-    if let Some(p) = &a.out {
-        write_all_or_nothing(&[(p.as_path(), csv(&c).into_bytes())])?;
+    if let Some(t) = &target {
+        t.write(&[(t.file("comparison.csv"), csv(&c).into_bytes())])?;
     }
     let mut text = if a.json {
         format!("{}\n", serde_json::to_string_pretty(&c)?)
     } else {
         table(&c, wall)
     };
-    if let (Some(p), false) = (&a.out, a.json) {
-        let _ = writeln!(text, "wrote {}", p.display());
+    if let (Some(t), false) = (&target, a.json) {
+        let _ = writeln!(text, "wrote {}", t.file("comparison.csv").display());
     }
     emit(&text)
 }

@@ -3,10 +3,10 @@
 //! One search (no `--trials`) writes into `--out DIR`:
 //! `counterexample.toml` (or `best.toml` when the budget ran out first: the least robust input
 //! found), a scenario file that `atsim run --preset P --scenario FILE` and
-//! `atsim check --preset P --scenario FILE --requirements NAME` reproduce exactly, and
-//! `falsification.json` (also printed on stdout). With `--trials T` it runs the ARCH protocol
-//! (trial `i` with seed `S + i`), prints the campaign's JSON on stdout and a table on stderr,
-//! and writes `campaign.json`, `trials.csv` and `counterexamples/trial-NN.toml` for each
+//! `atsim check --preset P --scenario FILE --requirement NAME` reproduce exactly, and
+//! `falsification.json` (printed with `--json`; otherwise one line says what was found). With
+//! `--trials T` it runs the ARCH protocol (trial `i` with seed `S + i`), prints a table (with
+//! `--json` the campaign's JSON), and writes `campaign.json`, `trials.csv` and `counterexamples/trial-NN.toml` for each
 //! successful trial. The folder is written atomically. The exit status is 0 whether or not a
 //! counterexample was found (see `"falsified"`); 1 on bad input.
 
@@ -33,7 +33,7 @@ use crate::output::Staging;
 #[derive(Args)]
 pub struct FalsifyArgs {
     /// Preset (see `atsim list`).
-    #[arg(long, default_value = "sldemo")]
+    #[arg(long, default_value = crate::select::DEFAULT_PRESET)]
     preset: String,
     /// Vehicle file (TOML, as `atsim preset show` prints) instead of a preset.
     #[arg(long, value_name = "FILE", conflicts_with = "preset")]
@@ -41,6 +41,7 @@ pub struct FalsifyArgs {
     /// Built-in requirement: AT1, AT2, AT51..AT54, AT6a, AT6b, AT6c, AT6abc.
     #[arg(
         long,
+        alias = "requirements",
         value_name = "NAME",
         required_unless_present = "spec",
         conflicts_with = "spec"
@@ -51,36 +52,64 @@ pub struct FalsifyArgs {
     spec: Option<String>,
     /// ARCH input instance: 1 (piecewise-linear, points every 2 s) or 2 (piecewise-constant,
     /// 5 s apart).
-    #[arg(long, value_name = "N", default_value_t = 2)]
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 2,
+        allow_hyphen_values = true
+    )]
     instance: u32,
     /// Largest number of simulations per search.
-    #[arg(long, value_name = "N", default_value_t = 300)]
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 300,
+        allow_hyphen_values = true
+    )]
     budget: usize,
     /// Seed (trial i of a campaign uses seed + i).
-    #[arg(long, value_name = "S", default_value_t = 1)]
+    #[arg(
+        long,
+        value_name = "S",
+        default_value_t = 1,
+        allow_hyphen_values = true
+    )]
     seed: u64,
     /// Run T independent trials (the ARCH protocol) and report statistics.
-    #[arg(long, value_name = "T")]
+    #[arg(long, value_name = "T", allow_hyphen_values = true)]
     trials: Option<usize>,
     /// Output folder (replaced when the search completes).
     #[arg(long, value_name = "DIR", default_value = "falsify-out")]
     out: PathBuf,
     /// Worker threads (default: one per core).
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
     jobs: Option<usize>,
     /// Uniform random points evaluated before CMA-ES starts (from the best of them).
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
     initial_samples: Option<usize>,
     /// CMA-ES initial step size as a fraction of the input range.
-    #[arg(long, value_name = "X", allow_negative_numbers = true)]
+    #[arg(long, value_name = "X", allow_hyphen_values = true)]
     sigma0: Option<f64>,
     /// CMA-ES population size (default 4 + floor(3 ln n)).
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
     population: Option<usize>,
     /// Margin by which the search box extends beyond the input ranges (fraction of the range;
     /// points outside are clipped onto the bounds).
-    #[arg(long, value_name = "X", allow_negative_numbers = true)]
+    #[arg(long, value_name = "X", allow_hyphen_values = true)]
     bound_margin: Option<f64>,
+    /// Print one JSON object instead of a line or table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Most trials of a campaign.
+const MAX_TRIALS: usize = 10_000;
+/// Most simulations one command may ask for (trials x budget).
+const MAX_SIMULATIONS: f64 = 1e7;
+
+/// Most worker threads: 8 per core.
+pub fn max_jobs() -> usize {
+    8 * std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 /// Evaluates batches on rayon's pool.
@@ -121,6 +150,12 @@ fn input_json(space: &InputSpace, u: &[f64]) -> InputJson {
 fn settings(a: &FalsifyArgs) -> Result<SearchSettings> {
     if a.budget == 0 {
         bail!("--budget = 0: must be at least 1 simulation");
+    }
+    if a.budget as f64 > MAX_SIMULATIONS {
+        bail!(
+            "--budget = {}: must be at most {MAX_SIMULATIONS:e} simulations",
+            a.budget
+        );
     }
     let mut s = SearchSettings::new(a.budget, a.seed);
     if let Some(k) = a.initial_samples {
@@ -182,17 +217,27 @@ pub fn run(a: &FalsifyArgs) -> Result<()> {
     if a.trials == Some(0) {
         bail!("--trials = 0: must be at least 1");
     }
-    if a.jobs == Some(0) {
-        bail!("--jobs = 0: must be at least 1");
+    if let Some(t) = a.trials {
+        if t > MAX_TRIALS {
+            bail!("--trials = {t}: must be at most {MAX_TRIALS}");
+        }
+        let sims = t as f64 * a.budget as f64;
+        if sims > MAX_SIMULATIONS {
+            bail!(
+                "--trials {t} x --budget {}: up to {sims:e} simulations, more than the limit of {MAX_SIMULATIONS:e}",
+                a.budget
+            );
+        }
+    }
+    if let Some(j) = a.jobs {
+        let limit = max_jobs();
+        if j == 0 || j > limit {
+            bail!("--jobs = {j}: must lie within 1..={limit} (8 threads per core)");
+        }
     }
     let instance = Instance::from_number(a.instance).map_err(|e| anyhow!("--{e}"))?;
     let req = match (&a.requirement, &a.spec) {
-        (Some(n), _) => builtin(n).map_err(|e| {
-            anyhow!(
-                "{}",
-                e.to_string().replace("--requirements", "--requirement")
-            )
-        })?,
+        (Some(n), _) => builtin(n)?,
         (None, Some(text)) => spec(text, "spec".into())?,
         (None, None) => bail!("give --requirement NAME or --spec FORMULA"),
     };
@@ -201,9 +246,21 @@ pub fn run(a: &FalsifyArgs) -> Result<()> {
         vehicle: a.vehicle.clone(),
     }
     .load()?;
-    let model = Model::new(config).map_err(|e| anyhow!("preset '{car}': {e}"))?;
     let space = InputSpace::arch(instance);
+    crate::select::check_work(
+        &config,
+        space.horizon_s,
+        SAMPLE_PERIOD_S,
+        "the sample period",
+        0,
+    )?;
+    let model = Model::new(config).map_err(|e| anyhow!("preset '{car}': {e}"))?;
     let problem = Problem::new(&model, &req.formula, space.clone())?;
+    // A formula that looks past the 30 s inputs has the same verdict for every input: refuse it
+    // as `check` does, from the centre of the input box.
+    let centre = vec![0.5; space.dim()];
+    let rob = full_run_robustness(&model, &space.scenario(&centre), &req.formula)?;
+    crate::check::within_trace(&req, rob, space.horizon_s, "every falsification input")?;
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(j) = a.jobs {
         pool = pool.num_threads(j);
@@ -342,7 +399,7 @@ impl Ctx<'_> {
 
     fn check_flag(&self) -> String {
         match &self.a.requirement {
-            Some(_) => format!("--requirements {}", self.req.name),
+            Some(_) => format!("--requirement {}", self.req.name),
             None => format!("--spec '{}'", self.req.formula),
         }
     }
@@ -356,7 +413,7 @@ impl Ctx<'_> {
         let scenario = self.space.scenario(&r.best_point);
         let full = full_run_robustness(self.model, &scenario, &self.req.formula)?;
         if full.to_bits() != r.robustness.to_bits() && r.robustness.is_finite() {
-            eprintln!(
+            crate::note!(
                 "warning: robustness on the full run {full} differs from the search's {}",
                 r.robustness
             );
@@ -394,6 +451,7 @@ impl Ctx<'_> {
                 r.simulations
             )
         };
+        crate::finite::check("falsification.json", &out)?;
         let staging = Staging::new(&self.a.out)?;
         write_file(
             &staging,
@@ -403,15 +461,17 @@ impl Ctx<'_> {
         let json = serde_json::to_string_pretty(&out)?;
         write_file(&staging, "falsification.json", &(json.clone() + "\n"))?;
         staging.commit()?;
-        println!("{json}");
-        eprintln!(
-            "{}: {} after {} simulations in {:.2} s, robustness {full}; wrote {dir}/{{{file}, falsification.json}}",
-            self.req.name,
-            if r.falsified { "falsified" } else { "not falsified" },
-            r.simulations,
-            r.wall_time_s
-        );
-        Ok(())
+        if self.a.json {
+            crate::emit(&format!("{json}\n"))
+        } else {
+            crate::emit(&format!(
+                "{}: {} after {} simulations in {:.2} s, robustness {full}; wrote {dir}/{{{file}, falsification.json}}\n",
+                self.req.name,
+                if r.falsified { "falsified" } else { "not falsified" },
+                r.simulations,
+                r.wall_time_s
+            ))
+        }
     }
 
     fn campaign(&self, c: &Campaign) -> Result<()> {
@@ -442,6 +502,7 @@ impl Ctx<'_> {
             })
             .collect();
 
+        crate::finite::check("campaign.json", &summary(None))?;
         let staging = Staging::new(&self.a.out)?;
         let mut csv = String::from(
             "trial,seed,falsified,simulations,simulations_run,robustness,wall_time_s\n",
@@ -480,17 +541,19 @@ impl Ctx<'_> {
             }
         }
         staging.commit()?;
-        println!("{}", serde_json::to_string_pretty(&summary(None))?);
-        eprint!(
-            "{}",
-            table(
+        if self.a.json {
+            crate::emit(&format!(
+                "{}\n",
+                serde_json::to_string_pretty(&summary(None))?
+            ))
+        } else {
+            crate::emit(&table(
                 &self.req.name,
                 self.space.instance.number(),
                 self.settings.budget,
-                c
-            )
-        );
-        Ok(())
+                c,
+            ))
+        }
     }
 }
 

@@ -1,9 +1,19 @@
 //! `atsim`: simulate automatic-transmission car powertrains from the shell.
 
+/// `eprintln!` that never panics: a closed standard error (`2>&-`) loses the text, nothing else.
+#[macro_export]
+macro_rules! note {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
 mod check;
 mod compare;
 mod design;
 mod falsify;
+mod finite;
 mod interactive;
 mod optimize;
 mod output;
@@ -40,12 +50,12 @@ enum Command {
     /// Simulate a manoeuvre or scenario and write signals.csv, shifts.csv and summary.json.
     Run(RunArgs),
     /// List the presets and manoeuvres.
-    List,
+    List(JsonFlag),
     /// List the built-in drive cycles: name, duration, distance, top speed.
-    Cycles,
-    /// Time the simulation in-process (no files written) and print JSON.
+    Cycles(JsonFlag),
+    /// Time the simulation in-process (no files written).
     Bench(BenchArgs),
-    /// Evaluate STL requirements (built-in AT1..AT6abc or --spec) on a run and print JSON.
+    /// Evaluate STL requirements (built-in AT1..AT6abc or --spec) on a run.
     Check(check::CheckArgs),
     /// Search the benchmark's throttle and brake inputs for a violation of a requirement.
     Falsify(falsify::FalsifyArgs),
@@ -72,11 +82,18 @@ enum PresetCommand {
 }
 
 #[derive(Args)]
+struct JsonFlag {
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
 struct RunArgs {
     #[command(flatten)]
     sel: Selection,
     /// Output sample period in seconds (default 0.01; 0.1 for drive cycles).
-    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
     sample_period: Option<f64>,
     /// The gear change shown by the `shift_detail` figure: the N-th of the run (1-based;
     /// default: the longest).
@@ -91,6 +108,9 @@ struct RunArgs {
     /// Figures: the paper's Figs. 11-17, overview, shift map, engine map, converter.
     #[arg(long, value_enum, default_value_t = plots::PlotsArg::Png)]
     plots: plots::PlotsArg,
+    /// Print the summary (summary.json) instead of two lines.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -98,16 +118,24 @@ struct BenchArgs {
     #[command(flatten)]
     sel: Selection,
     /// Number of timed runs.
-    #[arg(long, value_name = "N", default_value_t = 100)]
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 100,
+        allow_hyphen_values = true
+    )]
     runs: usize,
     /// Output sample period in seconds (samples are computed, then discarded).
     #[arg(
         long,
         value_name = "S",
         default_value_t = 0.01,
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     sample_period: f64,
+    /// Print one JSON object instead of a line.
+    #[arg(long)]
+    json: bool,
 }
 
 fn cmd_run(a: &RunArgs) -> Result<()> {
@@ -121,6 +149,10 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
         bail!("--shift-detail = 0: gear changes are counted from 1");
     }
     let l = load(&a.sel)?;
+    l.check_work(
+        sample_period,
+        std::mem::size_of::<atsim::simulation::Sample>(),
+    )?;
     let opts = RunOptions {
         sample_period_s: sample_period,
         duration_s: None,
@@ -164,6 +196,9 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
     )?;
     output::write_summary(&staging, &mut summary)?;
     staging.commit()?;
+    if a.json {
+        return emit(&format!("{}\n", serde_json::to_string_pretty(&summary)?));
+    }
     emit(&format!(
         "{} / {}: {} s simulated in {:.2} ms ({} steps), {} shifts, final speed {:.1} km/h, energy residual {:.1e}\n",
         l.preset_name,
@@ -185,7 +220,16 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
     ))
 }
 
-fn cmd_list() -> Result<()> {
+fn cmd_list(a: &JsonFlag) -> Result<()> {
+    if a.json {
+        let item = |name: &str, description: &str| serde_json::json!({ "name": name, "description": description });
+        let j = serde_json::json!({
+            "default_preset": select::DEFAULT_PRESET,
+            "presets": preset::PRESETS.iter().map(|p| item(p.name, p.description)).collect::<Vec<_>>(),
+            "maneuvers": MANEUVERS.iter().map(|m| item(m.name, m.description)).collect::<Vec<_>>(),
+        });
+        return emit(&format!("{}\n", serde_json::to_string_pretty(&j)?));
+    }
     let mut out = String::from("presets:\n");
     for p in preset::PRESETS {
         out += &format!("  {:<22} {}\n", p.name, p.description);
@@ -197,12 +241,19 @@ fn cmd_list() -> Result<()> {
     emit(&out)
 }
 
+/// Most timed runs of `bench`.
+const MAX_BENCH_RUNS: usize = 100_000;
+
 fn cmd_bench(a: &BenchArgs) -> Result<()> {
     check_positive("--sample-period", a.sample_period)?;
     if a.runs == 0 {
         bail!("--runs = 0: must be at least 1");
     }
+    if a.runs > MAX_BENCH_RUNS {
+        bail!("--runs = {}: must be at most {MAX_BENCH_RUNS}", a.runs);
+    }
     let l = load(&a.sel)?;
+    l.check_work(a.sample_period, 0)?;
     let opts = RunOptions {
         sample_period_s: a.sample_period,
         duration_s: None,
@@ -234,12 +285,44 @@ fn cmd_bench(a: &BenchArgs) -> Result<()> {
         "rhs_evaluations": first.solver.rhs_evals,
         "simulated_s": first.duration_s,
     });
-    emit(&format!("{out}\n"))
+    if a.json {
+        return emit(&format!("{}\n", serde_json::to_string_pretty(&out)?));
+    }
+    emit(&format!(
+        "{} / {}: {} runs of {} s, median {:.3} ms (min {:.3}, max {:.3}), {} steps, {} RHS evaluations\n",
+        l.preset_name,
+        l.maneuver_name,
+        a.runs,
+        first.duration_s,
+        median * 1e3,
+        times[0] * 1e3,
+        times[n - 1] * 1e3,
+        first.solver.steps,
+        first.solver.rhs_evals
+    ))
 }
 
-fn cmd_cycles() -> Result<()> {
+fn cmd_cycles(a: &JsonFlag) -> Result<()> {
     use atsim::scenario::cycle::{Cycle, BUILTIN};
     use std::fmt::Write as _;
+    if a.json {
+        let list: Vec<serde_json::Value> = BUILTIN
+            .iter()
+            .filter_map(|b| {
+                let s = Cycle::builtin(b.name)?.stats();
+                Some(serde_json::json!({
+                    "name": b.name,
+                    "aliases": atsim::scenario::cycle::aliases_of(b.name),
+                    "duration_s": s.duration_s,
+                    "distance_km": s.distance_m / 1000.0,
+                    "top_speed_kmh": s.top_speed_mps * 3.6,
+                    "description": b.description,
+                }))
+            })
+            .collect();
+        let j = serde_json::json!({ "cycles": list });
+        return emit(&format!("{}\n", serde_json::to_string_pretty(&j)?));
+    }
     let mut out = String::new();
     writeln!(
         out,
@@ -256,16 +339,25 @@ fn cmd_cycles() -> Result<()> {
                 s.duration_s,
                 s.distance_m / 1000.0,
                 s.top_speed_mps * 3.6,
-                b.description
+                {
+                    let aliases = atsim::scenario::cycle::aliases_of(b.name);
+                    if aliases.is_empty() {
+                        b.description.to_string()
+                    } else {
+                        format!("{} (also: {})", b.description, aliases.join(", "))
+                    }
+                }
             )?;
         }
     }
     emit(&out)
 }
 
-/// Writes `text` to stdout; a closed pipe (`atsim ... | head`) is not an error.
+/// Writes `text` to stdout; a closed pipe (`atsim ... | head`) is not an error. The last guard
+/// of every printed result: text with a NaN or infinite number is refused, not printed.
 pub fn emit(text: &str) -> Result<()> {
     use std::io::Write as _;
+    output::refuse_non_finite(text)?;
     let mut out = std::io::stdout().lock();
     match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
@@ -278,13 +370,101 @@ fn cmd_preset_show(name: &str) -> Result<()> {
     emit(&config.to_toml(preset::notes(name)))
 }
 
+/// Exit status of a command-line usage error (clap's convention); every other error is 1.
+const USAGE_EXIT: u8 = 2;
+
+/// A usage error as one line: clap's message, its tip if any, and where the help is.
+/// `--help` and `--version` print their text and exit 0.
+fn usage_error(e: clap::Error) -> ExitCode {
+    use clap::error::ErrorKind;
+    if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) {
+        let _ = e.print();
+        return ExitCode::SUCCESS;
+    }
+    if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
+        use clap::CommandFactory as _;
+        let names: Vec<String> = Cli::command()
+            .get_subcommands()
+            .map(|c| c.get_name().to_string())
+            .collect();
+        crate::note!(
+            "error: a command is required: one of {}; see atsim --help",
+            names.join(", ")
+        );
+        return ExitCode::from(USAGE_EXIT);
+    }
+    // clap's text: `error: MESSAGE`, indented details, `tip:` lines, then `Usage: ...`.
+    let text = e.render().to_string();
+    let mut parts: Vec<String> = Vec::new();
+    let mut tips: Vec<&str> = Vec::new();
+    for line in text.lines().map(str::trim) {
+        if line.starts_with("Usage:") || line.starts_with("For more information") {
+            break;
+        }
+        if let Some(t) = line.strip_prefix("tip: ") {
+            tips.push(t);
+        } else if !line.is_empty() {
+            parts.push(line.strip_prefix("error: ").unwrap_or(line).to_string());
+        }
+    }
+    let first = if parts.is_empty() {
+        "invalid command line".to_string()
+    } else {
+        parts.join(" ")
+    };
+    let first = first.as_str();
+    let command = {
+        use clap::CommandFactory as _;
+        let cmd = Cli::command();
+        let names: Vec<String> = cmd
+            .get_subcommands()
+            .map(|c| c.get_name().to_string())
+            .collect();
+        std::env::args()
+            .skip(1)
+            .find(|a| names.iter().any(|n| n == a))
+            .map_or("atsim".to_string(), |n| format!("atsim {n}"))
+    };
+    let tip = if tips.is_empty() {
+        String::new()
+    } else {
+        format!(" ({})", tips.join("; "))
+    };
+    crate::note!(
+        "error: {}{}; see {command} --help",
+        shorten_line(first),
+        shorten_line(&tip)
+    );
+    ExitCode::from(USAGE_EXIT)
+}
+
+/// The last guard against echoing huge values: any word longer than 120 characters is cut.
+fn shorten_line(text: &str) -> String {
+    const MAX: usize = 120;
+    text.split(' ')
+        .map(|w| {
+            let n = w.chars().count();
+            if n > MAX {
+                let head: String = w.chars().take(40).collect();
+                format!("{head}... ({n} characters)")
+            } else {
+                w.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => return usage_error(e),
+    };
     let result = match &cli.command {
         Command::Run(a) => cmd_run(a),
-        Command::List => cmd_list(),
+        Command::List(a) => cmd_list(a),
         Command::Bench(a) => cmd_bench(a),
-        Command::Cycles => cmd_cycles(),
+        Command::Cycles(a) => cmd_cycles(a),
         Command::Check(a) => check::run(a),
         Command::Falsify(a) => falsify::run(a),
         Command::OptimizeGears(a) => optimize::run(a),
@@ -296,7 +476,9 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            let text = format!("{e:#}");
+            let one_line = text.lines().map(str::trim).collect::<Vec<_>>().join(" ");
+            crate::note!("error: {}", shorten_line(&one_line));
             ExitCode::FAILURE
         }
     }

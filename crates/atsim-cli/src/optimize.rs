@@ -22,7 +22,7 @@ use crate::select::{preset_by_name, read_cycle, read_vehicle};
 #[derive(Args)]
 pub struct OptimizeArgs {
     /// Preset (see `atsim list`); it needs a fuel model.
-    #[arg(long, default_value = "compact")]
+    #[arg(long, default_value = crate::select::DEFAULT_PRESET)]
     preset: String,
     /// Vehicle file (TOML, as `atsim preset show` prints) instead of a preset.
     #[arg(long, value_name = "FILE", conflicts_with = "preset")]
@@ -35,7 +35,7 @@ pub struct OptimizeArgs {
         long,
         value_name = "S",
         default_value_t = 3.0,
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     min_dwell: f64,
     /// Torque reserve below full load, %.
@@ -43,7 +43,7 @@ pub struct OptimizeArgs {
         long,
         value_name = "PCT",
         default_value_t = 10.0,
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     reserve: f64,
     /// Lowest engine speed when moving above 1st gear, rpm.
@@ -51,7 +51,7 @@ pub struct OptimizeArgs {
         long,
         value_name = "RPM",
         default_value_t = 1000.0,
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     min_engine_speed: f64,
     /// Fuel-equivalent cost of one shift, g.
@@ -59,7 +59,7 @@ pub struct OptimizeArgs {
         long,
         value_name = "G",
         default_value_t = 0.0,
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     shift_penalty: f64,
     /// Allow only shifts by one gear.
@@ -70,12 +70,15 @@ pub struct OptimizeArgs {
         long,
         value_name = "S",
         default_value_t = 1.0,
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     step: f64,
     /// Write gears.csv and plan.json into this folder (replaced when complete).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// Print one JSON object (plan.json's content) instead of a table.
+    #[arg(long)]
+    json: bool,
 }
 
 /// The flag that sets a `DpOptions` field.
@@ -165,6 +168,35 @@ fn write_gears(path: &Path, plan: &GearPlan) -> Result<()> {
     Ok(())
 }
 
+/// Most memory the DP may take, bytes.
+const MAX_DP_BYTES: f64 = 2.0 * (1u64 << 30) as f64;
+
+/// Refuses a DP grid that would not fit in memory: per grid step and gear a cell and one back
+/// pointer per dwell state (see `atsim::design::dp`).
+fn check_dp_size(
+    config: &atsim::VehicleConfig,
+    cycle: &atsim::scenario::cycle::Cycle,
+    o: &DpOptions,
+) -> Result<()> {
+    let duration = cycle.stats().duration_s;
+    let steps = (duration / o.step_s).ceil() + 1.0;
+    let gears = config.gearbox.gear_count() as f64;
+    let per_state =
+        4.0 * o.dwell_steps() as f64 + std::mem::size_of::<atsim::design::dp::Cell>() as f64;
+    let bytes = steps * gears * per_state;
+    if bytes > MAX_DP_BYTES {
+        anyhow::bail!(
+            "--step = {} (--min-dwell {}) over {duration} s: {steps:.0} grid steps x {} dwell states x {gears} gears, about {:.1} GB, more than the limit of {:.1} GB",
+            o.step_s,
+            o.min_dwell_s,
+            o.dwell_steps(),
+            bytes / 1e9,
+            MAX_DP_BYTES / 1e9
+        );
+    }
+    Ok(())
+}
+
 pub fn run(a: &OptimizeArgs) -> Result<()> {
     let (config, preset_name) = match &a.vehicle {
         Some(path) => {
@@ -187,6 +219,17 @@ pub fn run(a: &OptimizeArgs) -> Result<()> {
     if let Err(e) = options.validate() {
         anyhow::bail!("{} = {}: {}", flag(&e.field), e.value, e.rule);
     }
+    if config.engine.fuel.is_none() {
+        anyhow::bail!("'{preset_name}' has no fuel model (engine.fuel): optimize-gears needs one (--preset compact has one)");
+    }
+    check_dp_size(&config, &cycle, &options)?;
+    crate::select::check_work(
+        &config,
+        cycle.stats().duration_s,
+        1.0,
+        "the forward runs' sample period",
+        0,
+    )?;
     let start = Instant::now();
     let problem =
         Problem::new(&config, &cycle, &options).map_err(|e| anyhow!("'{preset_name}': {e}"))?;
@@ -227,6 +270,7 @@ pub fn run(a: &OptimizeArgs) -> Result<()> {
         outputs: vec!["gears.csv", "plan.json"],
     };
 
+    crate::finite::check("the plan", &report)?;
     if let Some(dir) = &a.out {
         let staging = Staging::new(dir)?;
         write_gears(&staging.path("gears.csv"), &plan)?;
@@ -235,6 +279,9 @@ pub fn run(a: &OptimizeArgs) -> Result<()> {
         staging.commit()?;
     }
 
+    if a.json {
+        return emit(&format!("{}\n", serde_json::to_string_pretty(&report)?));
+    }
     let o = &options;
     let r = &report;
     let mut text = format!(

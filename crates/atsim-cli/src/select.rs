@@ -4,16 +4,20 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context, Result};
 use atsim::control::shift::ShiftParams;
+use atsim::error::shorten;
 use atsim::scenario::cycle::Cycle;
 use atsim::scenario::{Scenario, MANEUVERS};
 use atsim::simulation::{simulate, simulate_cycle, Model, Recorder, RunOptions, RunResult};
 use atsim::{preset, scenario};
 use clap::Args;
 
+/// The preset every command uses when neither `--preset` nor `--vehicle` is given.
+pub const DEFAULT_PRESET: &str = "seed";
+
 #[derive(Args, Clone)]
 pub struct Selection {
     /// Preset (see `atsim list`).
-    #[arg(long, default_value = "seed")]
+    #[arg(long, default_value = DEFAULT_PRESET)]
     pub preset: String,
     /// Vehicle file (TOML, as `atsim preset show` prints) instead of a preset.
     #[arg(long, value_name = "FILE", conflicts_with = "preset")]
@@ -29,7 +33,7 @@ pub struct Selection {
     #[arg(long, value_name = "NAME|FILE", conflicts_with = "maneuver")]
     pub cycle: Option<String>,
     /// Simulated time in seconds (default: the scenario's).
-    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
     pub duration: Option<f64>,
     /// Shift map file (a TOML file with a `[shift]` table, as `atsim shiftmap` writes) that
     /// replaces the car's shift map.
@@ -41,7 +45,7 @@ pub struct Selection {
 #[derive(Args, Clone)]
 pub struct CarSelection {
     /// Preset (see `atsim list`).
-    #[arg(long, default_value = "seed")]
+    #[arg(long, default_value = DEFAULT_PRESET)]
     pub preset: String,
     /// Vehicle file (TOML, as `atsim preset show` prints) instead of a preset.
     #[arg(long, value_name = "FILE", conflicts_with = "preset")]
@@ -75,6 +79,26 @@ pub struct Loaded {
 }
 
 impl Loaded {
+    /// The simulated time of the selection, s.
+    pub fn duration_s(&self) -> f64 {
+        match &self.cycle {
+            Some(c) => self.duration.unwrap_or_else(|| c.stats().duration_s),
+            None => self.scenario.duration_s,
+        }
+    }
+
+    /// Refuses what would not fit (see [`check_work`]); `bytes_per_sample` is 0 when the
+    /// samples are not kept.
+    pub fn check_work(&self, sample_period_s: f64, bytes_per_sample: usize) -> Result<()> {
+        check_work(
+            self.model.config(),
+            self.duration_s(),
+            sample_period_s,
+            "--sample-period",
+            bytes_per_sample,
+        )
+    }
+
     /// Runs the selection.
     pub fn simulate<R: Recorder + ?Sized>(
         &self,
@@ -102,13 +126,97 @@ pub fn read_cycle(spec: &str) -> Result<Cycle> {
     let path = Path::new(spec);
     if !path.exists() && !spec.ends_with(".csv") {
         bail!(
-            "unknown cycle '{spec}'; valid cycles: {} (or a CSV file time_s,speed_mps[,grade_pct])",
+            "unknown cycle '{}'; valid cycles: {} (any case; aliases in `atsim cycles`), or a CSV file time_s,speed_mps[,grade_pct]",
+            shorten(spec.to_string()),
             names(atsim::scenario::cycle::BUILTIN.iter().map(|c| c.name))
         );
     }
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read cycle file '{spec}'"))?;
+    let text = read_input(path, "cycle file")?;
     Ok(Cycle::from_csv_str(&text, spec)?)
+}
+
+/// Largest input file, bytes (a cycle at 0.01 s over 24 h is about 100 MB; every real input is far
+/// smaller).
+pub const MAX_INPUT_BYTES: u64 = 128 << 20;
+
+/// Reads the text of an input file (`what`: "cycle file", ...): a regular file of at most
+/// [`MAX_INPUT_BYTES`]; a FIFO, a device or a folder is refused before it is opened, so that
+/// nothing blocks or reads without end.
+pub fn read_input(path: &Path, what: &str) -> Result<String> {
+    use std::io::Read as _;
+    let shown = path.display().to_string();
+    let meta = std::fs::metadata(path).with_context(|| format!("cannot read {what} '{shown}'"))?;
+    if !meta.is_file() {
+        bail!("cannot read {what} '{shown}': not a regular file (a folder, FIFO or device)");
+    }
+    if meta.len() > MAX_INPUT_BYTES {
+        bail!(
+            "{what} '{shown}': {} bytes, more than the limit of {MAX_INPUT_BYTES} bytes",
+            meta.len()
+        );
+    }
+    let f = std::fs::File::open(path).with_context(|| format!("cannot read {what} '{shown}'"))?;
+    let mut bytes = Vec::new();
+    f.take(MAX_INPUT_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .with_context(|| format!("cannot read {what} '{shown}'"))?;
+    if bytes.len() as u64 > MAX_INPUT_BYTES {
+        bail!("{what} '{shown}': more than the limit of {MAX_INPUT_BYTES} bytes");
+    }
+    String::from_utf8(bytes).map_err(|e| {
+        anyhow!(
+            "cannot read {what} '{shown}': not UTF-8 text (invalid byte at offset {})",
+            e.utf8_error().valid_up_to()
+        )
+    })
+}
+
+/// Most integrator steps or controller ticks a run may take.
+pub const MAX_STEPS: f64 = 1e8;
+/// Most memory the samples of one run may take, bytes.
+pub const MAX_SAMPLE_BYTES: f64 = 2.0 * (1u64 << 30) as f64;
+
+/// Refuses a run of `duration_s` that would not fit: more than [`MAX_STEPS`] fixed steps or
+/// controller ticks, or (when the samples are kept, `bytes_per_sample > 0`) samples taking more
+/// than [`MAX_SAMPLE_BYTES`]. `period_flag` names what sets the sample period.
+pub fn check_work(
+    config: &atsim::VehicleConfig,
+    duration_s: f64,
+    sample_period_s: f64,
+    period_flag: &str,
+    bytes_per_sample: usize,
+) -> Result<()> {
+    let ticks = |period: f64| duration_s / period;
+    let mut counts = vec![(
+        "[shift] sample_period_s",
+        config.shift.sample_period_s,
+        ticks(config.shift.sample_period_s),
+    )];
+    if let atsim::solver::SolverConfig::FixedDormandPrince { step_s } = config.solver {
+        counts.push(("[solver] step_s", step_s, ticks(step_s)));
+    }
+    for (what, period, n) in counts {
+        if n > MAX_STEPS {
+            bail!(
+                "{what} = {period} over {duration_s} s: {n:.3e} steps, more than the limit of {MAX_STEPS:e}"
+            );
+        }
+    }
+    let samples = ticks(sample_period_s) + 1.0;
+    if samples > MAX_STEPS {
+        bail!(
+            "{period_flag} = {sample_period_s} over {duration_s} s: {samples:.3e} samples, more than the limit of {MAX_STEPS:e}"
+        );
+    }
+    let bytes = samples * bytes_per_sample as f64;
+    if bytes > MAX_SAMPLE_BYTES {
+        bail!(
+            "{period_flag} = {sample_period_s} over {duration_s} s: {samples:.3e} samples, about {:.1} GB in memory, more than the limit of {:.1} GB",
+            bytes / 1e9,
+            MAX_SAMPLE_BYTES / 1e9
+        );
+    }
+    Ok(())
 }
 
 pub fn names<'a>(it: impl Iterator<Item = &'a str>) -> String {
@@ -119,7 +227,10 @@ pub fn check_positive(flag: &str, v: f64) -> Result<()> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        bail!("{flag} = {v}: must be a finite number greater than 0")
+        bail!(
+            "{flag} = {}: must be a finite number greater than 0",
+            shorten(v.to_string())
+        )
     }
 }
 
@@ -143,7 +254,8 @@ pub fn load(sel: &Selection) -> Result<Loaded> {
             let name = name.as_deref().unwrap_or("passing");
             let s = scenario::maneuver(name).ok_or_else(|| {
                 anyhow!(
-                    "unknown maneuver '{name}'; valid maneuvers: {}",
+                    "unknown maneuver '{}'; valid maneuvers: {}",
+                    shorten(name.to_string()),
                     names(MANEUVERS.iter().map(|m| m.name))
                 )
             })?;
@@ -152,11 +264,19 @@ pub fn load(sel: &Selection) -> Result<Loaded> {
     };
     if let Some(d) = sel.duration {
         check_positive("--duration", d)?;
+        if d > scenario::MAX_DURATION_S {
+            bail!(
+                "--duration = {}: must be at most {} s (24 h)",
+                shorten(d.to_string()),
+                scenario::MAX_DURATION_S
+            );
+        }
         scenario.duration_s = d;
     }
-    let maneuver_name = match &sel.cycle {
-        Some(spec) => spec.clone(),
-        None => maneuver_name,
+    let maneuver_name = match (&sel.cycle, &cycle) {
+        (Some(spec), Some(c)) if atsim::scenario::cycle::builtin(spec).is_some() => c.name.clone(),
+        (Some(spec), _) => spec.clone(),
+        (None, _) => maneuver_name,
     };
     Ok(Loaded {
         preset_name,
@@ -169,8 +289,7 @@ pub fn load(sel: &Selection) -> Result<Loaded> {
 }
 
 pub fn read_scenario(path: &Path) -> Result<Scenario> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read scenario file '{}'", path.display()))?;
+    let text = read_input(path, "scenario file")?;
     Ok(Scenario::from_toml_str(&text, &path.display().to_string())?)
 }
 
@@ -178,7 +297,8 @@ pub fn read_scenario(path: &Path) -> Result<Scenario> {
 pub fn preset_by_name(name: &str) -> Result<atsim::VehicleConfig> {
     preset::by_name(name).ok_or_else(|| {
         anyhow!(
-            "unknown preset '{name}'; valid presets: {}",
+            "unknown preset '{}'; valid presets: {}",
+            shorten(name.to_string()),
             names(preset::PRESETS.iter().map(|p| p.name))
         )
     })
@@ -186,8 +306,7 @@ pub fn preset_by_name(name: &str) -> Result<atsim::VehicleConfig> {
 
 /// Reads and validates a vehicle file.
 pub fn read_vehicle(path: &Path) -> Result<atsim::VehicleConfig> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read vehicle file '{}'", path.display()))?;
+    let text = read_input(path, "vehicle file")?;
     Ok(atsim::VehicleConfig::from_toml_str(
         &text,
         &path.display().to_string(),
@@ -203,10 +322,16 @@ struct ShiftFile {
 
 /// Reads a shift-map file and validates it for a gearbox with `gears` gears; errors name the
 /// file and the key.
+/// A folder (as `atsim shiftmap --out DIR` writes) means its `shift_map.toml`.
 pub fn read_shift_map(path: &Path, gears: usize) -> Result<ShiftParams> {
+    let in_folder = path.join("shift_map.toml");
+    let path = if path.is_dir() {
+        in_folder.as_path()
+    } else {
+        path
+    };
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read shift map file '{name}'"))?;
+    let text = read_input(path, "shift map file")?;
     parse_shift_map(&text, &name, gears)
 }
 

@@ -28,7 +28,7 @@ impl ParamError {
     ) -> Self {
         ParamError {
             field: field.into(),
-            value: value.to_string(),
+            value: shorten(value.to_string()),
             rule: rule.into(),
         }
     }
@@ -46,6 +46,30 @@ impl ParamError {
     }
 }
 
+/// The longest value an error echoes in full, characters.
+pub const MAX_ECHO_CHARS: usize = 40;
+
+/// `value` as an error echoes it: in full up to [`MAX_ECHO_CHARS`], a long number in
+/// exponent notation (`1e308`, not 309 digits), anything else cut to its first characters with
+/// the length said (`xxxx... (100000 characters)`).
+pub fn shorten(value: String) -> String {
+    shorten_to(value, MAX_ECHO_CHARS)
+}
+
+/// [`shorten`] with another limit `max` (at least 16 characters), for texts such as formulas.
+pub fn shorten_to(value: String, max: usize) -> String {
+    let max = max.max(16);
+    let n = value.chars().count();
+    if n <= max {
+        return value;
+    }
+    if let Ok(x) = value.trim().parse::<f64>() {
+        return format!("{x:e}");
+    }
+    let head: String = value.chars().take(max - 8).collect();
+    format!("{head}... ({n} characters)")
+}
+
 /// Checks that `v` is finite and strictly positive.
 pub fn positive(field: &str, v: f64) -> Result<(), ParamError> {
     if v.is_finite() && v > 0.0 {
@@ -55,6 +79,24 @@ pub fn positive(field: &str, v: f64) -> Result<(), ParamError> {
             field,
             v,
             "must be a finite number greater than 0",
+        ))
+    }
+}
+
+/// Shortest controller period (shift chart, driver), s: a finer one is a hang, not a result.
+pub const MIN_CONTROL_PERIOD_S: f64 = 1e-3;
+/// Longest controller period, s.
+pub const MAX_CONTROL_PERIOD_S: f64 = 10.0;
+
+/// Checks that `v` is finite and lies within `lo..=hi` (`what` says why, e.g. "a sane step").
+pub fn within(field: &str, v: f64, lo: f64, hi: f64, what: &str) -> Result<(), ParamError> {
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(ParamError::new(
+            field,
+            v,
+            format!("must lie within {lo:?}..={hi:?} ({what})"),
         ))
     }
 }
@@ -134,5 +176,24 @@ pub fn syntax_error(source_name: &str, text: &str, e: &toml::de::Error) -> FileE
         line,
         column,
         message: e.message().trim().replace('\n', " "),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn long_values_are_shortened() {
+        assert_eq!(shorten("0.5".into()), "0.5");
+        let big = format!("{}", 1e308_f64);
+        assert!(big.len() > 300);
+        assert_eq!(ParamError::new("x", 1e308, "rule").value, "1e308");
+        let e = ParamError::new("name", "y".repeat(100_000), "rule");
+        assert_eq!(
+            e.value,
+            format!("{}... (100000 characters)", "y".repeat(32))
+        );
+        assert!(e.to_string().len() < 100);
     }
 }
