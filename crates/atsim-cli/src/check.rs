@@ -7,6 +7,12 @@
 //! the canonical formula, the robustness at time 0 (`"inf"`/`"-inf"` as strings when a window
 //! is empty), whether it holds (robustness > 0) and the time of the sample that decides it.
 //! The exit status is 0 whether or not the requirements hold; 1 on bad input.
+//!
+//! `--trace FILE.csv` checks a trace from outside instead of a run (a measurement, another
+//! tool's output, a `signals.csv`): the first column is the time in seconds, the others are
+//! signals by their header names (see [`atsim::analysis::trace`]); formulas may use any of
+//! them, and `speed_mph`/`rpm` are derived from `vehicle_speed_mps`/`engine_speed_rpm` when
+//! absent.
 
 use anyhow::{anyhow, bail, Result};
 use atsim::analysis::stl::{Formula, Robustness, BUILTIN_NAMES};
@@ -42,6 +48,9 @@ pub struct CheckArgs {
         allow_negative_numbers = true
     )]
     sample_period: f64,
+    /// Check this CSV trace (time column, then named signals) instead of simulating a run.
+    #[arg(long, value_name = "FILE.csv", conflicts_with_all = ["maneuver", "scenario", "cycle", "duration", "vehicle", "shift_map"])]
+    trace: Option<std::path::PathBuf>,
 }
 
 /// A robustness value in JSON: a number, or `"inf"` / `"-inf"`.
@@ -125,7 +134,13 @@ fn requirements(a: &CheckArgs) -> Result<Vec<Requirement>> {
         } else {
             "spec".to_string()
         };
-        out.push(spec(text, name)?);
+        if a.trace.is_some() {
+            // Any of the trace's own signal names.
+            let formula = Formula::parse(text).map_err(|e| anyhow!("--spec '{text}': {e}"))?;
+            out.push(Requirement { name, formula });
+        } else {
+            out.push(spec(text, name)?);
+        }
     }
     if out.is_empty() {
         bail!("nothing to check: give --requirements NAMES or --spec FORMULA");
@@ -149,6 +164,9 @@ fn verdict(r: &Requirement, rob: Robustness) -> Verdict {
 pub fn run(a: &CheckArgs) -> Result<()> {
     check_positive("--sample-period", a.sample_period)?;
     let reqs = requirements(a)?;
+    if let Some(path) = &a.trace {
+        return check_trace(path, &reqs);
+    }
     let l = load(&a.sel)?;
     if !a.requirements.is_empty() && l.preset_name != "sldemo" {
         eprintln!(
@@ -175,6 +193,41 @@ pub fn run(a: &CheckArgs) -> Result<()> {
         maneuver: &l.maneuver_name,
         duration_s: run.duration_s,
         sample_period_s: a.sample_period,
+        requirements: verdicts,
+    };
+    println!("{}", serde_json::to_string_pretty(&out)?);
+    Ok(())
+}
+
+/// `--trace FILE.csv`: the requirements on a trace read from a file.
+fn check_trace(path: &std::path::Path, reqs: &[Requirement]) -> Result<()> {
+    use atsim::analysis::stl::SignalSource as _;
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| anyhow!("cannot read trace file '{name}': {e}"))?;
+    let trace = atsim::analysis::trace::Trace::from_csv_str(&text, &name)?.with_benchmark_signals();
+    let mut verdicts = Vec::with_capacity(reqs.len());
+    for r in reqs {
+        let rob = r
+            .formula
+            .robustness(&trace)
+            .map_err(|e| anyhow!("{}: {e}", r.name))?;
+        verdicts.push(verdict(r, rob));
+    }
+    let t = trace.time_s();
+    #[derive(Serialize)]
+    struct TraceOutput {
+        trace: String,
+        samples: usize,
+        start_s: f64,
+        end_s: f64,
+        requirements: Vec<Verdict>,
+    }
+    let out = TraceOutput {
+        trace: name,
+        samples: t.len(),
+        start_s: t[0],
+        end_s: t[t.len() - 1],
         requirements: verdicts,
     };
     println!("{}", serde_json::to_string_pretty(&out)?);

@@ -6,8 +6,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use atsim::simulation::{MemoryRecorder, RunResult, Sample};
-use serde::Serialize;
+use atsim::simulation::{MemoryRecorder, Sample};
 
 pub use atsim::simulation::SIGNAL_COLUMNS;
 use atsim::simulation::{SAMPLE_COLUMNS, SAMPLE_COLUMN_COUNT};
@@ -31,63 +30,8 @@ pub fn tidy_time(t: f64) -> f64 {
     }
 }
 
-/// `summary.json`.
-#[derive(Debug, Serialize)]
-pub struct Summary<'a> {
-    pub preset: &'a str,
-    pub maneuver: &'a str,
-    pub duration_s: f64,
-    pub sample_period_s: f64,
-    pub final_speed_mps: f64,
-    pub final_speed_kmh: f64,
-    pub max_speed_mps: f64,
-    pub max_engine_speed_rpm: f64,
-    pub distance_m: f64,
-    pub shift_count: usize,
-    pub final_gear: usize,
-    pub integrator_steps: u64,
-    pub rejected_steps: u64,
-    pub rhs_evaluations: u64,
-    pub wall_time_s: f64,
-    pub energy: atsim::analysis::EnergyAudit,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub trace: Option<atsim::simulation::TraceMetrics>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub fuel: Option<atsim::simulation::FuelSummary>,
-    pub outputs: Vec<String>,
-}
-
-impl<'a> Summary<'a> {
-    pub fn new(
-        preset: &'a str,
-        maneuver: &'a str,
-        sample_period_s: f64,
-        r: &RunResult,
-        wall_time_s: f64,
-    ) -> Self {
-        Summary {
-            preset,
-            maneuver,
-            duration_s: r.duration_s,
-            sample_period_s,
-            final_speed_mps: r.final_speed_mps,
-            final_speed_kmh: r.final_speed_mps * 3.6,
-            max_speed_mps: r.max_speed_mps,
-            max_engine_speed_rpm: r.max_engine_speed_rpm,
-            distance_m: r.distance_m,
-            shift_count: r.shift_count,
-            final_gear: r.final_gear,
-            integrator_steps: r.solver.steps,
-            rejected_steps: r.solver.rejected,
-            rhs_evaluations: r.solver.rhs_evals,
-            wall_time_s,
-            energy: r.energy,
-            trace: r.trace.clone(),
-            fuel: r.fuel.clone(),
-            outputs: vec![],
-        }
-    }
-}
+/// `summary.json` (built by the library, shared with the Python package).
+pub use atsim::summary::RunSummary as Summary;
 
 fn write_signals(path: &Path, rec: &MemoryRecorder) -> Result<()> {
     let f = fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;

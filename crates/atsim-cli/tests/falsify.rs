@@ -287,3 +287,57 @@ fn falsify_takes_a_vehicle_file_and_its_reproduce_line_uses_it() {
     );
     assert!(e.contains("missing.toml"), "{e}");
 }
+
+#[test]
+fn check_trace_reads_a_csv_like_the_run() {
+    let d = tmp("trace");
+    ok(
+        &["run", "--preset", "sldemo", "--out", "o", "--plots", "none"],
+        &d,
+    );
+    let reqs = "AT1,AT2,AT6abc";
+    let run = json(&atsim(
+        &["check", "--preset", "sldemo", "--requirements", reqs],
+        &d,
+    ));
+    let trace = json(&atsim(
+        &["check", "--trace", "o/signals.csv", "--requirements", reqs],
+        &d,
+    ));
+    assert_eq!(trace["samples"], 3001);
+    for name in ["AT1", "AT2", "AT6abc"] {
+        assert_eq!(requirement(&trace, name), requirement(&run, name), "{name}");
+    }
+    // Any column of the file may be named by a formula.
+    std::fs::write(d.join("m.csv"), "t,pressure_bar\n0,1\n1,3\n2,2\n").unwrap();
+    let v = json(&atsim(
+        &[
+            "check",
+            "--trace",
+            "m.csv",
+            "--spec",
+            "always (pressure_bar < 5)",
+        ],
+        &d,
+    ));
+    assert_eq!(requirement(&v, "spec")["robustness"], 2.0);
+    let e = fails(
+        &["check", "--trace", "m.csv", "--spec", "always (x < 5)"],
+        &d,
+    );
+    assert!(e.contains("x"), "{e}");
+    std::fs::write(d.join("bad.csv"), "t,a\n0,1\n0,2\n").unwrap();
+    let e = fails(
+        &["check", "--trace", "bad.csv", "--spec", "always (a < 5)"],
+        &d,
+    );
+    assert!(
+        e.contains("bad.csv: time_s[1] = 0: times must be strictly increasing"),
+        "{e}"
+    );
+    let e = fails(
+        &["check", "--trace", "nope.csv", "--spec", "always (a < 5)"],
+        &d,
+    );
+    assert!(e.contains("cannot read trace file 'nope.csv'"), "{e}");
+}

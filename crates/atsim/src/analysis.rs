@@ -1,4 +1,5 @@
-//! Run analysis: the energy audit.
+//! Run analysis: the energy audit; [`stl`] requirements on sampled traces ([`trace`] holds a
+//! trace from outside, e.g. a measurement or another tool's CSV).
 //!
 //! The audit integrates, alongside the states, every power flow of the machine:
 //!
@@ -29,6 +30,7 @@
 //! motoring would suggest.
 
 pub mod stl;
+pub mod trace;
 
 use serde::{Deserialize, Serialize};
 

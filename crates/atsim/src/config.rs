@@ -212,3 +212,217 @@ impl VehicleConfig {
         out
     }
 }
+
+/// One step of a key path: a table key or an array index.
+enum PathStep<'a> {
+    Key(&'a str),
+    Index(usize),
+}
+
+/// Splits `gearbox.ratios[1]` into `gearbox`, `ratios`, `[1]`; `None` when it is not a key path.
+fn key_path(path: &str) -> Option<Vec<PathStep<'_>>> {
+    let mut steps = Vec::new();
+    for part in path.split('.') {
+        let (key, mut rest) = part.split_at(part.find('[').unwrap_or(part.len()));
+        let key_ok = !key.is_empty()
+            && key
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+        if !key_ok {
+            return None;
+        }
+        steps.push(PathStep::Key(key));
+        while let Some(r) = rest.strip_prefix('[') {
+            let (index, after) = r.split_once(']')?;
+            steps.push(PathStep::Index(index.parse().ok()?));
+            rest = after;
+        }
+        if !rest.is_empty() {
+            return None;
+        }
+    }
+    Some(steps)
+}
+
+/// Sets `path` in `doc` to `value`: every table and array on the way must exist; the last key
+/// may be new (a field the car leaves out, or an unknown one the deserialiser refuses).
+fn set_key_path(doc: &mut toml::Value, path: &str, value: toml::Value) -> Result<(), ParamError> {
+    let bad = |rule: String| ParamError::new(path, &value, rule);
+    let steps = key_path(path).ok_or_else(|| {
+        bad(
+            "is not a key path (keys joined by '.', array elements as [i], e.g. gearbox.ratios[1])"
+                .into(),
+        )
+    })?;
+    let mut at = doc;
+    let mut walked = String::new();
+    let last = steps.len() - 1;
+    for (i, step) in steps.iter().enumerate() {
+        match step {
+            PathStep::Key(k) => {
+                let toml::Value::Table(t) = at else {
+                    return Err(bad(format!("`{walked}` is not a table")));
+                };
+                if i == last {
+                    t.insert((*k).to_string(), value);
+                    return Ok(());
+                }
+                if !t.contains_key(*k) {
+                    let mut valid: Vec<&str> = t.keys().map(String::as_str).collect();
+                    valid.sort_unstable();
+                    let within = if walked.is_empty() {
+                        "the vehicle file".to_string()
+                    } else {
+                        format!("`{walked}`")
+                    };
+                    return Err(bad(format!(
+                        "unknown key `{k}` in {within}; expected one of `{}`",
+                        valid.join("`, `")
+                    )));
+                }
+                if !walked.is_empty() {
+                    walked.push('.');
+                }
+                walked.push_str(k);
+                at = t.get_mut(*k).expect("checked above");
+            }
+            PathStep::Index(n) => {
+                let toml::Value::Array(a) = at else {
+                    return Err(bad(format!("`{walked}` is not an array")));
+                };
+                let len = a.len();
+                let Some(slot) = a.get_mut(*n) else {
+                    return Err(bad(format!(
+                        "index {n} is out of range: `{walked}` has {len} elements"
+                    )));
+                };
+                walked.push_str(&format!("[{n}]"));
+                if i == last {
+                    *slot = value;
+                    return Ok(());
+                }
+                at = slot;
+            }
+        }
+    }
+    Ok(())
+}
+
+impl VehicleConfig {
+    /// This car with `overrides` applied: each `(key path, value)` sets one entry of the car's
+    /// vehicle file (`vehicle.mass_kg`, `gearbox.ratios[1]`, `shift.upshift.matrix[0][2]`,
+    /// `lockup = {...}` for a whole table), then the document is read and validated exactly as a
+    /// file is, so every rule and message is the file's.
+    ///
+    /// # Errors
+    ///
+    /// A malformed key path, a table or array on the way that the file does not have, an index
+    /// out of range, a value the key cannot hold (its field is the key path of the override that
+    /// made the document unreadable), or any rule of [`VehicleConfig::validate`].
+    pub fn with_overrides<K: AsRef<str>>(
+        &self,
+        overrides: &[(K, toml::Value)],
+    ) -> Result<VehicleConfig, ParamError> {
+        let base = toml::Value::try_from(self)
+            .map_err(|e| ParamError::new("", "(vehicle)", e.to_string()))?;
+        let mut doc = base.clone();
+        for (path, value) in overrides {
+            set_key_path(&mut doc, path.as_ref(), value.clone())?;
+        }
+        let read = |doc: toml::Value| -> Result<VehicleConfig, String> {
+            doc.try_into()
+                .map_err(|e: toml::de::Error| e.message().trim().replace('\n', " "))
+        };
+        let config = match read(doc) {
+            Ok(c) => c,
+            Err(message) => {
+                // Name the first override that makes the document unreadable.
+                let mut doc = base;
+                for (path, value) in overrides {
+                    set_key_path(&mut doc, path.as_ref(), value.clone())?;
+                    if let Err(m) = read(doc.clone()) {
+                        return Err(ParamError::new(path.as_ref(), value, m));
+                    }
+                }
+                return Err(ParamError::new("", "(overrides)", message));
+            }
+        };
+        config.validate()?;
+        Ok(config)
+    }
+}
+
+#[cfg(test)]
+mod override_tests {
+    use super::*;
+    use crate::preset;
+
+    fn set(c: &VehicleConfig, path: &str, v: toml::Value) -> Result<VehicleConfig, ParamError> {
+        c.with_overrides(&[(path, v)])
+    }
+
+    #[test]
+    fn overrides_set_numbers_and_array_elements() {
+        let base = preset::seed();
+        let c = base
+            .with_overrides(&[
+                ("vehicle.mass_kg", toml::Value::Integer(1450)),
+                ("gearbox.final_drive_ratio", toml::Value::Float(4.1)),
+                ("gearbox.ratios[0]", toml::Value::Float(3.0)),
+            ])
+            .unwrap();
+        assert_eq!(c.vehicle.mass_kg, 1450.0);
+        assert_eq!(c.gearbox.final_drive_ratio, 4.1);
+        assert_eq!(c.gearbox.ratios[0], 3.0);
+        assert_eq!(c.gearbox.ratios[1..], base.gearbox.ratios[1..]);
+        assert_eq!(base.with_overrides::<&str>(&[]).unwrap(), base);
+    }
+
+    #[test]
+    fn override_errors_are_the_files() {
+        let base = preset::seed();
+        // The same rule and message as a vehicle file with that value.
+        let e = set(&base, "gearbox.ratios[1]", toml::Value::Float(0.0)).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "gearbox.ratios[1] = 0: must be a finite number greater than 0"
+        );
+        let mut text = base.to_toml(&[]);
+        let at = text.find("ratios = [").unwrap();
+        let end = at + text[at..].find(']').unwrap() + 1;
+        let ratios: Vec<String> = base
+            .gearbox
+            .ratios
+            .iter()
+            .enumerate()
+            .map(|(i, r)| if i == 1 { "0.0".into() } else { r.to_string() })
+            .collect();
+        text.replace_range(at..end, &format!("ratios = [{}]", ratios.join(", ")));
+        let file = VehicleConfig::from_toml_str(&text, "car.toml").unwrap_err();
+        assert_eq!(file.to_string(), format!("car.toml: {e}"));
+
+        let e = set(&base, "vehicle.mass_kg", toml::Value::Float(f64::NAN)).unwrap_err();
+        assert_eq!(e.field, "vehicle.mass_kg");
+        assert!(e.rule.contains("finite"), "{e}");
+        let e = set(
+            &base,
+            "vehicle.mass_kg",
+            toml::Value::String("heavy".into()),
+        )
+        .unwrap_err();
+        assert_eq!(e.field, "vehicle.mass_kg");
+        assert_eq!(e.value, "\"heavy\"");
+        assert!(e.rule.contains("invalid type"), "{e}");
+        let e = set(&base, "vehicle.mass", toml::Value::Float(1.0)).unwrap_err();
+        assert_eq!(e.field, "vehicle.mass");
+        assert!(e.rule.contains("unknown field `mass`"), "{e}");
+        let e = set(&base, "vehicel.mass_kg", toml::Value::Float(1.0)).unwrap_err();
+        assert!(e.rule.contains("unknown key `vehicel`"), "{e}");
+        let e = set(&base, "gearbox.ratios[9]", toml::Value::Float(1.0)).unwrap_err();
+        assert!(e.rule.contains("out of range"), "{e}");
+        let e = set(&base, "gearbox..ratios", toml::Value::Float(1.0)).unwrap_err();
+        assert!(e.rule.contains("not a key path"), "{e}");
+        let e = set(&base, "vehicle.mass_kg[0]", toml::Value::Float(1.0)).unwrap_err();
+        assert!(e.rule.contains("not an array"), "{e}");
+    }
+}

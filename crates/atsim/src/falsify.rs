@@ -353,6 +353,55 @@ impl InputSpace {
     }
 }
 
+/// The benchmark's inputs as a plain function of sampled signals: throttle `throttle_pct` (%)
+/// and brake `brake_lbf_ft` (lbf ft, the benchmark's unit; stored in N m) at `times_s`, each
+/// value held until the next sample (`Interpolation::Previous`) or joined by straight lines
+/// (`Interpolation::Linear`), over `0..times_s[last]` (before the first sample the first value
+/// holds). Validated as a scenario file is (`throttle_pct.points[i]`, `brake_nm.points[i]`).
+///
+/// # Errors
+///
+/// Inputs of different lengths, no sample, a last time that is not > 0, or any rule of
+/// [`Scenario::validate`].
+pub fn benchmark_scenario(
+    times_s: &[f64],
+    throttle_pct: &[f64],
+    brake_lbf_ft: &[f64],
+    interpolation: Interpolation,
+) -> Result<Scenario, ParamError> {
+    for (name, v) in [("throttle", throttle_pct), ("brake", brake_lbf_ft)] {
+        if v.len() != times_s.len() {
+            return Err(ParamError::new(
+                name,
+                format!("{} samples", v.len()),
+                format!("must have one sample per time ({})", times_s.len()),
+            ));
+        }
+    }
+    let Some(&end) = times_s.last() else {
+        return Err(ParamError::new("times", "[]", "needs at least one sample"));
+    };
+    let signal = |v: &[f64], scale: f64| {
+        Signal::new(
+            interpolation,
+            times_s
+                .iter()
+                .zip(v)
+                .map(|(&t, &x)| [t, x * scale])
+                .collect(),
+        )
+    };
+    let s = Scenario {
+        duration_s: end,
+        throttle_pct: signal(throttle_pct, 1.0),
+        brake_nm: signal(brake_lbf_ft, NM_PER_LBF_FT),
+        grade_pct: Signal::constant(0.0),
+        gear: None,
+    };
+    s.validate()?;
+    Ok(s)
+}
+
 /// Why a falsification could not run.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FalsifyError {
@@ -724,28 +773,44 @@ pub fn campaign<M: ParallelMap>(
     for (trial, r) in results.into_iter().enumerate() {
         per_trial.push(Trial { trial, result: r? });
     }
-    let wins: Vec<f64> = per_trial
-        .iter()
-        .filter(|t| t.result.falsified)
-        .map(|t| t.result.simulations as f64)
-        .collect();
-    let fails: Vec<f64> = per_trial
-        .iter()
-        .filter(|t| !t.result.falsified)
-        .map(|t| t.result.robustness)
-        .collect();
-    let successes = wins.len();
-    Ok(Campaign {
-        trials,
-        successes,
-        success_rate: successes as f64 / trials as f64,
-        mean_simulations: mean(&wins),
-        median_simulations: median(&mut wins.clone()),
-        mean_robustness_failures: mean(&fails),
-        simulations_run: per_trial.iter().map(|t| t.result.simulations_run).sum(),
-        wall_time_s: start.elapsed().as_secs_f64(),
+    Ok(Campaign::from_trials(
         per_trial,
-    })
+        start.elapsed().as_secs_f64(),
+    ))
+}
+
+impl Campaign {
+    /// The statistics of `per_trial` (run anywhere, e.g. spread over a cluster's workers),
+    /// which took `wall_time_s` in all.
+    pub fn from_trials(per_trial: Vec<Trial>, wall_time_s: f64) -> Campaign {
+        let trials = per_trial.len();
+        let wins: Vec<f64> = per_trial
+            .iter()
+            .filter(|t| t.result.falsified)
+            .map(|t| t.result.simulations as f64)
+            .collect();
+        let fails: Vec<f64> = per_trial
+            .iter()
+            .filter(|t| !t.result.falsified)
+            .map(|t| t.result.robustness)
+            .collect();
+        let successes = wins.len();
+        Campaign {
+            trials,
+            successes,
+            success_rate: if trials == 0 {
+                0.0
+            } else {
+                successes as f64 / trials as f64
+            },
+            mean_simulations: mean(&wins),
+            median_simulations: median(&mut wins.clone()),
+            mean_robustness_failures: mean(&fails),
+            simulations_run: per_trial.iter().map(|t| t.result.simulations_run).sum(),
+            wall_time_s,
+            per_trial,
+        }
+    }
 }
 
 #[cfg(test)]
@@ -912,5 +977,91 @@ mod tests {
             assert!(a.robustness < 0.0);
             assert_eq!(p.value(&a.best_point), a.robustness);
         }
+    }
+}
+
+#[cfg(test)]
+mod benchmark_scenario_tests {
+    use super::*;
+
+    #[test]
+    fn sampled_inputs_give_the_input_space_scenario() {
+        let space = InputSpace::arch(Instance::Two);
+        let u: Vec<f64> = (0..space.dim()).map(|i| (i as f64 * 0.37) % 1.0).collect();
+        let (throttle, brake_nm) = space.values(&u);
+        let brake_lbf_ft: Vec<f64> = brake_nm.iter().map(|b| b / NM_PER_LBF_FT).collect();
+        let mut times = space.times_s.clone();
+        let mut throttle2 = throttle.clone();
+        let mut brake2 = brake_lbf_ft.clone();
+        // The benchmark's end time as a last sample, holding the last values.
+        times.push(space.horizon_s);
+        throttle2.push(*throttle.last().unwrap());
+        brake2.push(*brake_lbf_ft.last().unwrap());
+        let s = benchmark_scenario(&times, &throttle2, &brake2, Interpolation::Previous).unwrap();
+        let want = space.scenario(&u);
+        assert_eq!(s.duration_s, want.duration_s);
+        assert_eq!(s.throttle_pct.points[..6], want.throttle_pct.points[..]);
+        for (a, b) in s.brake_nm.points.iter().zip(&want.brake_nm.points) {
+            assert_eq!(a[0], b[0]);
+            assert!((a[1] - b[1]).abs() <= 1e-12 * b[1].abs().max(1.0));
+        }
+    }
+
+    #[test]
+    fn bad_samples_are_named() {
+        let e = benchmark_scenario(&[0.0, 1.0], &[0.0], &[0.0, 0.0], Interpolation::Linear)
+            .unwrap_err();
+        assert_eq!(e.field, "throttle");
+        let e = benchmark_scenario(
+            &[0.0, 1.0],
+            &[0.0, 120.0],
+            &[0.0, 0.0],
+            Interpolation::Linear,
+        )
+        .unwrap_err();
+        assert_eq!(e.field, "throttle_pct.points[1]");
+        let e = benchmark_scenario(&[], &[], &[], Interpolation::Linear).unwrap_err();
+        assert_eq!(e.field, "times");
+        let e = benchmark_scenario(
+            &[0.0, 1.0, 1.0],
+            &[0.0, 1.0, 2.0],
+            &[0.0, 0.0, 0.0],
+            Interpolation::Linear,
+        )
+        .unwrap_err();
+        assert_eq!(e.field, "throttle_pct.points[2]");
+    }
+
+    #[test]
+    fn campaign_statistics_from_trials() {
+        let t = |trial: usize, falsified: bool, sims: usize, rob: f64| Trial {
+            trial,
+            result: Falsification {
+                falsified,
+                robustness: rob,
+                simulations: sims,
+                simulations_run: sims + 1,
+                best_point: vec![],
+                generations: 0,
+                restarts: 0,
+                seed: trial as u64,
+                wall_time_s: 0.0,
+            },
+        };
+        let c = Campaign::from_trials(
+            vec![
+                t(0, true, 10, -1.0),
+                t(1, false, 30, 2.0),
+                t(2, true, 20, -0.5),
+            ],
+            1.5,
+        );
+        assert_eq!(c.trials, 3);
+        assert_eq!(c.successes, 2);
+        assert_eq!(c.mean_simulations, Some(15.0));
+        assert_eq!(c.median_simulations, Some(15.0));
+        assert_eq!(c.mean_robustness_failures, Some(2.0));
+        assert_eq!(c.simulations_run, 63);
+        assert_eq!(c.wall_time_s, 1.5);
     }
 }

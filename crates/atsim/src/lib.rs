@@ -33,6 +33,7 @@ pub mod preset;
 pub mod scenario;
 pub mod simulation;
 pub mod solver;
+pub mod summary;
 pub mod table;
 pub mod units;
 pub mod vehicle;
