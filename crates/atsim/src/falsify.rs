@@ -585,7 +585,7 @@ fn clip(x: &[f64]) -> Vec<f64> {
 }
 
 /// Outcome of one falsification run.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Falsification {
     /// Whether an input with negative robustness was found.
     pub falsified: bool,
@@ -695,7 +695,7 @@ pub fn falsify<M: ParallelMap>(
 }
 
 /// One trial of a campaign.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Trial {
     /// 0-based trial number.
     pub trial: usize,

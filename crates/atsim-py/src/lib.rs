@@ -1,0 +1,1036 @@
+//! `atsim._native`: the Python bindings of the atsim library (pyo3 + numpy), wrapped by the
+//! pure-Python package `atsim` (`python/atsim/`).
+//!
+//! Thin over the library: every rule, number and message is the library's. This module turns
+//! Python values into library inputs (vehicle overrides and scenario dicts into TOML values,
+//! arrays into vectors), runs the library with the GIL released and turns the results into
+//! numpy arrays and dicts.
+
+use std::path::Path;
+use std::sync::{Arc, OnceLock};
+use std::time::Instant;
+
+use atsim::analysis::stl::{Formula, SignalSource, BUILTIN_NAMES};
+use atsim::analysis::trace::Trace;
+use atsim::falsify::{
+    benchmark_scenario, campaign, falsify, Campaign, InputSpace, Instance, ParallelMap, Problem,
+    SearchSettings, TraceRecorder, Trial, SAMPLE_PERIOD_S,
+};
+use atsim::scenario::cycle::{Cycle, BUILTIN};
+use atsim::scenario::{maneuver, Interpolation, Scenario, MANEUVERS};
+use atsim::simulation::{
+    simulate, simulate_cycle, MemoryRecorder, Model, RunOptions, SAMPLE_COLUMNS,
+};
+use atsim::summary::RunSummary;
+use atsim::units::NM_PER_LBF_FT;
+use atsim::{preset, VehicleConfig};
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
+use pyo3::create_exception;
+use pyo3::exceptions::PyException;
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
+use rayon::prelude::*;
+
+create_exception!(
+    atsim,
+    AtsimError,
+    PyException,
+    "Base class of every atsim error; the message is the CLI's one-line error."
+);
+create_exception!(
+    atsim,
+    ParameterError,
+    AtsimError,
+    "A vehicle parameter, override, preset name or option broke a rule (names the key path, the value and the rule)."
+);
+create_exception!(
+    atsim,
+    ScenarioError,
+    AtsimError,
+    "A manoeuvre, scenario, cycle or input signal broke a rule."
+);
+create_exception!(
+    atsim,
+    SimulationError,
+    AtsimError,
+    "A run failed (the integrator could not continue)."
+);
+create_exception!(
+    atsim,
+    RequirementError,
+    AtsimError,
+    "An STL requirement could not be parsed or evaluated on the trace."
+);
+
+fn param_err(e: impl std::fmt::Display) -> PyErr {
+    ParameterError::new_err(e.to_string())
+}
+fn scenario_err(e: impl std::fmt::Display) -> PyErr {
+    ScenarioError::new_err(e.to_string())
+}
+fn requirement_err(e: impl std::fmt::Display) -> PyErr {
+    RequirementError::new_err(e.to_string())
+}
+
+fn names<'a>(it: impl Iterator<Item = &'a str>) -> String {
+    it.collect::<Vec<_>>().join(", ")
+}
+
+/// `flag = v: must be a finite number greater than 0`, as the CLI says it.
+fn check_positive(flag: &str, v: f64) -> PyResult<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(param_err(format!(
+            "{flag} = {v}: must be a finite number greater than 0"
+        )))
+    }
+}
+
+/// A Python value as a TOML value: bool, int, float, str, sequences (lists, tuples, numpy
+/// arrays) and dicts with string keys.
+fn to_toml(v: &Bound<'_, PyAny>, what: &str) -> PyResult<toml::Value> {
+    if v.is_instance_of::<PyBool>() {
+        return Ok(toml::Value::Boolean(v.extract()?));
+    }
+    if v.is_instance_of::<PyInt>() {
+        return match v.extract::<i64>() {
+            Ok(i) => Ok(toml::Value::Integer(i)),
+            Err(_) => Err(param_err(format!("{what} = {v}: integer out of range"))),
+        };
+    }
+    if v.is_instance_of::<PyFloat>() {
+        return Ok(toml::Value::Float(v.extract()?));
+    }
+    if v.is_instance_of::<PyString>() {
+        return Ok(toml::Value::String(v.extract()?));
+    }
+    if let Ok(d) = v.cast::<PyDict>() {
+        let mut t = toml::Table::new();
+        for (k, x) in d.iter() {
+            let k: String = k.extract().map_err(|_| {
+                param_err(format!(
+                    "{what}: keys must be strings, not {}",
+                    k.repr().map_or_else(|_| "?".into(), |r| r.to_string())
+                ))
+            })?;
+            let inner = format!("{what}.{k}");
+            t.insert(k, to_toml(&x, &inner)?);
+        }
+        return Ok(toml::Value::Table(t));
+    }
+    // numpy scalars and arrays.
+    if v.hasattr("tolist")? {
+        let l = v.call_method0("tolist")?;
+        if !l.is(v) {
+            return to_toml(&l, what);
+        }
+    }
+    if v.is_instance_of::<PyList>() || v.is_instance_of::<PyTuple>() {
+        let mut a = Vec::new();
+        for (i, x) in v.try_iter()?.enumerate() {
+            a.push(to_toml(&x?, &format!("{what}[{i}]"))?);
+        }
+        return Ok(toml::Value::Array(a));
+    }
+    let type_name = v.get_type().name()?.to_string();
+    Err(param_err(format!(
+        "{what} = {}: a {type_name} cannot be a vehicle or scenario value (numbers, strings, booleans, lists and dicts only)",
+        v.repr()?
+    )))
+}
+
+/// A car: a validated vehicle configuration and its model.
+#[pyclass(module = "atsim._native", frozen, name = "Vehicle")]
+#[derive(Clone)]
+struct PyVehicle {
+    model: Arc<Model>,
+    /// The preset it is, unmodified (its `to_toml` carries the preset's notes).
+    preset: Option<&'static str>,
+}
+
+impl PyVehicle {
+    fn new(config: VehicleConfig, preset: Option<&'static str>) -> PyResult<Self> {
+        let name = config.name.clone();
+        let model = Model::new(config).map_err(|e| param_err(format!("preset '{name}': {e}")))?;
+        Ok(PyVehicle {
+            model: Arc::new(model),
+            preset,
+        })
+    }
+
+    fn config(&self) -> &VehicleConfig {
+        self.model.config()
+    }
+}
+
+/// Reads `path_or_text`: a path (`str` naming an existing file, or `os.PathLike`) or TOML text.
+fn path_or_text(v: &Bound<'_, PyAny>, what: &str) -> PyResult<(String, String)> {
+    let os = v.py().import("os")?;
+    let is_pathlike = v.is_instance(&os.getattr("PathLike")?)?;
+    let s: String = if is_pathlike {
+        os.call_method1("fspath", (v,))?.extract()?
+    } else {
+        v.extract().map_err(|_| {
+            param_err(format!(
+                "{what}: expected a path or TOML text, got {}",
+                v.repr().map_or_else(|_| "?".into(), |r| r.to_string())
+            ))
+        })?
+    };
+    let looks_like_text = s.contains('\n') || s.contains('=') || s.contains('[');
+    if is_pathlike || !looks_like_text {
+        let text = std::fs::read_to_string(&s)
+            .map_err(|e| param_err(format!("cannot read {what} file '{s}': {e}")))?;
+        return Ok((text, s));
+    }
+    Ok((s, format!("<{what} string>")))
+}
+
+#[pymethods]
+impl PyVehicle {
+    /// The built-in car `name` (`seed`, `sldemo`, `compact`; see `atsim.presets()`).
+    #[staticmethod]
+    fn preset(name: &str) -> PyResult<Self> {
+        let info = preset::PRESETS.iter().find(|p| p.name == name);
+        match (info, preset::by_name(name)) {
+            (Some(info), Some(c)) => PyVehicle::new(c, Some(info.name)),
+            _ => Err(param_err(format!(
+                "unknown preset '{name}'; valid presets: {}",
+                names(preset::PRESETS.iter().map(|p| p.name))
+            ))),
+        }
+    }
+
+    /// A vehicle file (TOML, as `atsim preset show` prints): a path or the text itself,
+    /// validated as `atsim run --vehicle` validates it.
+    #[staticmethod]
+    fn from_toml(path_or_text: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let (text, source) = self::path_or_text(path_or_text, "vehicle")?;
+        let c = VehicleConfig::from_toml_str(&text, &source).map_err(param_err)?;
+        PyVehicle::new(c, None)
+    }
+
+    /// The car as a vehicle file (TOML); it reads back bit for bit.
+    fn to_toml(&self) -> String {
+        self.config()
+            .to_toml(self.preset.map_or(&[][..], preset::notes))
+    }
+
+    /// A copy with parameters replaced: `{"vehicle.mass_kg": 1450, "gearbox.ratios[1]": 2.1}`,
+    /// the vehicle file's key paths, validated exactly as the file is.
+    fn with_params(&self, params: &Bound<'_, PyDict>) -> PyResult<Self> {
+        let mut overrides = Vec::with_capacity(params.len());
+        for (k, v) in params.iter() {
+            let k: String = k.extract().map_err(|_| {
+                param_err(format!(
+                    "with_params: keys must be key-path strings, not {}",
+                    k.repr().map_or_else(|_| "?".into(), |r| r.to_string())
+                ))
+            })?;
+            let value = to_toml(&v, &k)?;
+            overrides.push((k, value));
+        }
+        let c = self
+            .config()
+            .with_overrides(&overrides)
+            .map_err(param_err)?;
+        PyVehicle::new(c, None)
+    }
+
+    /// The car's name.
+    #[getter]
+    fn name(&self) -> String {
+        self.config().name.clone()
+    }
+
+    /// Every parameter as nested dicts (the vehicle file's tables).
+    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        pythonize::pythonize(py, self.config()).map_err(|e| AtsimError::new_err(e.to_string()))
+    }
+
+    fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
+        other
+            .cast::<PyVehicle>()
+            .is_ok_and(|o| o.get().config() == self.config())
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Vehicle('{}')", self.config().name)
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        let f = slf.get_type().getattr("from_toml")?;
+        Ok((f, (slf.get().to_toml(),)))
+    }
+}
+
+/// What one run drives: a scenario (manoeuvre, file, text, dict) or a cycle.
+#[derive(Clone)]
+enum Drive {
+    Scenario(Scenario),
+    Cycle(Cycle),
+}
+
+/// One prepared run: car, inputs, options, names.
+#[pyclass(module = "atsim._native", frozen, name = "Job")]
+#[derive(Clone)]
+struct Job {
+    model: Arc<Model>,
+    drive: Drive,
+    opts: RunOptions,
+    preset_name: String,
+    maneuver_name: String,
+}
+
+fn read_cycle_spec(v: &Bound<'_, PyAny>) -> PyResult<Cycle> {
+    if let Ok(spec) = v.extract::<String>() {
+        if let Some(c) = Cycle::builtin(&spec) {
+            return Ok(c);
+        }
+        let p = Path::new(&spec);
+        if !p.exists() && !spec.ends_with(".csv") {
+            return Err(scenario_err(format!(
+                "unknown cycle '{spec}'; valid cycles: {} (or a CSV file time_s,speed_mps[,grade_pct])",
+                names(BUILTIN.iter().map(|c| c.name))
+            )));
+        }
+        let text = std::fs::read_to_string(p)
+            .map_err(|e| scenario_err(format!("cannot read cycle file '{spec}': {e}")))?;
+        return Cycle::from_csv_str(&text, &spec).map_err(scenario_err);
+    }
+    // A (time_s, speed_mps) pair of arrays: read as the CSV text of those numbers, so every
+    // rule of a cycle file applies.
+    let pair = v.cast::<PyTuple>().ok().filter(|t| t.len() == 2);
+    let Some(pair) = pair else {
+        return Err(scenario_err(
+            "cycle: expected a name, a CSV path or a (time_s, speed_mps) pair of arrays",
+        ));
+    };
+    let t: Vec<f64> = float_vec(&pair.get_item(0)?, "cycle time_s")?;
+    let s: Vec<f64> = float_vec(&pair.get_item(1)?, "cycle speed_mps")?;
+    if t.len() != s.len() {
+        return Err(scenario_err(format!(
+            "cycle: time_s has {} samples but speed_mps has {}",
+            t.len(),
+            s.len()
+        )));
+    }
+    let mut csv = String::from("time_s,speed_mps\n");
+    for (a, b) in t.iter().zip(&s) {
+        csv.push_str(&format!("{a},{b}\n"));
+    }
+    Cycle::from_csv_str(&csv, "cycle").map_err(scenario_err)
+}
+
+fn float_vec(v: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<f64>> {
+    let np = v.py().import("numpy")?;
+    let a = np
+        .call_method1("asarray", (v, "float64"))
+        .map_err(|e| scenario_err(format!("{what}: not an array of numbers ({e})")))?;
+    let a = np.call_method1("ravel", (a,))?;
+    let a: PyReadonlyArray1<'_, f64> = a.extract()?;
+    Ok(a.as_array().to_vec())
+}
+
+fn read_scenario_spec(v: &Bound<'_, PyAny>) -> PyResult<(Scenario, String)> {
+    if let Ok(d) = v.cast::<PyDict>() {
+        let value = to_toml(d.as_any(), "scenario")?;
+        let text = toml::to_string(&value).map_err(scenario_err)?;
+        let s = Scenario::from_toml_str(&text, "scenario").map_err(scenario_err)?;
+        return Ok((s, "scenario".into()));
+    }
+    let (text, source) = path_or_text(v, "scenario")?;
+    let s = Scenario::from_toml_str(&text, &source).map_err(scenario_err)?;
+    Ok((s, source))
+}
+
+/// Prepares one run as `atsim run` selects it (default: manoeuvre `passing`).
+#[pyfunction]
+#[pyo3(signature = (vehicle, maneuver=None, scenario=None, cycle=None, duration=None, sample_period=0.01))]
+fn prepare(
+    vehicle: &Bound<'_, PyAny>,
+    maneuver: Option<String>,
+    scenario: Option<&Bound<'_, PyAny>>,
+    cycle: Option<&Bound<'_, PyAny>>,
+    duration: Option<f64>,
+    sample_period: f64,
+) -> PyResult<Job> {
+    let v = match vehicle.cast::<PyVehicle>() {
+        Ok(v) => v.get().clone(),
+        Err(_) => match vehicle.extract::<String>() {
+            Ok(name) => PyVehicle::preset(&name)?,
+            Err(_) => {
+                return Err(param_err(format!(
+                    "vehicle: expected an atsim.Vehicle or a preset name, got {}",
+                    vehicle.repr()?
+                )))
+            }
+        },
+    };
+    check_positive("sample_period", sample_period)?;
+    if let Some(d) = duration {
+        check_positive("duration", d)?;
+    }
+    let given = [maneuver.is_some(), scenario.is_some(), cycle.is_some()];
+    if given.iter().filter(|g| **g).count() > 1 {
+        return Err(param_err(
+            "give at most one of maneuver, scenario and cycle",
+        ));
+    }
+    let (drive, maneuver_name) = if let Some(c) = cycle {
+        let c = read_cycle_spec(c)?;
+        let name = c.name.clone();
+        (Drive::Cycle(c), name)
+    } else if let Some(s) = scenario {
+        let (mut s, name) = read_scenario_spec(s)?;
+        if let Some(d) = duration {
+            s.duration_s = d;
+        }
+        (Drive::Scenario(s), name)
+    } else {
+        let name = maneuver.unwrap_or_else(|| "passing".into());
+        let mut s = self::maneuver(&name).ok_or_else(|| {
+            scenario_err(format!(
+                "unknown maneuver '{name}'; valid maneuvers: {}",
+                names(MANEUVERS.iter().map(|m| m.name))
+            ))
+        })?;
+        if let Some(d) = duration {
+            s.duration_s = d;
+        }
+        (Drive::Scenario(s), name)
+    };
+    let opts = RunOptions {
+        sample_period_s: sample_period,
+        duration_s: match drive {
+            Drive::Cycle(_) => duration,
+            Drive::Scenario(_) => None,
+        },
+    };
+    Ok(Job {
+        preset_name: v
+            .preset
+            .map_or_else(|| v.config().name.clone(), str::to_string),
+        model: v.model,
+        drive,
+        opts,
+        maneuver_name,
+    })
+}
+
+#[pymethods]
+impl Job {
+    fn __repr__(&self) -> String {
+        format!("Job('{}', '{}')", self.preset_name, self.maneuver_name)
+    }
+}
+
+/// A finished run: its samples, shifts and summary.
+#[pyclass(module = "atsim._native", frozen, name = "RunData")]
+struct RunData {
+    rec: MemoryRecorder,
+    summary: RunSummary,
+}
+
+impl Job {
+    fn run(&self) -> Result<RunData, String> {
+        let mut rec = MemoryRecorder::default();
+        let start = Instant::now();
+        let r = match &self.drive {
+            Drive::Scenario(s) => simulate(&self.model, s, &self.opts, &mut rec),
+            Drive::Cycle(c) => simulate_cycle(&self.model, c, &self.opts, &mut rec),
+        }
+        .map_err(|e| e.to_string())?;
+        let wall = start.elapsed().as_secs_f64();
+        let summary = RunSummary::new(
+            &self.preset_name,
+            &self.maneuver_name,
+            self.opts.sample_period_s,
+            &r,
+            wall,
+        );
+        Ok(RunData { rec, summary })
+    }
+}
+
+fn run_error(e: String) -> PyErr {
+    if e.starts_with("integration failed") {
+        SimulationError::new_err(e)
+    } else {
+        ScenarioError::new_err(e)
+    }
+}
+
+#[pymethods]
+impl RunData {
+    /// The `signals.csv` columns as numpy arrays (`gear`, `lockup_locked`, `shift_phase` as
+    /// integers).
+    fn signals<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        let s = &self.rec.samples;
+        for (name, get) in SAMPLE_COLUMNS {
+            match *name {
+                "gear" => d.set_item(
+                    name,
+                    s.iter()
+                        .map(|x| x.gear as i64)
+                        .collect::<Vec<_>>()
+                        .into_pyarray(py),
+                )?,
+                "lockup_locked" | "shift_phase" => d.set_item(
+                    name,
+                    s.iter()
+                        .map(|x| get(x) as i64)
+                        .collect::<Vec<_>>()
+                        .into_pyarray(py),
+                )?,
+                _ => d.set_item(name, s.iter().map(get).collect::<Vec<_>>().into_pyarray(py))?,
+            }
+        }
+        Ok(d)
+    }
+
+    /// The `shifts.csv` columns as numpy arrays.
+    fn shifts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        let e = &self.rec.shifts;
+        let f = |g: fn(&atsim::simulation::ShiftEvent) -> f64| {
+            e.iter().map(g).collect::<Vec<_>>().into_pyarray(py)
+        };
+        d.set_item("time_s", f(|x| x.time_s))?;
+        d.set_item(
+            "from_gear",
+            e.iter()
+                .map(|x| x.from_gear as i64)
+                .collect::<Vec<_>>()
+                .into_pyarray(py),
+        )?;
+        d.set_item(
+            "to_gear",
+            e.iter()
+                .map(|x| x.to_gear as i64)
+                .collect::<Vec<_>>()
+                .into_pyarray(py),
+        )?;
+        d.set_item("vehicle_speed_mps", f(|x| x.vehicle_speed_mps))?;
+        d.set_item("throttle_pct", f(|x| x.throttle_pct))?;
+        d.set_item("duration_s", f(|x| x.duration_s))?;
+        d.set_item("clutch_energy_j", f(|x| x.clutch_energy_j))?;
+        d.set_item("peak_jerk_mps3", f(|x| x.peak_jerk_mps3))?;
+        Ok(d)
+    }
+
+    /// The `summary.json` content (without the `outputs` list: nothing was written).
+    fn summary<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let d = pythonize::pythonize(py, &self.summary)
+            .map_err(|e| AtsimError::new_err(e.to_string()))?;
+        if let Ok(d) = d.cast::<PyDict>() {
+            d.del_item("outputs")?;
+        }
+        Ok(d)
+    }
+
+    /// The summary's figures, flat: `{"shift_count": 5.0, "energy.residual_rel": ..., ...}`.
+    fn figures<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        figures_dict(py, &self.summary)
+    }
+}
+
+fn figures_dict<'py>(py: Python<'py>, s: &RunSummary) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (k, v) in s.figures() {
+        d.set_item(k, v)?;
+    }
+    Ok(d)
+}
+
+/// A rayon pool of `threads` threads (all cores when `None`).
+fn pool(threads: Option<usize>) -> PyResult<rayon::ThreadPool> {
+    if threads == Some(0) {
+        return Err(param_err("threads = 0: must be at least 1"));
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()
+        .map_err(|e| AtsimError::new_err(e.to_string()))
+}
+
+/// Runs one prepared job (GIL released).
+#[pyfunction]
+fn run_job(py: Python<'_>, job: &Bound<'_, Job>) -> PyResult<RunData> {
+    let job = job.get().clone();
+    py.detach(|| job.run()).map_err(run_error)
+}
+
+/// Runs prepared jobs in parallel in Rust (GIL released); each entry is a `RunData` or the
+/// exception of that job.
+#[pyfunction]
+#[pyo3(signature = (jobs, threads=None))]
+fn run_jobs(
+    py: Python<'_>,
+    jobs: Vec<Bound<'_, Job>>,
+    threads: Option<usize>,
+) -> PyResult<Vec<Py<PyAny>>> {
+    let jobs: Vec<Job> = jobs.iter().map(|j| j.get().clone()).collect();
+    let pool = pool(threads)?;
+    let results: Vec<Result<RunData, String>> =
+        py.detach(|| pool.install(|| jobs.par_iter().map(Job::run).collect()));
+    results
+        .into_iter()
+        .map(|r| match r {
+            Ok(d) => Ok(Bound::new(py, d)?.into_any().unbind()),
+            Err(e) => Ok(run_error(e).into_value(py).into_any()),
+        })
+        .collect()
+}
+
+/// One (variant, case) cell of a sweep: its figures or its error.
+type Cell = Result<Vec<(String, f64)>, String>;
+
+/// A sweep row as Python sees it: `(figures, None)` or `(None, error)`.
+type Row<'py> = (Option<Bound<'py, PyDict>>, Option<String>);
+
+/// `(name, description)` pairs.
+type Catalogue = Vec<(&'static str, &'static str)>;
+
+/// Runs a chunk of a sweep: for each `(variant overrides, case index)` pair, the car `base`
+/// with the overrides through case `cases[i]`; one row each, a failure as its message.
+#[pyfunction]
+#[pyo3(signature = (base, pairs, cases, threads=None))]
+fn sweep_chunk<'py>(
+    py: Python<'py>,
+    base: &Bound<'py, PyVehicle>,
+    pairs: Vec<(Bound<'py, PyDict>, usize)>,
+    cases: Vec<Bound<'py, PyDict>>,
+    threads: Option<usize>,
+) -> PyResult<Vec<Row<'py>>> {
+    let base = base.get();
+    // Prepare under the GIL (conversion of Python values), run without it.
+    let mut prepared: Vec<Result<Job, String>> = Vec::with_capacity(pairs.len());
+    for (overrides, case) in &pairs {
+        let job = (|| -> PyResult<Job> {
+            let v = if overrides.is_empty() {
+                base.clone()
+            } else {
+                base.with_params(overrides)?
+            };
+            let v = Bound::new(py, v)?;
+            let c = cases
+                .get(*case)
+                .ok_or_else(|| param_err(format!("case index {case} out of range")))?;
+            let get = |k: &str| c.get_item(k);
+            prepare(
+                v.as_any(),
+                get("maneuver")?.map(|m| m.extract()).transpose()?,
+                get("scenario")?.as_ref(),
+                get("cycle")?.as_ref(),
+                get("duration")?.map(|m| m.extract()).transpose()?,
+                get("sample_period")?.map_or(Ok(0.01), |m| m.extract())?,
+            )
+        })();
+        prepared.push(job.map_err(|e| e.value(py).to_string()));
+    }
+    let pool = pool(threads)?;
+    let cells: Vec<Cell> = py.detach(|| {
+        pool.install(|| {
+            prepared
+                .par_iter()
+                .map(|j| match j {
+                    Ok(j) => j.run().map(|d| d.summary.figures()),
+                    Err(e) => Err(e.clone()),
+                })
+                .collect()
+        })
+    });
+    cells
+        .into_iter()
+        .map(|c| match c {
+            Ok(figs) => {
+                let d = PyDict::new(py);
+                for (k, v) in figs {
+                    d.set_item(k, v)?;
+                }
+                Ok((Some(d), None))
+            }
+            Err(e) => Ok((None, Some(e))),
+        })
+        .collect()
+}
+
+/// A trace from a dict of arrays (`time_s` plus named signals).
+fn trace_from(time: Vec<f64>, signals: Vec<(String, Vec<f64>)>) -> PyResult<Trace> {
+    Trace::new(time, signals)
+        .map(Trace::with_benchmark_signals)
+        .map_err(|e| requirement_err(format!("trace: {e}")))
+}
+
+/// The requirements: built-in names (or `all`) then formulas, named as `atsim check` names them.
+fn requirements(builtin: &[String], specs: &[String]) -> PyResult<Vec<(String, Formula)>> {
+    let mut out = Vec::new();
+    for n in builtin {
+        if n.trim().eq_ignore_ascii_case("all") {
+            for b in BUILTIN_NAMES {
+                out.push((b.to_string(), Formula::builtin(b).map_err(requirement_err)?));
+            }
+            continue;
+        }
+        let f = Formula::builtin(n.trim())
+            .map_err(|e| requirement_err(format!("requirements: {e}")))?;
+        let canonical = BUILTIN_NAMES
+            .iter()
+            .find(|b| b.eq_ignore_ascii_case(n.trim()))
+            .map_or(n.trim().to_string(), |b| b.to_string());
+        out.push((canonical, f));
+    }
+    for (i, text) in specs.iter().enumerate() {
+        let f = Formula::parse(text).map_err(|e| requirement_err(format!("spec '{text}': {e}")))?;
+        let name = if specs.len() > 1 {
+            format!("spec{}", i + 1)
+        } else {
+            "spec".into()
+        };
+        out.push((name, f));
+    }
+    if out.is_empty() {
+        return Err(requirement_err(
+            "nothing to check: give requirements=[NAMES] or spec=FORMULA",
+        ));
+    }
+    Ok(out)
+}
+
+/// Evaluates requirements on a trace; one dict per requirement.
+#[pyfunction]
+#[pyo3(signature = (time, signals, requirements, specs))]
+fn check_trace<'py>(
+    py: Python<'py>,
+    time: Vec<f64>,
+    signals: Vec<(String, Vec<f64>)>,
+    requirements: Vec<String>,
+    specs: Vec<String>,
+) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    let reqs = self::requirements(&requirements, &specs)?;
+    let trace = trace_from(time, signals)?;
+    let mut out = Vec::with_capacity(reqs.len());
+    for (name, f) in &reqs {
+        let rob = f
+            .robustness(&trace)
+            .map_err(|e| requirement_err(format!("{name}: {e}")))?;
+        let d = PyDict::new(py);
+        d.set_item("name", name)?;
+        d.set_item("formula", f.to_string())?;
+        d.set_item("robustness", rob.value)?;
+        d.set_item("holds", rob.holds)?;
+        d.set_item(
+            "decisive_time_s",
+            rob.decisive_time_s
+                .is_finite()
+                .then_some(rob.decisive_time_s),
+        )?;
+        out.push(d);
+    }
+    Ok(out)
+}
+
+/// The `sldemo` model, built once.
+fn sldemo() -> &'static Model {
+    static M: OnceLock<Model> = OnceLock::new();
+    // The preset is valid (its own tests say so).
+    M.get_or_init(|| Model::new(preset::sldemo()).expect("the sldemo preset is valid"))
+}
+
+type BenchmarkArrays<'py> = (
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+);
+
+/// The ARCH-COMP AT benchmark (`sldemo`) as a function of sampled inputs.
+#[pyfunction]
+#[pyo3(signature = (times, throttle, brake, interpolation="previous"))]
+fn benchmark_model<'py>(
+    py: Python<'py>,
+    times: PyReadonlyArray1<'py, f64>,
+    throttle: PyReadonlyArray1<'py, f64>,
+    brake: PyReadonlyArray1<'py, f64>,
+    interpolation: &str,
+) -> PyResult<BenchmarkArrays<'py>> {
+    let interp = match interpolation {
+        "previous" => Interpolation::Previous,
+        "linear" => Interpolation::Linear,
+        other => {
+            return Err(param_err(format!(
+                "interpolation = '{other}': must be \"previous\" or \"linear\""
+            )))
+        }
+    };
+    let (t, u, b) = (times.as_array(), throttle.as_array(), brake.as_array());
+    let to_vec = |a: numpy::ndarray::ArrayView1<'_, f64>| {
+        a.as_slice().map_or_else(|| a.to_vec(), <[f64]>::to_vec)
+    };
+    let (t, u, b) = (to_vec(t), to_vec(u), to_vec(b));
+    let scenario = benchmark_scenario(&t, &u, &b, interp).map_err(scenario_err)?;
+    let start = t[0];
+    let model = sldemo();
+    let rec = py
+        .detach(|| -> Result<TraceRecorder, String> {
+            let mut rec =
+                TraceRecorder::new(&["speed_mph", "rpm", "gear"]).map_err(|e| e.to_string())?;
+            let opts = RunOptions {
+                sample_period_s: SAMPLE_PERIOD_S,
+                duration_s: None,
+            };
+            simulate(model, &scenario, &opts, &mut rec).map_err(|e| e.to_string())?;
+            Ok(rec)
+        })
+        .map_err(run_error)?;
+    let time = rec.time_s();
+    // The samples from times[0] on (the run starts at 0 s, the inputs held before times[0]).
+    let tol = 1e-9 * SAMPLE_PERIOD_S;
+    let first = time.partition_point(|&x| x < start - tol);
+    let col = |name: &str| -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let v = rec
+            .signal(name)
+            .ok_or_else(|| AtsimError::new_err(format!("missing {name}")))?;
+        Ok(PyArray1::from_slice(py, &v[first..]))
+    };
+    Ok((
+        PyArray1::from_slice(py, &time[first..]),
+        col("speed_mph")?,
+        col("rpm")?,
+        col("gear")?,
+    ))
+}
+
+/// Evaluates batches on the current rayon pool.
+struct Rayon;
+
+impl ParallelMap for Rayon {
+    fn map<T: Send, F: Fn(usize) -> T + Sync>(&self, n: usize, f: F) -> Vec<T> {
+        (0..n).into_par_iter().map(&f).collect()
+    }
+}
+
+/// The requirement of a falsification: a built-in name or a formula over atsim's signals.
+fn falsify_formula(requirement: Option<&str>, spec: Option<&str>) -> PyResult<(String, Formula)> {
+    match (requirement, spec) {
+        (Some(_), Some(_)) => Err(param_err("give requirement or spec, not both")),
+        (None, None) => Err(param_err("give requirement=NAME or spec=FORMULA")),
+        (Some(n), None) => {
+            let f = Formula::builtin(n.trim())
+                .map_err(|e| requirement_err(format!("requirement: {e}")))?;
+            Ok((n.trim().to_string(), f))
+        }
+        (None, Some(text)) => {
+            let f =
+                Formula::parse(text).map_err(|e| requirement_err(format!("spec '{text}': {e}")))?;
+            atsim::falsify::check_signals(&f)
+                .map_err(|e| requirement_err(format!("spec '{text}': {e}")))?;
+            Ok(("spec".into(), f))
+        }
+    }
+}
+
+/// The search settings of `atsim falsify`'s options.
+#[allow(clippy::too_many_arguments)]
+fn settings(
+    budget: usize,
+    seed: u64,
+    initial_samples: Option<usize>,
+    sigma0: Option<f64>,
+    population: Option<usize>,
+    bound_margin: Option<f64>,
+) -> SearchSettings {
+    let mut s = SearchSettings::new(budget, seed);
+    if let Some(k) = initial_samples {
+        s.initial_samples = k;
+    }
+    if let Some(x) = sigma0 {
+        s.sigma0 = x;
+    }
+    s.population = population.or(s.population);
+    if let Some(m) = bound_margin {
+        s.bound_margin = m;
+    }
+    s
+}
+
+fn input_dict<'py>(py: Python<'py>, space: &InputSpace, u: &[f64]) -> PyResult<Bound<'py, PyDict>> {
+    let (throttle, brake) = space.values(u);
+    let d = PyDict::new(py);
+    d.set_item(
+        "interpolation",
+        match space.instance {
+            Instance::One => "linear",
+            Instance::Two => "previous",
+        },
+    )?;
+    d.set_item("times_s", space.times_s.clone())?;
+    d.set_item("throttle_pct", throttle)?;
+    d.set_item(
+        "brake_lbf_ft",
+        brake.iter().map(|b| b / NM_PER_LBF_FT).collect::<Vec<_>>(),
+    )?;
+    d.set_item("brake_nm", brake)?;
+    Ok(d)
+}
+
+/// One falsification search, or a campaign of `trials` searches (seeds `seed + i`), on
+/// `threads` threads.
+#[pyfunction]
+#[pyo3(signature = (vehicle, requirement, spec, instance, budget, seed, trials, threads, initial_samples, sigma0, population, bound_margin))]
+#[allow(clippy::too_many_arguments)]
+fn falsify_local<'py>(
+    py: Python<'py>,
+    vehicle: &Bound<'py, PyVehicle>,
+    requirement: Option<String>,
+    spec: Option<String>,
+    instance: u32,
+    budget: usize,
+    seed: u64,
+    trials: Option<usize>,
+    threads: Option<usize>,
+    initial_samples: Option<usize>,
+    sigma0: Option<f64>,
+    population: Option<usize>,
+    bound_margin: Option<f64>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let (name, formula) = falsify_formula(requirement.as_deref(), spec.as_deref())?;
+    let instance = Instance::from_number(instance).map_err(param_err)?;
+    let space = InputSpace::arch(instance);
+    let model = vehicle.get().model.clone();
+    let s = settings(
+        budget,
+        seed,
+        initial_samples,
+        sigma0,
+        population,
+        bound_margin,
+    );
+    let pool = pool(threads)?;
+    let result = py.detach(
+        || -> Result<Result<atsim::falsify::Falsification, Campaign>, String> {
+            let problem =
+                Problem::new(&model, &formula, space.clone()).map_err(|e| e.to_string())?;
+            pool.install(|| match trials {
+                None => falsify(&problem, &s, &Rayon).map(Ok),
+                Some(t) => campaign(&problem, &s, t, &Rayon).map(Err),
+            })
+            .map_err(|e| e.to_string())
+        },
+    );
+    let out = match result.map_err(param_err)? {
+        Ok(f) => {
+            let d = pythonize::pythonize(py, &f).map_err(|e| AtsimError::new_err(e.to_string()))?;
+            d.set_item("input", input_dict(py, &space, &f.best_point)?)?;
+            d
+        }
+        Err(c) => pythonize::pythonize(py, &c).map_err(|e| AtsimError::new_err(e.to_string()))?,
+    };
+    out.set_item("requirement", name)?;
+    out.set_item("formula", formula.to_string())?;
+    out.set_item("instance", instance.number())?;
+    Ok(out)
+}
+
+/// One trial of a campaign (run anywhere): the `Trial` as a dict.
+#[pyfunction]
+#[pyo3(signature = (vehicle, requirement, spec, instance, budget, seed, trial, initial_samples, sigma0, population, bound_margin))]
+#[allow(clippy::too_many_arguments)]
+fn falsify_trial<'py>(
+    py: Python<'py>,
+    vehicle: &Bound<'py, PyVehicle>,
+    requirement: Option<String>,
+    spec: Option<String>,
+    instance: u32,
+    budget: usize,
+    seed: u64,
+    trial: usize,
+    initial_samples: Option<usize>,
+    sigma0: Option<f64>,
+    population: Option<usize>,
+    bound_margin: Option<f64>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let (_, formula) = falsify_formula(requirement.as_deref(), spec.as_deref())?;
+    let instance = Instance::from_number(instance).map_err(param_err)?;
+    let space = InputSpace::arch(instance);
+    let model = vehicle.get().model.clone();
+    let s = settings(
+        budget,
+        seed.wrapping_add(trial as u64),
+        initial_samples,
+        sigma0,
+        population,
+        bound_margin,
+    );
+    let r = py
+        .detach(|| {
+            let problem = Problem::new(&model, &formula, space)?;
+            falsify(&problem, &s, &atsim::falsify::Serial)
+        })
+        .map_err(param_err)?;
+    pythonize::pythonize(py, &Trial { trial, result: r })
+        .map_err(|e| AtsimError::new_err(e.to_string()))
+}
+
+/// The campaign statistics of trials run anywhere (dicts from `falsify_trial`).
+#[pyfunction]
+fn campaign_from_trials<'py>(
+    py: Python<'py>,
+    trials: Vec<Bound<'py, PyAny>>,
+    wall_time_s: f64,
+) -> PyResult<Bound<'py, PyAny>> {
+    let mut per_trial: Vec<Trial> = Vec::with_capacity(trials.len());
+    for t in &trials {
+        per_trial.push(pythonize::depythonize(t).map_err(|e| AtsimError::new_err(e.to_string()))?);
+    }
+    per_trial.sort_by_key(|t| t.trial);
+    let c = Campaign::from_trials(per_trial, wall_time_s);
+    pythonize::pythonize(py, &c).map_err(|e| AtsimError::new_err(e.to_string()))
+}
+
+/// Presets, manoeuvres and cycles: `[(name, description)]` each.
+#[pyfunction]
+fn catalogue() -> (Catalogue, Catalogue, Catalogue) {
+    (
+        preset::PRESETS
+            .iter()
+            .map(|p| (p.name, p.description))
+            .collect(),
+        MANEUVERS.iter().map(|m| (m.name, m.description)).collect(),
+        BUILTIN.iter().map(|c| (c.name, c.description)).collect(),
+    )
+}
+
+/// The built-in requirement names.
+#[pyfunction]
+fn requirement_names() -> Vec<&'static str> {
+    BUILTIN_NAMES.to_vec()
+}
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    m.add("AtsimError", py.get_type::<AtsimError>())?;
+    m.add("ParameterError", py.get_type::<ParameterError>())?;
+    m.add("ScenarioError", py.get_type::<ScenarioError>())?;
+    m.add("SimulationError", py.get_type::<SimulationError>())?;
+    m.add("RequirementError", py.get_type::<RequirementError>())?;
+    m.add_class::<PyVehicle>()?;
+    m.add_class::<Job>()?;
+    m.add_class::<RunData>()?;
+    m.add_function(wrap_pyfunction!(prepare, m)?)?;
+    m.add_function(wrap_pyfunction!(run_job, m)?)?;
+    m.add_function(wrap_pyfunction!(run_jobs, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_chunk, m)?)?;
+    m.add_function(wrap_pyfunction!(check_trace, m)?)?;
+    m.add_function(wrap_pyfunction!(benchmark_model, m)?)?;
+    m.add_function(wrap_pyfunction!(falsify_local, m)?)?;
+    m.add_function(wrap_pyfunction!(falsify_trial, m)?)?;
+    m.add_function(wrap_pyfunction!(campaign_from_trials, m)?)?;
+    m.add_function(wrap_pyfunction!(catalogue, m)?)?;
+    m.add_function(wrap_pyfunction!(requirement_names, m)?)?;
+    Ok(())
+}
