@@ -138,3 +138,21 @@ def test_benchmark_model_with_psy_taliro():
     costs = [e.cost for e in runs[0].evaluations]
     assert len(costs) == 4
     assert all(np.isfinite(c) for c in costs)
+
+
+def test_falsify_equals_atsim_falsify(cli, tmp_path):
+    out = tmp_path / "f"
+    want = json.loads(cli("falsify", "--requirement", "AT2", "--budget", "40", "--seed", "3", "--out", out))
+    got = atsim.falsify(requirement="AT2", budget=40, seed=3, jobs=2)
+    for k in ("falsified", "robustness", "simulations", "simulations_run", "generations", "restarts"):
+        assert got[k] == want[k], k
+    assert got["best_point"] == want["input"]["unit_point"]
+    for k in ("times_s", "throttle_pct", "brake_lbf_ft", "interpolation"):
+        assert got["input"][k] == want["input"][k], k
+    campaign = atsim.falsify(requirement="AT2", budget=20, seed=3, trials=2)
+    assert campaign["trials"] == 2 and len(campaign["per_trial"]) == 2
+    assert campaign["per_trial"][0]["robustness"] == atsim.falsify(requirement="AT2", budget=20, seed=3)["robustness"]
+    with pytest.raises(atsim.RequirementError, match="spec 'always speed < 1'"):
+        atsim.falsify(spec="always speed < 1")
+    with pytest.raises(atsim.ParameterError, match="budget = 0"):
+        atsim.falsify(requirement="AT1", budget=0)
