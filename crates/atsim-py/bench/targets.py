@@ -56,7 +56,7 @@ def main():
     times = np.array([0.0, 5, 10, 15, 20, 25, 30])
     throttle = np.array([60.0, 55, 40, 100, 100, 30, 30])
     brake = np.array([0.0, 0, 0, 0, 0, 150, 150])
-    pts = lambda v, s=1.0: ", ".join(f"[{t!r}, {x * s!r}]" for t, x in zip(times, v))
+    pts = lambda v, s=1.0: ", ".join(f"[{float(t)!r}, {float(x * s)!r}]" for t, x in zip(times, v))
     with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False) as f:
         f.write(f"duration_s = 30.0\n[throttle_pct]\ninterpolation = \"previous\"\npoints = [{pts(throttle)}]\n"
                 f"[brake_nm]\ninterpolation = \"previous\"\npoints = [{pts(brake, 1.3558179483314004)}]\n")

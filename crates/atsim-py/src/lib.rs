@@ -10,11 +10,11 @@ use std::path::Path;
 use std::sync::{Arc, OnceLock};
 use std::time::Instant;
 
-use atsim::analysis::stl::{Formula, SignalSource, BUILTIN_NAMES};
+use atsim::analysis::stl::{Formula, BUILTIN_NAMES};
 use atsim::analysis::trace::Trace;
 use atsim::falsify::{
     benchmark_scenario, campaign, falsify, Campaign, InputSpace, Instance, ParallelMap, Problem,
-    SearchSettings, TraceRecorder, Trial, SAMPLE_PERIOD_S,
+    SearchSettings, Trial, SAMPLE_PERIOD_S,
 };
 use atsim::scenario::cycle::{Cycle, BUILTIN};
 use atsim::scenario::{maneuver, Interpolation, Scenario, MANEUVERS};
@@ -22,7 +22,7 @@ use atsim::simulation::{
     simulate, simulate_cycle, MemoryRecorder, Model, RunOptions, SAMPLE_COLUMNS,
 };
 use atsim::summary::RunSummary;
-use atsim::units::NM_PER_LBF_FT;
+use atsim::units::{MPS_PER_MPH, NM_PER_LBF_FT};
 use atsim::{preset, VehicleConfig};
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
 use pyo3::create_exception;
@@ -775,9 +775,8 @@ fn benchmark_model<'py>(
     let start = t[0];
     let model = sldemo();
     let rec = py
-        .detach(|| -> Result<TraceRecorder, String> {
-            let mut rec =
-                TraceRecorder::new(&["speed_mph", "rpm", "gear"]).map_err(|e| e.to_string())?;
+        .detach(|| -> Result<BenchmarkRecorder, String> {
+            let mut rec = BenchmarkRecorder::default();
             let opts = RunOptions {
                 sample_period_s: SAMPLE_PERIOD_S,
                 duration_s: None,
@@ -786,22 +785,51 @@ fn benchmark_model<'py>(
             Ok(rec)
         })
         .map_err(run_error)?;
-    let time = rec.time_s();
     // The samples from times[0] on (the run starts at 0 s, the inputs held before times[0]).
     let tol = 1e-9 * SAMPLE_PERIOD_S;
-    let first = time.partition_point(|&x| x < start - tol);
-    let col = |name: &str| -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let v = rec
-            .signal(name)
-            .ok_or_else(|| AtsimError::new_err(format!("missing {name}")))?;
-        Ok(PyArray1::from_slice(py, &v[first..]))
+    let first = rec.time.partition_point(|&x| x < start - tol);
+    let arr = |mut v: Vec<f64>| {
+        v.drain(..first);
+        v.into_pyarray(py)
     };
     Ok((
-        PyArray1::from_slice(py, &time[first..]),
-        col("speed_mph")?,
-        col("rpm")?,
-        col("gear")?,
+        arr(rec.time),
+        arr(rec.speed_mph),
+        arr(rec.rpm),
+        arr(rec.gear),
     ))
+}
+
+/// Keeps the benchmark's outputs: `time_s`, `speed_mph`, `rpm`, `gear` (the values
+/// `atsim::falsify::sample_value` gives for those names).
+#[derive(Default)]
+struct BenchmarkRecorder {
+    time: Vec<f64>,
+    speed_mph: Vec<f64>,
+    rpm: Vec<f64>,
+    gear: Vec<f64>,
+}
+
+impl atsim::simulation::Recorder for BenchmarkRecorder {
+    fn begin(&mut self, samples: usize) {
+        for v in [
+            &mut self.time,
+            &mut self.speed_mph,
+            &mut self.rpm,
+            &mut self.gear,
+        ] {
+            v.clear();
+            v.reserve_exact(samples);
+        }
+    }
+
+    #[inline]
+    fn sample(&mut self, s: &atsim::simulation::Sample) {
+        self.time.push(s.time_s);
+        self.speed_mph.push(s.vehicle_speed_mps / MPS_PER_MPH);
+        self.rpm.push(s.engine_speed_rpm);
+        self.gear.push(s.gear as f64);
+    }
 }
 
 /// Evaluates batches on the current rayon pool.
