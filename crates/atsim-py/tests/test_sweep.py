@@ -122,3 +122,22 @@ def test_dead_cluster_raises():
     cluster.close()
     with pytest.raises(atsim.SweepError, match="the Dask client is closed"):
         atsim.sweep("compact", [{}], ["udds"], backend="dask", client=client)
+
+
+def test_a_lost_chunk_keeps_the_other_rows(monkeypatch, threads_sweep):
+    from atsim import _sweep
+
+    real = _sweep._run_chunk
+
+    def flaky(base, pairs, cases, threads):
+        if any(v.get("vehicle.mass_kg") == 1450.0 for v, _ in pairs):
+            raise RuntimeError("worker lost")
+        return real(base, pairs, cases, threads)
+
+    monkeypatch.setattr(_sweep, "_run_chunk", flaky)
+    df = atsim.sweep("compact", VARIANTS, CASES, chunk_size=1, progress=False)
+    lost = df["variant"] == 1
+    assert (df.loc[lost, "error"] == "RuntimeError: worker lost").all()
+    kept = df[~lost].reset_index(drop=True)
+    want = threads_sweep[threads_sweep["variant"] != 1].reset_index(drop=True)
+    pd.testing.assert_frame_equal(kept, want)
