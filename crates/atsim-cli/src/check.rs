@@ -9,6 +9,12 @@
 //! It prints a table, or with `--json` one JSON object. A formula whose verdict rests on an
 //! empty window (it looks past the end of the run) is an error. The exit status is 0 whether or
 //! not the requirements hold; 1 on bad input.
+//!
+//! `--trace FILE.csv` checks a trace from outside instead of a run (a measurement, another
+//! tool's output, a `signals.csv`): the first column is the time in seconds, the others are
+//! signals by their header names (see [`atsim::analysis::trace`]); formulas may use any of
+//! them, and `speed_mph`/`rpm` are derived from `vehicle_speed_mps`/`engine_speed_rpm` when
+//! absent.
 
 use anyhow::{anyhow, bail, Result};
 use atsim::analysis::stl::{Formula, Robustness, BUILTIN_NAMES};
@@ -48,6 +54,9 @@ pub struct CheckArgs {
     /// Print one JSON object instead of a table.
     #[arg(long)]
     json: bool,
+    /// Check this CSV trace (time column, then named signals) instead of simulating a run.
+    #[arg(long, value_name = "FILE.csv", conflicts_with_all = ["maneuver", "scenario", "cycle", "duration", "vehicle", "shift_map"])]
+    trace: Option<std::path::PathBuf>,
 }
 
 /// A robustness value in JSON: a number, or `"inf"` / `"-inf"`.
@@ -146,7 +155,13 @@ fn requirements(a: &CheckArgs) -> Result<Vec<Requirement>> {
         } else {
             "spec".to_string()
         };
-        out.push(spec(text, name)?);
+        if a.trace.is_some() {
+            // Any of the trace's own signal names.
+            let formula = Formula::parse(text).map_err(|e| anyhow!("--spec '{text}': {e}"))?;
+            out.push(Requirement { name, formula });
+        } else {
+            out.push(spec(text, name)?);
+        }
     }
     if out.is_empty() {
         bail!("nothing to check: give --requirement NAMES or --spec FORMULA");
@@ -187,6 +202,9 @@ fn verdict(r: &Requirement, rob: Robustness) -> Verdict {
 pub fn run(a: &CheckArgs) -> Result<()> {
     check_positive("--sample-period", a.sample_period)?;
     let reqs = requirements(a)?;
+    if let Some(path) = &a.trace {
+        return check_trace(path, &reqs, a.json);
+    }
     let l = load(&a.sel)?;
     l.check_work(
         a.sample_period,
@@ -223,23 +241,24 @@ pub fn run(a: &CheckArgs) -> Result<()> {
     if a.json {
         crate::emit(&format!("{}\n", serde_json::to_string_pretty(&out)?))
     } else {
-        crate::emit(&table(&out))
+        let header = format!(
+            "{} / {}: {} s sampled every {} s",
+            out.preset, out.maneuver, out.duration_s, out.sample_period_s
+        );
+        crate::emit(&table(&header, &out.requirements))
     }
 }
 
 /// The human table of a check.
-fn table(c: &CheckOutput<'_>) -> String {
+fn table(header: &str, requirements: &[Verdict]) -> String {
     use std::fmt::Write as _;
-    let mut s = format!(
-        "{} / {}: {} s sampled every {} s\n",
-        c.preset, c.maneuver, c.duration_s, c.sample_period_s
-    );
+    let mut s = format!("{header}\n");
     let _ = writeln!(
         s,
         "{:<12} {:<5} {:>14} {:>11}  formula",
         "requirement", "holds", "robustness", "decided at"
     );
-    for v in &c.requirements {
+    for v in requirements {
         let rob = v
             .robustness
             .as_f64()
@@ -258,6 +277,47 @@ fn table(c: &CheckOutput<'_>) -> String {
         );
     }
     s
+}
+
+/// `--trace FILE.csv`: the requirements on a trace read from a file.
+fn check_trace(path: &std::path::Path, reqs: &[Requirement], json: bool) -> Result<()> {
+    use atsim::analysis::stl::SignalSource as _;
+    let name = path.display().to_string();
+    let text = crate::select::read_input(path, "trace file")?;
+    let trace = atsim::analysis::trace::Trace::from_csv_str(&text, &name)?.with_benchmark_signals();
+    let t = trace.time_s();
+    let mut verdicts = Vec::with_capacity(reqs.len());
+    for r in reqs {
+        let rob = r
+            .formula
+            .robustness(&trace)
+            .map_err(|e| anyhow!("{}: {e}", r.name))?;
+        within_trace(r, rob.value, t[t.len() - 1] - t[0], "the trace")?;
+        verdicts.push(verdict(r, rob));
+    }
+    #[derive(Serialize)]
+    struct TraceOutput {
+        trace: String,
+        samples: usize,
+        start_s: f64,
+        end_s: f64,
+        requirements: Vec<Verdict>,
+    }
+    let out = TraceOutput {
+        trace: name,
+        samples: t.len(),
+        start_s: t[0],
+        end_s: t[t.len() - 1],
+        requirements: verdicts,
+    };
+    if json {
+        return crate::emit(&format!("{}\n", serde_json::to_string_pretty(&out)?));
+    }
+    let header = format!(
+        "trace {}: {} samples, {} s to {} s",
+        out.trace, out.samples, out.start_s, out.end_s
+    );
+    crate::emit(&table(&header, &out.requirements))
 }
 
 #[cfg(test)]
