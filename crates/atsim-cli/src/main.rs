@@ -157,6 +157,9 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
         r.final_speed_mps * 3.6,
         r.energy.residual_rel
     ))?;
+    for w in &summary.warnings {
+        emit(&format!("warning: {w}\n"))?;
+    }
     emit(&format!(
         "wrote {}/{{{}}}\n",
         a.out.display(),

@@ -54,6 +54,8 @@ pub struct Summary<'a> {
     pub trace: Option<atsim::simulation::TraceMetrics>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fuel: Option<atsim::simulation::FuelSummary>,
+    /// Warnings about the run (also printed on stdout), e.g. limiter work.
+    pub warnings: Vec<String>,
     pub outputs: Vec<String>,
 }
 
@@ -84,6 +86,7 @@ impl<'a> Summary<'a> {
             energy: r.energy,
             trace: r.trace.clone(),
             fuel: r.fuel.clone(),
+            warnings: r.energy.limiter_warning().into_iter().collect(),
             outputs: vec![],
         }
     }

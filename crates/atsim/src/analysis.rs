@@ -67,7 +67,30 @@ pub struct EnergyAudit {
     pub residual_rel: f64,
 }
 
+/// Limiter work above which a run is flagged, J ([`EnergyAudit::limiter_warning`]).
+pub const LIMITER_WARN_J: f64 = 1000.0;
+/// Limiter work above which a run is flagged, as a share of the engine work.
+pub const LIMITER_WARN_SHARE: f64 = 0.01;
+
 impl EnergyAudit {
+    /// A warning when the engine-speed limits did work that the model's physics did not:
+    /// `|W_lim| > max(LIMITER_WARN_J, LIMITER_WARN_SHARE |W_e|)` (more than 1 kJ and more than
+    /// 1 % of the engine work). The clamps hold the engine speed inside its limits by adding or
+    /// removing whatever torque it takes, so such a run's energy partly comes from (or goes
+    /// into) no component of the car.
+    pub fn limiter_warning(&self) -> Option<String> {
+        let w = self.limiter_j;
+        let limit = LIMITER_WARN_J.max(LIMITER_WARN_SHARE * self.engine_work_j.abs());
+        (w.is_finite() && w.abs() > limit).then(|| {
+            format!(
+                "the engine-speed limiter {} {:.1} kJ (engine work {:.1} kJ): the engine speed was held at its limit by torque that no part of the car provides",
+                if w < 0.0 { "supplied" } else { "absorbed" },
+                w.abs() / 1e3,
+                self.engine_work_j / 1e3
+            )
+        })
+    }
+
     /// Fills in the residual from the other terms.
     pub fn close(mut self) -> Self {
         let accounted = self.kinetic_j

@@ -12,7 +12,7 @@ pub use compact::{compact, COMPACT_NOTES};
 use crate::config::VehicleConfig;
 use crate::control::shift::ShiftParams;
 use crate::powertrain::driveline::Driveline;
-use crate::powertrain::engine::EngineParams;
+use crate::powertrain::engine::{EngineParams, IdleControl};
 use crate::powertrain::gearbox::{GearboxInertia, GearboxParams};
 use crate::powertrain::shift_clutch::ShiftClutchParams;
 use crate::powertrain::torque_converter::{OverrunRule, TorqueConverterParams};
@@ -271,7 +271,13 @@ pub fn seed() -> VehicleConfig {
             speed_min_rpm: 600.0,                 // benchmark's limited integrator
             speed_max_rpm: 6000.0,
             initial_speed_rpm: 1000.0,            // benchmark's initial condition
-            idle: None,
+            // Not in the paper or the benchmark (ours): an idle-speed controller, so that the
+            // engine itself holds idle instead of the 600 rpm clamp supplying the energy.
+            idle: Some(IdleControl {
+                target_speed_rpm: 800.0,
+                gain_pct_per_rpm: 0.1,
+                max_throttle_pct: 20.0,
+            }),
             rev_limiter: None,
             fuel: None,
         },
@@ -347,6 +353,7 @@ const SEED_NOTES: &[(&str, &str)] = &[
     ("engine", "Engine: torque map, inertia, limited engine-speed integrator"),
     ("engine.speed_min_rpm", "the benchmark's limited integrator clamps the engine speed to [600, 6000] rpm"),
     ("engine.initial_speed_rpm", "the benchmark's initial condition"),
+    ("engine.idle", "ours (not in the paper or the benchmark, whose closed-throttle torque is negative at every speed, so that only the\n600 rpm clamp kept the engine turning and supplied the energy of the creep): proportional idle-speed control, 800 rpm target\n(the map's lowest speed), 0.1 %/rpm (idle-loop eigenvalue ~ -110 1/s with J_e, not stiff for the 0.02 s step), at most 20 %"),
     ("engine.torque_map_nm", "the benchmark's engine map, its lbf ft numbers read directly as N m, as the paper did\n(converting them, x 1.3558, gives a car 25 % stronger that shifts far earlier than the paper reports)\nrows: throttle_pct; columns: speed_rpm; extrapolation linear as in the benchmark"),
     ("converter", "Torque converter: T_b = (n_e / K(SR))^2, T_t = TR(SR) T_b.\nK read directly as rpm/sqrt(N m) (the paper's reading of the benchmark's rpm/sqrt(lbf ft)).\noverrun = mirrored_coupling: T_b tapers to 0 at SR = 1, beyond it the turbine drives the pump (engine braking)."),
     ("converter.torque_ratio", "the benchmark's torque ratio plus the coupling point (SR 1, TR 1); measured curves are held (clamp), not extrapolated"),
@@ -405,6 +412,64 @@ mod tests {
             by_name(p.name).unwrap().validate().unwrap();
         }
         assert!(by_name("nope").is_none());
+    }
+
+    /// `seed` at closed throttle: its idle controller, not the 600 rpm clamp, keeps the engine
+    /// turning, so the limiter does (almost) no work, and the car creeps at walking pace on the
+    /// converter's stall torque from the engine's idle torque.
+    #[test]
+    fn seed_idles_on_its_own_torque() {
+        use crate::scenario::{Scenario, Signal};
+        use crate::simulation::{simulate, MemoryRecorder, Model, RunOptions};
+        let model = Model::new(seed()).unwrap();
+        let scenario = Scenario {
+            duration_s: 60.0,
+            throttle_pct: Signal::constant(0.0),
+            brake_nm: Signal::constant(0.0),
+            grade_pct: Signal::constant(0.0),
+            gear: None,
+        };
+        let mut rec = MemoryRecorder::default();
+        let r = simulate(&model, &scenario, &RunOptions::default(), &mut rec).unwrap();
+        let e = r.energy;
+        assert!(e.limiter_j.abs() < 10.0, "limiter work {} J", e.limiter_j);
+        assert!(e.limiter_warning().is_none());
+        assert!(e.engine_work_j > 0.0, "engine work {} J", e.engine_work_j);
+        let last = rec.samples.last().unwrap();
+        let creep_kmh = last.vehicle_speed_kmh;
+        assert!((3.0..10.0).contains(&creep_kmh), "creep {creep_kmh} km/h");
+        // Settled: the engine near (below) its idle target, delivering positive torque.
+        assert!(
+            (700.0..800.0).contains(&last.engine_speed_rpm),
+            "{} rpm",
+            last.engine_speed_rpm
+        );
+        assert!(last.engine_torque_nm > 0.0, "{} N m", last.engine_torque_nm);
+        assert!(last.acceleration_mps2.abs() < 0.01);
+        assert!(rec.samples.iter().all(|s| s.engine_speed_rpm > 650.0));
+    }
+
+    /// Without the idle controller (the paper's engine alone) the clamp supplies the creep's
+    /// energy, and the audit says so.
+    #[test]
+    fn seed_without_idle_control_warns_of_limiter_work() {
+        use crate::scenario::{Scenario, Signal};
+        use crate::simulation::{simulate, MemoryRecorder, Model, RunOptions};
+        let mut c = seed();
+        c.engine.idle = None;
+        let model = Model::new(c).unwrap();
+        let scenario = Scenario {
+            duration_s: 60.0,
+            throttle_pct: Signal::constant(0.0),
+            brake_nm: Signal::constant(0.0),
+            grade_pct: Signal::constant(0.0),
+            gear: None,
+        };
+        let mut rec = MemoryRecorder::default();
+        let r = simulate(&model, &scenario, &RunOptions::default(), &mut rec).unwrap();
+        assert!(r.energy.limiter_j < -100e3, "{}", r.energy.limiter_j);
+        let w = r.energy.limiter_warning().unwrap();
+        assert!(w.contains("limiter supplied") && w.contains("kJ"), "{w}");
     }
 
     #[test]
