@@ -978,10 +978,13 @@ fn shift_lines_kmh(ctx: &Ctx) -> Vec<ShiftPair> {
 }
 
 fn shift_map<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, ctx: &Ctx) -> DrawResult<DB> {
-    let body = titled(
-        root,
-        &format!("Shift map and operating trajectory — {}", ctx.name),
-    )?;
+    // A designed map is drawn alone (no samples): its title says so.
+    let title = if ctx.rec.samples.is_empty() {
+        format!("Shift map — {}", ctx.name)
+    } else {
+        format!("Shift map and operating trajectory — {}", ctx.name)
+    };
+    let body = titled(root, &title)?;
     let (plot, side) = body.split_horizontally(SINGLE_SIZE.0 - 200);
     let lines = shift_lines_kmh(ctx);
     let speeds = lines

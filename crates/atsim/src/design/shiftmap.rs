@@ -63,9 +63,12 @@
 //! - **Balanced**: `v_up = w v_up,perf + (1 - w) v_up,eco`, `w = balanced_weight`.
 //! - Points with `F_dem <= 0` (coasting) satisfy every rule: the upshift comes at `v_min`.
 //!
-//! The lines are then made monotone in throttle from the top down,
-//! `v_up(u_k) = min(v_up(u_k), v_up(u_k+1))` (a higher throttle never upshifts earlier, and the
-//! full-throttle line, which keeps the engine below the limit, is never raised). The top gear
+//! The lines are then made monotone in throttle with a bounded step, from the top down,
+//! `v_up(u_k) = max(min(v_up(u_k), v_up(u_k+1)), v_up(u_k+1) - s)`, `s = max_step_fraction
+//! v_up(100 %)`: a higher throttle never upshifts earlier, two adjacent breakpoints (10 %
+//! apart) differ by at most `s` (a line's rule holds at every speed from its `v_up` up to
+//! `v_top`, so raising a part-throttle point keeps it), and the full-throttle line, which keeps
+//! the engine below the limit, is never raised. The top gear
 //! never upshifts (1e6 mph, the benchmark's "never").
 //!
 //! # Downshift lines
@@ -76,7 +79,10 @@
 //!
 //! (`h_min = hysteresis_min_mps`, `h_frac = hysteresis_fraction`): a hysteresis below the
 //! upshift line it pairs with, and never a downshift that would put gear g's engine past the
-//! limit. First gear never downshifts (0). The finished map must pass
+//! limit. Each line is then made monotone from the top down, `v_down(u_k) = min(v_down(u_k),
+//! v_down(u_k+1))`, and its step bounded from the bottom up, `v_down(u_k+1) =
+//! min(v_down(u_k+1), v_down(u_k) + s)` with the `s` of its upshift line (lowering a downshift
+//! speed only widens the hysteresis). First gear never downshifts (0). The finished map must pass
 //! [`ShiftParams::validate`] (no hunting); if it does not, the design fails with
 //! [`DesignError::Refused`] and no map is returned. Controller period, confirmation ticks and
 //! initial gear are the car's own.
@@ -158,6 +164,9 @@ pub struct DesignOptions {
     pub hysteresis_fraction: f64,
     /// Speed step of the scan for the upshift point, m/s.
     pub speed_step_mps: f64,
+    /// Largest step of a line between adjacent throttle breakpoints (10 % apart), as a
+    /// fraction of that line's full-throttle speed.
+    pub max_step_fraction: f64,
 }
 
 impl Default for DesignOptions {
@@ -172,6 +181,7 @@ impl Default for DesignOptions {
             hysteresis_min_mps: 2.0,
             hysteresis_fraction: 0.2,
             speed_step_mps: 0.25,
+            max_step_fraction: 0.15,
         }
     }
 }
@@ -214,6 +224,8 @@ impl DesignOptions {
         positive("hysteresis_min_mps", self.hysteresis_min_mps)?;
         fraction("hysteresis_fraction", self.hysteresis_fraction, 0.9)?;
         positive("speed_step_mps", self.speed_step_mps)?;
+        positive("max_step_fraction", self.max_step_fraction)?;
+        fraction("max_step_fraction", self.max_step_fraction, 1.0)?;
         Ok(())
     }
 }
@@ -641,10 +653,11 @@ pub fn design_shift_map(
                 .collect()
         }
     };
-    // Monotone in throttle, from the top down.
+    // Monotone in throttle, with a bounded step, from the top down.
     for line in &mut up {
+        let step = opts.max_step_fraction * line[line.len() - 1];
         for k in (0..line.len() - 1).rev() {
-            line[k] = line[k].min(line[k + 1]);
+            line[k] = line[k].min(line[k + 1]).max(line[k + 1] - step);
         }
     }
     let rows = THROTTLE_BREAKPOINTS_PCT.len();
@@ -691,6 +704,12 @@ pub fn design_shift_map(
         }
         for k in (0..last).rev() {
             down_table[k][g] = down_table[k][g].min(down_table[k + 1][g]);
+        }
+        // A bounded step, from the bottom up: lowering a downshift speed only widens the
+        // hysteresis.
+        let step = opts.max_step_fraction * line[last];
+        for k in 1..=last {
+            down_table[k][g] = down_table[k][g].min(down_table[k - 1][g] + step);
         }
     }
     let shift = ShiftParams {
@@ -751,6 +770,35 @@ mod tests {
                                 "{name} {s} {k} {g}"
                             );
                         }
+                    }
+                }
+            }
+        }
+    }
+
+    /// No line jumps between adjacent throttle breakpoints: every step of every up- and
+    /// downshift line is at most `max_step_fraction` (15 %) of the upshift line's
+    /// full-throttle speed, for every strategy on every preset (compact's economy 3 -> 4 once
+    /// jumped from 94 km/h at 70 % to 151 km/h at 80 %).
+    #[test]
+    fn no_line_steps_more_than_the_bound_between_breakpoints() {
+        let o = DesignOptions::default();
+        for name in ["compact", "seed", "sldemo"] {
+            let c = preset::by_name(name).unwrap();
+            let n = c.gearbox.gear_count();
+            for s in Strategy::ALL {
+                let m = design_shift_map(&c, s, &o).unwrap();
+                let rows = m.upshift_speed_mps.len();
+                for g in 1..n {
+                    let bound = o.max_step_fraction * m.upshift_speed_mps[rows - 1][g - 1] + 1e-9;
+                    for k in 1..rows {
+                        let up = m.upshift_speed_mps[k][g - 1] - m.upshift_speed_mps[k - 1][g - 1];
+                        let down = m.downshift_speed_mps[k][g] - m.downshift_speed_mps[k - 1][g];
+                        assert!(
+                            up.abs() <= bound && down.abs() <= bound,
+                            "{name} {s} gear {g} rows {}..{k}: steps up {up:.2}, down {down:.2} m/s > {bound:.2}",
+                            k - 1
+                        );
                     }
                 }
             }
