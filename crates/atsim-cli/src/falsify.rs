@@ -68,10 +68,10 @@ pub struct FalsifyArgs {
     /// Worker threads (default: one per core).
     #[arg(long, value_name = "N")]
     jobs: Option<usize>,
-    /// Uniform random points evaluated before CMA-ES starts (from the best of them).
+    /// Latin-hypercube points evaluated after the corner inputs, before CMA-ES starts.
     #[arg(long, value_name = "N")]
     initial_samples: Option<usize>,
-    /// CMA-ES initial step size as a fraction of the input range.
+    /// CMA-ES initial step size as a fraction of the search range (default 0.52 / sqrt(dimension)).
     #[arg(long, value_name = "X", allow_negative_numbers = true)]
     sigma0: Option<f64>,
     /// CMA-ES population size (default 4 + floor(3 ln n)).
@@ -81,6 +81,12 @@ pub struct FalsifyArgs {
     /// points outside are clipped onto the bounds).
     #[arg(long, value_name = "X", allow_negative_numbers = true)]
     bound_margin: Option<f64>,
+    /// Skip the corner inputs of the initial design.
+    #[arg(long)]
+    no_corners: bool,
+    /// Vary every control point, also those after the requirement's horizon.
+    #[arg(long)]
+    all_points: bool,
 }
 
 /// Evaluates batches on rayon's pool.
@@ -130,7 +136,7 @@ fn settings(a: &FalsifyArgs) -> Result<SearchSettings> {
         if !(x.is_finite() && x > 0.0) {
             bail!("--sigma0 = {x}: must be a finite number greater than 0");
         }
-        s.sigma0 = x;
+        s.sigma0 = Some(x);
     }
     if let Some(m) = a.bound_margin {
         if !(m.is_finite() && (0.0..=10.0).contains(&m)) {
@@ -138,6 +144,8 @@ fn settings(a: &FalsifyArgs) -> Result<SearchSettings> {
         }
         s.bound_margin = m;
     }
+    s.corners = !a.no_corners;
+    s.trim = !a.all_points;
     if let Some(p) = a.population {
         if !(2..=1 << 20).contains(&p) {
             bail!("--population = {p}: must lie within 2..=1048576");
@@ -218,6 +226,7 @@ pub fn run(a: &FalsifyArgs) -> Result<()> {
         model: &model,
         space: &space,
         settings: &settings,
+        dimension: settings.dimension(&problem),
     };
     match a.trials {
         None => {
@@ -239,6 +248,8 @@ struct Ctx<'a> {
     model: &'a Model,
     space: &'a InputSpace,
     settings: &'a SearchSettings,
+    /// Dimension of the search (the control points it varies).
+    dimension: usize,
 }
 
 #[derive(Serialize)]
@@ -319,14 +330,14 @@ impl Ctx<'_> {
             budget: self.settings.budget,
             seed: self.settings.seed,
             search: SearchJson {
-                method: "CMA-ES (Hansen's weights and rates, IPOP restarts) on the input box widened by bound_margin and clipped",
-                dimension: self.space.dim(),
+                method: "corner inputs and a Latin hypercube, then CMA-ES (Hansen's weights and rates, IPOP restarts) on the control points up to the requirement's horizon, in the input box widened by bound_margin and clipped",
+                dimension: self.dimension,
                 initial_samples: self.settings.initial_samples.min(self.settings.budget),
-                sigma0: self.settings.sigma0,
+                sigma0: self.settings.sigma0_for(self.dimension),
                 population: self
                     .settings
                     .population
-                    .unwrap_or_else(|| atsim::optim::default_population(self.space.dim())),
+                    .unwrap_or_else(|| atsim::optim::default_population(self.dimension)),
                 bound_margin: self.settings.bound_margin,
             },
         }

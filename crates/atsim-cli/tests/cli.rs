@@ -744,3 +744,46 @@ fn a_prescribed_gear_runs_and_a_gear_the_box_lacks_is_one_clear_error() {
     assert_eq!(e.matches("gear.points[1]").count(), 1, "said twice: {e}");
     assert!(!d.join("o2").exists());
 }
+
+/// Limiter work is reported: `sldemo` at closed throttle idles on its 600 rpm clamp (its engine
+/// makes negative torque at every speed), `seed` on its idle controller.
+#[test]
+fn limiter_work_is_a_warning_on_stdout_and_in_the_summary() {
+    let d = tmp("limiter-warning");
+    std::fs::write(
+        d.join("idle.toml"),
+        "duration_s = 60\n[throttle_pct]\ninterpolation = \"previous\"\npoints = [[0, 0]]\n",
+    )
+    .unwrap();
+    let summary = |out: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(d.join(out).join("summary.json")).unwrap())
+            .unwrap()
+    };
+    let args = |preset: &'static str, out: &'static str| {
+        [
+            "run",
+            "--preset",
+            preset,
+            "--scenario",
+            "idle.toml",
+            "--plots",
+            "none",
+            "--out",
+            out,
+        ]
+    };
+    let text = ok(&args("sldemo", "sl"), &d);
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("warning: "))
+        .unwrap_or_else(|| panic!("no warning in {text}"));
+    assert!(
+        line.contains("limiter supplied") && line.contains("kJ"),
+        "{line}"
+    );
+    let s = summary("sl");
+    assert_eq!(s["warnings"][0].as_str(), line.strip_prefix("warning: "));
+    let text = ok(&args("seed", "seed"), &d);
+    assert!(!text.contains("warning"), "{text}");
+    assert_eq!(summary("seed")["warnings"], serde_json::json!([]));
+}

@@ -287,3 +287,55 @@ fn falsify_takes_a_vehicle_file_and_its_reproduce_line_uses_it() {
     );
     assert!(e.contains("missing.toml"), "{e}");
 }
+
+/// Instance 1, AT1: the search varies only the control points up to the 20 s horizon (11 per
+/// input), its corner input (full throttle, no brake) falsifies at the first simulation, and a
+/// campaign's outcome does not depend on the number of threads.
+#[test]
+fn instance_one_at1_is_trimmed_and_jobs_do_not_change_the_result() {
+    let d = tmp("inst1");
+    let v = json(&atsim(
+        &[
+            "falsify",
+            "--requirement",
+            "AT1",
+            "--instance",
+            "1",
+            "--out",
+            "one",
+        ],
+        &d,
+    ));
+    assert_eq!(v["falsified"], true, "{v}");
+    assert_eq!(v["simulations"], 1, "{v}");
+    assert_eq!(v["search"]["dimension"], 22, "{v}");
+    let throttle = v["input"]["throttle_pct"].as_array().unwrap();
+    assert_eq!(throttle.len(), 16);
+    assert!(throttle.iter().all(|t| t.as_f64() == Some(100.0)), "{v}");
+    let run = |jobs: &str, out: &str| {
+        let o = atsim(
+            &[
+                "falsify",
+                "--requirement",
+                "AT6b",
+                "--instance",
+                "1",
+                "--budget",
+                "60",
+                "--trials",
+                "3",
+                "--jobs",
+                jobs,
+                "--out",
+                out,
+            ],
+            &d,
+        );
+        std::fs::read_to_string(d.join(out).join("trials.csv"))
+            .unwrap_or_else(|e| panic!("{e}: {}", stderr(&o)))
+            .lines()
+            .map(|l| l.rsplit_once(',').unwrap().0.to_string())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(run("1", "j1"), run("2", "j2"));
+}

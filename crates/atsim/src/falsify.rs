@@ -29,23 +29,35 @@
 //!   full 30 s run (the loop is causal and lands on the same steps), so the robustness is the
 //!   same as `atsim check` computes on the full run, at a fraction of the cost for `AT1`
 //!   (21 s) and `AT2` (11 s).
-//! * **Search** ([`falsify`]): CMA-ES ([`crate::optim::Cmaes`], Hansen's default weights and
-//!   learning rates, population `4 + floor(3 ln n)` = 11 for instance 2, IPOP restarts, seeded)
-//!   on the search box `[-m, 1 + m]^n`, `m =` [`SearchSettings::bound_margin`] `= 0.2`, whose
-//!   points are clipped onto the unit box before they become inputs: a coordinate beyond a bound
-//!   *is* the extreme input (full throttle, no brake), which optimal falsifying inputs often
-//!   are, instead of a limit the mirrored bound handling only approaches. The run starts at the
-//!   centre with step size [`SearchSettings::sigma0`] `= 0.15` search-box widths (optionally
-//!   after [`SearchSettings::initial_samples`] uniform points, starting at the best of them)
-//!   and stops when the robustness is negative or the budget of simulations is used. The
-//!   defaults (`sigma0 = 0.15`, `m = 0.2`; CMA-ES's own default is `sigma0 = 0.3`, `m = 0`)
-//!   were chosen by 50-trial campaigns over all ten built-in requirements, the same values for
-//!   every requirement. Each batch (the initial
-//!   sample, then each CMA-ES generation) is evaluated through a caller-supplied
-//!   [`ParallelMap`], so the candidates of a generation run in parallel; the outcome does not
-//!   depend on the map (candidates are scanned in order and the run stops at the first
-//!   negative one). The simulations counted are those up to and including the first
-//!   counterexample, as ARCH-COMP counts them.
+//! * **Search** ([`falsify`]), one procedure for every requirement and instance:
+//!   1. *Free parameters*: only the control points that can change the requirement's value
+//!      vary ([`InputSpace::active_points`] of the formula's horizon: 11 of 16 per input for
+//!      `AT1` on instance 1, 6 for `AT2`); later points hold the last free value. `n` is twice
+//!      the number of free points.
+//!   2. *Initial design* (one batch): the four corner inputs, each input constant at a bound
+//!      (throttle 100 % or 0 %, each with brake 0 or 325 lbf ft, in that order), then
+//!      [`SearchSettings::initial_samples`] `= 30` points of a Latin hypercube of the search
+//!      box (every coordinate's range cut into 30 strata, one point in each).
+//!   3. *CMA-ES* ([`crate::optim::Cmaes`], Hansen's default weights and learning rates,
+//!      population `4 + floor(3 ln n)`, IPOP restarts, seeded) from the centre of the search
+//!      box `[-m, 1 + m]^n`, `m =` [`SearchSettings::bound_margin`] `= 0.2`, whose points are
+//!      clipped onto the unit box before they become inputs: a coordinate beyond a bound *is*
+//!      the extreme input (full throttle, no brake), which falsifying inputs often are, instead
+//!      of a limit the mirrored bound handling only approaches. Its initial step is
+//!      `sigma0 = `[`INITIAL_RADIUS`]` / sqrt(n)` search-box widths (0.15 for `n = 12`, 0.092
+//!      for `n = 32`), so that the first generation spreads as far from the centre (`sigma0
+//!      sqrt(n)`) whatever the dimension.
+//!
+//!   The run stops when the robustness is negative or the budget of simulations is used. The
+//!   defaults (corners, trimming, the initial radius, `m = 0.2`, the hypercube's size; CMA-ES's
+//!   own default is `sigma0 = 0.3`, `m = 0`) were chosen by 50-trial campaigns with seeds
+//!   1..50 over all ten built-in requirements on both instances, the same values for every
+//!   requirement, and checked with seeds 1001..1050. Each batch (the initial design, then each
+//!   CMA-ES generation) is evaluated through a caller-supplied [`ParallelMap`], so the
+//!   candidates of a generation run in parallel; the outcome does not depend on the map
+//!   (candidates are scanned in order and the run stops at the first negative one). The
+//!   simulations counted are those up to and including the first counterexample, as ARCH-COMP
+//!   counts them.
 //! * **Campaigns** ([`campaign`]): the ARCH protocol, `T` independent trials where trial `i`
 //!   uses seed `S + i`, with the success rate and the mean and median number of simulations
 //!   over the successful trials.
@@ -311,6 +323,43 @@ impl InputSpace {
         2 * self.points()
     }
 
+    /// Number of leading control points (per input) that can change the inputs on
+    /// `[0, horizon_s]`: with linear interpolation point `k` acts on `(t[k-1], t[k+1])`, so it
+    /// counts when `k = 0` or `t[k-1] < horizon_s`; held (previous) values act on
+    /// `[t[k], t[k+1])`, so point `k` counts when `t[k] <= horizon_s`. At least 1; all of them
+    /// for an infinite horizon.
+    pub fn active_points(&self, horizon_s: f64) -> usize {
+        let t = &self.times_s;
+        let acts = |k: usize| match self.interpolation() {
+            Interpolation::Linear => k == 0 || t[k - 1] < horizon_s,
+            _ => t[k] <= horizon_s,
+        };
+        (0..t.len()).take_while(|&k| acts(k)).count().max(1)
+    }
+
+    /// The point of the unit box whose first `active` control points per input are those of
+    /// `z` (`active` throttle values, then `active` brake values) and whose later control
+    /// points hold the last active value. Components are clipped onto `[0, 1]` (NaN reads as
+    /// 0).
+    pub fn expand(&self, z: &[f64], active: usize) -> Vec<f64> {
+        let k = self.points();
+        let a = active.clamp(1, k);
+        let unit = |i: usize| {
+            let v = z.get(i).copied().unwrap_or(0.0);
+            if v.is_nan() {
+                0.0
+            } else {
+                v.clamp(0.0, 1.0)
+            }
+        };
+        (0..2 * k)
+            .map(|i| {
+                let (input, point) = (i / k, (i % k).min(a - 1));
+                unit(input * a + point)
+            })
+            .collect()
+    }
+
     fn interpolation(&self) -> Interpolation {
         match self.instance {
             Instance::One => Interpolation::Linear,
@@ -387,6 +436,7 @@ pub struct Problem<'a> {
     formula: &'a Formula,
     space: InputSpace,
     sim_duration_s: f64,
+    active_points: usize,
 }
 
 impl<'a> Problem<'a> {
@@ -407,11 +457,13 @@ impl<'a> Problem<'a> {
         } else {
             space.horizon_s
         };
+        let active_points = space.active_points(h);
         Ok(Problem {
             model,
             formula,
             space,
             sim_duration_s,
+            active_points,
         })
     }
 
@@ -428,6 +480,12 @@ impl<'a> Problem<'a> {
     /// How long each search run is simulated, s (see the module docs).
     pub fn sim_duration_s(&self) -> f64 {
         self.sim_duration_s
+    }
+
+    /// Control points per input that can change the requirement's value
+    /// ([`InputSpace::active_points`] of the formula's horizon): the search varies only these.
+    pub fn active_points(&self) -> usize {
+        self.active_points
     }
 
     /// Robustness of the requirement on the run of the point `u`.
@@ -476,29 +534,58 @@ pub struct SearchSettings {
     pub budget: usize,
     /// Seed of the random numbers (initial sample and CMA-ES).
     pub seed: u64,
-    /// Number of uniformly drawn points evaluated before CMA-ES starts (at most the budget).
+    /// Number of Latin-hypercube points evaluated after the corners, before CMA-ES starts (the
+    /// initial design is cut to the budget).
     pub initial_samples: usize,
     /// CMA-ES initial step size, as a fraction of the search box's width (which includes the
-    /// margins).
-    pub sigma0: f64,
+    /// margins); `None`: [`INITIAL_RADIUS`]` / sqrt(n)` for a search of dimension `n`.
+    pub sigma0: Option<f64>,
     /// CMA-ES population size; `None`: Hansen's default `4 + floor(3 ln n)`.
     pub population: Option<usize>,
     /// How far the search box extends beyond the unit box on each side, as a fraction of its
     /// width; points outside are clipped onto the bounds, so extreme inputs (full throttle, no
     /// brake) have a positive probability instead of being approached only in the limit.
     pub bound_margin: f64,
+    /// Evaluate the corner inputs first (each input constant at its lower or upper bound).
+    pub corners: bool,
+    /// Vary only the control points that can change the requirement's value
+    /// ([`Problem::active_points`]); later points hold the last varied value.
+    pub trim: bool,
 }
 
+/// Default initial step of the search as a radius: `sigma0 = INITIAL_RADIUS / sqrt(n)`, so that
+/// the first generation's points lie about `INITIAL_RADIUS` search-box widths from the start
+/// whatever the dimension (`0.15 sqrt(12)`: step 0.15 on instance 2's twelve parameters).
+pub const INITIAL_RADIUS: f64 = 0.519_615_242_270_663_2;
+
 impl SearchSettings {
+    /// The initial step size of a search of dimension `n`.
+    pub fn sigma0_for(&self, n: usize) -> f64 {
+        self.sigma0
+            .unwrap_or_else(|| INITIAL_RADIUS / (n.max(1) as f64).sqrt())
+    }
+
+    /// The dimension a search of `problem` varies: twice its active points with
+    /// [`SearchSettings::trim`], else the whole input space's.
+    pub fn dimension(&self, problem: &Problem<'_>) -> usize {
+        2 * if self.trim {
+            problem.active_points
+        } else {
+            problem.space.points()
+        }
+    }
+
     /// The defaults used by `atsim falsify` with `budget` and `seed`.
     pub fn new(budget: usize, seed: u64) -> Self {
         SearchSettings {
             budget,
             seed,
-            initial_samples: 0,
-            sigma0: 0.15,
+            initial_samples: 30,
+            sigma0: None,
             population: None,
             bound_margin: 0.2,
+            corners: true,
+            trim: true,
         }
     }
 
@@ -510,12 +597,14 @@ impl SearchSettings {
                 "must be at least 1 simulation",
             ));
         }
-        if !(self.sigma0.is_finite() && self.sigma0 > 0.0) {
-            return Err(ParamError::new(
-                "sigma0",
-                self.sigma0,
-                "must be a finite number greater than 0",
-            ));
+        if let Some(x) = self.sigma0 {
+            if !(x.is_finite() && x > 0.0) {
+                return Err(ParamError::new(
+                    "sigma0",
+                    x,
+                    "must be a finite number greater than 0",
+                ));
+            }
         }
         if !(self.bound_margin.is_finite() && (0.0..=10.0).contains(&self.bound_margin)) {
             return Err(ParamError::new(
@@ -526,13 +615,6 @@ impl SearchSettings {
         }
         Ok(())
     }
-}
-
-/// Clips a point of the search box onto the unit box.
-fn clip(x: &[f64]) -> Vec<f64> {
-    x.iter()
-        .map(|&v| if v.is_nan() { 0.0 } else { v.clamp(0.0, 1.0) })
-        .collect()
 }
 
 /// Outcome of one falsification run.
@@ -572,10 +654,17 @@ pub fn falsify<M: ParallelMap>(
 ) -> Result<Falsification, FalsifyError> {
     settings.validate()?;
     let start = Instant::now();
-    let n = problem.space.dim();
+    let space = &problem.space;
+    let active = if settings.trim {
+        problem.active_points
+    } else {
+        space.points()
+    };
+    let n = 2 * active;
     let budget = settings.budget;
     let m = settings.bound_margin;
-    let eval = |xs: &[Vec<f64>]| map.map(xs.len(), |i| problem.value(&clip(&xs[i])));
+    let expand = |z: &[f64]| space.expand(z, active);
+    let eval = |xs: &[Vec<f64>]| map.map(xs.len(), |i| problem.value(&expand(&xs[i])));
     let finish = |falsified: bool,
                   robustness: f64,
                   simulations: usize,
@@ -594,16 +683,22 @@ pub fn falsify<M: ParallelMap>(
         wall_time_s: start.elapsed().as_secs_f64(),
     };
 
-    // Initial uniform sample.
+    // Initial design: the corners, then a Latin hypercube of the search box.
+    let mut xs = if settings.corners {
+        corner_points(active)
+    } else {
+        Vec::new()
+    };
     let mut rng = Rng::new(settings.seed ^ 0x9e37_79b9_7f4a_7c15);
-    let k = settings.initial_samples.min(budget);
-    let xs: Vec<Vec<f64>> = (0..k)
-        .map(|_| {
-            (0..n)
-                .map(|_| -m + (1.0 + 2.0 * m) * rng.uniform())
-                .collect()
-        })
-        .collect();
+    xs.extend(latin_hypercube(
+        settings.initial_samples,
+        n,
+        -m,
+        1.0 + m,
+        &mut rng,
+    ));
+    xs.truncate(budget);
+    let k = xs.len();
     let vals = eval(&xs);
     let mut best: Option<(usize, f64)> = None;
     for (i, &v) in vals.iter().enumerate() {
@@ -611,18 +706,18 @@ pub fn falsify<M: ParallelMap>(
             best = Some((i, v));
         }
         if v.is_finite() && v < 0.0 {
-            return Ok(finish(true, v, i + 1, k, clip(&xs[i]), 0, 0));
+            return Ok(finish(true, v, i + 1, k, expand(&xs[i]), 0, 0));
         }
     }
     if k == budget {
-        let (bx, bf) = best.map_or((vec![0.5; n], f64::INFINITY), |(i, v)| (clip(&xs[i]), v));
+        let (bx, bf) = best.map_or((vec![0.5; space.dim()], f64::INFINITY), |(i, v)| {
+            (expand(&xs[i]), v)
+        });
         return Ok(finish(false, bf, k, k, bx, 0, 0));
     }
 
-    let x0 = best.map(|(i, _)| xs[i].clone());
     let mut opt = Cmaes::new(CmaesConfig {
-        x0,
-        sigma0: settings.sigma0,
+        sigma0: settings.sigma0_for(n),
         population: settings.population,
         seed: settings.seed,
         restarts: true,
@@ -631,8 +726,8 @@ pub fn falsify<M: ParallelMap>(
     let r = minimize(&mut opt, budget - k, 0.0, eval, |_, _| {});
     let falsified = r.reason == StopReason::TargetReached;
     let (bx, bf) = match best {
-        Some((i, v)) if v < r.best_f => (clip(&xs[i]), v),
-        _ => (clip(&r.best_x), r.best_f),
+        Some((i, v)) if v < r.best_f => (expand(&xs[i]), v),
+        _ => (expand(&r.best_x), r.best_f),
     };
     Ok(finish(
         falsified,
@@ -643,6 +738,37 @@ pub fn falsify<M: ParallelMap>(
         r.generations,
         opt.restarts(),
     ))
+}
+
+/// The corner inputs of a search space with `active` points per input: throttle at its upper
+/// then its lower bound, each with brake at its lower then its upper bound
+/// (`(1, 0), (1, 1), (0, 0), (0, 1)`), each input constant.
+fn corner_points(active: usize) -> Vec<Vec<f64>> {
+    [(1.0, 0.0), (1.0, 1.0), (0.0, 0.0), (0.0, 1.0)]
+        .iter()
+        .map(|&(t, b)| {
+            std::iter::repeat_n(t, active)
+                .chain(std::iter::repeat_n(b, active))
+                .collect()
+        })
+        .collect()
+}
+
+/// `count` points of a Latin hypercube in `[lo, hi]^n`: each coordinate's range is cut into
+/// `count` equal strata, each stratum holds exactly one point (at a uniform position within
+/// it), and the strata are paired across coordinates by independent random permutations.
+fn latin_hypercube(count: usize, n: usize, lo: f64, hi: f64, rng: &mut Rng) -> Vec<Vec<f64>> {
+    let mut xs = vec![vec![0.0; n]; count];
+    let mut perm: Vec<usize> = (0..count).collect();
+    for j in 0..n {
+        for i in (1..count).rev() {
+            perm.swap(i, rng.below(i + 1));
+        }
+        for (x, &p) in xs.iter_mut().zip(&perm) {
+            x[j] = lo + (hi - lo) * (p as f64 + rng.uniform()) / count as f64;
+        }
+    }
+    xs
 }
 
 /// One trial of a campaign.
@@ -812,6 +938,113 @@ mod tests {
             .all(|w| w[1][0] - w[0][0] == 2.0));
         assert!(Instance::from_number(3).is_err());
         assert_eq!(Instance::from_number(1).map(Instance::number), Ok(1));
+    }
+
+    #[test]
+    fn active_points_follow_the_horizon() {
+        let one = InputSpace::arch(Instance::One);
+        let two = InputSpace::arch(Instance::Two);
+        // Linear: the point at 22 s acts on (20, 24), beyond a 20 s horizon.
+        assert_eq!(one.active_points(20.0), 11);
+        assert_eq!(one.active_points(10.0), 6);
+        assert_eq!(one.active_points(10.5), 7);
+        assert_eq!(one.active_points(0.0), 1);
+        assert_eq!(one.active_points(f64::INFINITY), 16);
+        // Held values: the segment starting at 20 s holds at 20 s itself.
+        assert_eq!(two.active_points(20.0), 5);
+        assert_eq!(two.active_points(19.9), 4);
+        assert_eq!(two.active_points(32.6), 6);
+        let m = model();
+        for (name, one_pts, two_pts) in [("AT1", 11, 5), ("AT2", 6, 3), ("AT6b", 16, 6)] {
+            let f = Formula::builtin(name).unwrap();
+            assert_eq!(
+                Problem::new(&m, &f, one.clone()).unwrap().active_points(),
+                one_pts
+            );
+            assert_eq!(
+                Problem::new(&m, &f, two.clone()).unwrap().active_points(),
+                two_pts
+            );
+        }
+        // Expanding: later points hold the last active value; components are clipped.
+        let u = two.expand(&[0.2, 1.5, -1.0, 0.7], 2);
+        assert_eq!(
+            u,
+            vec![0.2, 1.0, 1.0, 1.0, 1.0, 1.0, 0.0, 0.7, 0.7, 0.7, 0.7, 0.7]
+        );
+        assert_eq!(two.expand(&u, 6), u);
+    }
+
+    /// The trimmed search's robustness is that of the full input with the later points at any
+    /// value: they do not change the requirement.
+    #[test]
+    fn points_after_the_horizon_do_not_change_the_robustness() {
+        let m = model();
+        let space = InputSpace::arch(Instance::One);
+        let mut rng = Rng::new(11);
+        for name in ["AT1", "AT2"] {
+            let f = Formula::builtin(name).unwrap();
+            let p = Problem::new(&m, &f, space.clone()).unwrap();
+            let a = p.active_points();
+            let z: Vec<f64> = (0..2 * a).map(|_| rng.uniform()).collect();
+            let held = space.expand(&z, a);
+            let mut other = held.clone();
+            for i in 0..16 {
+                if i >= a {
+                    other[i] = rng.uniform();
+                    other[16 + i] = rng.uniform();
+                }
+            }
+            assert_ne!(held, other);
+            assert_eq!(p.value(&held), p.value(&other), "{name}");
+        }
+    }
+
+    #[test]
+    fn latin_hypercube_fills_every_stratum_once() {
+        let mut rng = Rng::new(5);
+        let xs = latin_hypercube(10, 3, -0.2, 1.2, &mut rng);
+        assert_eq!(xs.len(), 10);
+        for j in 0..3 {
+            let mut strata: Vec<usize> = xs
+                .iter()
+                .map(|x| ((x[j] + 0.2) / 1.4 * 10.0).floor() as usize)
+                .collect();
+            strata.sort_unstable();
+            assert_eq!(strata, (0..10).collect::<Vec<_>>());
+        }
+        assert!(latin_hypercube(0, 3, 0.0, 1.0, &mut rng).is_empty());
+    }
+
+    #[test]
+    fn default_step_keeps_the_initial_radius() {
+        let s = SearchSettings::new(10, 1);
+        assert!((s.sigma0_for(12) - 0.15).abs() < 1e-12);
+        assert!((s.sigma0_for(32) * 32f64.sqrt() - INITIAL_RADIUS).abs() < 1e-12);
+        let fixed = SearchSettings {
+            sigma0: Some(0.3),
+            ..s
+        };
+        assert_eq!(fixed.sigma0_for(32), 0.3);
+    }
+
+    #[test]
+    fn the_corner_input_falsifies_at1_on_instance_one_at_once() {
+        let m = model();
+        let f = Formula::builtin("AT1").unwrap();
+        let p = Problem::new(&m, &f, InputSpace::arch(Instance::One)).unwrap();
+        let r = falsify(&p, &SearchSettings::new(300, 1), &Serial).unwrap();
+        assert!(r.falsified && r.simulations == 1, "{r:?}");
+        assert_eq!(r.best_point.len(), 32);
+        assert!(r.best_point[..16].iter().all(|&u| u == 1.0));
+        assert!(r.best_point[16..].iter().all(|&u| u == 0.0));
+        // Without the corners the plain search does not find it within a short budget.
+        let plain = SearchSettings {
+            corners: false,
+            initial_samples: 0,
+            ..SearchSettings::new(60, 1)
+        };
+        assert!(!falsify(&p, &plain, &Serial).unwrap().falsified);
     }
 
     #[test]

@@ -986,9 +986,9 @@ mod tests {
 
     #[test]
     fn designed_maps_do_not_hunt_on_udds_and_economy_saves_fuel() {
-        // Measured (release build): reversals within 2 s 0 / 2 / 3 of 40 / 78 / 54 shifts for
-        // performance / economy / balanced (preset map: 0 of 80); fuel 7.79 / 6.70 / 7.23 L/100 km
-        // (preset 6.78).
+        // Measured (release build): reversals within 2 s 0 / 4 / 3 of 40 / 90 / 54 shifts for
+        // performance / economy / balanced (preset map: 0 of 80); fuel 7.96 / 6.83 / 7.29 L/100 km
+        // (preset 6.80).
         let (rp, np, fp) = udds(design(Strategy::Performance));
         let (re, ne, fe) = udds(design(Strategy::Economy));
         let (rb, nb, fb) = udds(design(Strategy::Balanced));
