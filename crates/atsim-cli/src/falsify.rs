@@ -68,10 +68,11 @@ pub struct FalsifyArgs {
     /// Worker threads (default: one per core).
     #[arg(long, value_name = "N")]
     jobs: Option<usize>,
-    /// Latin-hypercube points evaluated after the corner inputs, before CMA-ES starts.
+    /// Latin-hypercube points evaluated after the corner inputs, before CMA-ES starts
+    /// (default 50).
     #[arg(long, value_name = "N")]
     initial_samples: Option<usize>,
-    /// CMA-ES initial step size as a fraction of the search range (default 0.52 / sqrt(dimension)).
+    /// CMA-ES initial step size as a fraction of the search range (default 0.38 / sqrt(dimension)).
     #[arg(long, value_name = "X", allow_negative_numbers = true)]
     sigma0: Option<f64>,
     /// CMA-ES population size (default 4 + floor(3 ln n)).
@@ -256,6 +257,7 @@ struct Ctx<'a> {
 struct SearchJson {
     method: &'static str,
     dimension: usize,
+    corners: bool,
     initial_samples: usize,
     sigma0: f64,
     population: usize,
@@ -332,7 +334,10 @@ impl Ctx<'_> {
             search: SearchJson {
                 method: "corner inputs and a Latin hypercube, then CMA-ES (Hansen's weights and rates, IPOP restarts) on the control points up to the requirement's horizon, in the input box widened by bound_margin and clipped",
                 dimension: self.dimension,
-                initial_samples: self.settings.initial_samples.min(self.settings.budget),
+                corners: self.settings.corners,
+                initial_samples: self.settings.initial_samples.min(
+                    self.settings.budget - if self.settings.corners { 4.min(self.settings.budget) } else { 0 },
+                ),
                 sigma0: self.settings.sigma0_for(self.dimension),
                 population: self
                     .settings

@@ -36,17 +36,17 @@
 //!      the number of free points.
 //!   2. *Initial design* (one batch): the four corner inputs, each input constant at a bound
 //!      (throttle 100 % or 0 %, each with brake 0 or 325 lbf ft, in that order), then
-//!      [`SearchSettings::initial_samples`] `= 30` points of a Latin hypercube of the search
-//!      box (every coordinate's range cut into 30 strata, one point in each).
+//!      [`SearchSettings::initial_samples`] `= 50` points of a Latin hypercube of the search
+//!      box (every coordinate's range cut into 50 strata, one point in each).
 //!   3. *CMA-ES* ([`crate::optim::Cmaes`], Hansen's default weights and learning rates,
 //!      population `4 + floor(3 ln n)`, IPOP restarts, seeded) from the centre of the search
 //!      box `[-m, 1 + m]^n`, `m =` [`SearchSettings::bound_margin`] `= 0.2`, whose points are
 //!      clipped onto the unit box before they become inputs: a coordinate beyond a bound *is*
 //!      the extreme input (full throttle, no brake), which falsifying inputs often are, instead
 //!      of a limit the mirrored bound handling only approaches. Its initial step is
-//!      `sigma0 = `[`INITIAL_RADIUS`]` / sqrt(n)` search-box widths (0.15 for `n = 12`, 0.092
-//!      for `n = 32`), so that the first generation spreads as far from the centre (`sigma0
-//!      sqrt(n)`) whatever the dimension.
+//!      `sigma0 = `[`INITIAL_RADIUS`]` / sqrt(n) = 0.38 / sqrt(n)` search-box widths (0.110 for
+//!      `n = 12`, 0.067 for `n = 32`), so that the first generation spreads as far from the
+//!      centre (`sigma0 sqrt(n)`) whatever the dimension.
 //!
 //!   The run stops when the robustness is negative or the budget of simulations is used. The
 //!   defaults (corners, trimming, the initial radius, `m = 0.2`, the hypercube's size; CMA-ES's
@@ -555,8 +555,8 @@ pub struct SearchSettings {
 
 /// Default initial step of the search as a radius: `sigma0 = INITIAL_RADIUS / sqrt(n)`, so that
 /// the first generation's points lie about `INITIAL_RADIUS` search-box widths from the start
-/// whatever the dimension (`0.15 sqrt(12)`: step 0.15 on instance 2's twelve parameters).
-pub const INITIAL_RADIUS: f64 = 0.519_615_242_270_663_2;
+/// whatever the dimension (step 0.110 on instance 2's 12 parameters, 0.067 on instance 1's 32).
+pub const INITIAL_RADIUS: f64 = 0.38;
 
 impl SearchSettings {
     /// The initial step size of a search of dimension `n`.
@@ -580,7 +580,7 @@ impl SearchSettings {
         SearchSettings {
             budget,
             seed,
-            initial_samples: 30,
+            initial_samples: 50,
             sigma0: None,
             population: None,
             bound_margin: 0.2,
@@ -1019,7 +1019,7 @@ mod tests {
     #[test]
     fn default_step_keeps_the_initial_radius() {
         let s = SearchSettings::new(10, 1);
-        assert!((s.sigma0_for(12) - 0.15).abs() < 1e-12);
+        assert!((s.sigma0_for(12) - 0.38 / 12f64.sqrt()).abs() < 1e-12);
         assert!((s.sigma0_for(32) * 32f64.sqrt() - INITIAL_RADIUS).abs() < 1e-12);
         let fixed = SearchSettings {
             sigma0: Some(0.3),

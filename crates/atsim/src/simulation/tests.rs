@@ -149,9 +149,14 @@ fn energy_audit_closes_on_every_manoeuvre() {
 fn seed_brakes_and_converter_absorb_energy_when_braking() {
     let (r, rec) = run(preset::seed(), &maneuver("hard-braking").unwrap());
     assert!(r.energy.brake_j > 1e5, "{:?}", r.energy);
-    // The car comes to rest and stays there: never backwards.
+    // The manoeuvre's 440.6 N m brake is below the idle creep torque at the wheels (about
+    // 505 N m from the idling engine through the stalled converter in 1st): the car slows to a
+    // steady crawl against the brake, never backwards.
     let last = rec.samples.last().unwrap();
-    assert!(last.vehicle_speed_mps.abs() < 1e-9, "{last:?}");
+    assert!(
+        last.vehicle_speed_kmh < 4.0 && last.acceleration_mps2.abs() < 0.01,
+        "{last:?}"
+    );
     assert!(rec.samples.iter().all(|s| s.vehicle_speed_mps >= 0.0));
 }
 
