@@ -213,6 +213,9 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
     if let Some(line) = output::cycle_line(&r) {
         emit(&line)?;
     }
+    for w in &summary.warnings {
+        emit(&format!("warning: {w}\n"))?;
+    }
     emit(&format!(
         "wrote {}/{{{}}}\n",
         a.out.display(),

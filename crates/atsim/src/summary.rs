@@ -53,6 +53,8 @@ pub struct RunSummary {
     /// Fuel used (cars with a fuel map).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fuel: Option<FuelSummary>,
+    /// Warnings about the run (also printed on stdout), e.g. limiter work.
+    pub warnings: Vec<String>,
     /// The files written (empty when nothing was written).
     pub outputs: Vec<String>,
 }
@@ -86,6 +88,7 @@ impl RunSummary {
             energy: r.energy,
             trace: r.trace.clone(),
             fuel: r.fuel.clone(),
+            warnings: r.energy.limiter_warning().into_iter().collect(),
             outputs: vec![],
         }
     }
