@@ -3,15 +3,15 @@
 //! States (`[f64; NX]`, SI):
 //!
 //! ```text
-//! 0 w_e   engine + pump speed              6 W_e   engine work
-//! 1 w_g   gearbox output (wheel side)      7 W_tc  converter loss
-//! 2 w_v   wheel speed                      8 W_d   damping loss
-//! 3 phi   driveline twist                  9 W_r   road-load work
-//! 4 w_t   turbine speed                   10 W_br  brake work
-//! 5 x     distance                        11 W_lim limiter work
-//!                                         12 m_f   fuel burnt, g
-//!                                         13 W_cl  lock-up clutch loss
-//!                                         14 W_sc  shift clutch loss
+//! 0 w_e   engine + pump speed              7 W_e   engine work
+//! 1 w_g   gearbox output (wheel side)      8 W_tc  converter loss
+//! 2 w_v   wheel speed                      9 W_d   damping loss
+//! 3 phi   driveline twist                 10 W_r   road-load work
+//! 4 w_t   turbine speed                   11 W_br  brake work
+//! 5 I     driver's error integral, m      12 W_lim limiter work
+//! 6 x     distance                        13 m_f   fuel burnt, g
+//!                                         14 W_cl  lock-up clutch loss
+//!                                         15 W_sc  shift clutch loss
 //! ```
 //!
 //! Equations (see the component modules for each term). Four bodies: engine and pump `J_e`,
@@ -46,7 +46,7 @@
 
 use crate::analysis::EnergyAudit;
 use crate::config::VehicleConfig;
-use crate::control::driver::{Driver, DriverParams, DriverView};
+use crate::control::driver::{self, DriverParams, DriverView};
 use crate::control::lockup::{Lockup, LockupParams, Ramp};
 use crate::control::shift::{ShiftController, ShiftParams};
 use crate::error::ParamError;
@@ -54,7 +54,7 @@ use crate::powertrain::clutch::{slipping_torque, ClutchMode};
 use crate::powertrain::driveline::Driveline;
 use crate::powertrain::engine::Engine;
 use crate::powertrain::shift_clutch::{ShiftClutchParams, ShiftPlan};
-use crate::powertrain::torque_converter::{ConverterHints, TorqueConverter};
+use crate::powertrain::torque_converter::{ConverterHints, ConverterTorques, TorqueConverter};
 use crate::scenario::cycle::Cycle;
 use crate::scenario::{Interpolation, Scenario, Signal};
 use crate::solver::{OdeSystem, SolverError, SolverStats, StepEnd, Stepper};
@@ -63,7 +63,7 @@ use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
 use crate::vehicle::Vehicle;
 
 /// Number of integrated states.
-pub const NX: usize = 15;
+pub const NX: usize = 16;
 
 /// State indices.
 pub mod idx {
@@ -77,26 +77,28 @@ pub mod idx {
     pub const PHI: usize = 3;
     /// Turbine speed, rad/s.
     pub const W_T: usize = 4;
+    /// The driver's integral of the speed error, m (drive-cycle runs; 0 otherwise).
+    pub const DRIVER_I: usize = 5;
     /// Distance, m.
-    pub const X: usize = 5;
+    pub const X: usize = 6;
     /// Engine work, J.
-    pub const E_ENGINE: usize = 6;
+    pub const E_ENGINE: usize = 7;
     /// Converter loss, J.
-    pub const E_CONVERTER: usize = 7;
+    pub const E_CONVERTER: usize = 8;
     /// Damping loss, J.
-    pub const E_DAMPING: usize = 8;
+    pub const E_DAMPING: usize = 9;
     /// Road-load work, J.
-    pub const E_ROAD: usize = 9;
+    pub const E_ROAD: usize = 10;
     /// Brake work, J.
-    pub const E_BRAKE: usize = 10;
+    pub const E_BRAKE: usize = 11;
     /// Limiter work, J.
-    pub const E_LIMITER: usize = 11;
+    pub const E_LIMITER: usize = 12;
     /// Fuel burnt, g.
-    pub const FUEL: usize = 12;
+    pub const FUEL: usize = 13;
     /// Lock-up clutch loss, J.
-    pub const E_CLUTCH: usize = 13;
+    pub const E_CLUTCH: usize = 14;
     /// Shift clutch loss, J.
-    pub const E_SHIFT_CLUTCH: usize = 14;
+    pub const E_SHIFT_CLUTCH: usize = 15;
 }
 
 /// A validated car with its derived constants, shareable between threads.
@@ -177,35 +179,34 @@ impl Model {
         &self.config
     }
 
-    /// The driver's command at `t` in state `y` (drive-cycle runs).
-    fn drive(
+    /// What the driver sees at `t` in state `y` in gear `gear`, with the converter's torques
+    /// `tc` (drive-cycle runs).
+    #[allow(clippy::too_many_arguments)]
+    fn driver_view(
         &self,
-        driver: &mut Driver,
         p: &DriverParams,
         speed: &Signal,
         t: f64,
         y: &[f64; NX],
         gear: usize,
-    ) -> (f64, f64) {
+        tc: &ConverterTorques,
+        hints: &mut Hints,
+    ) -> DriverView {
         let r = self.vehicle.params.wheel_radius_m;
         let v = y[idx::W_V] * r;
-        let mut h = 0;
-        let target = speed.eval(t, false, &mut h);
-        let ahead = speed.eval(t + p.look_ahead_s, false, &mut h);
+        let target = speed.eval(t, false, &mut hints.target);
+        let ahead = speed.eval(t + p.look_ahead_s, false, &mut hints.ahead);
         let i_s = self.overall_ratio[gear - 1];
         let w_e = y[idx::W_E];
-        let mut hints = ConverterHints::default();
-        let tc = self.converter.torques(w_e, y[idx::W_T], &mut hints);
         let tr = if tc.pump_nm.abs() > 1e-9 {
             tc.turbine_nm / tc.pump_nm
         } else {
             1.0
         };
-        let mut eh = Hint2d::default();
-        let coast = self.engine.torque(0.0, w_e, &mut eh) * tr * i_s;
+        let coast = self.engine.torque(0.0, w_e, &mut hints.coast) * tr * i_s;
         let rf = self.vehicle.road_forces(v, 0.0);
         let j_total = self.gearbox_inertia[gear - 1] + self.vehicle.inertia;
-        let view = DriverView {
+        DriverView {
             speed_mps: v,
             target_mps: target,
             target_ahead_mps: ahead,
@@ -214,11 +215,7 @@ impl Model {
             wheel_radius_m: r,
             torque_gain: tr * i_s,
             coast_wheel_torque_nm: coast,
-        };
-        let map = &self.config.engine.torque_map_nm;
-        let n_e = rad_s_to_rpm(w_e);
-        let cmd = driver.tick(p, &view, |te| invert_throttle(map, n_e, te));
-        (cmd.throttle_pct, cmd.brake_nm)
+        }
     }
 
     /// Kinetic plus spring energy of a state in gear `gear` (the off-going gear in a shift), J.
@@ -238,14 +235,43 @@ impl Model {
 /// The throttle at which the engine map gives `torque` at `n_rpm` (the map rises with
 /// throttle at every speed); 0 or 100 % when out of reach.
 pub fn invert_throttle(map: &crate::table::Table2d, n_rpm: f64, torque: f64) -> f64 {
+    invert_throttle_hint(map, n_rpm, torque, &mut Hint2d::default())
+}
+
+/// [`invert_throttle`] with a lookup hint: the map is interpolated along its speed axis once,
+/// then its rows are searched for the torque.
+fn invert_throttle_hint(
+    map: &crate::table::Table2d,
+    n_rpm: f64,
+    torque: f64,
+    hint: &mut Hint2d,
+) -> f64 {
     let rows = map.rows();
-    let mut h = Hint2d::default();
-    let mut prev = (rows[0], map.eval_hint(rows[0], n_rpm, &mut h));
+    let cols = map.cols();
+    let last = cols.len() - 2;
+    let c = match map.extrapolation() {
+        crate::table::Extrapolation::Linear => n_rpm,
+        crate::table::Extrapolation::Clamp => n_rpm.clamp(cols[0], cols[last + 1]),
+    };
+    let mut j = hint.col.min(last);
+    if !(c >= cols[j] && c < cols[j + 1]) {
+        j = cols
+            .partition_point(|&b| b <= c)
+            .saturating_sub(1)
+            .min(last);
+        hint.col = j;
+    }
+    let lam = (c - cols[j]) / (cols[j + 1] - cols[j]);
+    let at = |i: usize| {
+        let (a, b) = (map.at(i, j), map.at(i, j + 1));
+        a + lam * (b - a)
+    };
+    let mut prev = (rows[0], at(0));
     if torque <= prev.1 {
         return rows[0].max(0.0);
     }
-    for &u in &rows[1..] {
-        let tq = map.eval_hint(u, n_rpm, &mut h);
+    for (i, &u) in rows.iter().enumerate().skip(1) {
+        let tq = at(i);
         if torque <= tq {
             let f = if tq > prev.1 {
                 (torque - prev.1) / (tq - prev.1)
@@ -631,6 +657,10 @@ struct Hints {
     grade: usize,
     engine: Hint2d,
     converter: ConverterHints,
+    target: usize,
+    ahead: usize,
+    coast: Hint2d,
+    map: Hint2d,
 }
 
 /// A clutch-to-clutch shift in progress.
@@ -673,8 +703,11 @@ struct Plant<'a> {
     hints: Hints,
     /// Energy removed by clamping the engine speed after steps.
     clamp_j: f64,
-    /// Throttle and brake held by the driver (overrides the scenario's signals).
-    command: Option<(f64, f64)>,
+    /// The trace the driver follows (drive-cycle runs): throttle and brake are then the
+    /// driver's law of the state instead of the scenario's signals.
+    trace: Option<&'a Signal>,
+    /// The driver holds the car at rest.
+    hold: bool,
     /// Lock-up clutch mode.
     clutch: ClutchMode,
     /// Lock-up clutch capacity over time.
@@ -716,18 +749,13 @@ impl Plant<'_> {
     fn eval(&mut self, t: f64, y: &[f64; NX], dy: &mut [f64; NX], out: Option<&mut Sample>) {
         let m = self.m;
         let left = t >= self.left_at;
-        let h = &mut self.hints;
-        let (throttle, brake) = match self.command {
-            Some(c) => c,
-            None => (
-                self.sc.throttle_pct.eval(t, left, &mut h.throttle),
-                self.sc.brake_nm.eval(t, left, &mut h.brake),
-            ),
-        };
-        let grade = self.sc.grade_pct.eval(t, left, &mut h.grade);
-
         let w_e = y[idx::W_E];
         let w_t = y[idx::W_T];
+        let tc = m.converter.torques(w_e, w_t, &mut self.hints.converter);
+        let (throttle, brake, d_integral) = self.inputs(t, y, left, &tc);
+        let h = &mut self.hints;
+        let grade = self.sc.grade_pct.eval(t, left, &mut h.grade);
+
         let w_v = y[idx::W_V];
         let compliant = m.compliance.is_some();
         let w_o = if compliant { y[idx::W_G] } else { w_v };
@@ -735,7 +763,6 @@ impl Plant<'_> {
         let r = m.vehicle.params.wheel_radius_m;
 
         let (_, t_e, fuel_rate) = m.engine.operate(throttle, w_e, &mut h.engine);
-        let tc = m.converter.torques(w_e, w_t, &mut h.converter);
         let v = w_v * r;
         let rf = m.vehicle.road_forces(v, grade);
         let capacity = rf.rolling_n * r + brake;
@@ -894,6 +921,7 @@ impl Plant<'_> {
         dy[idx::W_V] = a_v;
         dy[idx::PHI] = dphi;
         dy[idx::W_T] = a_t;
+        dy[idx::DRIVER_I] = d_integral;
         dy[idx::X] = v;
         dy[idx::E_ENGINE] = t_e * w_e;
         dy[idx::E_CONVERTER] = tc.pump_nm * w_e - tc.turbine_nm * w_t;
@@ -938,6 +966,53 @@ impl Plant<'_> {
                 shift_phase: phase,
             };
         }
+    }
+
+    /// Throttle %, brake N m and the driver integral's derivative at `(t, y)`; `left` takes the
+    /// scenario's inputs as left limits.
+    #[inline(always)]
+    fn inputs(
+        &mut self,
+        t: f64,
+        y: &[f64; NX],
+        left: bool,
+        tc: &ConverterTorques,
+    ) -> (f64, f64, f64) {
+        let h = &mut self.hints;
+        match self.trace {
+            None => (
+                self.sc.throttle_pct.eval(t, left, &mut h.throttle),
+                self.sc.brake_nm.eval(t, left, &mut h.brake),
+                0.0,
+            ),
+            Some(_) if self.hold => {
+                let c = driver::hold(&self.m.config.driver);
+                (c.throttle_pct, c.brake_nm, 0.0)
+            }
+            Some(speed) => {
+                let m = self.m;
+                let p = &m.config.driver;
+                let view = m.driver_view(p, speed, t, y, self.gear, tc, h);
+                let map = &m.config.engine.torque_map_nm;
+                let n_e = rad_s_to_rpm(y[idx::W_E]);
+                let mut mh = h.map;
+                let (cmd, di) = driver::law(p, &view, y[idx::DRIVER_I], |te| {
+                    invert_throttle_hint(map, n_e, te, &mut mh)
+                });
+                h.map = mh;
+                (cmd.throttle_pct, cmd.brake_nm, di)
+            }
+        }
+    }
+
+    /// Throttle and brake at `(t, y)`, the scenario's inputs as right limits (controller ticks).
+    fn commands(&mut self, t: f64, y: &[f64; NX]) -> (f64, f64) {
+        let tc = self
+            .m
+            .converter
+            .torques(y[idx::W_E], y[idx::W_T], &mut self.hints.converter);
+        let (thr, brake, _) = self.inputs(t, y, false, &tc);
+        (thr, brake)
     }
 
     /// Lock-up slip `w_e - w_t`, rad/s.
@@ -1015,9 +1090,9 @@ impl Plant<'_> {
 }
 
 impl OdeSystem<NX> for Plant<'_> {
-    // Distance and the energy integrals are quadratures: the equations read w_e, w_g, w_v, phi
-    // and w_t.
-    const FEEDBACK: usize = 5;
+    // Distance and the energy integrals are quadratures: the equations read w_e, w_g, w_v, phi,
+    // w_t and the driver's integral.
+    const FEEDBACK: usize = 6;
 
     #[inline]
     fn rhs(&mut self, t: f64, y: &[f64; NX], dy: &mut [f64; NX]) {
@@ -1557,6 +1632,339 @@ impl<R: Recorder + ?Sized> Recorder for TraceRecorder<'_, R> {
     }
 }
 
+/// A controller's clock: it ticks at `t = k period`; `k` is the next tick.
+#[derive(Debug, Clone, Copy)]
+struct Clock {
+    period: f64,
+    k: u64,
+}
+
+impl Clock {
+    fn next(&self) -> f64 {
+        self.k as f64 * self.period
+    }
+}
+
+/// A controller tick's decision that changes the plant.
+#[derive(Debug, Clone, Copy)]
+enum TickAction {
+    /// The driver starts (true) or stops holding the car at rest.
+    Hold(bool),
+    /// A gear change to this gear starts.
+    Shift(usize),
+    /// The lock-up schedule changed its command.
+    Lockup(Lockup),
+}
+
+/// Time tolerance of landings and ticks, s.
+const EPS: f64 = 1e-9;
+
+/// One run in progress: the plant, the integrator, the controllers and the recorder.
+///
+/// The loop ([`Run::advance`]) takes one integrator step at a time, never past the next input
+/// breakpoint, clutch-profile kink or the end. After each step it locates the clutch events
+/// inside it ([`find_event`]) and evaluates the controllers' ticks that fall inside it on the
+/// continuous extension ([`Run::first_action`]); a tick that decides nothing new costs no
+/// stop. The step is cut at the earliest tick whose decision changes the plant, the samples
+/// before it are taken, and the decision is applied there ([`Run::apply`]). With a fixed-step
+/// method the steps land on every tick instead (the benchmark's exact ticks).
+struct Run<'a, 'r, R: Recorder + ?Sized> {
+    model: &'a Model,
+    scenario: &'a Scenario,
+    plant: Plant<'a>,
+    stepper: Stepper<NX>,
+    ctrl: ShiftController,
+    lockup: Lockup,
+    /// The shift chart and lock-up schedule.
+    chart: Clock,
+    /// The driver's standstill decision (drive-cycle runs).
+    driver: Option<Clock>,
+    /// Steps land on every tick (fixed-step methods).
+    land_on_ticks: bool,
+    out: Tracker<'r, R>,
+    shift_count: usize,
+    gear_hint: usize,
+    sample_period: f64,
+    n_samples: usize,
+    next_sample: usize,
+}
+
+impl<R: Recorder + ?Sized> Run<'_, '_, R> {
+    fn sample_time(&self, k: usize) -> f64 {
+        k as f64 * self.sample_period
+    }
+
+    /// Takes the samples strictly before `t` from the last step's continuous extension.
+    fn samples_before(&mut self, t: f64) {
+        while self.next_sample < self.n_samples && self.sample_time(self.next_sample) < t - EPS {
+            let ts = self.sample_time(self.next_sample);
+            let y = self.stepper.dense(&mut self.plant, ts);
+            let s = self.plant.sample(ts, &y);
+            self.out.push(&s);
+            self.next_sample += 1;
+        }
+    }
+
+    /// Takes the samples up to `t` (the present) from the current state.
+    fn samples_at(&mut self, t: f64) {
+        let y = *self.stepper.y();
+        while self.next_sample < self.n_samples && self.sample_time(self.next_sample) <= t + EPS {
+            let ts = self.sample_time(self.next_sample);
+            let s = self.plant.sample(ts, &y);
+            self.out.push(&s);
+            self.next_sample += 1;
+        }
+    }
+
+    /// The next pending tick: its time and whether it is the driver's (first at equal times).
+    fn next_tick(&self) -> (f64, bool) {
+        let tc = self.chart.next();
+        match self.driver {
+            Some(d) if d.next() <= tc + EPS => (d.next(), true),
+            _ => (tc, false),
+        }
+    }
+
+    /// Runs the pending ticks up to the present on the last step's continuous extension and
+    /// returns the first whose decision changes the plant (its tick is consumed; the earlier
+    /// ones are committed: the chart's counters advance as at every tick).
+    fn first_action(&mut self) -> Option<(f64, TickAction)> {
+        let r = self.model.vehicle.params.wheel_radius_m;
+        loop {
+            let (t, is_driver) = self.next_tick();
+            if t > self.stepper.t() + EPS {
+                return None;
+            }
+            if is_driver {
+                if let Some(d) = self.driver.as_mut() {
+                    d.k += 1;
+                }
+                if let Some(speed) = self.plant.trace {
+                    let p = &self.model.config.driver;
+                    let h = &mut self.plant.hints;
+                    let target = speed.eval(t, false, &mut h.target);
+                    let ahead = speed.eval(t + p.look_ahead_s, false, &mut h.ahead);
+                    let at_rest =
+                        target <= p.standstill_speed_mps && ahead <= p.standstill_speed_mps && {
+                            let w = self.stepper.dense_one(&mut self.plant, t, idx::W_V);
+                            driver::at_rest(p, target, ahead, w * r)
+                        };
+                    if at_rest != self.plant.hold {
+                        return Some((t, TickAction::Hold(at_rest)));
+                    }
+                }
+                continue;
+            }
+            self.chart.k += 1;
+            let speed = self.stepper.dense_one(&mut self.plant, t, idx::W_V) * r;
+            let (in_shift, gear) = (self.plant.shift.is_some(), self.plant.gear);
+            let (plant, stepper) = (&mut self.plant, &mut self.stepper);
+            let mut inputs = None;
+            let mut commands = || {
+                *inputs.get_or_insert_with(|| {
+                    let y = stepper.dense(plant, t);
+                    plant.commands(t, &y)
+                })
+            };
+            let desired = match self.scenario.gear.as_ref() {
+                Some(g) => g.eval(t, false, &mut self.gear_hint) as usize,
+                None => {
+                    self.ctrl
+                        .tick_with(&self.model.config.shift, speed, || commands().0);
+                    self.ctrl.gear()
+                }
+            };
+            if !in_shift && desired != gear {
+                return Some((t, TickAction::Shift(desired)));
+            }
+            if let (Some(lp), false) = (&self.model.lockup, in_shift) {
+                let mut l = self.lockup;
+                if l.tick_with(lp, t, gear, speed, &mut commands) {
+                    return Some((t, TickAction::Lockup(l)));
+                }
+            }
+        }
+    }
+
+    /// Applies a tick's decision at the present time `t`.
+    fn apply(&mut self, t: f64, action: TickAction) {
+        match action {
+            TickAction::Hold(hold) => {
+                self.plant.hold = hold;
+                let mut y = *self.stepper.y();
+                if hold {
+                    y[idx::DRIVER_I] = 0.0;
+                }
+                self.stepper.set_state(y);
+            }
+            TickAction::Shift(to) => self.start_shift(t, to),
+            TickAction::Lockup(l) => {
+                self.lockup = l;
+                self.plant.lockup_ramp = l.ramp;
+                if !l.applied {
+                    self.plant.clutch = ClutchMode::Slipping { direction: 0.0 };
+                }
+                self.stepper.invalidate();
+            }
+        }
+    }
+
+    /// Starts the gear change to `to` at `t`: a clutch-to-clutch shift, or an instant ratio
+    /// change without shift clutches.
+    fn start_shift(&mut self, t: f64, to: usize) {
+        let model = self.model;
+        let plant = &mut self.plant;
+        let mut y = *self.stepper.y();
+        let (throttle, _) = plant.commands(t, &y);
+        let from = plant.gear;
+        let speed = y[idx::W_V] * model.vehicle.params.wheel_radius_m;
+        self.shift_count += 1;
+        if model.lockup.is_some() {
+            self.lockup.shifted(t);
+            plant.lockup_ramp = self.lockup.ramp;
+            plant.clutch = ClutchMode::Slipping { direction: 0.0 };
+        }
+        let mut event = ShiftEvent {
+            time_s: t,
+            duration_s: 0.0,
+            clutch_energy_j: 0.0,
+            peak_jerk_mps3: 0.0,
+            from_gear: from,
+            to_gear: to,
+            vehicle_speed_mps: speed,
+            throttle_pct: throttle,
+        };
+        let w_o = plant.w_out(&y);
+        match &model.shift_clutches {
+            Some(p) => {
+                let carried = plant.sample(t, &y).gear_clutch_nm;
+                let (r_off, r_on) = (model.overall_ratio[from - 1], model.overall_ratio[to - 1]);
+                let record = self.out.open(event);
+                plant.shift = Some(ActiveShift {
+                    from,
+                    to,
+                    r_off,
+                    r_on,
+                    plan: ShiftPlan::new(p, t, carried, w_o, r_off, r_on, model.j_in),
+                    off: ClutchMode::Stuck,
+                    on_direction: (y[idx::W_T] - r_on * w_o).signum(),
+                    released_from: None,
+                    loss0: y[idx::E_SHIFT_CLUTCH],
+                    record,
+                });
+                if (y[idx::W_T] - r_on * w_o).abs() < 1e-9 {
+                    // Nothing to synchronise (the output stands still).
+                    plant.complete_shift(t, &mut y);
+                    if let Some(c) = plant.completed.take() {
+                        self.out.close(c.record, c.t, c.energy_j);
+                    }
+                }
+            }
+            None => {
+                // An instant ratio change: w_g is continuous, the turbine speed jumps, and the
+                // kinetic energy the turbine side loses, J_in (r_old^2 - r_new^2) w_g^2 / 2
+                // (plus any output-side step), is what the shift takes away.
+                let (ke_a, _) = model.stored_energy(&y, from);
+                plant.gear = to;
+                plant.limit(&mut y);
+                let (ke_b, _) = model.stored_energy(&y, to);
+                plant.shift_j += ke_a - ke_b;
+                event.clutch_energy_j = ke_a - ke_b;
+                let id = self.out.open(event);
+                self.out.close(id, t, ke_a - ke_b);
+            }
+        }
+        self.stepper.set_state(y);
+    }
+
+    /// The end of the current segment: the next breakpoint, clutch-profile kink or the end
+    /// (and, landing on ticks, the next tick).
+    fn segment_end(&self, t_bp: f64, duration: f64) -> f64 {
+        // The shift clutches' capacity profiles have kinks at the end of the torque phase and
+        // at the forced synchronisation: land on them.
+        let t_kink = match &self.plant.shift {
+            Some(sh) => match sh.released_from {
+                Some((t_sync, _)) => sh.plan.release_end(t_sync),
+                None => sh
+                    .plan
+                    .kinks()
+                    .into_iter()
+                    .find(|&k| k > self.stepper.t() + EPS)
+                    .unwrap_or(f64::INFINITY),
+            },
+            None => f64::INFINITY,
+        };
+        let t_tick = if self.land_on_ticks {
+            self.next_tick().0
+        } else {
+            f64::INFINITY
+        };
+        t_bp.min(t_kink).min(t_tick).min(duration)
+    }
+
+    /// One integrator step towards `seg_end` with its events, ticks and samples; true when it
+    /// reached `seg_end`.
+    fn advance(&mut self, seg_end: f64) -> Result<bool, SimError> {
+        let events = self.model.lockup.is_some() || self.model.shift_clutches.is_some();
+        if events && self.plant.orient_clutches(self.stepper.y()) {
+            self.stepper.invalidate();
+        }
+        let mut end = self.stepper.step(&mut self.plant, seg_end)?;
+        let mut event = if events {
+            find_event(&mut self.plant, &mut self.stepper)
+        } else {
+            None
+        };
+        if event.is_some() {
+            end = StepEnd::Advanced;
+        }
+        let mut action = self.first_action();
+        if let Some((t_k, _)) = action {
+            if t_k < self.stepper.t() - EPS {
+                // The tick comes before the step's end (and before any clutch event in it).
+                self.samples_before(t_k);
+                self.stepper.truncate(&mut self.plant, t_k);
+                event = None;
+                end = StepEnd::Advanced;
+            }
+        }
+        // Samples inside the step, in the mode it was taken in.
+        self.samples_before(self.stepper.t());
+        if let Some((t_star, e)) = event {
+            apply_event(&mut self.plant, &mut self.stepper, t_star, e);
+        }
+        let t = self.stepper.t();
+        if let Some(release_end) = self.plant.shift.and_then(|sh| {
+            sh.released_from
+                .map(|(t_sync, _)| sh.plan.release_end(t_sync))
+        }) {
+            if t >= release_end - EPS {
+                let mut y = *self.stepper.y();
+                self.plant.complete_shift(t, &mut y);
+                self.stepper.set_state(y);
+            }
+        }
+        if let Some(c) = self.plant.completed.take() {
+            self.out.close(c.record, c.t, c.energy_j);
+            if self.model.lockup.is_some() {
+                // The lock-up schedule counts its delay from the end of the shift.
+                self.lockup.shifted(c.t);
+                self.plant.lockup_ramp = self.lockup.ramp;
+            }
+        }
+        // The tick's decision, then any other tick at the same time.
+        while let Some((t_k, a)) = action {
+            self.apply(t_k, a);
+            action = self.first_action();
+        }
+        if end == StepEnd::ReachedLimit {
+            return Ok(true);
+        }
+        self.samples_at(t);
+        Ok(false)
+    }
+}
+
 fn run<R: Recorder + ?Sized>(
     model: &Model,
     scenario: &Scenario,
@@ -1594,11 +2002,6 @@ fn run<R: Recorder + ?Sized>(
     }
     let n_samples = n_samples_f as usize;
     let cfg = model.config();
-    let tc = cfg.shift.sample_period_s;
-    let td = cfg.driver.sample_period_s;
-    let mut driver = Driver::default();
-    let mut lockup = Lockup::default();
-    let mut driver_k: u64 = 0;
     let adaptive = cfg.solver.is_adaptive();
     let breakpoints: Vec<f64> = scenario
         .breakpoints()
@@ -1625,31 +2028,25 @@ fn run<R: Recorder + ?Sized>(
             .into());
         }
     }
-    let mut gear_hint = 0;
-    let mut prescribed = |t: f64| -> Option<usize> {
-        scenario
-            .gear
-            .as_ref()
-            .map(|g| g.eval(t, false, &mut gear_hint) as usize)
-    };
-    let mut ctrl = match prescribed(0.0) {
+    let ctrl = match scenario.gear.as_ref().map(|g| g.eval(0.0, false, &mut 0)) {
         Some(g0) => ShiftController::new(
             &ShiftParams {
-                initial_gear: g0,
+                initial_gear: g0 as usize,
                 ..cfg.shift.clone()
             },
             gears,
         ),
         None => ShiftController::new(&cfg.shift, gears),
     };
-    let mut plant = Plant {
+    let plant = Plant {
         m: model,
         sc: scenario,
         gear: ctrl.gear(),
         left_at: f64::INFINITY,
         hints: Hints::default(),
         clamp_j: 0.0,
-        command: None,
+        trace,
+        hold: false,
         clutch: ClutchMode::Slipping { direction: 0.0 },
         lockup_ramp: Ramp::OPEN,
         shift: None,
@@ -1659,11 +2056,10 @@ fn run<R: Recorder + ?Sized>(
     // The turbine starts on the initial gear's constraint.
     plant.limit(&mut y0);
     let (ke0, se0) = model.stored_energy(&y0, plant.gear);
-    let mut stepper = Stepper::new(cfg.solver.clone(), 0.0, y0).map_err(|e| e.within("solver"))?;
-    let mut shift_count = 0;
+    let stepper = Stepper::new(cfg.solver.clone(), 0.0, y0).map_err(|e| e.within("solver"))?;
 
     rec.begin(n_samples);
-    let mut out = Tracker {
+    let out = Tracker {
         rec,
         max_speed: f64::NEG_INFINITY,
         max_rpm: f64::NEG_INFINITY,
@@ -1672,223 +2068,66 @@ fn run<R: Recorder + ?Sized>(
         open: [None; OPEN_RECORDS],
         next_id: 0,
     };
-    let eps = 1e-9;
-    let sample_time = |k: usize| k as f64 * sp;
-    let events = model.lockup.is_some() || model.shift_clutches.is_some();
-
-    if let Some(speed) = trace {
-        let cmd = model.drive(&mut driver, &cfg.driver, speed, 0.0, &y0, plant.gear);
-        plant.command = Some(cmd);
-        driver_k = 1;
+    let mut run = Run {
+        model,
+        scenario,
+        plant,
+        stepper,
+        ctrl,
+        lockup: Lockup::default(),
+        chart: Clock {
+            period: cfg.shift.sample_period_s,
+            k: 1,
+        },
+        driver: trace.map(|_| Clock {
+            period: cfg.driver.sample_period_s,
+            k: 0,
+        }),
+        land_on_ticks: !adaptive,
+        out,
+        shift_count: 0,
+        gear_hint: 0,
+        sample_period: sp,
+        n_samples,
+        next_sample: 0,
+    };
+    // t = 0: the driver's first decision, and the chart's first tick enters its defaults.
+    while let Some((t, a)) = run.first_action() {
+        run.apply(t, a);
     }
-    // t = 0: the controller's first tick enters its defaults.
     let mut h0 = 0;
-    ctrl.tick(
+    run.ctrl.tick(
         &cfg.shift,
         scenario.throttle_pct.eval(0.0, false, &mut h0),
         0.0,
     );
-    out.push(&plant.sample(0.0, &y0));
-    let mut next_sample = 1;
-    let mut tick_k: u64 = 1;
+    let s0 = run.plant.sample(0.0, run.stepper.y());
+    run.out.push(&s0);
+    run.next_sample = 1;
     let mut bp_i = 0;
 
     loop {
-        let t_tick = tick_k as f64 * tc;
+        // The segment's end is found anew at every step: an event or a tick may have moved it.
         let t_bp = breakpoints.get(bp_i).copied().unwrap_or(f64::INFINITY);
-        let t_drv = if trace.is_some() {
-            driver_k as f64 * td
-        } else {
-            f64::INFINITY
-        };
-        // The shift clutches' capacity profiles have kinks at the end of the torque phase and
-        // at the forced synchronisation: land on them.
-        let t_kink = match &plant.shift {
-            Some(sh) => match sh.released_from {
-                Some((t_sync, _)) => sh.plan.release_end(t_sync),
-                None => sh
-                    .plan
-                    .kinks()
-                    .into_iter()
-                    .find(|&k| k > stepper.t() + eps)
-                    .unwrap_or(f64::INFINITY),
-            },
-            None => f64::INFINITY,
-        };
-        let seg_end = t_tick.min(t_bp).min(t_drv).min(t_kink).min(duration);
-        plant.left_at = seg_end;
-        loop {
-            if events && plant.orient_clutches(stepper.y()) {
-                stepper.invalidate();
-            }
-            let mut end = stepper.step(&mut plant, seg_end)?;
-            let event = if events {
-                find_event(&mut plant, &mut stepper)
-            } else {
-                None
-            };
-            if event.is_some() {
-                end = StepEnd::Advanced;
-            }
-            let t_new = stepper.t();
-            // Samples inside the step, in the mode it was taken in.
-            while next_sample < n_samples && sample_time(next_sample) < t_new - eps {
-                let ts = sample_time(next_sample);
-                let y = stepper.dense(&mut plant, ts);
-                out.push(&plant.sample(ts, &y));
-                next_sample += 1;
-            }
-            if let Some((t_star, e)) = event {
-                apply_event(&mut plant, &mut stepper, t_star, e);
-            }
-            if let Some(end) = plant.shift.and_then(|sh| {
-                sh.released_from
-                    .map(|(t_sync, _)| sh.plan.release_end(t_sync))
-            }) {
-                if stepper.t() >= end - eps {
-                    let mut y = *stepper.y();
-                    let t = stepper.t();
-                    plant.complete_shift(t, &mut y);
-                    stepper.set_state(y);
-                }
-            }
-            if let Some(c) = plant.completed.take() {
-                out.close(c.record, c.t, c.energy_j);
-                if model.lockup.is_some() {
-                    // The lock-up schedule counts its delay from the end of the shift.
-                    lockup.shifted(c.t);
-                    plant.lockup_ramp = lockup.ramp;
-                }
-            }
-            if end == StepEnd::ReachedLimit {
-                break;
-            }
-            while next_sample < n_samples && sample_time(next_sample) <= t_new + eps {
-                let y = *stepper.y();
-                out.push(&plant.sample(sample_time(next_sample), &y));
-                next_sample += 1;
-            }
+        let seg_end = run.segment_end(t_bp, duration);
+        run.plant.left_at = seg_end;
+        if !run.advance(seg_end)? {
+            continue;
         }
-        plant.left_at = f64::INFINITY;
-        let y = *stepper.y();
-        if let (Some(speed), true) = (trace, (seg_end - t_drv).abs() <= eps) {
-            let cmd = model.drive(&mut driver, &cfg.driver, speed, seg_end, &y, plant.gear);
-            plant.command = Some(cmd);
-            stepper.invalidate();
-            driver_k += 1;
-        }
-        if (seg_end - t_tick).abs() <= eps {
-            let throttle = match plant.command {
-                Some((thr, _)) => thr,
-                None => {
-                    let mut h = plant.hints.throttle;
-                    scenario.throttle_pct.eval(seg_end, false, &mut h)
-                }
-            };
-            let speed = y[idx::W_V] * cfg.vehicle.wheel_radius_m;
-            let desired = match prescribed(seg_end) {
-                Some(g) => g,
-                None => {
-                    ctrl.tick(&cfg.shift, throttle, speed);
-                    ctrl.gear()
-                }
-            };
-            if plant.shift.is_none() && desired != plant.gear {
-                let (from, to) = (plant.gear, desired);
-                shift_count += 1;
-                if model.lockup.is_some() {
-                    lockup.shifted(seg_end);
-                    plant.lockup_ramp = lockup.ramp;
-                    plant.clutch = ClutchMode::Slipping { direction: 0.0 };
-                }
-                let mut event = ShiftEvent {
-                    time_s: seg_end,
-                    duration_s: 0.0,
-                    clutch_energy_j: 0.0,
-                    peak_jerk_mps3: 0.0,
-                    from_gear: from,
-                    to_gear: to,
-                    vehicle_speed_mps: speed,
-                    throttle_pct: throttle,
-                };
-                let mut y = y;
-                let w_o = plant.w_out(&y);
-                match &model.shift_clutches {
-                    Some(p) => {
-                        let carried = plant.sample(seg_end, &y).gear_clutch_nm;
-                        let (r_off, r_on) =
-                            (model.overall_ratio[from - 1], model.overall_ratio[to - 1]);
-                        let record = out.open(event);
-                        plant.shift = Some(ActiveShift {
-                            from,
-                            to,
-                            r_off,
-                            r_on,
-                            plan: ShiftPlan::new(p, seg_end, carried, w_o, r_off, r_on, model.j_in),
-                            off: ClutchMode::Stuck,
-                            on_direction: (y[idx::W_T] - r_on * w_o).signum(),
-                            released_from: None,
-                            loss0: y[idx::E_SHIFT_CLUTCH],
-                            record,
-                        });
-                        if (y[idx::W_T] - r_on * w_o).abs() < 1e-9 {
-                            // Nothing to synchronise (the output stands still).
-                            plant.complete_shift(seg_end, &mut y);
-                            if let Some(c) = plant.completed.take() {
-                                out.close(c.record, c.t, c.energy_j);
-                            }
-                        }
-                    }
-                    None => {
-                        // An instant ratio change: w_g is continuous, the turbine speed jumps,
-                        // and the kinetic energy the turbine side loses,
-                        // J_in (r_old^2 - r_new^2) w_g^2 / 2 (plus any output-side step), is
-                        // what the shift takes away.
-                        let (ke_a, _) = model.stored_energy(&y, from);
-                        plant.gear = to;
-                        plant.limit(&mut y);
-                        let (ke_b, _) = model.stored_energy(&y, to);
-                        plant.shift_j += ke_a - ke_b;
-                        event.clutch_energy_j = ke_a - ke_b;
-                        let id = out.open(event);
-                        out.close(id, seg_end, ke_a - ke_b);
-                    }
-                }
-                stepper.set_state(y);
-            } else if let (Some(lp), None) = (&model.lockup, &plant.shift) {
-                let brake = match plant.command {
-                    Some((_, b)) => b,
-                    None => {
-                        let mut h = plant.hints.brake;
-                        scenario.brake_nm.eval(seg_end, false, &mut h)
-                    }
-                };
-                if lockup.tick(lp, seg_end, plant.gear, speed, throttle, brake) {
-                    plant.lockup_ramp = lockup.ramp;
-                    if !lockup.applied {
-                        plant.clutch = ClutchMode::Slipping { direction: 0.0 };
-                    }
-                    stepper.invalidate();
-                }
-            }
-            tick_k += 1;
-        }
-        if (seg_end - t_bp).abs() <= eps {
+        run.plant.left_at = f64::INFINITY;
+        if (seg_end - t_bp).abs() <= EPS {
             bp_i += 1;
-            stepper.invalidate();
+            run.stepper.invalidate();
         }
-        let y = *stepper.y();
-        while next_sample < n_samples && sample_time(next_sample) <= seg_end + eps {
-            out.push(&plant.sample(sample_time(next_sample), &y));
-            next_sample += 1;
-        }
-        if seg_end >= duration - eps {
+        run.samples_at(seg_end);
+        if seg_end >= duration - EPS {
             break;
         }
     }
-    out.finish(duration);
+    run.out.finish(duration);
 
-    let y = *stepper.y();
+    let y = *run.stepper.y();
+    let plant = &run.plant;
     let (ke1, se1) = model.stored_energy(&y, plant.gear);
     let fuel_energy_j = cfg.engine.fuel.as_ref().map_or(0.0, |f| {
         y[idx::FUEL] / 1000.0 * f.lower_heating_value_mj_per_kg * 1e6
@@ -1917,13 +2156,13 @@ fn run<R: Recorder + ?Sized>(
     Ok(RunResult {
         duration_s: duration,
         final_speed_mps: y[idx::W_V] * cfg.vehicle.wheel_radius_m,
-        max_speed_mps: out.max_speed,
-        max_engine_speed_rpm: out.max_rpm,
+        max_speed_mps: run.out.max_speed,
+        max_engine_speed_rpm: run.out.max_rpm,
         distance_m: y[idx::X],
-        shift_count,
+        shift_count: run.shift_count,
         final_gear: plant.gear,
-        samples: out.count,
-        solver: stepper.stats(),
+        samples: run.out.count,
+        solver: run.stepper.stats(),
         energy,
         trace: None,
         fuel,

@@ -1,12 +1,12 @@
 //! A closed-loop driver that follows a speed trace with throttle and brake.
 //!
-//! The driver is a discrete controller with period `T_d`. At each tick, with the measured speed
-//! `v`, the trace `v_ref(t)` and a look-ahead `t_la`:
+//! The driver is a continuous-time law. With the measured speed `v`, the trace `v_ref(t)`, a
+//! look-ahead `t_la` and the integral `I` of the speed error (a state of the simulation):
 //!
 //! ```text
 //! e      = v_ref(t) - v                                    speed error
 //! a_ff   = (v_ref(t + t_la) - v_ref(t)) / t_la             feed-forward acceleration (look-ahead)
-//! a_des  = a_ff + e / tau_p + I / (tau_p tau_i)            PI on the speed error, I = sum e T_d
+//! a_des  = a_ff + e / tau_p + I / (tau_p tau_i)            PI on the speed error, dI/dt = e
 //! F_dem  = m_eff a_des + F_road(v) + F_grade               feed-forward from inertia and road load
 //! T_dem  = F_dem r_w                                       wheel torque demand
 //! ```
@@ -17,12 +17,14 @@
 //! engine-map inverse of `T_dem / (TR(SR) i_S)` at the current engine speed (a quasi-static
 //! inversion of engine and converter; the integral action removes what it misses); below it, the
 //! throttle is closed and the brake supplies `T_coast - T_dem`. Both commands are continuous
-//! functions of the demand, so the hand-over is smooth.
+//! functions of the state, so the hand-over is smooth and the integrator's steps are not cut.
 //!
-//! Anti-windup: the integral stops integrating while the throttle is wide open and the car is
-//! too slow, or while the brake is at its limit and the car too fast, and it is bounded so that
-//! its contribution never exceeds `max_integral_accel_mps2`. At standstill with `v_ref = 0` the
-//! driver holds the car with `hold_brake_nm` and resets the integral.
+//! Anti-windup: `dI/dt = 0` while the throttle is wide open and the car is too slow, while the
+//! brake is at its limit and the car too fast, and at the bound `|I| <= max_integral_accel_mps2
+//! tau_p tau_i` in the direction that would pass it. At standstill (`v_ref(t) <= v_rest`,
+//! `v_ref(t + t_la) <= v_rest` and `|v| <= 0.5 m/s`) the driver holds the car with
+//! `hold_brake_nm` and the integral is reset to zero; that decision is discrete, taken every
+//! `T_d` seconds (`t = k T_d`), and held in between.
 
 use serde::{Deserialize, Serialize};
 
@@ -32,7 +34,7 @@ use crate::error::{non_negative, positive, ParamError};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DriverParams {
-    /// Controller period `T_d`, s.
+    /// Period `T_d` of the standstill decision, s.
     pub sample_period_s: f64,
     /// Look-ahead `t_la` for the feed-forward acceleration, s.
     pub look_ahead_s: f64,
@@ -101,14 +103,6 @@ pub struct DriverView {
     pub coast_wheel_torque_nm: f64,
 }
 
-/// The driver's state: the integral of the speed error.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Driver {
-    integral: f64,
-    last_throttle: f64,
-    last_brake: f64,
-}
-
 /// A command: throttle and brake.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Command {
@@ -122,63 +116,59 @@ pub struct Command {
     pub drive: bool,
 }
 
-impl Driver {
-    /// One tick: the wheel-torque demand and its split. `invert` maps a demanded engine torque
-    /// to a throttle in 0..100 at the current engine speed.
-    pub fn tick(
-        &mut self,
-        p: &DriverParams,
-        v: &DriverView,
-        invert: impl Fn(f64) -> f64,
-    ) -> Command {
-        let e = v.target_mps - v.speed_mps;
-        if v.target_mps <= p.standstill_speed_mps
-            && v.target_ahead_mps <= p.standstill_speed_mps
-            && v.speed_mps.abs() <= 0.5
-        {
-            self.integral = 0.0;
-            self.last_throttle = 0.0;
-            self.last_brake = p.hold_brake_nm;
-            return Command {
-                throttle_pct: 0.0,
-                brake_nm: p.hold_brake_nm,
-                engine_torque_nm: 0.0,
-                drive: false,
-            };
-        }
-        // Anti-windup: conditional integration.
-        let saturated_up = self.last_throttle >= 100.0 && e > 0.0;
-        let saturated_down = self.last_brake >= p.max_brake_nm && e < 0.0;
-        if !(saturated_up || saturated_down) {
-            self.integral += e * p.sample_period_s;
-        }
-        let bound = p.max_integral_accel_mps2 * p.proportional_time_s * p.integral_time_s;
-        self.integral = self.integral.clamp(-bound, bound);
-        let a_ff = (v.target_ahead_mps - v.target_mps) / p.look_ahead_s;
-        let a_des = a_ff
-            + e / p.proportional_time_s
-            + self.integral / (p.proportional_time_s * p.integral_time_s);
-        let t_dem = (v.effective_mass_kg * a_des + v.road_force_n) * v.wheel_radius_m;
-        let cmd = if t_dem >= v.coast_wheel_torque_nm && v.torque_gain > 0.0 {
-            let te = t_dem / v.torque_gain;
-            Command {
-                throttle_pct: invert(te).clamp(0.0, 100.0),
-                brake_nm: 0.0,
-                engine_torque_nm: te,
-                drive: true,
-            }
-        } else {
-            Command {
-                throttle_pct: 0.0,
-                brake_nm: (v.coast_wheel_torque_nm - t_dem).clamp(0.0, p.max_brake_nm),
-                engine_torque_nm: 0.0,
-                drive: false,
-            }
-        };
-        self.last_throttle = cmd.throttle_pct;
-        self.last_brake = cmd.brake_nm;
-        cmd
+/// The standstill condition: the trace now and ahead and the speed all at rest.
+pub fn at_rest(p: &DriverParams, target_mps: f64, target_ahead_mps: f64, speed_mps: f64) -> bool {
+    target_mps <= p.standstill_speed_mps
+        && target_ahead_mps <= p.standstill_speed_mps
+        && speed_mps.abs() <= 0.5
+}
+
+/// The command while holding the car at rest.
+pub fn hold(p: &DriverParams) -> Command {
+    Command {
+        throttle_pct: 0.0,
+        brake_nm: p.hold_brake_nm,
+        engine_torque_nm: 0.0,
+        drive: false,
     }
+}
+
+/// The law: the command for the integral state `integral` (m) and `dI/dt` with anti-windup.
+/// `invert` maps a demanded engine torque to a throttle in 0..100 at the current engine speed.
+pub fn law(
+    p: &DriverParams,
+    v: &DriverView,
+    integral: f64,
+    mut invert: impl FnMut(f64) -> f64,
+) -> (Command, f64) {
+    let e = v.target_mps - v.speed_mps;
+    let bound = p.max_integral_accel_mps2 * p.proportional_time_s * p.integral_time_s;
+    let integral = integral.clamp(-bound, bound);
+    let a_ff = (v.target_ahead_mps - v.target_mps) / p.look_ahead_s;
+    let a_des =
+        a_ff + e / p.proportional_time_s + integral / (p.proportional_time_s * p.integral_time_s);
+    let t_dem = (v.effective_mass_kg * a_des + v.road_force_n) * v.wheel_radius_m;
+    let cmd = if t_dem >= v.coast_wheel_torque_nm && v.torque_gain > 0.0 {
+        let te = t_dem / v.torque_gain;
+        Command {
+            throttle_pct: invert(te).clamp(0.0, 100.0),
+            brake_nm: 0.0,
+            engine_torque_nm: te,
+            drive: true,
+        }
+    } else {
+        Command {
+            throttle_pct: 0.0,
+            brake_nm: (v.coast_wheel_torque_nm - t_dem).clamp(0.0, p.max_brake_nm),
+            engine_torque_nm: 0.0,
+            drive: false,
+        }
+    };
+    let frozen = (cmd.throttle_pct >= 100.0 && e > 0.0)
+        || (cmd.brake_nm >= p.max_brake_nm && e < 0.0)
+        || (integral >= bound && e > 0.0)
+        || (integral <= -bound && e < 0.0);
+    (cmd, if frozen { 0.0 } else { e })
 }
 
 #[cfg(test)]
@@ -201,10 +191,10 @@ mod tests {
     #[test]
     fn steady_cruise_asks_for_road_load_through_the_throttle() {
         let p = DriverParams::default();
-        let mut d = Driver::default();
-        let c = d.tick(&p, &view(20.0, 20.0), |te| te); // identity "map": throttle = torque
+        let (c, di) = law(&p, &view(20.0, 20.0), 0.0, |te| te); // identity "map"
         assert!(c.drive && c.brake_nm == 0.0);
         assert!((c.engine_torque_nm - 300.0 * 0.3 / 10.0).abs() < 1e-9);
+        assert_eq!(di, 0.0);
     }
 
     #[test]
@@ -213,9 +203,10 @@ mod tests {
         let mut prev: Option<Command> = None;
         // Sweep the error: throttle falls to zero exactly where the brake starts.
         for k in 0..2000 {
-            let mut d = Driver::default();
             let speed = 20.0 + k as f64 * 0.001;
-            let c = d.tick(&p, &view(20.0, speed), |te| (te * 2.0).clamp(0.0, 100.0));
+            let (c, _) = law(&p, &view(20.0, speed), 0.0, |te| {
+                (te * 2.0).clamp(0.0, 100.0)
+            });
             if let Some(q) = prev {
                 assert!((c.throttle_pct - q.throttle_pct).abs() < 2.0);
                 assert!((c.brake_nm - q.brake_nm).abs() < 50.0);
@@ -227,22 +218,23 @@ mod tests {
     }
 
     #[test]
-    fn holds_the_car_at_rest_and_resets() {
+    fn holds_the_car_at_rest() {
         let p = DriverParams::default();
-        let mut d = Driver::default();
-        d.tick(&p, &view(5.0, 0.0), |te| te);
-        let c = d.tick(&p, &view(0.0, 0.0), |te| te);
-        assert_eq!(c.brake_nm, p.hold_brake_nm);
-        assert_eq!(d.integral, 0.0);
+        assert!(!at_rest(&p, 5.0, 5.0, 0.0));
+        assert!(!at_rest(&p, 0.0, 0.0, 1.0));
+        assert!(at_rest(&p, 0.0, 0.0, 0.0));
+        assert_eq!(hold(&p).brake_nm, p.hold_brake_nm);
     }
 
     #[test]
-    fn integral_does_not_wind_up_at_full_throttle() {
+    fn integral_does_not_wind_up() {
         let p = DriverParams::default();
-        let mut d = Driver::default();
-        for _ in 0..1000 {
-            d.tick(&p, &view(40.0, 10.0), |_| 100.0);
-        }
-        assert!(d.integral.abs() < 1.0, "{}", d.integral);
+        // Wide open and too slow: frozen.
+        assert_eq!(law(&p, &view(40.0, 10.0), 0.0, |_| 100.0).1, 0.0);
+        // Not saturated: integrates the error, until the bound.
+        assert_eq!(law(&p, &view(40.0, 10.0), 0.0, |_| 50.0).1, 30.0);
+        let bound = p.max_integral_accel_mps2 * p.proportional_time_s * p.integral_time_s;
+        assert_eq!(law(&p, &view(40.0, 10.0), bound, |_| 50.0).1, 0.0);
+        assert_eq!(law(&p, &view(39.0, 40.0), bound, |_| 50.0).1, -1.0);
     }
 }

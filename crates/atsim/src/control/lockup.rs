@@ -159,11 +159,28 @@ impl Lockup {
         throttle_pct: f64,
         brake_nm: f64,
     ) -> bool {
+        self.tick_with(p, t, gear, speed_mps, || (throttle_pct, brake_nm))
+    }
+
+    /// [`Lockup::tick`] with the throttle and brake asked for only when the decision needs them
+    /// (below `min_gear` or the release speed the clutch is released whatever they are).
+    pub fn tick_with(
+        &mut self,
+        p: &LockupParams,
+        t: f64,
+        gear: usize,
+        speed_mps: f64,
+        inputs: impl FnOnce() -> (f64, f64),
+    ) -> bool {
         let g = gear - 1;
-        let release = gear < p.min_gear
-            || speed_mps < p.release_speed_mps[g]
-            || throttle_pct > p.max_throttle_pct
-            || brake_nm > p.release_brake_nm;
+        let released = gear < p.min_gear || speed_mps < p.release_speed_mps[g];
+        if released && !self.applied {
+            return false;
+        }
+        let release = released || {
+            let (throttle_pct, brake_nm) = inputs();
+            throttle_pct > p.max_throttle_pct || brake_nm > p.release_brake_nm
+        };
         let apply = !release
             && speed_mps > p.engage_speed_mps[g]
             && t - self.last_shift_s >= p.shift_delay_s;

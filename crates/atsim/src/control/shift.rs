@@ -204,6 +204,9 @@ pub struct ShiftController {
     /// Ticks since the last shift and its direction (+1 up, -1 down, 0 none yet).
     since_shift: u64,
     last_step: i32,
+    /// Per gear, the range of each threshold over 0..100 % throttle:
+    /// `(up_min, up_max, down_min, down_max)`, m/s.
+    bounds: Vec<[f64; 4]>,
 }
 
 /// Linear interpolation over throttle in column `col` of a row-major table.
@@ -224,6 +227,20 @@ fn column_lookup(thr: &[f64], rows: &[Vec<f64>], col: usize, u: f64, hint: &mut 
     rows[i][col] + lambda * (rows[i + 1][col] - rows[i][col])
 }
 
+/// Smallest and largest value of column `col` over throttle 0..100 % (piecewise linear: the
+/// extremes are at the breakpoints inside or at the ends).
+fn column_range(thr: &[f64], rows: &[Vec<f64>], col: usize) -> (f64, f64) {
+    let mut h = 0;
+    thr.iter()
+        .copied()
+        .filter(|u| (0.0..=100.0).contains(u))
+        .chain([0.0, 100.0])
+        .map(|u| column_lookup(thr, rows, col, u, &mut h))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+            (lo.min(x), hi.max(x))
+        })
+}
+
 impl ShiftController {
     /// A controller in its initial gear, before the first tick.
     pub fn new(p: &ShiftParams, gears: usize) -> Self {
@@ -236,6 +253,15 @@ impl ShiftController {
             hint_down: 0,
             since_shift: 0,
             last_step: 0,
+            bounds: (0..gears)
+                .map(|c| {
+                    let (up_min, up_max) =
+                        column_range(&p.upshift_throttle_pct, &p.upshift_speed_mps, c);
+                    let (down_min, down_max) =
+                        column_range(&p.downshift_throttle_pct, &p.downshift_speed_mps, c);
+                    [up_min, up_max, down_min, down_max]
+                })
+                .collect(),
         }
     }
 
@@ -276,11 +302,35 @@ impl ShiftController {
         throttle_pct: f64,
         speed_mps: f64,
     ) -> Option<(usize, usize)> {
+        self.tick_with(p, speed_mps, || throttle_pct)
+    }
+
+    /// [`ShiftController::tick`] with the throttle (in 0..100 %) asked for only when the
+    /// decision depends on it: when the speed is beyond the threshold's whole range over
+    /// throttle, the range's end decides the same comparisons.
+    pub fn tick_with(
+        &mut self,
+        p: &ShiftParams,
+        speed_mps: f64,
+        throttle_pct: impl FnOnce() -> f64,
+    ) -> Option<(usize, usize)> {
         if !self.started {
             self.started = true;
             return None;
         }
-        let (up, down) = self.thresholds(p, throttle_pct);
+        let [up_min, up_max, down_min, down_max] = self.bounds[self.gear - 1];
+        let v = speed_mps;
+        let decided = match self.selection {
+            Selection::Steady => (v <= up_min && v >= down_max).then_some((up_min, down_max)),
+            Selection::Upshifting(_) => (v >= up_max || v < up_min)
+                .then_some((if v >= up_max { up_max } else { up_min }, 0.0)),
+            Selection::Downshifting(_) => (v <= down_min || v > down_max)
+                .then_some((0.0, if v <= down_min { down_min } else { down_max })),
+        };
+        let (up, down) = match decided {
+            Some(th) => th,
+            None => self.thresholds(p, throttle_pct()),
+        };
         let mut step: i32 = 0;
         self.selection = match self.selection {
             Selection::Steady => {

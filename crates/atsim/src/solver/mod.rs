@@ -345,6 +345,11 @@ pub struct Stepper<const N: usize> {
     t_prev: f64,
     h_prev: f64,
     y_prev: [f64; N],
+    /// State at the end of the last step (`t_prev + h_prev`): the continuous extension's end,
+    /// kept when the step is cut short or the state is changed afterwards.
+    y_end: [f64; N],
+    /// `(t, y)` is still the last step's end, untouched.
+    at_end: bool,
     /// Propagated state of the last attempt before the limit was applied.
     y_raw: [f64; N],
     h: f64,
@@ -448,6 +453,8 @@ impl<const N: usize> Stepper<N> {
             t_prev: t0,
             h_prev: 0.0,
             y_prev: y0,
+            y_end: y0,
+            at_end: false,
             y_raw: y0,
             h,
             err_old: 1e-4,
@@ -484,6 +491,8 @@ impl<const N: usize> Stepper<N> {
 
     /// Cuts the last step short at `t` (inside it), e.g. at a located state event: the state
     /// becomes the continuous extension's value there and cached derivatives are forgotten.
+    /// The continuous extension stays that of the whole step, so [`Stepper::dense`] still
+    /// serves times before `t`.
     pub fn truncate<S: OdeSystem<N>>(&mut self, sys: &mut S, t: f64) {
         if t >= self.t || self.h_prev == 0.0 {
             return;
@@ -504,12 +513,12 @@ impl<const N: usize> Stepper<N> {
         self.invalidate();
     }
 
-    /// Forgets cached derivatives: call when the system changed discretely (an event).
+    /// Forgets cached derivatives: call when the system changed discretely (an event). The
+    /// last step's continuous extension is kept for times before the present.
     pub fn invalidate(&mut self) {
         self.k1_valid = false;
         self.fsal = false;
-        self.k7_valid = false;
-        self.h_prev = 0.0;
+        self.at_end = false;
         self.jac_valid = false;
         self.jac_fresh = false;
     }
@@ -587,6 +596,8 @@ impl<const N: usize> Stepper<N> {
         self.t_prev = self.t;
         self.h_prev = h;
         self.y = y1;
+        self.y_end = y1;
+        self.at_end = true;
         self.t = t_new;
         self.stats.steps += 1;
         Ok(())
@@ -881,6 +892,11 @@ impl<const N: usize> Stepper<N> {
                 self.k7_valid = false;
                 self.jac_fresh = false;
                 let next = (h.max(h_try) / fac).min(max_step_s);
+                if next < 1.2 * h_try && next < max_step_s {
+                    // The step cannot grow: an old Jacobian may be what holds it back (a
+                    // W-method keeps its order with any J, not its stability), so form it anew.
+                    self.jac_valid = false;
+                }
                 return self.accept_adaptive(sys, err, next, h_try, landing, t_limit, y1);
             }
             self.stats.rejected += 1;
@@ -902,6 +918,20 @@ impl<const N: usize> Stepper<N> {
         }
     }
 
+    /// Makes `k[6]` the derivative at the last step's end (fixed-step mode computes it only
+    /// when an output needs it; `k[0..6]` still belong to the last step).
+    fn ensure_end_derivative<S: OdeSystem<N>>(&mut self, sys: &mut S) {
+        if !self.k7_valid {
+            let mut k6 = [0.0; N];
+            sys.rhs(self.t_prev + self.h_prev, &self.y_end, &mut k6);
+            self.stats.rhs_evals += 1;
+            self.k[6] = k6;
+            self.k7_valid = true;
+            // The next step starts from it only if nothing changed since.
+            self.fsal = self.at_end;
+        }
+    }
+
     /// The state at `t` inside the last step (`t_prev <= t <= t`), by the continuous extension.
     pub fn dense<S: OdeSystem<N>>(&mut self, sys: &mut S, t: f64) -> [f64; N] {
         if self.h_prev == 0.0 || t >= self.t {
@@ -911,22 +941,13 @@ impl<const N: usize> Stepper<N> {
         if let SolverConfig::Rosenbrock { .. } = self.cfg {
             return self.dense_hermite(sys, t);
         }
-        if !self.k7_valid {
-            // Fixed-step mode: the last stage is computed only when an output needs it; k[0..6]
-            // still belong to the last step (an invalidation would have cleared h_prev).
-            let mut k6 = [0.0; N];
-            sys.rhs(self.t, &self.y, &mut k6);
-            self.stats.rhs_evals += 1;
-            self.k[6] = k6;
-            self.k7_valid = true;
-            self.fsal = true;
-        }
+        self.ensure_end_derivative(sys);
         let th = ((t - self.t_prev) / h).clamp(0.0, 1.0);
         let th1 = 1.0 - th;
         let mut out = [0.0; N];
         for n in 0..N {
             let y0 = self.y_prev[n];
-            let r2 = self.y[n] - y0;
+            let r2 = self.y_end[n] - y0;
             let r3 = h * self.k[0][n] - r2;
             let r4 = r2 - h * self.k[6][n] - r3;
             let mut acc = 0.0;
@@ -944,29 +965,49 @@ impl<const N: usize> Stepper<N> {
     /// (third order, like the method); `f1 = f(t, y)` is evaluated on first use and serves as
     /// the next step's first stage.
     fn dense_hermite<S: OdeSystem<N>>(&mut self, sys: &mut S, t: f64) -> [f64; N] {
-        let h = self.h_prev;
-        if !self.k7_valid {
-            let mut k6 = [0.0; N];
-            sys.rhs(self.t, &self.y, &mut k6);
-            self.stats.rhs_evals += 1;
-            self.k[6] = k6;
-            self.k7_valid = true;
-            self.fsal = true;
-        }
-        let th = ((t - self.t_prev) / h).clamp(0.0, 1.0);
+        self.ensure_end_derivative(sys);
         let mut out = [0.0; N];
         for n in 0..N {
-            let y0 = self.y_prev[n];
-            let dy = self.y[n] - y0;
-            out[n] = y0
-                + th * dy
-                + th * (th - 1.0)
-                    * ((1.0 - 2.0 * th) * dy
-                        + (th - 1.0) * h * self.k[0][n]
-                        + th * h * self.k[6][n]);
+            out[n] = self.hermite(t, n);
         }
         sys.limit(&mut out);
         out
+    }
+
+    /// Component `n` of the Rosenbrock interpolant at `t` (the end derivative must be valid).
+    #[inline]
+    fn hermite(&self, t: f64, n: usize) -> f64 {
+        let h = self.h_prev;
+        let th = ((t - self.t_prev) / h).clamp(0.0, 1.0);
+        let y0 = self.y_prev[n];
+        let dy = self.y_end[n] - y0;
+        y0 + th * dy
+            + th * (th - 1.0)
+                * ((1.0 - 2.0 * th) * dy + (th - 1.0) * h * self.k[0][n] + th * h * self.k[6][n])
+    }
+
+    /// One component of [`Stepper::dense`], without [`OdeSystem::limit`] (for a state the limit
+    /// does not touch): cheaper when only it is needed.
+    pub fn dense_one<S: OdeSystem<N>>(&mut self, sys: &mut S, t: f64, n: usize) -> f64 {
+        if self.h_prev == 0.0 || t >= self.t {
+            return self.y[n];
+        }
+        self.ensure_end_derivative(sys);
+        if let SolverConfig::Rosenbrock { .. } = self.cfg {
+            return self.hermite(t, n);
+        }
+        let h = self.h_prev;
+        let th = ((t - self.t_prev) / h).clamp(0.0, 1.0);
+        let th1 = 1.0 - th;
+        let y0 = self.y_prev[n];
+        let r2 = self.y_end[n] - y0;
+        let r3 = h * self.k[0][n] - r2;
+        let r4 = r2 - h * self.k[6][n] - r3;
+        let mut acc = 0.0;
+        for (j, dj) in DENSE.iter().enumerate() {
+            acc += dj * self.k[j][n];
+        }
+        y0 + th * (r2 + th1 * (r3 + th * (r4 + h * th1 * acc)))
     }
 }
 
