@@ -36,12 +36,16 @@
 //! clutch's break-away and the on-coming clutch's synchronisation are state events located
 //! inside the step (bisection on the continuous extension).
 //!
-//! The loop: the shift controller ticks every `T_c` seconds (`t = k T_c`); the integrator lands
-//! exactly on every tick, on every input jump (and, when adaptive, every input kink) and on the
-//! end. A gear change starts at the tick that decides it: instantly (the benchmark) or as a
-//! clutch-to-clutch shift that ends when the on-coming clutch sticks. Output samples at
-//! `t = k * sample_period` are taken from the step that contains them (the continuous
-//! extension between steps); a sample on a tick is taken after the tick. Samples go to a
+//! The loop (`Run`): the shift controller and the lock-up schedule tick every `T_c` seconds
+//! (`t = k T_c`), the cycle driver's standstill decision every `T_d`. The integrator lands
+//! exactly on every input jump (and, when adaptive, every input kink) and on the end. After each
+//! accepted step the ticks inside it are evaluated on its continuous extension; a tick whose
+//! decision changes nothing costs no stop, and the step is cut at the first one that does
+//! (with a fixed-step method the steps land on every tick instead). A gear change starts at the
+//! tick that decides it: instantly (the benchmark) or as a clutch-to-clutch shift that ends when
+//! the on-coming clutch sticks. Output samples at `t = k * sample_period` are taken from the
+//! step that contains them (the continuous extension between steps); a sample on a tick is taken
+//! after the tick. Samples go to a
 //! [`Recorder`]; the loop itself owns no I/O and allocates nothing per step.
 
 use crate::analysis::EnergyAudit;
@@ -1386,6 +1390,9 @@ impl<R: Recorder + ?Sized> Tracker<'_, R> {
 
     /// Sends the records whose jerk window has passed at `t`, oldest first.
     fn flush(&mut self, t: f64) {
+        if self.open.iter().all(Option::is_none) {
+            return;
+        }
         loop {
             let oldest = self
                 .open
@@ -1464,6 +1471,8 @@ pub fn simulate_cycle_with_gears<R: Recorder + ?Sized>(
         inner: rec,
         speed: &speed,
         hint: 0,
+        band_hints: [0; 3],
+        band_start: 0,
         sq_sum: 0.0,
         n: 0,
         max_dev: 0.0,
@@ -1533,6 +1542,9 @@ struct TraceRecorder<'a, R: Recorder + ?Sized> {
     inner: &'a mut R,
     speed: &'a Signal,
     hint: usize,
+    /// Hints of the band's window `(t - 1, t, t + 1)` and its first point after `t - 1`.
+    band_hints: [usize; 3],
+    band_start: usize,
     sq_sum: f64,
     n: usize,
     max_dev: f64,
@@ -1548,19 +1560,24 @@ struct TraceRecorder<'a, R: Recorder + ?Sized> {
 }
 
 impl<R: Recorder + ?Sized> TraceRecorder<'_, R> {
-    /// The EPA band at `t`: the trace's extremes over `[t - 1, t + 1]`, widened by 2 mph.
+    /// The EPA band at `t`: the trace's extremes over `[t - 1, t + 1]`, widened by 2 mph
+    /// (samples come in time order: the window's hints only move forward).
     fn band(&mut self, t: f64) -> (f64, f64) {
         let mut lo = f64::INFINITY;
         let mut hi = f64::NEG_INFINITY;
-        let mut h = self.hint;
-        for tt in [t - 1.0, t, t + 1.0] {
-            let v = self.speed.eval(tt, false, &mut h);
+        for (tt, h) in [t - 1.0, t, t + 1.0].into_iter().zip(&mut self.band_hints) {
+            let v = self.speed.eval(tt, false, h);
             lo = lo.min(v);
             hi = hi.max(v);
         }
         let pts = &self.speed.points;
-        let start = pts.partition_point(|p| p[0] <= t - 1.0);
-        for p in pts[start..].iter().take_while(|p| p[0] < t + 1.0) {
+        if self.band_start > 0 && pts[self.band_start - 1][0] > t - 1.0 {
+            self.band_start = 0;
+        }
+        while self.band_start < pts.len() && pts[self.band_start][0] <= t - 1.0 {
+            self.band_start += 1;
+        }
+        for p in pts[self.band_start..].iter().take_while(|p| p[0] < t + 1.0) {
             lo = lo.min(p[1]);
             hi = hi.max(p[1]);
         }

@@ -19,9 +19,10 @@
 //!   forward-difference Jacobian over the first [`OdeSystem::FEEDBACK`] states only (the
 //!   quadratures' columns are zero, so only the leading `FEEDBACK` x `FEEDBACK` block of `W` is
 //!   factorised and the quadratures' rows are explicit), together with a forward-difference
-//!   `df/dt`. Being a W-method, it keeps its order with an old Jacobian: `J` is formed after
-//!   [`Stepper::invalidate`] (events, controller ticks) and after a rejection with an old `J`,
-//!   and reused otherwise; `W` is refactorised every attempt. Error control as for the adaptive
+//!   `df/dt`. Being a W-method, it keeps its order with an old Jacobian, but not its stability:
+//!   `J` is formed after [`Stepper::invalidate`] (events, controller decisions), after a
+//!   rejection with an old `J` and after an accepted step that cannot grow, and reused
+//!   otherwise; `W` is refactorised every attempt. Error control as for the adaptive
 //!   Dormand-Prince (same scaled RMS norm) with a PI controller for the order-2 estimate (`h
 //!   err^(-0.7/3) err_prev^(0.4/3)`, safety 0.9). Dense output is the cubic Hermite
 //!   interpolant of the step's end states and derivatives (third order, like the method).
@@ -29,9 +30,11 @@
 //!   `FEEDBACK + 1` per Jacobian.
 //!
 //! [`Stepper::step`] advances by one accepted step but never past the limit it is given, and says
-//! whether it landed on it ([`StepEnd`]): the caller lands exactly on controller ticks and input
-//! breakpoints by passing them as limits. [`Stepper::dense`] evaluates Hairer's fourth-order
-//! continuous extension inside the last step, for output samples between steps.
+//! whether it landed on it ([`StepEnd`]): the caller lands exactly on input breakpoints by
+//! passing them as limits. [`Stepper::dense`] evaluates Hairer's fourth-order continuous
+//! extension inside the last step, for output samples and controller ticks between steps;
+//! [`Stepper::truncate`] cuts the step at a located event or a deciding tick and keeps the
+//! extension for the times before it.
 //!
 //! A system may limit its states (a limited integrator): [`OdeSystem::limit`] is applied to every
 //! stage state and to the state after every step.
