@@ -1,0 +1,599 @@
+//! The simulation loop: the plant's equations, the controller ticks, events and recording.
+//!
+//! States (`[f64; NX]`, SI):
+//!
+//! ```text
+//! 0 w_e   engine + pump speed              7 W_e   engine work
+//! 1 w_g   gearbox output (wheel side)      8 W_tc  converter loss
+//! 2 w_v   wheel speed                      9 W_d   damping loss
+//! 3 phi   driveline twist                 10 W_r   road-load work
+//! 4 w_t   turbine speed                   11 W_br  brake work
+//! 5 I     driver's error integral, m      12 W_lim limiter work
+//! 6 x     distance                        13 m_f   fuel burnt, g
+//!                                         14 W_cl  lock-up clutch loss
+//!                                         15 W_sc  shift clutch loss
+//! ```
+//!
+//! Equations (see the component modules for each term). Four bodies: engine and pump `J_e`,
+//! turbine `J_in`, gearbox output `J_out` (wheel side; with `J_out + J_in r^2 = J_g`) and the
+//! wheels and body `J_v`, joined by the converter (torques `T_b`, `T_t`), the lock-up clutch
+//! (torque `T_c`), the shift clutches (torques `tau_k` over ratios `r_k`, see
+//! [`shift_clutch`](crate::powertrain::shift_clutch)) and the driveline:
+//!
+//! ```text
+//! J_e   dw_e/dt = T_e - T_b - T_c                 (limited to the engine-speed range)
+//! J_in  dw_t/dt = T_t + T_c - sum_k tau_k
+//! J_out dw_g/dt = sum_k r_k tau_k - T_x
+//! J_v   dw_v/dt = T_x - T_f - (F_a + F_g) r_w,   T_x = k_d phi + c_d (w_g - w_v), dphi/dt = w_g - w_v
+//! rigid driveline: w_g = w_v, one body J_out + J_v
+//! dx/dt = w_v r_w;   T_f: friction torque of rolling resistance and brake (vehicle module)
+//! ```
+//!
+//! A stuck clutch joins the bodies on its two sides into one (their speeds in the clutch's
+//! ratio); its torque is then the one that keeps them together, found from the joined body's
+//! acceleration. In gear the gear's clutch is stuck (`w_t = r w_g`); a slipping clutch
+//! transmits its capacity in the direction of its slip. Stick-slip changes, the off-going
+//! clutch's break-away and the on-coming clutch's synchronisation are state events located
+//! inside the step (bisection on the continuous extension).
+//!
+//! The loop (`Run`): the shift controller and the lock-up schedule tick every `T_c` seconds
+//! (`t = k T_c`), the cycle driver's standstill decision every `T_d`. The integrator lands
+//! exactly on every input jump (and, when adaptive, every input kink) and on the end. After each
+//! accepted step the ticks inside it are evaluated on its continuous extension; a tick whose
+//! decision changes nothing costs no stop, and the step is cut at the first one that does
+//! (with a fixed-step method the steps land on every tick instead). A gear change starts at the
+//! tick that decides it: instantly (the benchmark) or as a clutch-to-clutch shift that ends when
+//! the on-coming clutch sticks. Output samples at `t = k * sample_period` are taken from the
+//! step that contains them (the continuous extension between steps); a sample on a tick is taken
+//! after the tick. Samples go to a
+//! [`Recorder`]; the loop itself owns no I/O and allocates nothing per step.
+
+use crate::analysis::EnergyAudit;
+use crate::config::VehicleConfig;
+use crate::control::driver::{self, DriverParams, DriverView};
+use crate::control::lockup::{Lockup, LockupParams, Ramp};
+use crate::control::shift::{ShiftController, ShiftParams};
+use crate::error::ParamError;
+use crate::powertrain::clutch::{slipping_torque, ClutchMode};
+use crate::powertrain::driveline::Driveline;
+use crate::powertrain::engine::Engine;
+use crate::powertrain::shift_clutch::{ShiftClutchParams, ShiftPlan};
+use crate::powertrain::torque_converter::{ConverterHints, ConverterTorques, TorqueConverter};
+use crate::scenario::cycle::Cycle;
+use crate::scenario::{Interpolation, Scenario, Signal};
+use crate::solver::{OdeSystem, SolverError, SolverStats, StepEnd, Stepper};
+use crate::table::Hint2d;
+use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
+use crate::vehicle::Vehicle;
+
+/// Number of integrated states.
+pub const NX: usize = 16;
+
+/// State indices.
+pub mod idx {
+    /// Engine speed, rad/s.
+    pub const W_E: usize = 0;
+    /// Gearbox output speed (wheel side), rad/s.
+    pub const W_G: usize = 1;
+    /// Wheel speed, rad/s.
+    pub const W_V: usize = 2;
+    /// Driveline twist, rad.
+    pub const PHI: usize = 3;
+    /// Turbine speed, rad/s.
+    pub const W_T: usize = 4;
+    /// The driver's integral of the speed error, m (drive-cycle runs; 0 otherwise).
+    pub const DRIVER_I: usize = 5;
+    /// Distance, m.
+    pub const X: usize = 6;
+    /// Engine work, J.
+    pub const E_ENGINE: usize = 7;
+    /// Converter loss, J.
+    pub const E_CONVERTER: usize = 8;
+    /// Damping loss, J.
+    pub const E_DAMPING: usize = 9;
+    /// Road-load work, J.
+    pub const E_ROAD: usize = 10;
+    /// Brake work, J.
+    pub const E_BRAKE: usize = 11;
+    /// Limiter work, J.
+    pub const E_LIMITER: usize = 12;
+    /// Fuel burnt, g.
+    pub const FUEL: usize = 13;
+    /// Lock-up clutch loss, J.
+    pub const E_CLUTCH: usize = 14;
+    /// Shift clutch loss, J.
+    pub const E_SHIFT_CLUTCH: usize = 15;
+}
+
+/// A validated car with its derived constants, shareable between threads.
+#[derive(Debug, Clone)]
+pub struct Model {
+    config: VehicleConfig,
+    engine: Engine,
+    converter: TorqueConverter,
+    vehicle: Vehicle,
+    /// `i_S` per gear.
+    overall_ratio: Vec<f64>,
+    /// `J_g` per gear.
+    gearbox_inertia: Vec<f64>,
+    /// `(k_d, c_d)` when compliant.
+    compliance: Option<(f64, f64)>,
+    /// `1 / J_e`.
+    inv_engine_inertia: f64,
+    /// Lock-up clutch and schedule.
+    lockup: Option<LockupParams>,
+    /// Turbine-side inertia `J_in`.
+    j_in: f64,
+    /// Output-side inertia `J_out` per gear (wheel side).
+    j_out: Vec<f64>,
+    /// Clutch-to-clutch shifts.
+    shift_clutches: Option<ShiftClutchParams>,
+    /// In gear: the inertia of the body holding the output, `J_in r^2 + J_out` (+ `J_v` when
+    /// rigid), and its inverse, per gear.
+    in_gear_inertia: Vec<(f64, f64)>,
+}
+
+impl Model {
+    /// Validates the configuration and derives the constants.
+    pub fn new(config: VehicleConfig) -> Result<Self, ParamError> {
+        config.validate()?;
+        let g = &config.gearbox;
+        let n = g.gear_count();
+        let compliance = match config.driveline {
+            Driveline::Rigid => None,
+            Driveline::Compliant {
+                stiffness_nm_per_rad,
+                damping_nms_per_rad,
+            } => Some((stiffness_nm_per_rad, damping_nms_per_rad)),
+        };
+        let gearbox_inertia: Vec<f64> = (1..=n).map(|i| g.reflected_inertia(i)).collect();
+        let j_in = config.turbine_inertia_kgm2();
+        let j_v = if compliance.is_some() {
+            0.0
+        } else {
+            config.vehicle.inertia()
+        };
+        let in_gear_inertia = (1..=n)
+            .map(|i| {
+                let r = g.overall_ratio(i);
+                let j = j_in * r * r + config.output_inertia_kgm2(i) + j_v;
+                (j, 1.0 / j)
+            })
+            .collect();
+        Ok(Model {
+            in_gear_inertia,
+            lockup: config.lockup.clone(),
+            inv_engine_inertia: 1.0 / config.engine.inertia_kgm2,
+            j_in: config.turbine_inertia_kgm2(),
+            j_out: (1..=n).map(|i| config.output_inertia_kgm2(i)).collect(),
+            shift_clutches: config.shift_clutches.clone(),
+            engine: Engine::new(config.engine.clone()).map_err(|e| e.within("engine"))?,
+            converter: TorqueConverter::new(config.converter.clone())
+                .map_err(|e| e.within("converter"))?,
+            vehicle: Vehicle::new(config.vehicle.clone()).map_err(|e| e.within("vehicle"))?,
+            overall_ratio: (1..=n).map(|i| g.overall_ratio(i)).collect(),
+            gearbox_inertia,
+            compliance,
+            config,
+        })
+    }
+
+    /// The configuration it was built from.
+    pub fn config(&self) -> &VehicleConfig {
+        &self.config
+    }
+
+    /// What the driver sees at `t` in state `y` in gear `gear`, with the converter's torques
+    /// `tc` (drive-cycle runs).
+    #[allow(clippy::too_many_arguments)]
+    fn driver_view(
+        &self,
+        p: &DriverParams,
+        speed: &Signal,
+        t: f64,
+        y: &[f64; NX],
+        gear: usize,
+        tc: &ConverterTorques,
+        hints: &mut Hints,
+    ) -> DriverView {
+        let r = self.vehicle.params.wheel_radius_m;
+        let v = y[idx::W_V] * r;
+        let target = speed.eval(t, false, &mut hints.target);
+        let ahead = speed.eval(t + p.look_ahead_s, false, &mut hints.ahead);
+        let i_s = self.overall_ratio[gear - 1];
+        let w_e = y[idx::W_E];
+        let tr = if tc.pump_nm.abs() > 1e-9 {
+            tc.turbine_nm / tc.pump_nm
+        } else {
+            1.0
+        };
+        let coast = self.engine.torque(0.0, w_e, &mut hints.coast) * tr * i_s;
+        let rf = self.vehicle.road_forces(v, 0.0);
+        let j_total = self.gearbox_inertia[gear - 1] + self.vehicle.inertia;
+        DriverView {
+            speed_mps: v,
+            target_mps: target,
+            target_ahead_mps: ahead,
+            effective_mass_kg: j_total / (r * r),
+            road_force_n: rf.drag_n + rf.grade_n + rf.rolling_n * v.signum().max(0.0),
+            wheel_radius_m: r,
+            torque_gain: tr * i_s,
+            coast_wheel_torque_nm: coast,
+        }
+    }
+
+    /// Kinetic plus spring energy of a state in gear `gear` (the off-going gear in a shift), J.
+    fn stored_energy(&self, y: &[f64; NX], gear: usize) -> (f64, f64) {
+        let ke = 0.5 * self.engine.inertia * y[idx::W_E] * y[idx::W_E]
+            + 0.5 * self.j_in * y[idx::W_T] * y[idx::W_T]
+            + 0.5 * self.j_out[gear - 1] * y[idx::W_G] * y[idx::W_G]
+            + 0.5 * self.vehicle.inertia * y[idx::W_V] * y[idx::W_V];
+        let se = match self.compliance {
+            Some((k, _)) => 0.5 * k * y[idx::PHI] * y[idx::PHI],
+            None => 0.0,
+        };
+        (ke, se)
+    }
+}
+
+/// The throttle at which the engine map gives `torque` at `n_rpm` (the map rises with
+/// throttle at every speed); 0 or 100 % when out of reach.
+pub fn invert_throttle(map: &crate::table::Table2d, n_rpm: f64, torque: f64) -> f64 {
+    invert_throttle_hint(map, n_rpm, torque, &mut Hint2d::default())
+}
+
+/// [`invert_throttle`] with a lookup hint: the map is interpolated along its speed axis once,
+/// then its rows are searched for the torque.
+fn invert_throttle_hint(
+    map: &crate::table::Table2d,
+    n_rpm: f64,
+    torque: f64,
+    hint: &mut Hint2d,
+) -> f64 {
+    let rows = map.rows();
+    let cols = map.cols();
+    let last = cols.len() - 2;
+    let c = match map.extrapolation() {
+        crate::table::Extrapolation::Linear => n_rpm,
+        crate::table::Extrapolation::Clamp => n_rpm.clamp(cols[0], cols[last + 1]),
+    };
+    let mut j = hint.col.min(last);
+    if !(c >= cols[j] && c < cols[j + 1]) {
+        j = cols
+            .partition_point(|&b| b <= c)
+            .saturating_sub(1)
+            .min(last);
+        hint.col = j;
+    }
+    let lam = (c - cols[j]) / (cols[j + 1] - cols[j]);
+    let at = |i: usize| {
+        let (a, b) = (map.at(i, j), map.at(i, j + 1));
+        a + lam * (b - a)
+    };
+    let mut prev = (rows[0], at(0));
+    if torque <= prev.1 {
+        return rows[0].max(0.0);
+    }
+    for (i, &u) in rows.iter().enumerate().skip(1) {
+        let tq = at(i);
+        if torque <= tq {
+            let f = if tq > prev.1 {
+                (torque - prev.1) / (tq - prev.1)
+            } else {
+                1.0
+            };
+            return prev.0 + f * (u - prev.0);
+        }
+        prev = (u, tq);
+    }
+    rows[rows.len() - 1].min(100.0)
+}
+
+mod events;
+mod plant;
+mod records;
+mod run;
+
+use plant::Hints;
+use records::TraceRecorder;
+pub use records::{
+    MemoryRecorder, NullRecorder, Recorder, Sample, SampleGetter, ShiftEvent, SAMPLE_COLUMNS,
+    SAMPLE_COLUMN_COUNT, SIGNAL_COLUMNS,
+};
+use run::run;
+
+/// Options of one run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunOptions {
+    /// Output sample period, s.
+    pub sample_period_s: f64,
+    /// Overrides the scenario's duration, s.
+    pub duration_s: Option<f64>,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        RunOptions {
+            sample_period_s: 0.01,
+            duration_s: None,
+        }
+    }
+}
+
+/// What a run produced besides its samples.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunResult {
+    /// Simulated time, s.
+    pub duration_s: f64,
+    /// Speed at the end, m/s.
+    pub final_speed_mps: f64,
+    /// Highest sampled speed, m/s.
+    pub max_speed_mps: f64,
+    /// Highest sampled engine speed, rpm.
+    pub max_engine_speed_rpm: f64,
+    /// Distance at the end, m.
+    pub distance_m: f64,
+    /// Number of gear changes.
+    pub shift_count: usize,
+    /// Gear at the end.
+    pub final_gear: usize,
+    /// Number of samples recorded.
+    pub samples: usize,
+    /// Integrator work.
+    pub solver: SolverStats,
+    /// The energy audit.
+    pub energy: EnergyAudit,
+    /// How well the driver followed the trace (drive-cycle runs).
+    pub trace: Option<TraceMetrics>,
+    /// Fuel used (cars with a fuel model).
+    pub fuel: Option<FuelSummary>,
+}
+
+/// Fuel used over a run or part of it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct FuelSummary {
+    /// Fuel mass, g.
+    pub fuel_g: f64,
+    /// Fuel volume, L.
+    pub fuel_l: f64,
+    /// Distance, m.
+    pub distance_m: f64,
+    /// L/100 km.
+    pub l_per_100km: f64,
+    /// US miles per gallon.
+    pub mpg_us: f64,
+    /// g CO2 per km.
+    pub co2_g_per_km: f64,
+    /// Chemical energy of the fuel (lower heating value), J.
+    pub fuel_energy_j: f64,
+    /// Mean engine efficiency: engine work / fuel energy.
+    pub engine_efficiency: f64,
+    /// Per phase (WLTC phases, FTP-75 bags).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub phases: Vec<PhaseFuel>,
+    /// FTP-75 only: the EPA bag-weighted result, `0.43 (b1+b2)/(d1+d2) + 0.57 (b3+b2)/(d3+d2)`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ftp75_weighted_l_per_100km: Option<f64>,
+    /// The same in US mpg.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ftp75_weighted_mpg_us: Option<f64>,
+}
+
+/// Fuel over one named phase.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct PhaseFuel {
+    /// Phase name.
+    pub name: String,
+    /// Fuel, g.
+    pub fuel_g: f64,
+    /// Distance, m.
+    pub distance_m: f64,
+    /// L/100 km.
+    pub l_per_100km: f64,
+}
+
+/// L/100 km from litres and metres (NaN over no distance).
+fn l_per_100km(litres: f64, metres: f64) -> f64 {
+    if metres > 0.0 {
+        litres / (metres / 1e5)
+    } else {
+        f64::NAN
+    }
+}
+
+/// US mpg from L/100 km (235.214583 = 100 km/L in mpg).
+fn mpg(l100: f64) -> f64 {
+    235.214_583_333_333_34 / l100
+}
+
+impl FuelSummary {
+    fn new(
+        p: &crate::powertrain::engine::FuelParams,
+        fuel_g: f64,
+        distance_m: f64,
+        work: f64,
+    ) -> Self {
+        let litres = fuel_g / 1000.0 / p.density_kg_per_l;
+        let l100 = l_per_100km(litres, distance_m);
+        let energy = fuel_g / 1000.0 * p.lower_heating_value_mj_per_kg * 1e6;
+        FuelSummary {
+            fuel_g,
+            fuel_l: litres,
+            distance_m,
+            l_per_100km: l100,
+            mpg_us: mpg(l100),
+            co2_g_per_km: if distance_m > 0.0 {
+                fuel_g * p.co2_kg_per_kg / (distance_m / 1000.0)
+            } else {
+                f64::NAN
+            },
+            fuel_energy_j: energy,
+            engine_efficiency: if energy > 0.0 {
+                work / energy
+            } else {
+                f64::NAN
+            },
+            phases: vec![],
+            ftp75_weighted_l_per_100km: None,
+            ftp75_weighted_mpg_us: None,
+        }
+    }
+}
+
+/// How well a drive-cycle run followed its speed trace.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct TraceMetrics {
+    /// Root-mean-square speed error over the samples, km/h.
+    pub speed_rmse_kmh: f64,
+    /// Largest speed deviation, km/h.
+    pub max_deviation_kmh: f64,
+    /// Time of the largest deviation, s.
+    pub max_deviation_time_s: f64,
+    /// Distance driven minus the trace's distance, m.
+    pub distance_error_m: f64,
+    /// The same as a fraction of the trace's distance.
+    pub distance_error_rel: f64,
+    /// Time outside the EPA tolerance band (+-2 mph, +-1 s), s.
+    pub time_outside_band_s: f64,
+    /// Part of it with the throttle wide open (the car lacks the power), s.
+    pub time_outside_band_full_throttle_s: f64,
+    /// The intervals outside the band: `[start_s, end_s, fraction at full throttle]`.
+    pub outside_band: Vec<[f64; 3]>,
+}
+
+/// Why a run failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimError {
+    /// A run option or the scenario broke a rule.
+    #[error(transparent)]
+    Invalid(#[from] ParamError),
+    /// The integrator failed.
+    #[error("integration failed: {0}")]
+    Solver(SolverError),
+}
+
+// By hand rather than `#[from]`: the message already contains the solver's, so the error has no
+// separate source (a printed chain would repeat it).
+impl From<SolverError> for SimError {
+    fn from(e: SolverError) -> Self {
+        SimError::Solver(e)
+    }
+}
+
+/// Runs `scenario` on `model`, sending samples and shifts to `rec`.
+pub fn simulate<R: Recorder + ?Sized>(
+    model: &Model,
+    scenario: &Scenario,
+    opts: &RunOptions,
+    rec: &mut R,
+) -> Result<RunResult, SimError> {
+    run(model, scenario, None, opts, rec)
+}
+
+/// Drives `cycle` on `model` with the configuration's driver, sending samples and shifts to
+/// `rec`. The result's `trace` tells how well the trace was followed.
+pub fn simulate_cycle<R: Recorder + ?Sized>(
+    model: &Model,
+    cycle: &Cycle,
+    opts: &RunOptions,
+    rec: &mut R,
+) -> Result<RunResult, SimError> {
+    simulate_cycle_with_gears(model, cycle, None, opts, rec)
+}
+
+/// As [`simulate_cycle`], with the gear prescribed by `gear` (a `previous`-interpolated
+/// signal of whole gear numbers) instead of the shift map when it is given.
+pub fn simulate_cycle_with_gears<R: Recorder + ?Sized>(
+    model: &Model,
+    cycle: &Cycle,
+    gear: Option<&Signal>,
+    opts: &RunOptions,
+    rec: &mut R,
+) -> Result<RunResult, SimError> {
+    let pts = |v: &[f64]| -> Vec<[f64; 2]> {
+        cycle.time_s.iter().zip(v).map(|(&t, &x)| [t, x]).collect()
+    };
+    let t0 = cycle.time_s[0];
+    let scenario = Scenario {
+        duration_s: cycle.time_s[cycle.time_s.len() - 1] - t0.min(0.0),
+        throttle_pct: Signal::constant(0.0),
+        brake_nm: Signal::constant(0.0),
+        grade_pct: match &cycle.grade_pct {
+            Some(g) => Signal::new(Interpolation::Linear, pts(g)),
+            None => Signal::constant(0.0),
+        },
+        gear: gear.cloned(),
+    };
+    let speed = Signal::new(Interpolation::Linear, pts(&cycle.speed_mps));
+    let mut trace = TraceRecorder {
+        inner: rec,
+        speed: &speed,
+        hint: 0,
+        band_hints: [0; 3],
+        band_start: 0,
+        sq_sum: 0.0,
+        n: 0,
+        max_dev: 0.0,
+        max_dev_t: 0.0,
+        last_t: 0.0,
+        outside: Vec::new(),
+        sample_period: opts.sample_period_s,
+        boundaries: {
+            let mut b: Vec<f64> = cycle
+                .phases
+                .iter()
+                .flat_map(|p| [p.start_s, p.end_s])
+                .collect();
+            b.sort_by(f64::total_cmp);
+            b.dedup();
+            b
+        },
+        marks: Vec::new(),
+    };
+    let mut result = run(model, &scenario, Some(&speed), opts, &mut trace)?;
+    let trace_distance = cycle.stats().distance_m;
+    let outside = trace.outside_intervals();
+    let time_outside: f64 = outside.iter().map(|o| o[1] - o[0]).sum::<f64>() + 0.0;
+    let time_full: f64 = outside.iter().map(|o| (o[1] - o[0]) * o[2]).sum::<f64>() + 0.0;
+    result.trace = Some(TraceMetrics {
+        speed_rmse_kmh: 3.6 * (trace.sq_sum / trace.n.max(1) as f64).sqrt(),
+        max_deviation_kmh: 3.6 * trace.max_dev,
+        max_deviation_time_s: trace.max_dev_t,
+        distance_error_m: result.distance_m - trace_distance,
+        distance_error_rel: if trace_distance > 0.0 {
+            (result.distance_m - trace_distance) / trace_distance
+        } else {
+            0.0
+        },
+        time_outside_band_s: time_outside,
+        time_outside_band_full_throttle_s: time_full,
+        outside_band: outside,
+    });
+    if let (Some(fuel), Some(p)) = (result.fuel.as_mut(), model.config().engine.fuel.as_ref()) {
+        let mark = |t: f64| trace.marks.iter().find(|m| (m.0 - t).abs() < 1e-6).copied();
+        for ph in &cycle.phases {
+            if let (Some(a), Some(b)) = (mark(ph.start_s), mark(ph.end_s)) {
+                let (g, d) = (b.1 - a.1, b.2 - a.2);
+                fuel.phases.push(PhaseFuel {
+                    name: ph.name.to_string(),
+                    fuel_g: g,
+                    distance_m: d,
+                    l_per_100km: l_per_100km(g / 1000.0 / p.density_kg_per_l, d),
+                });
+            }
+        }
+        let bag = |n: &str| fuel.phases.iter().find(|x| x.name == n).cloned();
+        if let (Some(b1), Some(b2), Some(b3)) = (bag("bag1"), bag("bag2"), bag("bag3")) {
+            let cold = (b1.fuel_g + b2.fuel_g) / (b1.distance_m + b2.distance_m);
+            let hot = (b3.fuel_g + b2.fuel_g) / (b3.distance_m + b2.distance_m);
+            let g_per_m = 0.43 * cold + 0.57 * hot;
+            let l100 = g_per_m * 1e5 / 1000.0 / p.density_kg_per_l;
+            fuel.ftp75_weighted_l_per_100km = Some(l100);
+            fuel.ftp75_weighted_mpg_us = Some(mpg(l100));
+        }
+    }
+    Ok(result)
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,481 @@
+//! The plant: the equations of the bodies and clutches with the inputs (see the module
+//! documentation of [`crate::simulation`]).
+
+use super::*;
+
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct Hints {
+    pub(super) throttle: usize,
+    pub(super) brake: usize,
+    pub(super) grade: usize,
+    pub(super) engine: Hint2d,
+    pub(super) converter: ConverterHints,
+    pub(super) target: usize,
+    pub(super) ahead: usize,
+    pub(super) coast: Hint2d,
+    pub(super) map: Hint2d,
+}
+
+/// A clutch-to-clutch shift in progress.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct ActiveShift {
+    pub(super) from: usize,
+    pub(super) to: usize,
+    pub(super) r_off: f64,
+    pub(super) r_on: f64,
+    pub(super) plan: ShiftPlan,
+    /// The off-going clutch: stuck until it breaks away.
+    pub(super) off: ClutchMode,
+    /// Direction of the on-coming clutch's slip.
+    pub(super) on_direction: f64,
+    /// A downshift after synchronisation: the on-coming clutch holds and the off-going one
+    /// lets go of its torque, `(sync time, off-going capacity then)`.
+    pub(super) released_from: Option<(f64, f64)>,
+    /// Shift-clutch loss when it started, J.
+    pub(super) loss0: f64,
+    /// Record index in the tracker.
+    pub(super) record: usize,
+}
+
+/// A shift that just ended (for the loop: the lock-up schedule and the shift record).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Completed {
+    pub(super) t: f64,
+    pub(super) record: usize,
+    pub(super) energy_j: f64,
+}
+
+/// The plant's equations, with the inputs.
+pub(super) struct Plant<'a> {
+    pub(super) m: &'a Model,
+    pub(super) sc: &'a Scenario,
+    /// Gear engaged (the off-going one during a shift).
+    pub(super) gear: usize,
+    /// Inputs are evaluated as left limits at and after this time (the end of the segment).
+    pub(super) left_at: f64,
+    pub(super) hints: Hints,
+    /// Energy removed by clamping the engine speed after steps.
+    pub(super) clamp_j: f64,
+    /// The trace the driver follows (drive-cycle runs): throttle and brake are then the
+    /// driver's law of the state instead of the scenario's signals.
+    pub(super) trace: Option<&'a Signal>,
+    /// The driver holds the car at rest.
+    pub(super) hold: bool,
+    /// Lock-up clutch mode.
+    pub(super) clutch: ClutchMode,
+    /// Lock-up clutch capacity over time.
+    pub(super) lockup_ramp: Ramp,
+    /// Clutch-to-clutch shift in progress.
+    pub(super) shift: Option<ActiveShift>,
+    /// Kinetic-energy steps of ratio changes, J.
+    pub(super) shift_j: f64,
+    /// Set when a shift ends inside a step.
+    pub(super) completed: Option<Completed>,
+}
+
+impl Plant<'_> {
+    /// Output speed `w_g` (the wheel speed when rigid).
+    #[inline(always)]
+    pub(super) fn w_out(&self, y: &[f64; NX]) -> f64 {
+        if self.m.compliance.is_some() {
+            y[idx::W_G]
+        } else {
+            y[idx::W_V]
+        }
+    }
+
+    /// The ratio of the stuck gear clutch, if one is stuck.
+    #[inline(always)]
+    pub(super) fn stuck_ratio(&self) -> Option<f64> {
+        match &self.shift {
+            None => Some(self.m.overall_ratio[self.gear - 1]),
+            Some(sh) if sh.released_from.is_some() => Some(sh.r_on),
+            Some(sh) => match sh.off {
+                ClutchMode::Stuck => Some(sh.r_off),
+                ClutchMode::Slipping { .. } => None,
+            },
+        }
+    }
+
+    /// Derivatives and, when `out` is given, the output sample.
+    #[inline(always)]
+    pub(super) fn eval(
+        &mut self,
+        t: f64,
+        y: &[f64; NX],
+        dy: &mut [f64; NX],
+        out: Option<&mut Sample>,
+    ) {
+        let m = self.m;
+        let left = t >= self.left_at;
+        let w_e = y[idx::W_E];
+        let w_t = y[idx::W_T];
+        let tc = m.converter.torques(w_e, w_t, &mut self.hints.converter);
+        let (throttle, brake, d_integral) = self.inputs(t, y, left, &tc);
+        let h = &mut self.hints;
+        let grade = self.sc.grade_pct.eval(t, left, &mut h.grade);
+
+        let w_v = y[idx::W_V];
+        let compliant = m.compliance.is_some();
+        let w_o = if compliant { y[idx::W_G] } else { w_v };
+        let i_s = m.overall_ratio[self.gear - 1];
+        let r = m.vehicle.params.wheel_radius_m;
+
+        let (_, t_e, fuel_rate) = m.engine.operate(throttle, w_e, &mut h.engine);
+        let v = w_v * r;
+        let rf = m.vehicle.road_forces(v, grade);
+        let capacity = rf.rolling_n * r + brake;
+        let t_road = (rf.drag_n + rf.grade_n) * r;
+        let j_e = m.engine.inertia;
+        let j_in = m.j_in;
+        let j_out = m.j_out[self.gear - 1];
+        let j_v = m.vehicle.inertia;
+
+        // Lock-up clutch across the converter: slipping it adds T_c to the turbine side and
+        // takes it from the engine; stuck, engine and turbine turn as one.
+        let lock_cap = match &m.lockup {
+            Some(_) => self.lockup_ramp.at(t),
+            None => 0.0,
+        };
+        let lock_stuck = matches!(self.clutch, ClutchMode::Stuck);
+        // The direction is held over a step (set from the slip at its start), so that no stage
+        // sees the friction law's jump; the zero crossing is located as an event instead.
+        let t_c_slip = match self.clutch {
+            ClutchMode::Slipping { direction } if lock_cap > 0.0 => {
+                slipping_torque(lock_cap, 0.0, direction)
+            }
+            _ => 0.0,
+        };
+        // Gear clutches: in gear one is stuck; in a shift the off-going one may slip and the
+        // on-coming one slips until it synchronises.
+        let (stuck_r, tau_off_slip, tau_on, r_on, phase) = match &self.shift {
+            None => (Some(i_s), 0.0, 0.0, i_s, 0u8),
+            Some(sh) if sh.released_from.is_some() => {
+                // Torque phase of a downshift, after synchronisation: the on-coming clutch
+                // holds (its torque is the stuck one), the off-going one lets go.
+                let c_off = sh
+                    .released_from
+                    .map_or(0.0, |(t_sync, c)| sh.plan.release_capacity(t, t_sync, c));
+                let direction = match sh.off {
+                    ClutchMode::Slipping { direction } => direction,
+                    ClutchMode::Stuck => 1.0,
+                };
+                (
+                    Some(sh.r_on),
+                    slipping_torque(c_off, 0.0, direction),
+                    0.0,
+                    sh.r_on,
+                    1,
+                )
+            }
+            Some(sh) => {
+                let (c_off, c_on) = sh.plan.capacities(t, tc.turbine_nm);
+                let tau_on = slipping_torque(c_on, 0.0, sh.on_direction);
+                match sh.off {
+                    ClutchMode::Stuck => (Some(sh.r_off), 0.0, tau_on, sh.r_on, 1),
+                    ClutchMode::Slipping { direction } => (
+                        None,
+                        slipping_torque(c_off, 0.0, direction),
+                        tau_on,
+                        sh.r_on,
+                        2,
+                    ),
+                }
+            }
+        };
+        let released = self.shift.is_some_and(|sh| sh.released_from.is_some());
+        let slip_in = tau_off_slip + tau_on;
+        let slip_out = i_s * tau_off_slip + r_on * tau_on;
+        // Torques on each body other than those of stuck clutches.
+        let f_e = t_e - tc.pump_nm - t_c_slip;
+        let f_t = tc.turbine_nm + t_c_slip - slip_in;
+        let (t_spring, damping_power, dphi) = match m.compliance {
+            Some((k, c)) => {
+                let slip = w_o - w_v;
+                (k * y[idx::PHI] + c * slip, c * slip * slip, slip)
+            }
+            None => (0.0, 0.0, 0.0),
+        };
+        let f_o = slip_out - if compliant { t_spring } else { t_road };
+        let j_o = if compliant { j_out } else { j_out + j_v };
+        // The body that holds the output: with a rigid driveline it carries the wheels, so the
+        // friction of rolling and brake acts on it.
+        let out_body = |drive: f64, j: f64| -> (f64, f64) {
+            if compliant {
+                (drive / j, 0.0)
+            } else {
+                let fr = m.vehicle.friction_torque(w_v, drive, capacity, j);
+                ((drive - fr) / j, fr)
+            }
+        };
+        let (a_e, a_t, a_o, fr_o) = match (lock_stuck, stuck_r) {
+            (true, Some(rr)) => {
+                let (a, fr) = out_body(rr * (f_e + f_t) + f_o, (j_e + j_in) * rr * rr + j_o);
+                (rr * a, rr * a, a, fr)
+            }
+            (true, None) => {
+                let a_et = (f_e + f_t) / (j_e + j_in);
+                let (a, fr) = out_body(f_o, j_o);
+                (a_et, a_et, a, fr)
+            }
+            (false, Some(rr)) if self.shift.is_none() => {
+                // In gear (the common case): the joined inertia is a constant of the gear.
+                let a_e = m.engine.limited_derivative(w_e, f_e * m.inv_engine_inertia);
+                let drive = rr * f_t + f_o;
+                let (j, inv_j) = m.in_gear_inertia[self.gear - 1];
+                let (a, fr) = if compliant {
+                    (drive * inv_j, 0.0)
+                } else {
+                    let fr = m.vehicle.friction_torque(w_v, drive, capacity, j);
+                    ((drive - fr) * inv_j, fr)
+                };
+                (a_e, rr * a, a, fr)
+            }
+            (false, Some(rr)) => {
+                let a_e = m.engine.limited_derivative(w_e, f_e * m.inv_engine_inertia);
+                let (a, fr) = out_body(rr * f_t + f_o, j_in * rr * rr + j_o);
+                (a_e, rr * a, a, fr)
+            }
+            (false, None) => {
+                let a_e = m.engine.limited_derivative(w_e, f_e * m.inv_engine_inertia);
+                let (a, fr) = out_body(f_o, j_o);
+                (a_e, f_t / j_in, a, fr)
+            }
+        };
+        let (a_v, friction) = if compliant {
+            let drive = t_spring - t_road;
+            let fr = m.vehicle.friction_torque(w_v, drive, capacity, j_v);
+            ((drive - fr) / j_v, fr)
+        } else {
+            (a_o, fr_o)
+        };
+        // Torques of the stuck clutches, from the bodies' equations.
+        let t_c = if lock_stuck {
+            f_e - j_e * a_e
+        } else {
+            t_c_slip
+        };
+        let tau_g = match stuck_r {
+            Some(_) => tc.turbine_nm + t_c - slip_in - j_in * a_t,
+            None => tau_off_slip,
+        };
+        let t_x = if compliant {
+            t_spring
+        } else {
+            let into = match stuck_r {
+                Some(rr) => rr * tau_g + slip_out,
+                None => slip_out,
+            };
+            into - j_out * a_o
+        };
+        let rolling_share = if capacity > 0.0 {
+            rf.rolling_n * r / capacity
+        } else {
+            0.0
+        };
+        let friction_power = friction * w_v;
+
+        dy[idx::W_E] = a_e;
+        dy[idx::W_G] = a_o;
+        dy[idx::W_V] = a_v;
+        dy[idx::PHI] = dphi;
+        dy[idx::W_T] = a_t;
+        dy[idx::DRIVER_I] = d_integral;
+        dy[idx::X] = v;
+        dy[idx::E_ENGINE] = t_e * w_e;
+        dy[idx::E_CONVERTER] = tc.pump_nm * w_e - tc.turbine_nm * w_t;
+        dy[idx::E_DAMPING] = damping_power;
+        dy[idx::E_ROAD] = t_road * w_v + rolling_share * friction_power;
+        dy[idx::E_BRAKE] = (1.0 - rolling_share) * friction_power;
+        dy[idx::E_LIMITER] = if lock_stuck {
+            0.0
+        } else {
+            (f_e - j_e * a_e) * w_e
+        };
+        dy[idx::FUEL] = fuel_rate;
+        dy[idx::E_CLUTCH] = t_c * (w_e - w_t);
+        dy[idx::E_SHIFT_CLUTCH] = tau_off_slip * (w_t - i_s * w_o) + tau_on * (w_t - r_on * w_o);
+
+        if let Some(s) = out {
+            *s = Sample {
+                time_s: t,
+                throttle_pct: throttle,
+                brake_nm: brake,
+                grade_pct: grade,
+                gear: self.gear,
+                engine_speed_rpm: rad_s_to_rpm(w_e),
+                engine_torque_nm: t_e,
+                impeller_torque_nm: tc.pump_nm,
+                turbine_speed_rpm: rad_s_to_rpm(w_t),
+                turbine_torque_nm: tc.turbine_nm,
+                speed_ratio: tc.speed_ratio,
+                traction_torque_nm: t_x,
+                vehicle_speed_mps: v,
+                vehicle_speed_kmh: v * 3.6,
+                acceleration_mps2: a_v * r,
+                distance_m: y[idx::X],
+                driveline_twist_rad: y[idx::PHI],
+                friction_torque_nm: friction,
+                fuel_rate_gps: fuel_rate,
+                fuel_g: y[idx::FUEL],
+                lockup_torque_nm: t_c,
+                lockup_locked: lock_stuck,
+                gear_clutch_nm: if released { tau_off_slip } else { tau_g } + 0.0,
+                oncoming_clutch_nm: if released { tau_g } else { tau_on } + 0.0,
+                shift_phase: phase,
+            };
+        }
+    }
+
+    /// Throttle %, brake N m and the driver integral's derivative at `(t, y)`; `left` takes the
+    /// scenario's inputs as left limits.
+    #[inline(always)]
+    pub(super) fn inputs(
+        &mut self,
+        t: f64,
+        y: &[f64; NX],
+        left: bool,
+        tc: &ConverterTorques,
+    ) -> (f64, f64, f64) {
+        let h = &mut self.hints;
+        match self.trace {
+            None => (
+                self.sc.throttle_pct.eval(t, left, &mut h.throttle),
+                self.sc.brake_nm.eval(t, left, &mut h.brake),
+                0.0,
+            ),
+            Some(_) if self.hold => {
+                let c = driver::hold(&self.m.config.driver);
+                (c.throttle_pct, c.brake_nm, 0.0)
+            }
+            Some(speed) => {
+                let m = self.m;
+                let p = &m.config.driver;
+                let view = m.driver_view(p, speed, t, y, self.gear, tc, h);
+                let map = &m.config.engine.torque_map_nm;
+                let n_e = rad_s_to_rpm(y[idx::W_E]);
+                let mut mh = h.map;
+                let (cmd, di) = driver::law(p, &view, y[idx::DRIVER_I], |te| {
+                    invert_throttle_hint(map, n_e, te, &mut mh)
+                });
+                h.map = mh;
+                (cmd.throttle_pct, cmd.brake_nm, di)
+            }
+        }
+    }
+
+    /// Throttle and brake at `(t, y)`, the scenario's inputs as right limits (controller ticks).
+    pub(super) fn commands(&mut self, t: f64, y: &[f64; NX]) -> (f64, f64) {
+        let tc = self
+            .m
+            .converter
+            .torques(y[idx::W_E], y[idx::W_T], &mut self.hints.converter);
+        let (thr, brake, _) = self.inputs(t, y, false, &tc);
+        (thr, brake)
+    }
+
+    /// Lock-up slip `w_e - w_t`, rad/s.
+    pub(super) fn lockup_slip(&self, y: &[f64; NX]) -> f64 {
+        y[idx::W_E] - y[idx::W_T]
+    }
+
+    /// Slips `(s_off, s_on)` of the shift clutches, rad/s (zero without a shift).
+    pub(super) fn shift_slips(&self, y: &[f64; NX]) -> (f64, f64) {
+        match &self.shift {
+            Some(sh) => {
+                let w_o = self.w_out(y);
+                (y[idx::W_T] - sh.r_off * w_o, y[idx::W_T] - sh.r_on * w_o)
+            }
+            None => (0.0, 0.0),
+        }
+    }
+
+    pub(super) fn sample(&mut self, t: f64, y: &[f64; NX]) -> Sample {
+        let mut dy = [0.0; NX];
+        let mut s = Sample::default();
+        self.eval(t, y, &mut dy, Some(&mut s));
+        s
+    }
+
+    /// Holds the slipping clutches' directions to their slips at the start of a step.
+    pub(super) fn orient_clutches(&mut self, y: &[f64; NX]) -> bool {
+        let mut changed = false;
+        if self.m.lockup.is_some() {
+            if let ClutchMode::Slipping { direction } = self.clutch {
+                let slip = self.lockup_slip(y);
+                if slip != 0.0 && slip.signum() != direction {
+                    self.clutch = ClutchMode::Slipping {
+                        direction: slip.signum(),
+                    };
+                    changed = true;
+                }
+            }
+        }
+        let (s_off, s_on) = self.shift_slips(y);
+        if let Some(sh) = self.shift.as_mut() {
+            if let ClutchMode::Slipping { direction } = sh.off {
+                if s_off != 0.0 && s_off.signum() != direction {
+                    sh.off = ClutchMode::Slipping {
+                        direction: s_off.signum(),
+                    };
+                    changed = true;
+                }
+            }
+            if s_on != 0.0 && s_on.signum() != sh.on_direction {
+                sh.on_direction = s_on.signum();
+                changed = true;
+            }
+        }
+        changed
+    }
+
+    /// Ends the shift in progress at `t` in state `y` (the on-coming clutch sticks): the new
+    /// gear is engaged, the state is put on the new gear's constraint, and the output-side
+    /// inertia step (lumped gearboxes) is booked.
+    pub(super) fn complete_shift(&mut self, t: f64, y: &mut [f64; NX]) {
+        if let Some(sh) = self.shift.take() {
+            let w_o = self.w_out(y);
+            let dj = self.m.j_out[sh.from - 1] - self.m.j_out[sh.to - 1];
+            self.shift_j += 0.5 * dj * w_o * w_o;
+            self.gear = sh.to;
+            self.limit(y);
+            self.completed = Some(Completed {
+                t,
+                record: sh.record,
+                energy_j: y[idx::E_SHIFT_CLUTCH] - sh.loss0,
+            });
+        }
+    }
+}
+
+impl OdeSystem<NX> for Plant<'_> {
+    // Distance and the energy integrals are quadratures: the equations read w_e, w_g, w_v, phi,
+    // w_t and the driver's integral.
+    const FEEDBACK: usize = 6;
+
+    #[inline]
+    fn rhs(&mut self, t: f64, y: &[f64; NX], dy: &mut [f64; NX]) {
+        self.eval(t, y, dy, None);
+    }
+
+    #[inline]
+    fn limit(&self, y: &mut [f64; NX]) {
+        if let Some(rr) = self.stuck_ratio() {
+            // A stuck gear clutch: the turbine turns with the output.
+            y[idx::W_T] = rr * self.w_out(y);
+        }
+        if matches!(self.clutch, ClutchMode::Stuck) {
+            // Stuck lock-up: the engine turns with the turbine.
+            y[idx::W_E] = y[idx::W_T];
+        } else {
+            y[idx::W_E] = self.m.engine.clamp(y[idx::W_E]);
+        }
+    }
+
+    fn on_accept(&mut self, raw: &[f64; NX], limited: &[f64; NX]) {
+        let (a, b) = (raw[idx::W_E], limited[idx::W_E]);
+        if a != b {
+            self.clamp_j += 0.5 * self.m.engine.inertia * (a * a - b * b);
+        }
+    }
+}

@@ -1,0 +1,560 @@
+//! The run loop: the integrator's steps, the controllers' ticks on the continuous extension,
+//! gear changes and samples.
+
+use super::events::{apply_event, find_event};
+use super::plant::{ActiveShift, Hints, Plant};
+use super::records::{Tracker, OPEN_RECORDS};
+use super::*;
+
+/// A controller's clock: it ticks at `t = k period`; `k` is the next tick.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Clock {
+    pub(super) period: f64,
+    pub(super) k: u64,
+}
+
+impl Clock {
+    pub(super) fn next(&self) -> f64 {
+        self.k as f64 * self.period
+    }
+}
+
+/// A controller tick's decision that changes the plant.
+#[derive(Debug, Clone, Copy)]
+pub(super) enum TickAction {
+    /// The driver starts (true) or stops holding the car at rest.
+    Hold(bool),
+    /// A gear change to this gear starts.
+    Shift(usize),
+    /// The lock-up schedule changed its command.
+    Lockup(Lockup),
+}
+
+/// Time tolerance of landings and ticks, s.
+pub(super) const EPS: f64 = 1e-9;
+
+/// One run in progress: the plant, the integrator, the controllers and the recorder.
+///
+/// The loop ([`Run::advance`]) takes one integrator step at a time, never past the next input
+/// breakpoint, clutch-profile kink or the end. After each step it locates the clutch events
+/// inside it ([`find_event`]) and evaluates the controllers' ticks that fall inside it on the
+/// continuous extension ([`Run::first_action`]); a tick that decides nothing new costs no
+/// stop. The step is cut at the earliest tick whose decision changes the plant, the samples
+/// before it are taken, and the decision is applied there ([`Run::apply`]). With a fixed-step
+/// method the steps land on every tick instead (the benchmark's exact ticks).
+pub(super) struct Run<'a, 'r, R: Recorder + ?Sized> {
+    pub(super) model: &'a Model,
+    pub(super) scenario: &'a Scenario,
+    pub(super) plant: Plant<'a>,
+    pub(super) stepper: Stepper<NX>,
+    pub(super) ctrl: ShiftController,
+    pub(super) lockup: Lockup,
+    /// The shift chart and lock-up schedule.
+    pub(super) chart: Clock,
+    /// The driver's standstill decision (drive-cycle runs).
+    pub(super) driver: Option<Clock>,
+    /// Steps land on every tick (fixed-step methods).
+    pub(super) land_on_ticks: bool,
+    pub(super) out: Tracker<'r, R>,
+    pub(super) shift_count: usize,
+    pub(super) gear_hint: usize,
+    pub(super) sample_period: f64,
+    pub(super) n_samples: usize,
+    pub(super) next_sample: usize,
+}
+
+impl<R: Recorder + ?Sized> Run<'_, '_, R> {
+    pub(super) fn sample_time(&self, k: usize) -> f64 {
+        k as f64 * self.sample_period
+    }
+
+    /// Takes the samples strictly before `t` from the last step's continuous extension.
+    pub(super) fn samples_before(&mut self, t: f64) {
+        while self.next_sample < self.n_samples && self.sample_time(self.next_sample) < t - EPS {
+            let ts = self.sample_time(self.next_sample);
+            let y = self.stepper.dense(&mut self.plant, ts);
+            let s = self.plant.sample(ts, &y);
+            self.out.push(&s);
+            self.next_sample += 1;
+        }
+    }
+
+    /// Takes the samples up to `t` (the present) from the current state.
+    pub(super) fn samples_at(&mut self, t: f64) {
+        let y = *self.stepper.y();
+        while self.next_sample < self.n_samples && self.sample_time(self.next_sample) <= t + EPS {
+            let ts = self.sample_time(self.next_sample);
+            let s = self.plant.sample(ts, &y);
+            self.out.push(&s);
+            self.next_sample += 1;
+        }
+    }
+
+    /// The next pending tick: its time and whether it is the driver's (first at equal times).
+    pub(super) fn next_tick(&self) -> (f64, bool) {
+        let tc = self.chart.next();
+        match self.driver {
+            Some(d) if d.next() <= tc + EPS => (d.next(), true),
+            _ => (tc, false),
+        }
+    }
+
+    /// Runs the pending ticks up to the present on the last step's continuous extension and
+    /// returns the first whose decision changes the plant (its tick is consumed; the earlier
+    /// ones are committed: the chart's counters advance as at every tick).
+    pub(super) fn first_action(&mut self) -> Option<(f64, TickAction)> {
+        let r = self.model.vehicle.params.wheel_radius_m;
+        loop {
+            let (t, is_driver) = self.next_tick();
+            if t > self.stepper.t() + EPS {
+                return None;
+            }
+            if is_driver {
+                if let Some(d) = self.driver.as_mut() {
+                    d.k += 1;
+                }
+                if let Some(speed) = self.plant.trace {
+                    let p = &self.model.config.driver;
+                    let h = &mut self.plant.hints;
+                    let target = speed.eval(t, false, &mut h.target);
+                    let ahead = speed.eval(t + p.look_ahead_s, false, &mut h.ahead);
+                    let at_rest =
+                        target <= p.standstill_speed_mps && ahead <= p.standstill_speed_mps && {
+                            let w = self.stepper.dense_one(&mut self.plant, t, idx::W_V);
+                            driver::at_rest(p, target, ahead, w * r)
+                        };
+                    if at_rest != self.plant.hold {
+                        return Some((t, TickAction::Hold(at_rest)));
+                    }
+                }
+                continue;
+            }
+            self.chart.k += 1;
+            let speed = self.stepper.dense_one(&mut self.plant, t, idx::W_V) * r;
+            let (in_shift, gear) = (self.plant.shift.is_some(), self.plant.gear);
+            let (plant, stepper) = (&mut self.plant, &mut self.stepper);
+            let mut inputs = None;
+            let mut commands = || {
+                *inputs.get_or_insert_with(|| {
+                    let y = stepper.dense(plant, t);
+                    plant.commands(t, &y)
+                })
+            };
+            let desired = match self.scenario.gear.as_ref() {
+                Some(g) => g.eval(t, false, &mut self.gear_hint) as usize,
+                None => {
+                    self.ctrl
+                        .tick_with(&self.model.config.shift, speed, || commands().0);
+                    self.ctrl.gear()
+                }
+            };
+            if !in_shift && desired != gear {
+                return Some((t, TickAction::Shift(desired)));
+            }
+            if let (Some(lp), false) = (&self.model.lockup, in_shift) {
+                let mut l = self.lockup;
+                if l.tick_with(lp, t, gear, speed, &mut commands) {
+                    return Some((t, TickAction::Lockup(l)));
+                }
+            }
+        }
+    }
+
+    /// Applies a tick's decision at the present time `t`.
+    pub(super) fn apply(&mut self, t: f64, action: TickAction) {
+        match action {
+            TickAction::Hold(hold) => {
+                self.plant.hold = hold;
+                let mut y = *self.stepper.y();
+                if hold {
+                    y[idx::DRIVER_I] = 0.0;
+                }
+                self.stepper.set_state(y);
+            }
+            TickAction::Shift(to) => self.start_shift(t, to),
+            TickAction::Lockup(l) => {
+                self.lockup = l;
+                self.plant.lockup_ramp = l.ramp;
+                if !l.applied {
+                    self.plant.clutch = ClutchMode::Slipping { direction: 0.0 };
+                }
+                self.stepper.invalidate();
+            }
+        }
+    }
+
+    /// Starts the gear change to `to` at `t`: a clutch-to-clutch shift, or an instant ratio
+    /// change without shift clutches.
+    pub(super) fn start_shift(&mut self, t: f64, to: usize) {
+        let model = self.model;
+        let plant = &mut self.plant;
+        let mut y = *self.stepper.y();
+        let (throttle, _) = plant.commands(t, &y);
+        let from = plant.gear;
+        let speed = y[idx::W_V] * model.vehicle.params.wheel_radius_m;
+        self.shift_count += 1;
+        if model.lockup.is_some() {
+            self.lockup.shifted(t);
+            plant.lockup_ramp = self.lockup.ramp;
+            plant.clutch = ClutchMode::Slipping { direction: 0.0 };
+        }
+        let mut event = ShiftEvent {
+            time_s: t,
+            duration_s: 0.0,
+            clutch_energy_j: 0.0,
+            peak_jerk_mps3: 0.0,
+            from_gear: from,
+            to_gear: to,
+            vehicle_speed_mps: speed,
+            throttle_pct: throttle,
+        };
+        let w_o = plant.w_out(&y);
+        match &model.shift_clutches {
+            Some(p) => {
+                let carried = plant.sample(t, &y).gear_clutch_nm;
+                let (r_off, r_on) = (model.overall_ratio[from - 1], model.overall_ratio[to - 1]);
+                let record = self.out.open(event);
+                plant.shift = Some(ActiveShift {
+                    from,
+                    to,
+                    r_off,
+                    r_on,
+                    plan: ShiftPlan::new(p, t, carried, w_o, r_off, r_on, model.j_in),
+                    off: ClutchMode::Stuck,
+                    on_direction: (y[idx::W_T] - r_on * w_o).signum(),
+                    released_from: None,
+                    loss0: y[idx::E_SHIFT_CLUTCH],
+                    record,
+                });
+                if (y[idx::W_T] - r_on * w_o).abs() < 1e-9 {
+                    // Nothing to synchronise (the output stands still).
+                    plant.complete_shift(t, &mut y);
+                    if let Some(c) = plant.completed.take() {
+                        self.out.close(c.record, c.t, c.energy_j);
+                    }
+                }
+            }
+            None => {
+                // An instant ratio change: w_g is continuous, the turbine speed jumps, and the
+                // kinetic energy the turbine side loses, J_in (r_old^2 - r_new^2) w_g^2 / 2
+                // (plus any output-side step), is what the shift takes away.
+                let (ke_a, _) = model.stored_energy(&y, from);
+                plant.gear = to;
+                plant.limit(&mut y);
+                let (ke_b, _) = model.stored_energy(&y, to);
+                plant.shift_j += ke_a - ke_b;
+                event.clutch_energy_j = ke_a - ke_b;
+                let id = self.out.open(event);
+                self.out.close(id, t, ke_a - ke_b);
+            }
+        }
+        self.stepper.set_state(y);
+    }
+
+    /// The end of the current segment: the next breakpoint, clutch-profile kink or the end
+    /// (and, landing on ticks, the next tick).
+    pub(super) fn segment_end(&self, t_bp: f64, duration: f64) -> f64 {
+        // The shift clutches' capacity profiles have kinks at the end of the torque phase and
+        // at the forced synchronisation: land on them.
+        let t_kink = match &self.plant.shift {
+            Some(sh) => match sh.released_from {
+                Some((t_sync, _)) => sh.plan.release_end(t_sync),
+                None => sh
+                    .plan
+                    .kinks()
+                    .into_iter()
+                    .find(|&k| k > self.stepper.t() + EPS)
+                    .unwrap_or(f64::INFINITY),
+            },
+            None => f64::INFINITY,
+        };
+        let t_tick = if self.land_on_ticks {
+            self.next_tick().0
+        } else {
+            f64::INFINITY
+        };
+        t_bp.min(t_kink).min(t_tick).min(duration)
+    }
+
+    /// One integrator step towards `seg_end` with its events, ticks and samples; true when it
+    /// reached `seg_end`.
+    pub(super) fn advance(&mut self, seg_end: f64) -> Result<bool, SimError> {
+        let events = self.model.lockup.is_some() || self.model.shift_clutches.is_some();
+        if events && self.plant.orient_clutches(self.stepper.y()) {
+            self.stepper.invalidate();
+        }
+        let mut end = self.stepper.step(&mut self.plant, seg_end)?;
+        let mut event = if events {
+            find_event(&mut self.plant, &mut self.stepper)
+        } else {
+            None
+        };
+        if event.is_some() {
+            end = StepEnd::Advanced;
+        }
+        let mut action = self.first_action();
+        if let Some((t_k, _)) = action {
+            if t_k < self.stepper.t() - EPS {
+                // The tick comes before the step's end (and before any clutch event in it).
+                self.samples_before(t_k);
+                self.stepper.truncate(&mut self.plant, t_k);
+                event = None;
+                end = StepEnd::Advanced;
+            }
+        }
+        // Samples inside the step, in the mode it was taken in.
+        self.samples_before(self.stepper.t());
+        if let Some((t_star, e)) = event {
+            apply_event(&mut self.plant, &mut self.stepper, t_star, e);
+        }
+        let t = self.stepper.t();
+        if let Some(release_end) = self.plant.shift.and_then(|sh| {
+            sh.released_from
+                .map(|(t_sync, _)| sh.plan.release_end(t_sync))
+        }) {
+            if t >= release_end - EPS {
+                let mut y = *self.stepper.y();
+                self.plant.complete_shift(t, &mut y);
+                self.stepper.set_state(y);
+            }
+        }
+        if let Some(c) = self.plant.completed.take() {
+            self.out.close(c.record, c.t, c.energy_j);
+            if self.model.lockup.is_some() {
+                // The lock-up schedule counts its delay from the end of the shift.
+                self.lockup.shifted(c.t);
+                self.plant.lockup_ramp = self.lockup.ramp;
+            }
+        }
+        // The tick's decision, then any other tick at the same time.
+        while let Some((t_k, a)) = action {
+            self.apply(t_k, a);
+            action = self.first_action();
+        }
+        if end == StepEnd::ReachedLimit {
+            return Ok(true);
+        }
+        self.samples_at(t);
+        Ok(false)
+    }
+}
+
+/// The run's duration and number of samples, after checking the scenario and the options.
+fn run_length(scenario: &Scenario, opts: &RunOptions) -> Result<(f64, usize), SimError> {
+    scenario.validate()?;
+    let duration = opts.duration_s.unwrap_or(scenario.duration_s);
+    if !(duration.is_finite() && duration > 0.0) {
+        return Err(ParamError::new(
+            "duration_s",
+            duration,
+            "must be a finite number greater than 0",
+        )
+        .into());
+    }
+    let sp = opts.sample_period_s;
+    if !(sp.is_finite() && sp > 0.0) {
+        return Err(ParamError::new(
+            "sample_period_s",
+            sp,
+            "must be a finite number greater than 0",
+        )
+        .into());
+    }
+    let n_samples_f = (duration / sp + 1e-9).floor() + 1.0;
+    if n_samples_f > 1e8 {
+        return Err(ParamError::new(
+            "sample_period_s",
+            sp,
+            format!("gives {n_samples_f:.0} samples over {duration} s; at most 1e8 are allowed"),
+        )
+        .into());
+    }
+    Ok((duration, n_samples_f as usize))
+}
+
+impl<R: Recorder + ?Sized> Run<'_, '_, R> {
+    /// Ends the run at `duration`: sends the open shift records and closes the energy audit
+    /// against the stored energy `(ke0, se0)` at the start.
+    fn finish(mut self, duration: f64, ke0: f64, se0: f64) -> Result<RunResult, SimError> {
+        let model = self.model;
+        let cfg = model.config();
+        self.out.finish(duration);
+        let run = self;
+
+        let y = *run.stepper.y();
+        let plant = &run.plant;
+        let (ke1, se1) = model.stored_energy(&y, plant.gear);
+        let fuel_energy_j = cfg.engine.fuel.as_ref().map_or(0.0, |f| {
+            y[idx::FUEL] / 1000.0 * f.lower_heating_value_mj_per_kg * 1e6
+        });
+        let energy = EnergyAudit {
+            fuel_energy_j,
+            engine_work_j: y[idx::E_ENGINE],
+            kinetic_j: ke1 - ke0,
+            spring_j: se1 - se0,
+            converter_loss_j: y[idx::E_CONVERTER],
+            driveline_damping_j: y[idx::E_DAMPING],
+            road_load_j: y[idx::E_ROAD],
+            brake_j: y[idx::E_BRAKE],
+            shift_j: plant.shift_j,
+            limiter_j: y[idx::E_LIMITER] + plant.clamp_j,
+            clutch_j: y[idx::E_CLUTCH],
+            shift_clutch_j: y[idx::E_SHIFT_CLUTCH],
+            ..Default::default()
+        }
+        .close();
+        let fuel = cfg
+            .engine
+            .fuel
+            .as_ref()
+            .map(|f| FuelSummary::new(f, y[idx::FUEL], y[idx::X], energy.engine_work_j));
+        Ok(RunResult {
+            duration_s: duration,
+            final_speed_mps: y[idx::W_V] * cfg.vehicle.wheel_radius_m,
+            max_speed_mps: run.out.max_speed,
+            max_engine_speed_rpm: run.out.max_rpm,
+            distance_m: y[idx::X],
+            shift_count: run.shift_count,
+            final_gear: plant.gear,
+            samples: run.out.count,
+            solver: run.stepper.stats(),
+            energy,
+            trace: None,
+            fuel,
+        })
+    }
+}
+
+pub(super) fn run<R: Recorder + ?Sized>(
+    model: &Model,
+    scenario: &Scenario,
+    trace: Option<&Signal>,
+    opts: &RunOptions,
+    rec: &mut R,
+) -> Result<RunResult, SimError> {
+    let (duration, n_samples) = run_length(scenario, opts)?;
+    let cfg = model.config();
+    let adaptive = cfg.solver.is_adaptive();
+    let breakpoints: Vec<f64> = scenario
+        .breakpoints()
+        .into_iter()
+        .filter(|&(t, jump)| (adaptive || jump) && t < duration)
+        .map(|(t, _)| t)
+        .collect();
+
+    let mut y0 = [0.0; NX];
+    y0[idx::W_E] = rpm_to_rad_s(cfg.engine.initial_speed_rpm);
+    let gears = cfg.gearbox.gear_count();
+    if let Some(g) = &scenario.gear {
+        if let Some((i, p)) = g
+            .points
+            .iter()
+            .enumerate()
+            .find(|(_, p)| p[1] as usize > gears)
+        {
+            return Err(ParamError::new(
+                format!("gear.points[{i}]"),
+                p[1],
+                format!("the gearbox has gears 1..={gears}"),
+            )
+            .into());
+        }
+    }
+    let ctrl = match scenario.gear.as_ref().map(|g| g.eval(0.0, false, &mut 0)) {
+        Some(g0) => ShiftController::new(
+            &ShiftParams {
+                initial_gear: g0 as usize,
+                ..cfg.shift.clone()
+            },
+            gears,
+        ),
+        None => ShiftController::new(&cfg.shift, gears),
+    };
+    let plant = Plant {
+        m: model,
+        sc: scenario,
+        gear: ctrl.gear(),
+        left_at: f64::INFINITY,
+        hints: Hints::default(),
+        clamp_j: 0.0,
+        trace,
+        hold: false,
+        clutch: ClutchMode::Slipping { direction: 0.0 },
+        lockup_ramp: Ramp::OPEN,
+        shift: None,
+        shift_j: 0.0,
+        completed: None,
+    };
+    // The turbine starts on the initial gear's constraint.
+    plant.limit(&mut y0);
+    let (ke0, se0) = model.stored_energy(&y0, plant.gear);
+    let stepper = Stepper::new(cfg.solver.clone(), 0.0, y0).map_err(|e| e.within("solver"))?;
+
+    rec.begin(n_samples);
+    let out = Tracker {
+        rec,
+        max_speed: f64::NEG_INFINITY,
+        max_rpm: f64::NEG_INFINITY,
+        count: 0,
+        last: None,
+        open: [None; OPEN_RECORDS],
+        next_id: 0,
+    };
+    let mut run = Run {
+        model,
+        scenario,
+        plant,
+        stepper,
+        ctrl,
+        lockup: Lockup::default(),
+        chart: Clock {
+            period: cfg.shift.sample_period_s,
+            k: 1,
+        },
+        driver: trace.map(|_| Clock {
+            period: cfg.driver.sample_period_s,
+            k: 0,
+        }),
+        land_on_ticks: !adaptive,
+        out,
+        shift_count: 0,
+        gear_hint: 0,
+        sample_period: opts.sample_period_s,
+        n_samples,
+        next_sample: 0,
+    };
+    // t = 0: the driver's first decision, and the chart's first tick enters its defaults.
+    while let Some((t, a)) = run.first_action() {
+        run.apply(t, a);
+    }
+    let mut h0 = 0;
+    run.ctrl.tick(
+        &cfg.shift,
+        scenario.throttle_pct.eval(0.0, false, &mut h0),
+        0.0,
+    );
+    let s0 = run.plant.sample(0.0, run.stepper.y());
+    run.out.push(&s0);
+    run.next_sample = 1;
+    let mut bp_i = 0;
+
+    loop {
+        // The segment's end is found anew at every step: an event or a tick may have moved it.
+        let t_bp = breakpoints.get(bp_i).copied().unwrap_or(f64::INFINITY);
+        let seg_end = run.segment_end(t_bp, duration);
+        run.plant.left_at = seg_end;
+        if !run.advance(seg_end)? {
+            continue;
+        }
+        run.plant.left_at = f64::INFINITY;
+        if (seg_end - t_bp).abs() <= EPS {
+            bp_i += 1;
+            run.stepper.invalidate();
+        }
+        run.samples_at(seg_end);
+        if seg_end >= duration - EPS {
+            break;
+        }
+    }
+    run.finish(duration, ke0, se0)
+}
