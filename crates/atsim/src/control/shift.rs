@@ -526,4 +526,34 @@ mod tests {
             .field
             .contains("downshift_throttle_pct"));
     }
+
+    #[test]
+    fn asking_for_the_throttle_only_when_needed_decides_the_same() {
+        let mut p = params();
+        p.upshift_speed_mps = vec![vec![10.0, 1e6], vec![20.0, 1e6]];
+        p.downshift_speed_mps = vec![vec![0.0, 5.0], vec![0.0, 15.0]];
+        let mut full = ShiftController::new(&p, 2);
+        let mut lazy = ShiftController::new(&p, 2);
+        let mut x: u64 = 12345;
+        let mut next = || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut asked = 0;
+        for _ in 0..20_000 {
+            let (u, v) = (100.0 * next(), 25.0 * next());
+            let a = full.tick(&p, u, v);
+            let b = lazy.tick_with(&p, v, || {
+                asked += 1;
+                u
+            });
+            assert_eq!(a, b);
+            assert_eq!(full.selection(), lazy.selection());
+            assert_eq!(full.gear(), lazy.gear());
+        }
+        // The throttle is needed only near the lines.
+        assert!(asked < 20_000, "{asked}");
+    }
 }

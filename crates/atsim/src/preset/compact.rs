@@ -387,7 +387,7 @@ pub const COMPACT_NOTES: &[(&str, &str)] = &[
         "lockup",
         "Lock-up clutch (estimates): applied in 3rd above 15 m/s and 4th above 17 m/s, released below 12 / 14 m/s,\non kickdown above 60 % throttle and when braking; 300 N m capacity (1.8 x peak engine torque),\n1 s slip-down ramp when applying, 0.2 s release, 1 s after a shift before applying again.",
     ),
-    ("solver", "adaptive Dormand-Prince 5(4), rtol = atol = 1e-6; steps are bounded by the 0.04 s shift ticks and 0.02 s driver ticks anyway"),
+    ("solver", "adaptive Dormand-Prince 5(4), rtol = atol = 1e-6; the steps are bounded by the compliant driveline's fast mode (about 0.026 s in 4th gear), not by the controllers' ticks"),
     ("shift_clutches", "clutch-to-clutch shifts (estimates for a 4L60E-class box): torque phase 0.15 s, inertia phase ~0.35 s, off-going clutch\nstarts 20 % above the torque it carries; 600 N m per clutch at the turbine shaft. Turbine side J_in = gearbox.inertia.input_side_kgm2"),
 ];
 

@@ -561,6 +561,13 @@ mod shift_clutches {
         let (r, rec) = udds(preset::by_name("compact").unwrap());
         let e = &r.energy;
         assert!(e.residual_rel < 1e-4, "{e:?}");
+        // Ticks that decide nothing cost no steps (79 500 when every tick stopped the
+        // integrator), and the shifts still start on the chart's ticks.
+        assert!(r.solver.steps < 50_000, "{:?}", r.solver);
+        for s in &rec.shifts {
+            let k = s.time_s / 0.04;
+            assert!((k - k.round()).abs() < 1e-6, "{s:?}");
+        }
         assert!(e.shift_clutch_j > 1e4, "{e:?}");
         assert!(e.clutch_j > 0.0, "{e:?}");
         // The fuel level: chemical energy = shaft work + engine heat, with a plausible
