@@ -870,18 +870,20 @@ fn settings(
     sigma0: Option<f64>,
     population: Option<usize>,
     bound_margin: Option<f64>,
+    corners: bool,
+    all_points: bool,
 ) -> SearchSettings {
     let mut s = SearchSettings::new(budget, seed);
     if let Some(k) = initial_samples {
         s.initial_samples = k;
     }
-    if let Some(x) = sigma0 {
-        s.sigma0 = x;
-    }
+    s.sigma0 = sigma0.or(s.sigma0);
     s.population = population.or(s.population);
     if let Some(m) = bound_margin {
         s.bound_margin = m;
     }
+    s.corners = corners;
+    s.trim = !all_points;
     s
 }
 
@@ -908,7 +910,7 @@ fn input_dict<'py>(py: Python<'py>, space: &InputSpace, u: &[f64]) -> PyResult<B
 /// One falsification search, or a campaign of `trials` searches (seeds `seed + i`), on
 /// `threads` threads.
 #[pyfunction]
-#[pyo3(signature = (vehicle, requirement, spec, instance, budget, seed, trials, threads, initial_samples, sigma0, population, bound_margin))]
+#[pyo3(signature = (vehicle, requirement, spec, instance, budget, seed, trials, threads, initial_samples, sigma0, population, bound_margin, corners=true, all_points=false))]
 #[allow(clippy::too_many_arguments)]
 fn falsify_local<'py>(
     py: Python<'py>,
@@ -924,6 +926,8 @@ fn falsify_local<'py>(
     sigma0: Option<f64>,
     population: Option<usize>,
     bound_margin: Option<f64>,
+    corners: bool,
+    all_points: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
     let (name, formula) = falsify_formula(requirement.as_deref(), spec.as_deref())?;
     let instance = Instance::from_number(instance).map_err(param_err)?;
@@ -936,6 +940,8 @@ fn falsify_local<'py>(
         sigma0,
         population,
         bound_margin,
+        corners,
+        all_points,
     );
     let pool = pool(threads)?;
     let result = py.detach(
@@ -965,7 +971,7 @@ fn falsify_local<'py>(
 
 /// One trial of a campaign (run anywhere): the `Trial` as a dict.
 #[pyfunction]
-#[pyo3(signature = (vehicle, requirement, spec, instance, budget, seed, trial, initial_samples, sigma0, population, bound_margin))]
+#[pyo3(signature = (vehicle, requirement, spec, instance, budget, seed, trial, initial_samples, sigma0, population, bound_margin, corners=true, all_points=false))]
 #[allow(clippy::too_many_arguments)]
 fn falsify_trial<'py>(
     py: Python<'py>,
@@ -980,6 +986,8 @@ fn falsify_trial<'py>(
     sigma0: Option<f64>,
     population: Option<usize>,
     bound_margin: Option<f64>,
+    corners: bool,
+    all_points: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
     let (_, formula) = falsify_formula(requirement.as_deref(), spec.as_deref())?;
     let instance = Instance::from_number(instance).map_err(param_err)?;
@@ -992,6 +1000,8 @@ fn falsify_trial<'py>(
         sigma0,
         population,
         bound_margin,
+        corners,
+        all_points,
     );
     let r = py
         .detach(|| {

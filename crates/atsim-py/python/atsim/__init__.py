@@ -309,6 +309,8 @@ def falsify(
     sigma0: Optional[float] = None,
     population: Optional[int] = None,
     bound_margin: Optional[float] = None,
+    corners: bool = True,
+    all_points: bool = False,
     backend: str = "threads",
     client: Any = None,
 ) -> Dict[str, Any]:
@@ -318,7 +320,8 @@ def falsify(
     ``instance`` (1: piecewise-linear, 2: piecewise-constant), ``budget`` (simulations per
     search), ``seed``, ``trials`` (a campaign of that many searches, trial ``i`` with seed
     ``seed + i``), ``jobs`` (threads), ``initial_samples``, ``sigma0``, ``population``,
-    ``bound_margin``.
+    ``bound_margin``, ``corners`` (``False`` is ``--no-corners``) and ``all_points``
+    (``--all-points``).
 
     One search returns the ``falsification.json`` content (``falsified``, ``robustness``,
     ``simulations``, ``best_point``, ``input``, ...); a campaign returns the ``campaign.json``
@@ -326,7 +329,7 @@ def falsify(
     trials of a campaign are spread over the cluster's workers; the statistics are the same.
     """
     car = Vehicle.preset(vehicle) if isinstance(vehicle, str) else vehicle
-    opts = (initial_samples, sigma0, population, bound_margin)
+    opts = (initial_samples, sigma0, population, bound_margin, corners, all_points)
     if backend == "threads" or trials is None:
         if backend not in ("threads", "dask", "ray"):
             raise ParameterError(f"backend = '{backend}': must be threads, dask or ray")

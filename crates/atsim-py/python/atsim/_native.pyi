@@ -106,6 +106,8 @@ def falsify_local(
     sigma0: Optional[float],
     population: Optional[int],
     bound_margin: Optional[float],
+    corners: bool = True,
+    all_points: bool = False,
 ) -> Dict[str, Any]:
     """One falsification search or a campaign, on threads."""
 
@@ -121,6 +123,8 @@ def falsify_trial(
     sigma0: Optional[float],
     population: Optional[int],
     bound_margin: Optional[float],
+    corners: bool = True,
+    all_points: bool = False,
 ) -> Dict[str, Any]:
     """One trial of a campaign (seed ``seed + trial``)."""
 

@@ -210,6 +210,9 @@ pub struct ShiftController {
     /// Ticks since the last shift and its direction (+1 up, -1 down, 0 none yet).
     since_shift: u64,
     last_step: i32,
+    /// Per gear, the range of each threshold over 0..100 % throttle:
+    /// `(up_min, up_max, down_min, down_max)`, m/s.
+    bounds: Vec<[f64; 4]>,
 }
 
 /// Linear interpolation over throttle in column `col` of a row-major table.
@@ -230,6 +233,20 @@ fn column_lookup(thr: &[f64], rows: &[Vec<f64>], col: usize, u: f64, hint: &mut 
     rows[i][col] + lambda * (rows[i + 1][col] - rows[i][col])
 }
 
+/// Smallest and largest value of column `col` over throttle 0..100 % (piecewise linear: the
+/// extremes are at the breakpoints inside or at the ends).
+fn column_range(thr: &[f64], rows: &[Vec<f64>], col: usize) -> (f64, f64) {
+    let mut h = 0;
+    thr.iter()
+        .copied()
+        .filter(|u| (0.0..=100.0).contains(u))
+        .chain([0.0, 100.0])
+        .map(|u| column_lookup(thr, rows, col, u, &mut h))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+            (lo.min(x), hi.max(x))
+        })
+}
+
 impl ShiftController {
     /// A controller in its initial gear, before the first tick.
     pub fn new(p: &ShiftParams, gears: usize) -> Self {
@@ -242,6 +259,15 @@ impl ShiftController {
             hint_down: 0,
             since_shift: 0,
             last_step: 0,
+            bounds: (0..gears)
+                .map(|c| {
+                    let (up_min, up_max) =
+                        column_range(&p.upshift_throttle_pct, &p.upshift_speed_mps, c);
+                    let (down_min, down_max) =
+                        column_range(&p.downshift_throttle_pct, &p.downshift_speed_mps, c);
+                    [up_min, up_max, down_min, down_max]
+                })
+                .collect(),
         }
     }
 
@@ -282,11 +308,35 @@ impl ShiftController {
         throttle_pct: f64,
         speed_mps: f64,
     ) -> Option<(usize, usize)> {
+        self.tick_with(p, speed_mps, || throttle_pct)
+    }
+
+    /// [`ShiftController::tick`] with the throttle (in 0..100 %) asked for only when the
+    /// decision depends on it: when the speed is beyond the threshold's whole range over
+    /// throttle, the range's end decides the same comparisons.
+    pub fn tick_with(
+        &mut self,
+        p: &ShiftParams,
+        speed_mps: f64,
+        throttle_pct: impl FnOnce() -> f64,
+    ) -> Option<(usize, usize)> {
         if !self.started {
             self.started = true;
             return None;
         }
-        let (up, down) = self.thresholds(p, throttle_pct);
+        let [up_min, up_max, down_min, down_max] = self.bounds[self.gear - 1];
+        let v = speed_mps;
+        let decided = match self.selection {
+            Selection::Steady => (v <= up_min && v >= down_max).then_some((up_min, down_max)),
+            Selection::Upshifting(_) => (v >= up_max || v < up_min)
+                .then_some((if v >= up_max { up_max } else { up_min }, 0.0)),
+            Selection::Downshifting(_) => (v <= down_min || v > down_max)
+                .then_some((0.0, if v <= down_min { down_min } else { down_max })),
+        };
+        let (up, down) = match decided {
+            Some(th) => th,
+            None => self.thresholds(p, throttle_pct()),
+        };
         let mut step: i32 = 0;
         self.selection = match self.selection {
             Selection::Steady => {
@@ -481,5 +531,35 @@ mod tests {
             .unwrap_err()
             .field
             .contains("downshift_throttle_pct"));
+    }
+
+    #[test]
+    fn asking_for_the_throttle_only_when_needed_decides_the_same() {
+        let mut p = params();
+        p.upshift_speed_mps = vec![vec![10.0, 1e6], vec![20.0, 1e6]];
+        p.downshift_speed_mps = vec![vec![0.0, 5.0], vec![0.0, 15.0]];
+        let mut full = ShiftController::new(&p, 2);
+        let mut lazy = ShiftController::new(&p, 2);
+        let mut x: u64 = 12345;
+        let mut next = || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut asked = 0;
+        for _ in 0..20_000 {
+            let (u, v) = (100.0 * next(), 25.0 * next());
+            let a = full.tick(&p, u, v);
+            let b = lazy.tick_with(&p, v, || {
+                asked += 1;
+                u
+            });
+            assert_eq!(a, b);
+            assert_eq!(full.selection(), lazy.selection());
+            assert_eq!(full.gear(), lazy.gear());
+        }
+        // The throttle is needed only near the lines.
+        assert!(asked < 20_000, "{asked}");
     }
 }
