@@ -4,12 +4,14 @@ mod check;
 mod compare;
 mod design;
 mod falsify;
+mod fleet;
 mod optimize;
 mod output;
 mod plots;
 mod progress;
 mod report;
 mod select;
+mod vehicle;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -58,6 +60,11 @@ enum Command {
     /// Presets as vehicle files.
     #[command(subcommand)]
     Preset(PresetCommand),
+    /// Vehicle files from a car's public specs.
+    #[command(subcommand)]
+    Vehicle(vehicle::VehicleCommand),
+    /// Every car of an EPA Test Car List from its specs through FTP-75 and HWFET, against EPA's measurements.
+    Fleet(fleet::FleetArgs),
 }
 
 #[derive(Subcommand)]
@@ -271,6 +278,8 @@ fn main() -> ExitCode {
         Command::CompareSchedules(a) => compare::run(a),
         Command::Shiftmap(a) => design::run_shiftmap(a),
         Command::Performance(a) => design::run_performance(a),
+        Command::Vehicle(c) => vehicle::run(c),
+        Command::Fleet(a) => fleet::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -91,7 +91,7 @@ const FONT: &str = "sans-serif";
 static FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 static FONT_INIT: Once = Once::new();
 
-fn ensure_font() {
+pub(crate) fn ensure_font() {
     FONT_INIT.call_once(|| {
         // The embedded file is a valid TrueType font; should it ever fail to parse, text is
         // simply not drawn rather than the run failing.
@@ -190,7 +190,7 @@ fn render(ctx: &Ctx, fig: Figure, format: PlotFormat) -> Result<Vec<u8>> {
 }
 
 /// Encodes an RGB buffer as PNG with fixed settings (deterministic bytes).
-fn encode_png(rgb: &[u8], w: u32, h: u32) -> Result<Vec<u8>> {
+pub(crate) fn encode_png(rgb: &[u8], w: u32, h: u32) -> Result<Vec<u8>> {
     let mut out = Vec::new();
     {
         let mut enc = png::Encoder::new(&mut out, w, h);
@@ -504,7 +504,7 @@ fn tick(v: &f64) -> String {
     }
 }
 
-fn font(size: u32) -> TextStyle<'static> {
+pub(crate) fn font(size: u32) -> TextStyle<'static> {
     TextStyle::from((FONT, size).into_font()).color(&TEXT)
 }
 

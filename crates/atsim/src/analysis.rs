@@ -11,11 +11,13 @@
 //! limiter            W_lim = int ((T_e - T_b) - J_e dw_e/dt) w_e dt + clamp steps
 //! lock-up clutch     W_cl  = int T_c (w_e - w_t) dt
 //! shift clutches     W_sc  = int sum_k tau_k (w_t - r_k w_g) dt        (slipping clutches)
+//! accessories        W_acc = int T_acc w_e dt                          (losses module)
+//! transmission       W_tx  = int (T_pump w_e + (T_spin + T_mesh) w_t) dt
 //! shift              W_sh  = kinetic-energy steps of instant ratio changes (and of the
 //!                            output-side inertia of lumped gearboxes at clutch shifts)
 //! kinetic            dKE   = 0.5 (J_e w_e^2 + J_in w_t^2 + J_out w_g^2 + J_v w_v^2) |_0^T
 //! spring             dSE   = 0.5 k_d phi^2 |_0^T
-//! residual           W_e - (dKE + dSE + W_tc + W_d + W_r + W_br + W_lim + W_cl + W_sc + W_sh)
+//! residual           W_e - (dKE + dSE + W_tc + W_d + W_r + W_br + W_lim + W_cl + W_sc + W_acc + W_tx + W_sh)
 //! ```
 //!
 //! With exact integration the residual is zero; what remains measures the integration error
@@ -57,6 +59,12 @@ pub struct EnergyAudit {
     pub clutch_j: f64,
     /// Dissipated in the shift clutches.
     pub shift_clutch_j: f64,
+    /// Accessory load (alternator, water pump, ...).
+    #[serde(default)]
+    pub accessory_j: f64,
+    /// Transmission oil pump, spin and gear-mesh losses.
+    #[serde(default)]
+    pub transmission_j: f64,
     /// Chemical energy of the fuel burnt (lower heating value); 0 without a fuel model.
     pub fuel_energy_j: f64,
     /// Engine heat: fuel energy minus engine work (0 without a fuel model).
@@ -79,7 +87,9 @@ impl EnergyAudit {
             + self.shift_j
             + self.limiter_j
             + self.clutch_j
-            + self.shift_clutch_j;
+            + self.shift_clutch_j
+            + self.accessory_j
+            + self.transmission_j;
         if self.fuel_energy_j > 0.0 {
             self.engine_loss_j = self.fuel_energy_j - self.engine_work_j;
         }

@@ -10,6 +10,7 @@ use crate::error::{syntax_error, FileError, ParamError};
 use crate::powertrain::driveline::Driveline;
 use crate::powertrain::engine::EngineParams;
 use crate::powertrain::gearbox::{GearboxInertia, GearboxParams};
+use crate::powertrain::losses::LossParams;
 use crate::powertrain::shift_clutch::ShiftClutchParams;
 use crate::powertrain::torque_converter::TorqueConverterParams;
 use crate::solver::SolverConfig;
@@ -46,6 +47,9 @@ pub struct VehicleConfig {
     /// Clutch-to-clutch shifts (none: a shift changes the ratio instantly).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shift_clutches: Option<ShiftClutchParams>,
+    /// Parasitic losses: accessories, transmission pump, spin and gear mesh (none: lossless).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub losses: Option<LossParams>,
 }
 
 impl VehicleConfig {
@@ -86,6 +90,9 @@ impl VehicleConfig {
             .map_err(|e| e.within("shift"))?;
         self.solver.validate().map_err(|e| e.within("solver"))?;
         self.driver.validate().map_err(|e| e.within("driver"))?;
+        if let Some(l) = &self.losses {
+            l.validate().map_err(|e| e.within("losses"))?;
+        }
         if let Some(l) = &self.lockup {
             l.validate(self.gearbox.gear_count())
                 .map_err(|e| e.within("lockup"))?;

@@ -12,6 +12,8 @@
 //!                                         12 m_f   fuel burnt, g
 //!                                         13 W_cl  lock-up clutch loss
 //!                                         14 W_sc  shift clutch loss
+//!                                         15 W_acc accessory loss
+//!                                         16 W_tx  transmission pump, spin and mesh loss
 //! ```
 //!
 //! Equations (see the component modules for each term). Four bodies: engine and pump `J_e`,
@@ -63,7 +65,7 @@ use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
 use crate::vehicle::Vehicle;
 
 /// Number of integrated states.
-pub const NX: usize = 15;
+pub const NX: usize = 17;
 
 /// State indices.
 pub mod idx {
@@ -97,6 +99,10 @@ pub mod idx {
     pub const E_CLUTCH: usize = 13;
     /// Shift clutch loss, J.
     pub const E_SHIFT_CLUTCH: usize = 14;
+    /// Accessory loss, J (losses module).
+    pub const E_ACCESSORY: usize = 15;
+    /// Transmission pump, spin and gear-mesh loss, J (losses module).
+    pub const E_TRANSMISSION: usize = 16;
 }
 
 /// A validated car with its derived constants, shareable between threads.
@@ -685,6 +691,11 @@ struct Plant<'a> {
     shift_j: f64,
     /// Set when a shift ends inside a step.
     completed: Option<Completed>,
+    // --- cars hook: thermal state (powertrain::thermal), advanced at controller ticks ---
+    /// Engine temperature, C (`None` without a thermal model).
+    temp_c: Option<f64>,
+    /// Fuel integral at the last temperature update, g.
+    fuel_at_tick_g: f64,
 }
 
 impl Plant<'_> {
@@ -734,7 +745,12 @@ impl Plant<'_> {
         let i_s = m.overall_ratio[self.gear - 1];
         let r = m.vehicle.params.wheel_radius_m;
 
-        let (_, t_e, fuel_rate) = m.engine.operate(throttle, w_e, &mut h.engine);
+        let (_, t_e, fuel_rate) = m.engine.operate_at(throttle, w_e, self.temp_c, &mut h.engine);
+        // --- cars hook: engine-side parasitic losses (powertrain::losses) ---
+        let (t_acc, t_pump) = match &m.config.losses {
+            Some(l) => l.engine_side_nm(w_e),
+            None => (0.0, 0.0),
+        };
         let tc = m.converter.torques(w_e, w_t, &mut h.converter);
         let v = w_v * r;
         let rf = m.vehicle.road_forces(v, grade);
@@ -801,8 +817,21 @@ impl Plant<'_> {
         let slip_in = tau_off_slip + tau_on;
         let slip_out = i_s * tau_off_slip + r_on * tau_on;
         // Torques on each body other than those of stuck clutches.
-        let f_e = t_e - tc.pump_nm - t_c_slip;
-        let f_t = tc.turbine_nm + t_c_slip - slip_in;
+        let f_e = t_e - t_acc - t_pump - tc.pump_nm - t_c_slip;
+        // --- cars hook: turbine-side spin and mesh loss; the gear set carries the turbine and
+        // lock-up torques (the engine's net torque when locked) ---
+        let t_tx = match &m.config.losses {
+            Some(l) => {
+                let carried = if lock_stuck {
+                    f_e + tc.turbine_nm
+                } else {
+                    tc.turbine_nm + t_c_slip
+                };
+                l.turbine_side_nm(w_t, carried)
+            }
+            None => 0.0,
+        };
+        let f_t = tc.turbine_nm + t_c_slip - slip_in - t_tx;
         let (t_spring, damping_power, dphi) = match m.compliance {
             Some((k, c)) => {
                 let slip = w_o - w_v;
@@ -908,6 +937,8 @@ impl Plant<'_> {
         dy[idx::FUEL] = fuel_rate;
         dy[idx::E_CLUTCH] = t_c * (w_e - w_t);
         dy[idx::E_SHIFT_CLUTCH] = tau_off_slip * (w_t - i_s * w_o) + tau_on * (w_t - r_on * w_o);
+        dy[idx::E_ACCESSORY] = t_acc * w_e;
+        dy[idx::E_TRANSMISSION] = t_pump * w_e + t_tx * w_t;
 
         if let Some(s) = out {
             *s = Sample {
@@ -1632,6 +1663,7 @@ fn run<R: Recorder + ?Sized>(
             .as_ref()
             .map(|g| g.eval(t, false, &mut gear_hint) as usize)
     };
+    let overspeed_rpm = crate::control::shift::overspeed_limit_rpm(&cfg.engine);
     let mut ctrl = match prescribed(0.0) {
         Some(g0) => ShiftController::new(
             &ShiftParams {
@@ -1655,6 +1687,8 @@ fn run<R: Recorder + ?Sized>(
         shift: None,
         shift_j: 0.0,
         completed: None,
+        temp_c: cfg.engine.thermal.as_ref().map(|t| t.initial_temp_c),
+        fuel_at_tick_g: 0.0,
     };
     // The turbine starts on the initial gear's constraint.
     plant.limit(&mut y0);
@@ -1778,6 +1812,23 @@ fn run<R: Recorder + ?Sized>(
             driver_k += 1;
         }
         if (seg_end - t_tick).abs() <= eps {
+            // --- cars hook: the engine warms with the fuel burnt since the last tick ---
+            if let (Some(th), Some(f), Some(temp)) = (
+                cfg.engine.thermal.as_ref(),
+                cfg.engine.fuel.as_ref(),
+                plant.temp_c,
+            ) {
+                let next = th.warmed(
+                    temp,
+                    y[idx::FUEL] - plant.fuel_at_tick_g,
+                    f.lower_heating_value_mj_per_kg,
+                );
+                plant.fuel_at_tick_g = y[idx::FUEL];
+                if next != temp {
+                    plant.temp_c = Some(next);
+                    stepper.invalidate();
+                }
+            }
             let throttle = match plant.command {
                 Some((thr, _)) => thr,
                 None => {
@@ -1789,7 +1840,20 @@ fn run<R: Recorder + ?Sized>(
             let desired = match prescribed(seg_end) {
                 Some(g) => g,
                 None => {
-                    ctrl.tick(&cfg.shift, throttle, speed);
+                    // cars hook: overspeed protection (control::shift::tick_protected), in
+                    // gear only (during a shift the engine speed belongs to neither gear).
+                    if plant.shift.is_none() && ctrl.gear() == plant.gear {
+                        ctrl.tick_protected(
+                            &cfg.shift,
+                            throttle,
+                            speed,
+                            rad_s_to_rpm(y[idx::W_E]),
+                            &cfg.gearbox.ratios,
+                            overspeed_rpm,
+                        );
+                    } else {
+                        ctrl.tick(&cfg.shift, throttle, speed);
+                    }
                     ctrl.gear()
                 }
             };
@@ -1906,6 +1970,8 @@ fn run<R: Recorder + ?Sized>(
         limiter_j: y[idx::E_LIMITER] + plant.clamp_j,
         clutch_j: y[idx::E_CLUTCH],
         shift_clutch_j: y[idx::E_SHIFT_CLUTCH],
+        accessory_j: y[idx::E_ACCESSORY],
+        transmission_j: y[idx::E_TRANSMISSION],
         ..Default::default()
     }
     .close();

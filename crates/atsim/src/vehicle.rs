@@ -113,9 +113,8 @@ impl VehicleParams {
                 f1_n_per_mps,
                 f2_n_per_mps2,
             } => {
-                non_negative("road_load.f0_n", *f0_n)?;
-                non_negative("road_load.f1_n_per_mps", *f1_n_per_mps)?;
-                non_negative("road_load.f2_n_per_mps2", *f2_n_per_mps2)?;
+                check_coastdown(*f0_n, *f1_n_per_mps, *f2_n_per_mps2)
+                    .map_err(|e| e.within("road_load"))?;
             }
         }
         if let Standstill::StickSlip {
@@ -133,6 +132,38 @@ impl VehicleParams {
     pub fn inertia(&self) -> f64 {
         self.wheel_inertia_kgm2 + self.mass_kg * self.wheel_radius_m * self.wheel_radius_m
     }
+}
+
+/// Checks coast-down coefficients: `f0 >= 0`, `f2 >= 0`, `f1` of either sign (coast-down fits
+/// have negative ones) as long as `f0 + f1 v + f2 v^2 > 0` for `0 < v <= 200 km/h`.
+pub fn check_coastdown(f0: f64, f1: f64, f2: f64) -> Result<(), ParamError> {
+    non_negative("f0_n", f0)?;
+    crate::error::finite("f1_n_per_mps", f1)?;
+    non_negative("f2_n_per_mps2", f2)?;
+    let v_max = 200.0 / 3.6;
+    let f = |v: f64| f0 + f1 * v + f2 * v * v;
+    // The minimum over (0, v_max]: at the vertex if it lies inside, else at an end.
+    let mut candidates = vec![v_max, 1e-9];
+    if f2 > 0.0 {
+        let v = -f1 / (2.0 * f2);
+        if v > 0.0 && v < v_max {
+            candidates.push(v);
+        }
+    }
+    for v in candidates {
+        if f(v) <= 0.0 && !(f0 == 0.0 && f1 == 0.0 && f2 == 0.0) {
+            return Err(ParamError::new(
+                "f1_n_per_mps",
+                f1,
+                format!(
+                    "makes the road load f0 + f1 v + f2 v^2 = {:.3} N at {:.1} km/h; it must be positive over 0..200 km/h",
+                    f(v),
+                    v * 3.6
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Road forces at one instant, N.

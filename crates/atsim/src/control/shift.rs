@@ -26,6 +26,13 @@
 //! the crossing was seen, if the condition still holds. One gear step per confirmation; a step
 //! past the first or last gear is ignored. The first tick, at `t = 0`, only enters the defaults.
 //! The gear acts on the plant from the tick that set it and is held between ticks.
+//!
+//! Overspeed protection ([`ShiftController::tick_protected`]), as a real TCU does it whatever
+//! the map says: at or above the limit speed `n_lim` (where the rev limiter starts cutting, else
+//! 98 % of the engine's top speed; [`overspeed_limit_rpm`]) in a gear below the top, shift up at
+//! once; a downshift whose lower gear would put the engine at or above `n_lim`
+//! (`n_e i_{g-1} / i_g >= n_lim`) is refused. A map drawn for another drivetrain (a changed final
+//! drive, ratios or tyre) can then not leave the car on the limiter.
 
 use serde::{Deserialize, Serialize};
 
@@ -340,11 +347,72 @@ impl ShiftController {
         }
         (self.gear != from).then_some((from, self.gear))
     }
+
+    /// [`tick`](Self::tick) with overspeed protection (module docs): `engine_rpm` the engine
+    /// speed now, `ratios` the gear ratios, `limit_rpm` the limit `n_lim`.
+    pub fn tick_protected(
+        &mut self,
+        p: &ShiftParams,
+        throttle_pct: f64,
+        speed_mps: f64,
+        engine_rpm: f64,
+        ratios: &[f64],
+        limit_rpm: f64,
+    ) -> Option<(usize, usize)> {
+        let before = self.gear;
+        let _ = self.tick(p, throttle_pct, speed_mps);
+        let ratio = |g: usize| ratios.get(g - 1).copied().unwrap_or(1.0);
+        if self.gear < before && engine_rpm * ratio(self.gear) / ratio(before) >= limit_rpm {
+            // Refused downshift: it would overspeed the engine.
+            self.gear = before;
+            self.selection = Selection::Steady;
+        } else if self.gear == before && engine_rpm >= limit_rpm && self.gear < self.gears {
+            self.gear += 1;
+            self.selection = Selection::Steady;
+            self.since_shift = 0;
+            self.last_step = 1;
+        }
+        (self.gear != before).then_some((before, self.gear))
+    }
+}
+
+/// The overspeed-protection limit `n_lim` of an engine, rpm: where its rev limiter starts
+/// cutting, else 98 % of its top speed.
+pub fn overspeed_limit_rpm(engine: &crate::powertrain::engine::EngineParams) -> f64 {
+    match &engine.rev_limiter {
+        Some(r) => r.cut_speed_rpm - r.band_rpm,
+        None => 0.98 * engine.speed_max_rpm,
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn overspeed_forces_the_upshift_and_refuses_the_downshift() {
+        let p = params();
+        let ratios = [3.0, 1.5];
+        let mut c = ShiftController::new(&p, 2);
+        c.tick(&p, 0.0, 0.0);
+        // The map would hold 1st up to 10 m/s; at the limit it shifts up at once.
+        assert_eq!(c.tick_protected(&p, 0.0, 5.0, 6000.0, &ratios, 6000.0), Some((1, 2)));
+        // In 2nd below the downshift line, but 2nd -> 1st would double 3500 rpm: refused.
+        for _ in 0..5 {
+            assert_eq!(c.tick_protected(&p, 100.0, 1.0, 3500.0, &ratios, 6000.0), None);
+            assert_eq!(c.gear(), 2);
+        }
+        // At 2000 rpm the downshift is allowed.
+        let mut shifted = None;
+        for _ in 0..5 {
+            shifted = shifted.or(c.tick_protected(&p, 100.0, 1.0, 2000.0, &ratios, 6000.0));
+        }
+        assert_eq!(shifted, Some((2, 1)));
+        // No gear above the top.
+        let mut c = ShiftController::new(&ShiftParams { initial_gear: 2, ..p.clone() }, 2);
+        c.tick(&p, 0.0, 0.0);
+        assert_eq!(c.tick_protected(&p, 50.0, 25.0, 7000.0, &ratios, 6000.0), None);
+    }
 
     fn params() -> ShiftParams {
         ShiftParams {

@@ -11,10 +11,15 @@
 //! integrator stage and after every step, as Simulink's limited integrator does. The work the limit
 //! takes out of the balance `J_e w_e dw_e/dt = (T_e - T_b) w_e` is accounted in the energy audit
 //! as `limiter_j`.
+//!
+//! With a thermal model ([`thermal`](crate::powertrain::thermal)) a cold engine's brake torque is
+//! the map's less its extra friction `dT_f`, and its fuel the map's at the warm torque times the
+//! enrichment ([`Engine::operate_at`]).
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{non_negative, positive, ParamError};
+use crate::powertrain::thermal::ThermalParams;
 use crate::table::{Hint2d, Table2d};
 use crate::units::{rpm_to_rad_s, RPM_PER_RAD_S};
 
@@ -43,6 +48,10 @@ pub struct EngineParams {
     /// Fuel consumption.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fuel: Option<FuelParams>,
+    /// Thermal state for cold starts (none: always warm; see
+    /// [`thermal`](crate::powertrain::thermal)).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub thermal: Option<ThermalParams>,
 }
 
 /// Idle-speed controller: a proportional throttle added below the target speed,
@@ -139,6 +148,13 @@ impl EngineParams {
             positive("rev_limiter.cut_speed_rpm", r.cut_speed_rpm)?;
             positive("rev_limiter.band_rpm", r.band_rpm)?;
         }
+        if self.fuel.is_none() && self.thermal.is_some() {
+            return Err(ParamError::new(
+                "thermal",
+                "given",
+                "needs a fuel model (the engine warms with the heat of its fuel)",
+            ));
+        }
         if let Some(f) = &self.fuel {
             non_negative("fuel.idle_rate_gps", f.idle_rate_gps)?;
             non_negative("fuel.cutoff_min_speed_rpm", f.cutoff_min_speed_rpm)?;
@@ -148,6 +164,9 @@ impl EngineParams {
                 f.lower_heating_value_mj_per_kg,
             )?;
             non_negative("fuel.co2_kg_per_kg", f.co2_kg_per_kg)?;
+            if let Some(t) = &self.thermal {
+                t.validate().map_err(|e| e.within("thermal"))?;
+            }
             let m = &f.rate_map_gps;
             for i in 0..m.rows().len() {
                 for j in 0..m.cols().len() {
@@ -215,8 +234,35 @@ impl Engine {
     /// and speed `w`: `(throttle used, torque N m, fuel g/s)`.
     #[inline]
     pub fn operate(&self, throttle_pct: f64, w: f64, hint: &mut Hint2d) -> (f64, f64, f64) {
+        self.operate_at(throttle_pct, w, None, hint)
+    }
+
+    /// As [`operate`](Self::operate) at engine temperature `temp_c` (`None` or no thermal
+    /// model: warm): a cold engine delivers its extra friction less and burns more
+    /// (see [`thermal`](crate::powertrain::thermal)).
+    #[inline]
+    pub fn operate_at(
+        &self,
+        throttle_pct: f64,
+        w: f64,
+        temp_c: Option<f64>,
+        hint: &mut Hint2d,
+    ) -> (f64, f64, f64) {
         let thr = self.effective_throttle(throttle_pct, w);
         let mut torque = self.torque(thr, w, hint);
+        let (cold_nm, enrich) = match (&self.params.thermal, temp_c) {
+            (Some(t), Some(temp)) => {
+                let c = t.coldness(temp);
+                if c > 0.0 {
+                    let mut h = *hint;
+                    let closed = self.torque(0.0, w, &mut h);
+                    (t.friction_factor * c * closed.abs(), 1.0 + t.enrichment * c)
+                } else {
+                    (0.0, 1.0)
+                }
+            }
+            _ => (0.0, 1.0),
+        };
         let n = w * RPM_PER_RAD_S;
         let mut fuel_factor = 1.0;
         if let Some(r) = &self.params.rev_limiter {
@@ -236,11 +282,11 @@ impl Engine {
                 } else {
                     let mut h = Hint2d::default();
                     let mapped = f.rate_map_gps.eval_hint(n, torque.max(0.0), &mut h);
-                    fuel_factor * mapped.max(f.idle_rate_gps)
+                    enrich * fuel_factor * mapped.max(f.idle_rate_gps)
                 }
             }
         };
-        (thr, torque, fuel)
+        (thr, torque - cold_nm, fuel)
     }
 
     /// Limited-integrator derivative: zero at a limit while pointing outwards.

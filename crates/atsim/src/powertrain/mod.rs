@@ -4,5 +4,7 @@ pub mod clutch;
 pub mod driveline;
 pub mod engine;
 pub mod gearbox;
+pub mod losses;
 pub mod shift_clutch;
+pub mod thermal;
 pub mod torque_converter;

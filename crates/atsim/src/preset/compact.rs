@@ -284,6 +284,7 @@ pub fn compact() -> VehicleConfig {
                 lower_heating_value_mj_per_kg: 42.6,
                 co2_kg_per_kg: 3.09,
             }),
+            thermal: None,
         },
         converter: TorqueConverterParams {
             capacity_factor_rpm_per_sqrt_nm: table1(&CONVERTER_SR, &CONVERTER_K),
@@ -354,6 +355,7 @@ pub fn compact() -> VehicleConfig {
             max_shift_s: 1.5,
             turbine_inertia_kgm2: None,
         }),
+        losses: None,
     }
 }
 

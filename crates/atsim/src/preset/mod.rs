@@ -208,6 +208,7 @@ pub fn sldemo() -> VehicleConfig {
             idle: None,
             rev_limiter: None,
             fuel: None,
+            thermal: None,
         },
         converter: TorqueConverterParams {
             // K in rpm/sqrt(lbf ft) -> rpm/sqrt(N m): T[N m] = NM_PER_LBF_FT (n/K)^2.
@@ -247,6 +248,7 @@ pub fn sldemo() -> VehicleConfig {
         driver: Default::default(),
         lockup: None,
         shift_clutches: None,
+        losses: None,
     }
 }
 
@@ -274,6 +276,7 @@ pub fn seed() -> VehicleConfig {
             idle: None,
             rev_limiter: None,
             fuel: None,
+            thermal: None,
         },
         converter: TorqueConverterParams {
             capacity_factor_rpm_per_sqrt_nm: table1(&CONVERTER_SR, &CONVERTER_K, Extrapolation::Clamp),
@@ -327,6 +330,7 @@ pub fn seed() -> VehicleConfig {
             max_shift_s: 1.5,
             turbine_inertia_kgm2: Some(0.05),      // turbine and input shaft (not in the paper)
         }),
+        losses: None,
     }
 }
 

@@ -1,0 +1,380 @@
+//! `atsim fleet`: every car of an EPA Test Car List built from its specs and driven through
+//! FTP-75 and HWFET, against EPA's measurements.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::io::{IsTerminal, Read};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use atsim::fleet::{predict, read_test_car_list, FleetCar, Predicted, Skipped};
+use atsim::spec::Rules;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use serde_json::json;
+
+use crate::emit;
+use crate::output::Staging;
+
+#[derive(Args)]
+pub struct FleetArgs {
+    /// EPA Test Car List CSV (EPA's column names; BOM and quoted fields are fine).
+    file: PathBuf,
+    /// Output folder (replaced when the run completes).
+    #[arg(long, value_name = "DIR", default_value = "fleet")]
+    out: PathBuf,
+    /// Cars simulated in parallel (default: the number of cores).
+    #[arg(long, value_name = "N")]
+    jobs: Option<usize>,
+}
+
+/// Largest input file read, bytes.
+const MAX_FILE_BYTES: u64 = 256 << 20;
+
+/// Reads a text file of at most `limit` bytes.
+pub fn read_bounded(path: &Path, limit: u64) -> Result<String> {
+    let f = std::fs::File::open(path)?;
+    let mut buf = Vec::new();
+    f.take(limit + 1).read_to_end(&mut buf)?;
+    if buf.len() as u64 > limit {
+        bail!("larger than {limit} bytes");
+    }
+    String::from_utf8(buf).map_err(|e| anyhow::anyhow!("not UTF-8 text ({e})"))
+}
+
+/// One car's outcome.
+struct Row<'a> {
+    car: &'a FleetCar,
+    p: Predicted,
+}
+
+fn err_pct(pred: f64, meas: Option<f64>) -> Option<f64> {
+    meas.map(|m| 100.0 * (pred - m) / m)
+}
+
+fn csv_field(s: &str) -> String {
+    if s.contains(',') || s.contains('"') || s.contains('\n') {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+fn opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or(String::new(), |x| format!("{x:.digits$}"))
+}
+
+/// Mean absolute and mean signed error of `v`, %.
+fn stats(v: &[f64]) -> serde_json::Value {
+    if v.is_empty() {
+        return json!({"n": 0, "mae_pct": null, "bias_pct": null, "max_abs_pct": null});
+    }
+    let n = v.len() as f64;
+    json!({
+        "n": v.len(),
+        "mae_pct": v.iter().map(|x| x.abs()).sum::<f64>() / n,
+        "bias_pct": v.iter().sum::<f64>() / n,
+        "max_abs_pct": v.iter().fold(0.0_f64, |m, x| m.max(x.abs())),
+    })
+}
+
+fn breakdown(rows: &[Row], key: impl Fn(&Row) -> String) -> serde_json::Value {
+    let mut groups: BTreeMap<String, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
+    for r in rows {
+        let g = groups.entry(key(r)).or_default();
+        if let Some(e) = err_pct(r.p.city_mpg, r.car.measured.city_mpg) {
+            g.0.push(e);
+        }
+        if let Some(e) = err_pct(r.p.highway_mpg, r.car.measured.highway_mpg) {
+            g.1.push(e);
+        }
+    }
+    let mut m = serde_json::Map::new();
+    for (k, (c, h)) in groups {
+        m.insert(k, json!({"city": stats(&c), "highway": stats(&h)}));
+    }
+    serde_json::Value::Object(m)
+}
+
+pub fn run(a: &FleetArgs) -> Result<()> {
+    let name = a.file.display().to_string();
+    let jobs = match a.jobs {
+        Some(0) => bail!("--jobs = 0: must be at least 1"),
+        Some(n) if n > 256 => bail!("--jobs = {n}: at most 256"),
+        Some(n) => n,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+    let text = read_bounded(&a.file, MAX_FILE_BYTES)
+        .with_context(|| format!("cannot read Test Car List '{name}'"))?;
+    let (cars, mut skipped) =
+        read_test_car_list(&text).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+    let start = Instant::now();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build()
+        .context("cannot start the worker threads")?;
+    let bar = std::io::stderr().is_terminal().then(|| {
+        let b = ProgressBar::new(cars.len() as u64);
+        if let Ok(style) =
+            ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} cars, {eta} left")
+        {
+            b.set_style(style.progress_chars("=> "));
+        }
+        b
+    });
+    let done = AtomicUsize::new(0);
+    let rules = Rules::default();
+    let results: Vec<Result<Predicted, String>> = pool.install(|| {
+        cars.par_iter()
+            .map(|c| {
+                let r = predict(&c.spec, &rules);
+                done.fetch_add(1, Ordering::Relaxed);
+                if let Some(b) = &bar {
+                    b.inc(1);
+                }
+                r
+            })
+            .collect()
+    });
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let mut rows = Vec::new();
+    for (car, r) in cars.iter().zip(results) {
+        match r {
+            Ok(p) => rows.push(Row { car, p }),
+            Err(e) => skipped.push(Skipped {
+                test_vehicle_id: car.test_vehicle_id.clone(),
+                configuration: car.configuration.clone(),
+                make: car.make.clone(),
+                model: car.model.clone(),
+                reason: format!("simulation failed: {e}"),
+            }),
+        }
+    }
+
+    let staging = Staging::new(&a.out)?;
+    let mut csv = String::from("test_vehicle_id,configuration,make,model,family,vehicle_type,displacement_l,rated_hp,gears,etw_lb,city_mpg,highway_mpg,city_mpg_measured,highway_mpg_measured,city_error_pct,highway_error_pct,bag1_mpg,bag2_mpg,bag3_mpg,bag1_mpg_measured,bag2_mpg_measured,bag3_mpg_measured\n");
+    for r in &rows {
+        let c = r.car;
+        let m = &c.measured;
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{},{},{},{},{},{},{:.3},{:.3},{},{},{},{},{:.3},{:.3},{:.3},{},{},{}",
+            csv_field(&c.test_vehicle_id),
+            csv_field(&c.configuration),
+            csv_field(&c.make),
+            csv_field(&c.model),
+            csv_field(&c.family),
+            csv_field(&c.vehicle_type),
+            c.spec.displacement_l,
+            c.spec.rated_power_hp.unwrap_or(f64::NAN),
+            c.spec.gears,
+            c.spec.test_weight_lb.unwrap_or(f64::NAN),
+            r.p.city_mpg,
+            r.p.highway_mpg,
+            opt(m.city_mpg, 3),
+            opt(m.highway_mpg, 3),
+            opt(err_pct(r.p.city_mpg, m.city_mpg), 3),
+            opt(err_pct(r.p.highway_mpg, m.highway_mpg), 3),
+            r.p.bag_mpg[0],
+            r.p.bag_mpg[1],
+            r.p.bag_mpg[2],
+            opt(m.bag_mpg[0], 3),
+            opt(m.bag_mpg[1], 3),
+            opt(m.bag_mpg[2], 3),
+        );
+    }
+    std::fs::write(staging.path("fleet.csv"), csv).context("cannot write fleet.csv")?;
+    let mut sk = String::from("test_vehicle_id,configuration,make,model,reason\n");
+    for s in &skipped {
+        let _ = writeln!(
+            sk,
+            "{},{},{},{},{}",
+            csv_field(&s.test_vehicle_id),
+            csv_field(&s.configuration),
+            csv_field(&s.make),
+            csv_field(&s.model),
+            csv_field(&s.reason)
+        );
+    }
+    std::fs::write(staging.path("skipped.csv"), sk).context("cannot write skipped.csv")?;
+
+    let city: Vec<f64> = rows
+        .iter()
+        .filter_map(|r| err_pct(r.p.city_mpg, r.car.measured.city_mpg))
+        .collect();
+    let hwy: Vec<f64> = rows
+        .iter()
+        .filter_map(|r| err_pct(r.p.highway_mpg, r.car.measured.highway_mpg))
+        .collect();
+    let ratio_means = |k: usize| -> (Option<f64>, Option<f64>) {
+        let model: Vec<f64> = rows.iter().map(|r| r.p.bag_mpg[k] / r.p.bag_mpg[2]).collect();
+        let meas: Vec<f64> = rows
+            .iter()
+            .filter_map(|r| Some(r.car.measured.bag_mpg[k]? / r.car.measured.bag_mpg[2]?))
+            .collect();
+        let m = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+        (m(&model), m(&meas))
+    };
+    let (b1_model, b1_meas) = ratio_means(0);
+    let (b2_model, b2_meas) = ratio_means(1);
+    let worst = rows
+        .iter()
+        .flat_map(|r| {
+            [
+                err_pct(r.p.city_mpg, r.car.measured.city_mpg).map(|e| (e, "city", r)),
+                err_pct(r.p.highway_mpg, r.car.measured.highway_mpg).map(|e| (e, "highway", r)),
+            ]
+        })
+        .flatten()
+        .max_by(|a, b| a.0.abs().total_cmp(&b.0.abs()));
+    let summary = json!({
+        "file": name,
+        "cars_in_file": cars.len() + skipped.len() - rows.len() + rows.len(),
+        "cars_modelled": rows.len(),
+        "cars_skipped": skipped.len(),
+        "jobs": jobs,
+        "wall_s": wall,
+        "city": stats(&city),
+        "highway": stats(&hwy),
+        "bag1_over_bag3": {"model_mean": b1_model, "measured_mean": b1_meas},
+        "bag2_over_bag3": {"model_mean": b2_model, "measured_mean": b2_meas},
+        "worst": worst.map(|(e, test, r)| json!({
+            "test_vehicle_id": r.car.test_vehicle_id, "configuration": r.car.configuration,
+            "make": r.car.make, "model": r.car.model, "test": test, "error_pct": e})),
+        "by_gears": breakdown(&rows, |r| r.car.spec.gears.to_string()),
+        "by_vehicle_type": breakdown(&rows, |r| r.car.vehicle_type.clone()),
+        "outputs": ["fleet.csv", "skipped.csv", "summary.json", "fleet.png"],
+    });
+    let points: Vec<(f64, f64, bool)> = rows
+        .iter()
+        .flat_map(|r| {
+            [
+                r.car.measured.city_mpg.map(|m| (m, r.p.city_mpg, true)),
+                r.car.measured.highway_mpg.map(|m| (m, r.p.highway_mpg, false)),
+            ]
+        })
+        .flatten()
+        .collect();
+    let png = fleet_figure(&points).context("cannot draw fleet.png")?;
+    std::fs::write(staging.path("fleet.png"), png).context("cannot write fleet.png")?;
+    std::fs::write(
+        staging.path("summary.json"),
+        serde_json::to_string_pretty(&summary)? + "\n",
+    )
+    .context("cannot write summary.json")?;
+    staging.commit()?;
+    let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+    emit(&format!(
+        "{name}: {} cars modelled, {} skipped, {:.1} s on {jobs} threads\n\
+         city (FTP-75 composite): MAE {:.2} %, bias {:+.2} %, worst {:.1} %\n\
+         highway (HWFET):         MAE {:.2} %, bias {:+.2} %, worst {:.1} %\n\
+         bag1/bag3 {:.3} (measured {:.3}), bag2/bag3 {:.3} (measured {:.3})\n\
+         wrote {}/{{fleet.csv, skipped.csv, summary.json, fleet.png}}\n",
+        rows.len(),
+        skipped.len(),
+        wall,
+        f(&summary["city"], "mae_pct"),
+        f(&summary["city"], "bias_pct"),
+        f(&summary["city"], "max_abs_pct"),
+        f(&summary["highway"], "mae_pct"),
+        f(&summary["highway"], "bias_pct"),
+        f(&summary["highway"], "max_abs_pct"),
+        b1_model.unwrap_or(f64::NAN),
+        b1_meas.unwrap_or(f64::NAN),
+        b2_model.unwrap_or(f64::NAN),
+        b2_meas.unwrap_or(f64::NAN),
+        a.out.display()
+    ))
+}
+
+/// Predicted against measured mpg, city and highway, with the 1:1 line and the +-5 % band.
+fn fleet_figure(points: &[(f64, f64, bool)]) -> Result<Vec<u8>> {
+    use plotters::prelude::*;
+    crate::plots::ensure_font();
+    let (w, h) = (900u32, 900u32);
+    let hi = points
+        .iter()
+        .fold(10.0_f64, |m, p| m.max(p.0).max(p.1))
+        .min(200.0)
+        * 1.05;
+    let lo = points
+        .iter()
+        .fold(hi, |m, p| m.min(p.0).min(p.1))
+        .max(0.0)
+        * 0.95;
+    let mut buf = vec![0u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        let e = |e: DrawingAreaErrorKind<_>| anyhow::anyhow!("{e}");
+        root.fill(&WHITE).map_err(e)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                "atsim fleet: predicted against EPA measured (unadjusted mpg)",
+                crate::plots::font(22),
+            )
+            .margin(20)
+            .x_label_area_size(50)
+            .y_label_area_size(60)
+            .build_cartesian_2d(lo..hi, lo..hi)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        chart
+            .configure_mesh()
+            .x_desc("measured, mpg")
+            .y_desc("predicted, mpg")
+            .label_style(crate::plots::font(16))
+            .draw()
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let band = RGBColor(210, 210, 210);
+        chart
+            .draw_series(std::iter::once(Polygon::new(
+                vec![(lo, lo * 0.95), (hi, hi * 0.95), (hi, hi * 1.05), (lo, lo * 1.05)],
+                band.filled(),
+            )))
+            .map_err(|e| anyhow::anyhow!("{e}"))?
+            .label("+-5 %")
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], band.filled()));
+        chart
+            .draw_series(LineSeries::new(vec![(lo, lo), (hi, hi)], BLACK.stroke_width(1)))
+            .map_err(|e| anyhow::anyhow!("{e}"))?
+            .label("1:1")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
+        let city = RGBColor(200, 60, 40);
+        let hwy = RGBColor(40, 90, 200);
+        chart
+            .draw_series(
+                points
+                    .iter()
+                    .filter(|p| p.2)
+                    .map(|p| Circle::new((p.0, p.1), 3, city.filled())),
+            )
+            .map_err(|e| anyhow::anyhow!("{e}"))?
+            .label("city (FTP-75 composite)")
+            .legend(move |(x, y)| Circle::new((x + 10, y), 4, city.filled()));
+        chart
+            .draw_series(
+                points
+                    .iter()
+                    .filter(|p| !p.2)
+                    .map(|p| TriangleMarker::new((p.0, p.1), 4, hwy.filled())),
+            )
+            .map_err(|e| anyhow::anyhow!("{e}"))?
+            .label("highway (HWFET)")
+            .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 4, hwy.filled()));
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .label_font(crate::plots::font(16))
+            .background_style(WHITE.mix(0.9))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    crate::plots::encode_png(&buf, w, h)
+}

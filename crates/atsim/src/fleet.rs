@@ -1,0 +1,544 @@
+//! EPA Test Car List files: reading them, one car per test vehicle and configuration, and
+//! driving each car through FTP-75 and HWFET.
+//!
+//! The file is EPA's CSV as published (a UTF-8 byte-order mark, quoted fields with `""` for a
+//! quote, CRLF or LF). Rows of one (`Test Vehicle ID`, `Test Veh Configuration #`) are one car;
+//! its FTP rows (`Test Category` FTP, `Federal fuel ...` procedures) and HWFE rows (`Test
+//! Category` HWY) give the measured figures, the mean of `RND_ADJ_FE` (unadjusted mpg) and of
+//! `FE Bag 1..3` where a car has several; rows of other tests (US06, SC03, cold CO, ...) are
+//! ignored. A car is modelled only with a torque-converter automatic (transmission codes `A`,
+//! `SA`) on gasoline; any other car, a malformed row or a missing or nonsensical field is
+//! skipped with the field and the rule.
+//!
+//! ```text
+//! city    = FTP-75 composite per 40 CFR 600: 1 / (0.43 / FE_ct + 0.57 / FE_ht),   FE_ct over bags 1+2, FE_ht over bags 3+2
+//! highway = HWFET
+//! error   = 100 (predicted - measured) / measured  %
+//! ```
+
+use crate::error::ParamError;
+use crate::scenario::cycle::Cycle;
+use crate::simulation::{simulate_cycle, Model, NullRecorder, RunOptions};
+use crate::spec::{build_with, CarSpec, Drive, RoadLoadSpec, Rules};
+
+/// The columns the reader needs, exactly as EPA names them.
+pub const REQUIRED_COLUMNS: [&str; 20] = [
+    "Test Vehicle ID",
+    "Test Veh Configuration #",
+    "Represented Test Veh Make",
+    "Represented Test Veh Model",
+    "Test Veh Displacement (L)",
+    "Vehicle Type",
+    "Rated Horsepower",
+    "Tested Transmission Type Code",
+    "# of Gears",
+    "Transmission Lockup?",
+    "Drive System Code",
+    "Equivalent Test Weight (lbs.)",
+    "Axle Ratio",
+    "N/V Ratio",
+    "Test Category",
+    "Test Fuel Type Description",
+    "RND_ADJ_FE",
+    "Target Coef A (lbf)",
+    "Target Coef B (lbf/mph)",
+    "Target Coef C (lbf/mph**2)",
+];
+
+/// Splits CSV text into records (RFC 4180: quoted fields, `""` inside quotes, CRLF or LF; a
+/// leading byte-order mark is dropped). A record that cannot be split (an unterminated quote) is
+/// an `Err` naming its line; the rest of the file is still read.
+pub fn split_csv(text: &str) -> Vec<(usize, Result<Vec<String>, String>)> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let mut out = Vec::new();
+    let mut fields = Vec::new();
+    let mut field = String::new();
+    let mut quoted = false;
+    let mut was_quoted = false;
+    let mut line = 1;
+    let mut start_line = 1;
+    let mut chars = text.chars().peekable();
+    let mut bad: Option<String> = None;
+    while let Some(c) = chars.next() {
+        if quoted {
+            match c {
+                '"' if chars.peek() == Some(&'"') => {
+                    chars.next();
+                    field.push('"');
+                }
+                '"' => quoted = false,
+                '\n' => {
+                    line += 1;
+                    field.push(c);
+                }
+                _ => field.push(c),
+            }
+            continue;
+        }
+        match c {
+            '"' if field.is_empty() && !was_quoted => {
+                quoted = true;
+                was_quoted = true;
+            }
+            '"' => {
+                bad.get_or_insert_with(|| "a quote inside an unquoted field".into());
+                field.push(c);
+            }
+            ',' => {
+                fields.push(std::mem::take(&mut field));
+                was_quoted = false;
+            }
+            '\r' if chars.peek() == Some(&'\n') => {}
+            '\n' => {
+                fields.push(std::mem::take(&mut field));
+                was_quoted = false;
+                let rec = std::mem::take(&mut fields);
+                if !(rec.len() == 1 && rec[0].is_empty()) {
+                    out.push((start_line, bad.take().map_or(Ok(rec), Err)));
+                }
+                bad = None;
+                line += 1;
+                start_line = line;
+            }
+            _ => {
+                if was_quoted {
+                    bad.get_or_insert_with(|| "text after a closing quote".into());
+                }
+                field.push(c);
+            }
+        }
+    }
+    if quoted {
+        out.push((start_line, Err("a quoted field is not closed".into())));
+    } else if !field.is_empty() || !fields.is_empty() {
+        fields.push(field);
+        out.push((start_line, bad.map_or(Ok(fields), Err)));
+    }
+    out
+}
+
+/// The measured figures of one car, mpg (unadjusted).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Measured {
+    /// FTP composite (`RND_ADJ_FE` of the FTP rows), mean over the tests.
+    pub city_mpg: Option<f64>,
+    /// HWFET (`RND_ADJ_FE` of the HWFE rows), mean over the tests.
+    pub highway_mpg: Option<f64>,
+    /// `FE Bag 1..3` of the FTP rows, means.
+    pub bag_mpg: [Option<f64>; 3],
+}
+
+/// One car of the file.
+#[derive(Debug, Clone)]
+pub struct FleetCar {
+    /// `Test Vehicle ID`.
+    pub test_vehicle_id: String,
+    /// `Test Veh Configuration #`.
+    pub configuration: String,
+    /// `Represented Test Veh Make`.
+    pub make: String,
+    /// `Represented Test Veh Model`.
+    pub model: String,
+    /// `Vehicle Type` (Car, Truck, Both).
+    pub vehicle_type: String,
+    /// Model family for held-out validation: make and the model's first word.
+    pub family: String,
+    /// The spec built from the row.
+    pub spec: CarSpec,
+    /// What EPA measured.
+    pub measured: Measured,
+}
+
+/// A car that is not modelled, and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Skipped {
+    /// `Test Vehicle ID` (or the line when unknown).
+    pub test_vehicle_id: String,
+    /// `Test Veh Configuration #`.
+    pub configuration: String,
+    /// Make.
+    pub make: String,
+    /// Model.
+    pub model: String,
+    /// Field, value and rule.
+    pub reason: String,
+}
+
+fn mean(v: &[f64]) -> Option<f64> {
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+/// Reads an EPA Test Car List: the cars and the skipped ones. Fails only when a required column
+/// is missing (the error names it) or the file has no header.
+pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), ParamError> {
+    let records = split_csv(text);
+    let mut it = records.into_iter();
+    let header = match it.next() {
+        Some((_, Ok(h))) => h,
+        Some((line, Err(e))) => {
+            return Err(ParamError::new(format!("line {line}"), "header", e));
+        }
+        None => return Err(ParamError::new("file", "empty", "needs EPA's header row")),
+    };
+    let col = |name: &str| header.iter().position(|h| h.trim() == name);
+    let mut idx = std::collections::HashMap::new();
+    for name in REQUIRED_COLUMNS {
+        match col(name) {
+            Some(i) => {
+                idx.insert(name, i);
+            }
+            None => {
+                return Err(ParamError::new(
+                    format!("column '{name}'"),
+                    "missing",
+                    "is needed: the file must have EPA's Test Car List columns",
+                ))
+            }
+        }
+    }
+    let optional = ["# of Cylinders and Rotors", "FE Bag 1", "FE Bag 2", "FE Bag 3"];
+    let opt_idx: Vec<Option<usize>> = optional.iter().map(|n| col(n)).collect();
+    // Group the rows by car, keeping the file's order.
+    let mut order: Vec<(String, String)> = Vec::new();
+    let mut groups: std::collections::HashMap<(String, String), Vec<Vec<String>>> =
+        Default::default();
+    let mut skipped = Vec::new();
+    for (line, rec) in it {
+        let rec = match rec {
+            Ok(r) => r,
+            Err(e) => {
+                skipped.push(Skipped {
+                    test_vehicle_id: format!("line {line}"),
+                    configuration: String::new(),
+                    make: String::new(),
+                    model: String::new(),
+                    reason: format!("line {line}: malformed CSV: {e}"),
+                });
+                continue;
+            }
+        };
+        if rec.len() != header.len() {
+            skipped.push(Skipped {
+                test_vehicle_id: rec.get(idx["Test Vehicle ID"]).cloned().unwrap_or_default(),
+                configuration: rec
+                    .get(idx["Test Veh Configuration #"])
+                    .cloned()
+                    .unwrap_or_default(),
+                make: String::new(),
+                model: String::new(),
+                reason: format!(
+                    "line {line}: malformed CSV: {} fields, the header has {}",
+                    rec.len(),
+                    header.len()
+                ),
+            });
+            continue;
+        }
+        let key = (
+            rec[idx["Test Vehicle ID"]].trim().to_string(),
+            rec[idx["Test Veh Configuration #"]].trim().to_string(),
+        );
+        if !groups.contains_key(&key) {
+            order.push(key.clone());
+        }
+        groups.entry(key).or_default().push(rec);
+    }
+    let mut cars = Vec::new();
+    for key in order {
+        let Some(rows) = groups.get(&key) else {
+            continue;
+        };
+        let first = &rows[0];
+        let get = |name: &str| -> &str { first[idx[name]].trim() };
+        let skip = |reason: String| Skipped {
+            test_vehicle_id: key.0.clone(),
+            configuration: key.1.clone(),
+            make: get("Represented Test Veh Make").to_string(),
+            model: get("Represented Test Veh Model").to_string(),
+            reason,
+        };
+        let is_ftp = |r: &Vec<String>| r[idx["Test Category"]].trim() == "FTP";
+        let is_hwy = |r: &Vec<String>| r[idx["Test Category"]].trim() == "HWY";
+        let fe = |r: &Vec<String>, i: Option<usize>| -> Option<f64> {
+            i.and_then(|i| r[i].trim().parse::<f64>().ok())
+                .filter(|v| v.is_finite() && *v > 0.0)
+        };
+        let ftp: Vec<&Vec<String>> = rows.iter().filter(|r| is_ftp(r)).collect();
+        let hwy: Vec<&Vec<String>> = rows.iter().filter(|r| is_hwy(r)).collect();
+        if ftp.is_empty() && hwy.is_empty() {
+            skipped.push(skip("no FTP or HWFE test (only other tests)".into()));
+            continue;
+        }
+        let trans = get("Tested Transmission Type Code");
+        if !matches!(trans, "A" | "SA") {
+            skipped.push(skip(format!(
+                "Tested Transmission Type Code = {trans}: only torque-converter automatics (A, SA) are modelled"
+            )));
+            continue;
+        }
+        let fuel = get("Test Fuel Type Description");
+        if !fuel.to_ascii_lowercase().contains("gasoline") {
+            skipped.push(skip(format!(
+                "Test Fuel Type Description = {fuel}: only gasoline cars are modelled"
+            )));
+            continue;
+        }
+        let fe_col = Some(idx["RND_ADJ_FE"]);
+        let measured = Measured {
+            city_mpg: mean(&ftp.iter().filter_map(|r| fe(r, fe_col)).collect::<Vec<_>>()),
+            highway_mpg: mean(&hwy.iter().filter_map(|r| fe(r, fe_col)).collect::<Vec<_>>()),
+            bag_mpg: [1, 2, 3].map(|k| {
+                mean(
+                    &ftp.iter()
+                        .filter_map(|r| fe(r, opt_idx[k]))
+                        .collect::<Vec<_>>(),
+                )
+            }),
+        };
+        match spec_of(&get, opt_idx[0].map(|i| first[i].trim())) {
+            Ok(spec) => {
+                let make = get("Represented Test Veh Make").to_string();
+                let model = get("Represented Test Veh Model").to_string();
+                let family = format!(
+                    "{make} {}",
+                    model.split_whitespace().next().unwrap_or_default()
+                );
+                cars.push(FleetCar {
+                    test_vehicle_id: key.0.clone(),
+                    configuration: key.1.clone(),
+                    vehicle_type: get("Vehicle Type").to_string(),
+                    make,
+                    model,
+                    family,
+                    spec,
+                    measured,
+                });
+            }
+            Err(e) => skipped.push(skip(e.to_string())),
+        }
+    }
+    Ok((cars, skipped))
+}
+
+/// A number from a field: the error names the column, the value and the rule.
+fn number<'a>(get: &dyn Fn(&str) -> &'a str, name: &str) -> Result<f64, ParamError> {
+    let v = get(name);
+    if v.is_empty() {
+        return Err(ParamError::new(format!("'{name}'"), "empty", "is needed"));
+    }
+    v.parse::<f64>()
+        .ok()
+        .filter(|x| x.is_finite())
+        .ok_or_else(|| ParamError::new(format!("'{name}'"), v, "must be a finite number"))
+}
+
+fn spec_of<'a>(get: &dyn Fn(&str) -> &'a str, cylinders: Option<&str>) -> Result<CarSpec, ParamError> {
+    let name = format!(
+        "{} {}",
+        get("Represented Test Veh Make"),
+        get("Represented Test Veh Model")
+    );
+    let positive = |name: &str| -> Result<f64, ParamError> {
+        let v = number(get, name)?;
+        if v > 0.0 {
+            Ok(v)
+        } else {
+            Err(ParamError::new(
+                format!("'{name}'"),
+                v,
+                "must be greater than 0",
+            ))
+        }
+    };
+    let gears = positive("# of Gears")?;
+    if gears.fract() != 0.0 {
+        return Err(ParamError::new("'# of Gears'", gears, "must be a whole number"));
+    }
+    let drive = match get("Drive System Code") {
+        "F" => Drive::Front,
+        "R" => Drive::Rear,
+        "A" | "4" | "P" => Drive::All,
+        other => {
+            return Err(ParamError::new(
+                "'Drive System Code'",
+                other,
+                "must be F, R, A, 4 or P",
+            ))
+        }
+    };
+    let spec = CarSpec {
+        name,
+        description: String::new(),
+        test_weight_lb: Some(positive("Equivalent Test Weight (lbs.)")?),
+        test_mass_kg: None,
+        road_load: RoadLoadSpec::Epa {
+            a_lbf: number(get, "Target Coef A (lbf)")?,
+            b_lbf_per_mph: number(get, "Target Coef B (lbf/mph)")?,
+            c_lbf_per_mph2: number(get, "Target Coef C (lbf/mph**2)")?,
+        },
+        displacement_l: positive("Test Veh Displacement (L)")?,
+        cylinders: cylinders.and_then(|c| c.parse().ok()),
+        rated_power_hp: Some(positive("Rated Horsepower")?),
+        rated_power_kw: None,
+        rated_speed_rpm: None,
+        rated_torque_nm: None,
+        turbo: None,
+        gears: gears as usize,
+        ratios: None,
+        axle_ratio: positive("Axle Ratio")?,
+        nv_ratio: positive("N/V Ratio")?,
+        drive,
+        lockup: get("Transmission Lockup?") != "N",
+    };
+    // The spec's own rules, with EPA's column names.
+    crate::spec::build_check(&spec).map_err(|e| {
+        let column = match e.field.split('.').next().unwrap_or_default() {
+            "test_weight_lb" => "Equivalent Test Weight (lbs.)",
+            "road_load" => "Target Coef A/B/C",
+            "displacement_l" => "Test Veh Displacement (L)",
+            "rated_power_hp" => "Rated Horsepower",
+            "gears" => "# of Gears",
+            "axle_ratio" => "Axle Ratio",
+            "nv_ratio" => "N/V Ratio",
+            _ => "",
+        };
+        if column.is_empty() {
+            e
+        } else {
+            ParamError::new(format!("'{column}' ({})", e.field), e.value, e.rule)
+        }
+    })?;
+    Ok(spec)
+}
+
+/// What the model predicts for one car, mpg.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Predicted {
+    /// FTP-75 composite.
+    pub city_mpg: f64,
+    /// HWFET.
+    pub highway_mpg: f64,
+    /// FTP-75 bags 1..3.
+    pub bag_mpg: [f64; 3],
+}
+
+/// mpg (US) from L/100 km.
+pub fn mpg_from_l_per_100km(l: f64) -> f64 {
+    235.214_583 / l
+}
+
+/// Builds `spec` with `rules` and drives FTP-75 and HWFET. Errors are one line.
+pub fn predict(spec: &CarSpec, rules: &Rules) -> Result<Predicted, String> {
+    let built = build_with(spec, rules).map_err(|e| e.to_string())?;
+    let model = Model::new(built.config).map_err(|e| e.to_string())?;
+    let opts = RunOptions {
+        sample_period_s: 1.0,
+        duration_s: None,
+    };
+    let run = |name: &str| {
+        let cycle = Cycle::builtin(name).ok_or_else(|| format!("no cycle {name}"))?;
+        simulate_cycle(&model, &cycle, &opts, &mut NullRecorder).map_err(|e| e.to_string())
+    };
+    let ftp = run("ftp75")?;
+    let hwy = run("hwfet")?;
+    let f = ftp.fuel.as_ref().ok_or("no fuel model")?;
+    let city = f.ftp75_weighted_mpg_us.ok_or("FTP-75 has no bags")?;
+    let bag = |n: &str| {
+        f.phases
+            .iter()
+            .find(|p| p.name == n)
+            .map(|p| mpg_from_l_per_100km(p.l_per_100km))
+            .unwrap_or(f64::NAN)
+    };
+    let highway = hwy.fuel.as_ref().map_or(f64::NAN, |f| f.mpg_us);
+    let p = Predicted {
+        city_mpg: city,
+        highway_mpg: highway,
+        bag_mpg: [bag("bag1"), bag("bag2"), bag("bag3")],
+    };
+    if [p.city_mpg, p.highway_mpg, p.bag_mpg[0], p.bag_mpg[1], p.bag_mpg[2]]
+        .iter()
+        .all(|v| v.is_finite() && *v > 0.0)
+    {
+        Ok(p)
+    } else {
+        Err(format!("the runs gave no finite fuel economy: {p:?}"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn splits_quotes_bom_and_crlf() {
+        let r = split_csv("\u{feff}a,\"b, c\",\"d \"\"e\"\"\"\r\n1,2,3\n\n4,\"x\ny\",6");
+        let ok: Vec<Vec<String>> = r.into_iter().map(|(_, x)| x.unwrap()).collect();
+        assert_eq!(ok[0], ["a", "b, c", "d \"e\""]);
+        assert_eq!(ok[1], ["1", "2", "3"]);
+        assert_eq!(ok[2], ["4", "x\ny", "6"]);
+        let r = split_csv("a,b\n1,\"2\n");
+        assert!(r[1].1.is_err());
+        let r = split_csv("a,b\n1,2\"x\n3,4\n");
+        assert!(r[1].1.is_err(), "{r:?}");
+        assert!(r[2].1.is_ok());
+    }
+
+    const FILE: &str = include_str!("../../../data/vehicles/epa_2022_test_car_list_conventional_AT_train.csv");
+
+    #[test]
+    fn reads_the_training_file() {
+        let (cars, skipped) = read_test_car_list(FILE).unwrap();
+        assert_eq!(cars.len() + skipped.len(), 295, "{skipped:?}");
+        assert!(skipped.len() <= 3, "{skipped:?}");
+        let bmw = cars.iter().find(|c| c.test_vehicle_id == "8B66909").unwrap();
+        assert_eq!(bmw.measured.city_mpg, Some(33.7));
+        assert_eq!(bmw.spec.gears, 8);
+        assert!(cars.iter().all(|c| c.measured.city_mpg.is_some()));
+    }
+
+    #[test]
+    fn bad_rows_are_skipped_with_field_and_rule() {
+        let mut lines = FILE.lines();
+        let header = lines.next().unwrap();
+        let row = lines.next().unwrap();
+        let cols: Vec<&str> = header.split(',').collect();
+        let set = |name: &str, v: &str| {
+            let fields = split_csv(row)[0].1.clone().unwrap();
+            let i = cols.iter().position(|c| *c == name).unwrap();
+            let mut f = fields.clone();
+            f[i] = v.to_string();
+            f[5] = format!("ID{name}");
+            f.iter()
+                .map(|x| if x.contains(',') { format!("\"{x}\"") } else { x.clone() })
+                .collect::<Vec<_>>()
+                .join(",")
+        };
+        let text = [
+            header.to_string(),
+            set("Equivalent Test Weight (lbs.)", "0"),
+            set("Test Veh Displacement (L)", "-2"),
+            set("Target Coef B (lbf/mph)", "-3"),
+            set("Tested Transmission Type Code", "CVT"),
+            "1,2,\"unterminated".to_string(),
+        ]
+        .join("\n");
+        let (cars, skipped) = read_test_car_list(&text).unwrap();
+        assert!(cars.is_empty());
+        let reasons: Vec<&str> = skipped.iter().map(|s| s.reason.as_str()).collect();
+        assert_eq!(reasons.len(), 5, "{reasons:?}");
+        for what in [
+            "'Equivalent Test Weight (lbs.)' = 0: must be greater than 0",
+            "'Test Veh Displacement (L)' = -2",
+            "'Target Coef A/B/C'",
+            "CVT",
+            "malformed CSV",
+        ] {
+            assert!(reasons.iter().any(|r| r.contains(what)), "{what}: {reasons:?}");
+        }
+        assert!(read_test_car_list("a,b\n1,2\n")
+            .unwrap_err()
+            .to_string()
+            .contains("Test Vehicle ID"));
+    }
+}

@@ -1,0 +1,143 @@
+use super::*;
+use crate::scenario::cycle::Cycle;
+use crate::simulation::{simulate_cycle, Model, NullRecorder, RunOptions};
+
+/// A 2022 Mazda3 2.5 L 6-speed-like spec (numbers of the kind EPA's Test Car List gives).
+pub(crate) fn mazda3() -> CarSpec {
+    CarSpec {
+        name: "mazda3".into(),
+        description: String::new(),
+        test_weight_lb: Some(3375.0),
+        test_mass_kg: None,
+        road_load: RoadLoadSpec::Epa {
+            a_lbf: 27.5,
+            b_lbf_per_mph: 0.12,
+            c_lbf_per_mph2: 0.0175,
+        },
+        displacement_l: 2.5,
+        cylinders: Some(4),
+        rated_power_hp: Some(186.0),
+        rated_power_kw: None,
+        rated_speed_rpm: None,
+        rated_torque_nm: None,
+        turbo: None,
+        gears: 6,
+        ratios: None,
+        axle_ratio: 3.2,
+        nv_ratio: 26.0,
+        drive: Drive::Front,
+        lockup: true,
+    }
+}
+
+#[test]
+fn builds_a_valid_car_that_keeps_its_ratings() {
+    let b = build(&mazda3()).unwrap();
+    let c = &b.config;
+    Model::new(c.clone()).unwrap();
+    // Peak power of the full-load curve is the rated power.
+    let m = &c.engine.torque_map_nm;
+    let p = m
+        .cols()
+        .iter()
+        .filter(|&&n| n <= 1.08 * 6000.0)
+        .map(|&n| m.eval(100.0, n) * n * std::f64::consts::PI / 30.0)
+        .fold(0.0, f64::max);
+    assert!((p / (186.0 * W_PER_HP) - 1.0).abs() < 0.01, "{p}");
+    // Tyre radius from N/V: 60 x 0.746 x 3.2 / (2 pi 26) x 0.44704.
+    let r = 60.0 * 0.746 * 3.2 / (2.0 * std::f64::consts::PI * 26.0) * 0.44704;
+    assert!((c.vehicle.wheel_radius_m - r).abs() < 1e-12);
+    // Every derived section has a comment.
+    for k in [
+        "engine.torque_map_nm",
+        "engine.fuel.rate_map_gps",
+        "vehicle.wheel_radius_m",
+        "gearbox.ratios",
+        "converter",
+        "shift",
+        "losses",
+        "engine.thermal",
+    ] {
+        assert!(b.notes.iter().any(|n| n.0 == k), "{k}");
+    }
+    // The written file reads back to the same car.
+    let text = c.to_toml(&b.note_refs());
+    let back = VehicleConfig::from_toml_str(&text, "car.toml").unwrap();
+    assert_eq!(&back, c);
+}
+
+#[test]
+fn ftp_bag1_costs_more_than_bag3_and_the_audit_closes() {
+    let b = build(&mazda3()).unwrap();
+    let model = Model::new(b.config).unwrap();
+    let cycle = Cycle::builtin("ftp75").unwrap();
+    let r = simulate_cycle(&model, &cycle, &RunOptions::default(), &mut NullRecorder).unwrap();
+    let f = r.fuel.as_ref().unwrap();
+    let bag = |n: &str| f.phases.iter().find(|p| p.name == n).unwrap().l_per_100km;
+    let ratio = bag("bag3") / bag("bag1");
+    assert!((0.75..0.97).contains(&ratio), "bag1/bag3 fe {ratio}");
+    assert!(r.energy.accessory_j > 0.0 && r.energy.transmission_j > 0.0);
+    assert!(r.energy.residual_rel < 1e-3, "{:?}", r.energy);
+    let t = r.trace.as_ref().unwrap();
+    assert!(t.speed_rmse_kmh < 1.0, "{t:?}");
+}
+
+#[test]
+fn bad_specs_name_the_field() {
+    let cases: Vec<(fn(&mut CarSpec), &str)> = vec![
+        (|s| s.test_weight_lb = Some(0.0), "test_weight_lb"),
+        (|s| s.displacement_l = -2.0, "displacement_l"),
+        (|s| s.gears = 4, "gears"),
+        (|s| s.test_weight_lb = None, "test_weight_lb"),
+        (|s| s.ratios = Some(vec![3.0, 2.0]), "ratios"),
+        (|s| s.nv_ratio = f64::NAN, "nv_ratio"),
+        (
+            |s| {
+                s.road_load = RoadLoadSpec::Epa {
+                    a_lbf: 20.0,
+                    b_lbf_per_mph: -1.5,
+                    c_lbf_per_mph2: 0.01,
+                }
+            },
+            "road_load.f1_n_per_mps",
+        ),
+    ];
+    for (f, field) in cases {
+        let mut s = mazda3();
+        f(&mut s);
+        let e = build(&s).unwrap_err();
+        assert_eq!(e.field, field, "{e}");
+    }
+    // A negative B with a road load positive everywhere is legal.
+    let mut s = mazda3();
+    s.road_load = RoadLoadSpec::Epa {
+        a_lbf: 45.1,
+        b_lbf_per_mph: -0.19,
+        c_lbf_per_mph2: 0.02006,
+    };
+    build(&s).unwrap();
+}
+
+#[test]
+fn spec_files_parse_with_either_units() {
+    let text = r#"
+name = "x"
+test_mass_kg = 1500
+displacement_l = 2.0
+rated_power_kw = 120
+gears = 8
+axle_ratio = 3.5
+nv_ratio = 25
+drive = "all"
+[road_load]
+units = "si"
+f0_n = 120
+f1_n_per_mps = 1.0
+f2_n_per_mps2 = 0.4
+"#;
+    let s = from_toml_str(text, "x.toml").unwrap();
+    assert_eq!(s.drive, Drive::All);
+    build(&s).unwrap();
+    let e = from_toml_str("name = 1", "x.toml").unwrap_err();
+    assert!(e.to_string().contains("x.toml"), "{e}");
+}
