@@ -118,9 +118,9 @@ pub fn run(a: &FleetArgs) -> Result<()> {
         .context("cannot start the worker threads")?;
     let bar = std::io::stderr().is_terminal().then(|| {
         let b = ProgressBar::new(cars.len() as u64);
-        if let Ok(style) =
-            ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} cars, {eta} left")
-        {
+        if let Ok(style) = ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} cars, {eta} left",
+        ) {
             b.set_style(style.progress_chars("=> "));
         }
         b
@@ -213,7 +213,10 @@ pub fn run(a: &FleetArgs) -> Result<()> {
         .filter_map(|r| err_pct(r.p.highway_mpg, r.car.measured.highway_mpg))
         .collect();
     let ratio_means = |k: usize| -> (Option<f64>, Option<f64>) {
-        let model: Vec<f64> = rows.iter().map(|r| r.p.bag_mpg[k] / r.p.bag_mpg[2]).collect();
+        let model: Vec<f64> = rows
+            .iter()
+            .map(|r| r.p.bag_mpg[k] / r.p.bag_mpg[2])
+            .collect();
         let meas: Vec<f64> = rows
             .iter()
             .filter_map(|r| Some(r.car.measured.bag_mpg[k]? / r.car.measured.bag_mpg[2]?))
@@ -256,7 +259,10 @@ pub fn run(a: &FleetArgs) -> Result<()> {
         .flat_map(|r| {
             [
                 r.car.measured.city_mpg.map(|m| (m, r.p.city_mpg, true)),
-                r.car.measured.highway_mpg.map(|m| (m, r.p.highway_mpg, false)),
+                r.car
+                    .measured
+                    .highway_mpg
+                    .map(|m| (m, r.p.highway_mpg, false)),
             ]
         })
         .flatten()
@@ -303,11 +309,7 @@ fn fleet_figure(points: &[(f64, f64, bool)]) -> Result<Vec<u8>> {
         .fold(10.0_f64, |m, p| m.max(p.0).max(p.1))
         .min(200.0)
         * 1.05;
-    let lo = points
-        .iter()
-        .fold(hi, |m, p| m.min(p.0).min(p.1))
-        .max(0.0)
-        * 0.95;
+    let lo = points.iter().fold(hi, |m, p| m.min(p.0).min(p.1)).max(0.0) * 0.95;
     let mut buf = vec![0u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
@@ -333,14 +335,22 @@ fn fleet_figure(points: &[(f64, f64, bool)]) -> Result<Vec<u8>> {
         let band = RGBColor(210, 210, 210);
         chart
             .draw_series(std::iter::once(Polygon::new(
-                vec![(lo, lo * 0.95), (hi, hi * 0.95), (hi, hi * 1.05), (lo, lo * 1.05)],
+                vec![
+                    (lo, lo * 0.95),
+                    (hi, hi * 0.95),
+                    (hi, hi * 1.05),
+                    (lo, lo * 1.05),
+                ],
                 band.filled(),
             )))
             .map_err(|e| anyhow::anyhow!("{e}"))?
             .label("+-5 %")
             .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], band.filled()));
         chart
-            .draw_series(LineSeries::new(vec![(lo, lo), (hi, hi)], BLACK.stroke_width(1)))
+            .draw_series(LineSeries::new(
+                vec![(lo, lo), (hi, hi)],
+                BLACK.stroke_width(1),
+            ))
             .map_err(|e| anyhow::anyhow!("{e}"))?
             .label("1:1")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));

@@ -45,7 +45,10 @@ fn from_spec(a: &FromSpecArgs) -> Result<()> {
         ),
     )];
     notes.extend(built.notes.iter().cloned());
-    let refs: Vec<(&str, &str)> = notes.iter().map(|(a, b)| (a.as_str(), b.as_str())).collect();
+    let refs: Vec<(&str, &str)> = notes
+        .iter()
+        .map(|(a, b)| (a.as_str(), b.as_str()))
+        .collect();
     let toml = built.config.to_toml(&refs);
     write_all_or_nothing(&[(a.out.as_path(), toml.into_bytes())])?;
     let c = &built.config;

@@ -196,7 +196,12 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
             }
         }
     }
-    let optional = ["# of Cylinders and Rotors", "FE Bag 1", "FE Bag 2", "FE Bag 3"];
+    let optional = [
+        "# of Cylinders and Rotors",
+        "FE Bag 1",
+        "FE Bag 2",
+        "FE Bag 3",
+    ];
     let opt_idx: Vec<Option<usize>> = optional.iter().map(|n| col(n)).collect();
     // Group the rows by car, keeping the file's order.
     let mut order: Vec<(String, String)> = Vec::new();
@@ -332,7 +337,10 @@ fn number<'a>(get: &dyn Fn(&str) -> &'a str, name: &str) -> Result<f64, ParamErr
         .ok_or_else(|| ParamError::new(format!("'{name}'"), v, "must be a finite number"))
 }
 
-fn spec_of<'a>(get: &dyn Fn(&str) -> &'a str, cylinders: Option<&str>) -> Result<CarSpec, ParamError> {
+fn spec_of<'a>(
+    get: &dyn Fn(&str) -> &'a str,
+    cylinders: Option<&str>,
+) -> Result<CarSpec, ParamError> {
     let name = format!(
         "{} {}",
         get("Represented Test Veh Make"),
@@ -352,7 +360,11 @@ fn spec_of<'a>(get: &dyn Fn(&str) -> &'a str, cylinders: Option<&str>) -> Result
     };
     let gears = positive("# of Gears")?;
     if gears.fract() != 0.0 {
-        return Err(ParamError::new("'# of Gears'", gears, "must be a whole number"));
+        return Err(ParamError::new(
+            "'# of Gears'",
+            gears,
+            "must be a whole number",
+        ));
     }
     let drive = match get("Drive System Code") {
         "F" => Drive::Front,
@@ -427,38 +439,96 @@ pub fn mpg_from_l_per_100km(l: f64) -> f64 {
     235.214_583 / l
 }
 
+/// FTP-75's soak between bags 2 and 3, s (40 CFR 86.137: 10 minutes).
+pub const FTP_SOAK_S: f64 = 600.0;
+
 /// Builds `spec` with `rules` and drives FTP-75 and HWFET. Errors are one line.
+///
+/// FTP-75 is driven as EPA drives it: bags 1 and 2 (UDDS) from a cold start, then, after the
+/// 10-minute soak, bag 3 (UDDS's first 505 s) from the engine temperature the soak leaves,
+/// `theta_3 = theta_0 + (theta_w - theta_0) exp(-600 s / tau_soak)` (the engine is warm at the
+/// end of bag 2). HWFET is driven warm, as EPA drives it after its preparation run. The composite is 40 CFR 600's: fuel per distance `0.43 (m_1 + m_2) / (d_1 + d_2)
+/// + 0.57 (m_3 + m_2) / (d_3 + d_2)`.
 pub fn predict(spec: &CarSpec, rules: &Rules) -> Result<Predicted, String> {
     let built = build_with(spec, rules).map_err(|e| e.to_string())?;
-    let model = Model::new(built.config).map_err(|e| e.to_string())?;
-    let opts = RunOptions {
+    let config = built.config;
+    let density = config
+        .engine
+        .fuel
+        .as_ref()
+        .map(|f| f.density_kg_per_l)
+        .ok_or("no fuel model")?;
+    let mut warm = config.clone();
+    if let Some(t) = warm.engine.thermal.as_mut() {
+        t.initial_temp_c = t.warm_temp_c;
+    }
+    let mut hot = config.clone();
+    if let Some(t) = hot.engine.thermal.as_mut() {
+        t.initial_temp_c = t.initial_temp_c
+            + (t.warm_temp_c - t.initial_temp_c) * (-FTP_SOAK_S / rules.soak_time_constant_s).exp();
+    }
+    let model = Model::new(config).map_err(|e| e.to_string())?;
+    let hot = Model::new(hot).map_err(|e| e.to_string())?;
+    let warm = Model::new(warm).map_err(|e| e.to_string())?;
+    let opts = |d: Option<f64>| RunOptions {
         sample_period_s: 1.0,
-        duration_s: None,
+        duration_s: d,
     };
-    let run = |name: &str| {
-        let cycle = Cycle::builtin(name).ok_or_else(|| format!("no cycle {name}"))?;
-        simulate_cycle(&model, &cycle, &opts, &mut NullRecorder).map_err(|e| e.to_string())
+    let ftp = Cycle::builtin("ftp75").ok_or("no cycle ftp75")?;
+    let bag3_start = ftp
+        .phases
+        .iter()
+        .find(|p| p.name == "bag3")
+        .map(|p| p.start_s)
+        .ok_or("ftp75 has no bag 3")?;
+    let keep: Vec<usize> = (0..ftp.time_s.len())
+        .filter(|&i| ftp.time_s[i] >= bag3_start - 1e-9)
+        .collect();
+    let bag3 = Cycle {
+        name: "ftp75 bag 3".into(),
+        time_s: keep.iter().map(|&i| ftp.time_s[i] - bag3_start).collect(),
+        speed_mps: keep.iter().map(|&i| ftp.speed_mps[i]).collect(),
+        grade_pct: None,
+        phases: vec![],
     };
-    let ftp = run("ftp75")?;
-    let hwy = run("hwfet")?;
-    let f = ftp.fuel.as_ref().ok_or("no fuel model")?;
-    let city = f.ftp75_weighted_mpg_us.ok_or("FTP-75 has no bags")?;
-    let bag = |n: &str| {
+    let sim = |m: &Model, c: &Cycle, d: Option<f64>| {
+        simulate_cycle(m, c, &opts(d), &mut NullRecorder).map_err(|e| e.to_string())
+    };
+    let cold = sim(&model, &ftp, Some(bag3_start))?;
+    let b3 = sim(&hot, &bag3, None)?;
+    let hwy = sim(
+        &warm,
+        &Cycle::builtin("hwfet").ok_or("no cycle hwfet")?,
+        None,
+    )?;
+    let phase = |n: &str| -> Result<(f64, f64), String> {
+        let f = cold.fuel.as_ref().ok_or("no fuel model")?;
         f.phases
             .iter()
             .find(|p| p.name == n)
-            .map(|p| mpg_from_l_per_100km(p.l_per_100km))
-            .unwrap_or(f64::NAN)
+            .map(|p| (p.fuel_g, p.distance_m))
+            .ok_or_else(|| format!("FTP-75 has no {n}"))
     };
-    let highway = hwy.fuel.as_ref().map_or(f64::NAN, |f| f.mpg_us);
+    let (m1, d1) = phase("bag1")?;
+    let (m2, d2) = phase("bag2")?;
+    let f3 = b3.fuel.as_ref().ok_or("no fuel model")?;
+    let (m3, d3) = (f3.fuel_g, f3.distance_m);
+    let g_per_m = 0.43 * (m1 + m2) / (d1 + d2) + 0.57 * (m3 + m2) / (d3 + d2);
+    let mpg = |g_per_m: f64| mpg_from_l_per_100km(g_per_m * 1e5 / 1000.0 / density);
     let p = Predicted {
-        city_mpg: city,
-        highway_mpg: highway,
-        bag_mpg: [bag("bag1"), bag("bag2"), bag("bag3")],
+        city_mpg: mpg(g_per_m),
+        highway_mpg: hwy.fuel.as_ref().map_or(f64::NAN, |f| f.mpg_us),
+        bag_mpg: [mpg(m1 / d1), mpg(m2 / d2), mpg(m3 / d3)],
     };
-    if [p.city_mpg, p.highway_mpg, p.bag_mpg[0], p.bag_mpg[1], p.bag_mpg[2]]
-        .iter()
-        .all(|v| v.is_finite() && *v > 0.0)
+    if [
+        p.city_mpg,
+        p.highway_mpg,
+        p.bag_mpg[0],
+        p.bag_mpg[1],
+        p.bag_mpg[2],
+    ]
+    .iter()
+    .all(|v| v.is_finite() && *v > 0.0)
     {
         Ok(p)
     } else {
@@ -484,14 +554,18 @@ mod tests {
         assert!(r[2].1.is_ok());
     }
 
-    const FILE: &str = include_str!("../../../data/vehicles/epa_2022_test_car_list_conventional_AT_train.csv");
+    const FILE: &str =
+        include_str!("../../../data/vehicles/epa_2022_test_car_list_conventional_AT_train.csv");
 
     #[test]
     fn reads_the_training_file() {
         let (cars, skipped) = read_test_car_list(FILE).unwrap();
         assert_eq!(cars.len() + skipped.len(), 295, "{skipped:?}");
         assert!(skipped.len() <= 3, "{skipped:?}");
-        let bmw = cars.iter().find(|c| c.test_vehicle_id == "8B66909").unwrap();
+        let bmw = cars
+            .iter()
+            .find(|c| c.test_vehicle_id == "8B66909")
+            .unwrap();
         assert_eq!(bmw.measured.city_mpg, Some(33.7));
         assert_eq!(bmw.spec.gears, 8);
         assert!(cars.iter().all(|c| c.measured.city_mpg.is_some()));
@@ -510,7 +584,13 @@ mod tests {
             f[i] = v.to_string();
             f[5] = format!("ID{name}");
             f.iter()
-                .map(|x| if x.contains(',') { format!("\"{x}\"") } else { x.clone() })
+                .map(|x| {
+                    if x.contains(',') {
+                        format!("\"{x}\"")
+                    } else {
+                        x.clone()
+                    }
+                })
                 .collect::<Vec<_>>()
                 .join(",")
         };
@@ -534,7 +614,10 @@ mod tests {
             "CVT",
             "malformed CSV",
         ] {
-            assert!(reasons.iter().any(|r| r.contains(what)), "{what}: {reasons:?}");
+            assert!(
+                reasons.iter().any(|r| r.contains(what)),
+                "{what}: {reasons:?}"
+            );
         }
         assert!(read_test_car_list("a,b\n1,2\n")
             .unwrap_err()

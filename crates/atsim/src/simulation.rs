@@ -745,7 +745,9 @@ impl Plant<'_> {
         let i_s = m.overall_ratio[self.gear - 1];
         let r = m.vehicle.params.wheel_radius_m;
 
-        let (_, t_e, fuel_rate) = m.engine.operate_at(throttle, w_e, self.temp_c, &mut h.engine);
+        let (_, t_e, fuel_rate) = m
+            .engine
+            .operate_at(throttle, w_e, self.temp_c, &mut h.engine);
         // --- cars hook: engine-side parasitic losses (powertrain::losses) ---
         let (t_acc, t_pump) = match &m.config.losses {
             Some(l) => l.engine_side_nm(w_e),

@@ -396,10 +396,16 @@ mod tests {
         let mut c = ShiftController::new(&p, 2);
         c.tick(&p, 0.0, 0.0);
         // The map would hold 1st up to 10 m/s; at the limit it shifts up at once.
-        assert_eq!(c.tick_protected(&p, 0.0, 5.0, 6000.0, &ratios, 6000.0), Some((1, 2)));
+        assert_eq!(
+            c.tick_protected(&p, 0.0, 5.0, 6000.0, &ratios, 6000.0),
+            Some((1, 2))
+        );
         // In 2nd below the downshift line, but 2nd -> 1st would double 3500 rpm: refused.
         for _ in 0..5 {
-            assert_eq!(c.tick_protected(&p, 100.0, 1.0, 3500.0, &ratios, 6000.0), None);
+            assert_eq!(
+                c.tick_protected(&p, 100.0, 1.0, 3500.0, &ratios, 6000.0),
+                None
+            );
             assert_eq!(c.gear(), 2);
         }
         // At 2000 rpm the downshift is allowed.
@@ -409,9 +415,18 @@ mod tests {
         }
         assert_eq!(shifted, Some((2, 1)));
         // No gear above the top.
-        let mut c = ShiftController::new(&ShiftParams { initial_gear: 2, ..p.clone() }, 2);
+        let mut c = ShiftController::new(
+            &ShiftParams {
+                initial_gear: 2,
+                ..p.clone()
+            },
+            2,
+        );
         c.tick(&p, 0.0, 0.0);
-        assert_eq!(c.tick_protected(&p, 50.0, 25.0, 7000.0, &ratios, 6000.0), None);
+        assert_eq!(
+            c.tick_protected(&p, 50.0, 25.0, 7000.0, &ratios, 6000.0),
+            None
+        );
     }
 
     fn params() -> ShiftParams {

@@ -51,7 +51,11 @@ impl ThermalParams {
             ("reference_temp_c", self.reference_temp_c),
         ] {
             if !(v.is_finite() && (-60.0..=150.0).contains(&v)) {
-                return Err(ParamError::new(k, v, "must be a temperature within -60..150 C"));
+                return Err(ParamError::new(
+                    k,
+                    v,
+                    "must be a temperature within -60..150 C",
+                ));
             }
         }
         if self.reference_temp_c >= self.warm_temp_c {

@@ -226,7 +226,10 @@ fn interp(rows: &[Row], s: f64, f: impl Fn(&Row) -> f64) -> f64 {
     if s >= rows[last].s {
         return f(&rows[last]);
     }
-    let i = rows.partition_point(|r| r.s <= s).saturating_sub(1).min(last - 1);
+    let i = rows
+        .partition_point(|r| r.s <= s)
+        .saturating_sub(1)
+        .min(last - 1);
     let l = (s - rows[i].s) / (rows[i + 1].s - rows[i].s);
     f(&rows[i]) + l * (f(&rows[i + 1]) - f(&rows[i]))
 }
@@ -350,7 +353,9 @@ mod tests {
     #[test]
     fn normalisation_error_on_the_sources_is_bounded() {
         for (name, mae, bias, own_mae, _, _) in source_errors() {
-            println!("{name}: generic MAE {mae:.2} % bias {bias:+.2} %, own fit MAE {own_mae:.2} %");
+            println!(
+                "{name}: generic MAE {mae:.2} % bias {bias:+.2} %, own fit MAE {own_mae:.2} %"
+            );
             assert!(own_mae < 4.0, "{name}: own fit {own_mae}");
             assert!(mae < 10.0, "{name}: generic {mae}");
         }

@@ -79,13 +79,15 @@ pub const RATIO_SETS: &[(usize, &str, &[f64])] = &[
     (
         10,
         "Ford/GM 10R80 / 10L80",
-        &[4.696, 2.985, 2.146, 1.769, 1.520, 1.275, 1.000, 0.854, 0.689, 0.636],
+        &[
+            4.696, 2.985, 2.146, 1.769, 1.520, 1.275, 1.000, 0.854, 0.689, 0.636,
+        ],
     ),
 ];
 
 /// Generic parasitic losses (fitted on the training file's families, the same for every car).
 pub const LOSSES: LossParams = LossParams {
-    accessory_power_w: 400.0,
+    accessory_power_w: 600.0,
     pump_torque_nm: 1.5,
     pump_torque_per_krpm_nm: 0.75,
     spin_torque_nm: 0.5,
@@ -96,19 +98,20 @@ pub const LOSSES: LossParams = LossParams {
 /// Spin-loss factor of four-wheel and all-wheel drive (transfer case, second axle).
 pub const AWD_SPIN_FACTOR: f64 = 1.5;
 
-/// Generic cold-start model; heat capacity per litre of displacement.
+/// Generic cold-start model (the same heat capacity for every car: the training file's bag 1 /
+/// bag 3 ratio is the same for small turbocharged and large engines).
 pub const THERMAL: ThermalParams = ThermalParams {
     initial_temp_c: 25.0,
     warm_temp_c: 90.0,
     reference_temp_c: 25.0,
-    heat_capacity_j_per_k: 0.0, // set per car: THERMAL_CAPACITY_J_PER_K_PER_L x V_d
+    heat_capacity_j_per_k: 80_000.0,
     heat_fraction: 0.3,
-    friction_factor: 1.0,
-    enrichment: 0.05,
+    friction_factor: 0.3,
+    enrichment: 0.35,
 };
 
-/// Lumped heat capacity per litre of displacement, J/K/L.
-pub const THERMAL_CAPACITY_J_PER_K_PER_L: f64 = 18_000.0;
+/// Turbine speed at which the lock-up clutch applies, rpm (generic; released at 0.8 of it).
+pub const LOCKUP_ENGAGE_RPM: f64 = 1800.0;
 
 /// Road load as coast-down coefficients, EPA units or SI.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -376,10 +379,19 @@ pub struct Rules {
     pub losses: LossParams,
     /// Cold-start model (its heat capacity is replaced by the per-litre figure).
     pub thermal: ThermalParams,
-    /// Heat capacity per litre of displacement, J/K/L.
-    pub thermal_capacity_j_per_k_per_l: f64,
+    /// Turbine speed at which the lock-up clutch applies, rpm (released at 0.8 of it).
+    pub lockup_engage_rpm: f64,
     /// Lowest turbine speed after an economy upshift, rpm.
     pub shift_min_rpm: f64,
+    /// `f_tech`: fuel of a 2020s engine against the 2013-2015 source maps at the same point.
+    pub technology_factor: f64,
+    /// Turbine speed at which the lock-up clutch applies in the top gear, rpm (the lowest gear
+    /// with lock-up applies at `lockup_engage_rpm`, the gears between in proportion).
+    pub lockup_engage_top_rpm: f64,
+    /// `tau_soak`: time constant of the engine's cooling while it is off, s.
+    pub soak_time_constant_s: f64,
+    /// Lowest fuel rate of a running engine (idle in drive), g/s.
+    pub idle_fuel_floor_gps: f64,
 }
 
 impl Default for Rules {
@@ -387,8 +399,12 @@ impl Default for Rules {
         Rules {
             losses: LOSSES,
             thermal: THERMAL,
-            thermal_capacity_j_per_k_per_l: THERMAL_CAPACITY_J_PER_K_PER_L,
+            lockup_engage_rpm: LOCKUP_ENGAGE_RPM,
             shift_min_rpm: SHIFT_MIN_RPM,
+            technology_factor: TECHNOLOGY_FACTOR,
+            lockup_engage_top_rpm: LOCKUP_ENGAGE_TOP_RPM,
+            soak_time_constant_s: SOAK_TIME_CONSTANT_S,
+            idle_fuel_floor_gps: IDLE_FUEL_FLOOR_GPS,
         }
     }
 }
@@ -495,6 +511,7 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
     .map_err(|e| ParamError::new("engine.torque_map_nm", "generated", e.to_string()))?;
     let torque_cols: Vec<f64> = (0..=16).map(|i| t_max * 1.05 * i as f64 / 16.0).collect();
     let lhv = engine_map::LHV_MJ_PER_KG;
+    let size_factor = rules.technology_factor;
     let fuel_rows: Vec<Vec<f64>> = speeds
         .iter()
         .map(|&n| {
@@ -502,19 +519,14 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
                 .iter()
                 .map(|&t| {
                     let fumep = engine_map::generic_fumep_bar(n / n_rated, t / nm_per_bar);
-                    (fumep * 1e5 * n * vd / 120.0 / (lhv * 1e6) * 1e3).max(0.0)
+                    (size_factor * fumep * 1e5 * n * vd / 120.0 / (lhv * 1e6) * 1e3).max(0.0)
                 })
                 .collect()
         })
         .collect();
-    let idle_rate = fuel_rows[1][0] * n_idle / speeds[1];
-    let fuel_map = Table2d::new(
-        speeds.clone(),
-        torque_cols,
-        fuel_rows,
-        Extrapolation::Clamp,
-    )
-    .map_err(|e| ParamError::new("engine.fuel.rate_map_gps", "generated", e.to_string()))?;
+    let idle_rate = (fuel_rows[1][0] * n_idle / speeds[1]).max(rules.idle_fuel_floor_gps);
+    let fuel_map = Table2d::new(speeds.clone(), torque_cols, fuel_rows, Extrapolation::Clamp)
+        .map_err(|e| ParamError::new("engine.fuel.rate_map_gps", "generated", e.to_string()))?;
     let rated = format!(
         "{vd_l} L{}, {:.0} kW ({:.0} hp) at {n_rated:.0} rpm{}",
         if turbo { " turbo" } else { "" },
@@ -526,24 +538,46 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
             ""
         }
     );
-    note("engine", format!("built by atsim::spec from {rated}; peak torque {t_max:.0} N m (generated)"));
-    note("engine.inertia_kgm2", "0.08 + 0.04 x displacement in L (engine, flexplate and converter pump; generic rule)".into());
+    note(
+        "engine",
+        format!("built by atsim::spec from {rated}; peak torque {t_max:.0} N m (generated)"),
+    );
+    note(
+        "engine.inertia_kgm2",
+        "0.08 + 0.04 x displacement in L (engine, flexplate and converter pump; generic rule)"
+            .into(),
+    );
     note("engine.torque_map_nm", format!(
         "T(u, n) = T_ct(n) + (u/100)^1.3 (T_wot(n) - T_ct(n)). T_wot: the {} full-load shape of the EPA ALPHA engines (BMEP against n / n_rated)\nscaled by {:.3} bar per unit to the rated power{}; T_ct = -FMEP V_d / (4 pi), FMEP = 0.97 + 0.15 N + 0.05 N^2 bar (Barnes-Moss, N in 1000 rpm)",
         if turbo { "turbocharged (2.7 L EcoBoost)" } else { "naturally aspirated (Mazda 2.0, GM 2.5, GM 4.3)" },
         k / 1e5 * 1e5,
         if spec.rated_torque_nm.is_some() { ", capped at the rated torque" } else { "" }
     ));
-    note("engine.speed_min_rpm", "integrator limits: 500 rpm and the limiter's full cut + 300 rpm".into());
-    note("engine.idle", "idle 700 rpm, proportional control 0.5 %/rpm (generic)".into());
-    note("engine.rev_limiter", format!("fuel cut from 1.08 n_rated - 150 = {:.0} rpm, full at {n_limit:.0} rpm", n_limit - 150.0));
+    note(
+        "engine.speed_min_rpm",
+        "integrator limits: 500 rpm and the limiter's full cut + 300 rpm".into(),
+    );
+    note(
+        "engine.idle",
+        "idle 700 rpm, proportional control 1.0 %/rpm (generic)".into(),
+    );
+    note(
+        "engine.rev_limiter",
+        format!(
+            "fuel cut from 1.08 n_rated - 150 = {:.0} rpm, full at {n_limit:.0} rpm",
+            n_limit - 150.0
+        ),
+    );
     note("engine.fuel", "EPA Tier 2 certification gasoline: 0.743 kg/L, LHV 42.9 MJ/kg, 3.15 kg CO2/kg; overrun cut-off above 1000 rpm".into());
     note("engine.fuel.rate_map_gps", "m_f' = FuMEP_gen(n / n_rated, BMEP) n V_d / (120 LHV): the mean of the four EPA ALPHA engines' fitted fuel MEP (atsim::spec::engine_map)".into());
-    note("engine.fuel.idle_rate_gps", "the fuel map at zero torque, scaled to 700 rpm".into());
+    note(
+        "engine.fuel.idle_rate_gps",
+        "the fuel map at zero torque, scaled to 700 rpm".into(),
+    );
     let th = &rules.thermal;
     note("engine.thermal", format!(
-        "cold start (atsim::powertrain::thermal): {} C at the start, warm at {} C; heat capacity {:.0} J/K per litre, {:.0} % of the fuel heat warms the engine;\nextra friction {} x the closed-throttle torque and {:.0} % enrichment when fully cold (generic, fitted to the training file's bag 1 / bag 3)",
-        th.initial_temp_c, th.warm_temp_c, rules.thermal_capacity_j_per_k_per_l, 100.0 * th.heat_fraction, th.friction_factor, 100.0 * th.enrichment
+        "cold start (atsim::powertrain::thermal): {} C at the start, warm at {} C; heat capacity {:.0} J/K, {:.0} % of the fuel heat warms the engine;\nextra friction {} x the closed-throttle torque and {:.0} % enrichment when fully cold (generic, fitted to the training file's bag 1 / bag 3)",
+        th.initial_temp_c, th.warm_temp_c, th.heat_capacity_j_per_k, 100.0 * th.heat_fraction, th.friction_factor, 100.0 * th.enrichment
     ));
     let engine = EngineParams {
         inertia_kgm2: 0.08 + 0.04 * vd_l,
@@ -553,7 +587,7 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
         initial_speed_rpm: n_idle,
         idle: Some(IdleControl {
             target_speed_rpm: n_idle,
-            gain_pct_per_rpm: 0.5,
+            gain_pct_per_rpm: 1.0,
             max_throttle_pct: 60.0,
         }),
         rev_limiter: Some(RevLimiter {
@@ -569,10 +603,7 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
             lower_heating_value_mj_per_kg: lhv,
             co2_kg_per_kg: 3.15,
         }),
-        thermal: Some(ThermalParams {
-            heat_capacity_j_per_k: rules.thermal_capacity_j_per_k_per_l * vd_l,
-            ..rules.thermal.clone()
-        }),
+        thermal: Some(rules.thermal.clone()),
     };
 
     // --- gearbox and tyre ---
@@ -605,7 +636,9 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
             set.unwrap_or_else(|| unreachable!("gear count checked above"))
         }
     };
-    let tyre = |top: f64| 60.0 * top * spec.axle_ratio / (2.0 * std::f64::consts::PI * spec.nv_ratio) * MPS_PER_MPH;
+    let tyre = |top: f64| {
+        60.0 * top * spec.axle_ratio / (2.0 * std::f64::consts::PI * spec.nv_ratio) * MPS_PER_MPH
+    };
     let top = ratios[ratios.len() - 1];
     let r_nv = tyre(top);
     let r_w = r_nv.clamp(0.28, 0.42);
@@ -622,16 +655,38 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
             "; outside 0.28..0.42 m, so r_w = {r_w} m and the ratios are scaled by {scale:.4} to keep N/V"
         ));
     }
-    note("gearbox.ratios", format!("{source}{}", if r_w != r_nv { " (scaled to N/V, see vehicle.wheel_radius_m)" } else { "" }));
+    note(
+        "gearbox.ratios",
+        format!(
+            "{source}{}",
+            if r_w != r_nv {
+                " (scaled to N/V, see vehicle.wheel_radius_m)"
+            } else {
+                ""
+            }
+        ),
+    );
     note("gearbox.final_drive_ratio", "the axle ratio".into());
-    note("gearbox.inertia", "estimates (turbine and input 0.06, output shaft 0.02, final drive 0.08 kg m^2)".into());
+    note(
+        "gearbox.inertia",
+        "estimates (turbine and input 0.06, output shaft 0.02, final drive 0.08 kg m^2)".into(),
+    );
     note("vehicle.wheel_radius_m", tyre_note);
-    note("vehicle.mass_kg", format!("equivalent test weight {:.0} lb (the dynamometer's inertia setting)", mass / KG_PER_LB));
+    note(
+        "vehicle.mass_kg",
+        format!(
+            "equivalent test weight {:.0} lb (the dynamometer's inertia setting)",
+            mass / KG_PER_LB
+        ),
+    );
     note("vehicle.road_load", format!(
         "coast-down target coefficients{}: f0 {f0:.2} N, f1 {f1:.4} N/(m/s), f2 {f2:.5} N/(m/s)^2",
         if matches!(spec.road_load, RoadLoadSpec::Epa { .. }) { " (EPA A/B/C in lbf, lbf/mph, lbf/mph^2, converted)" } else { "" }
     ));
-    note("vehicle.wheel_inertia_kgm2", "0: the test weight is the dynamometer's total inertia".into());
+    note(
+        "vehicle.wheel_inertia_kgm2",
+        "0: the test weight is the dynamometer's total inertia".into(),
+    );
 
     // --- converter ---
     let base = preset::compact();
@@ -676,14 +731,35 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
     let speed_per_turbine_rpm =
         |g: usize| std::f64::consts::PI / 30.0 * r_w / (ratios[g] * spec.axle_ratio);
     let min_gear = if gears >= 7 { 2 } else { 3 };
+    // Lock-up speed per gear: from lockup_engage_rpm in min_gear down to lockup_engage_top_rpm in the top gear.
+    let lock_rpm = |g: usize| {
+        let x = if gears > min_gear {
+            (g + 1 - min_gear) as f64 / (gears - min_gear) as f64
+        } else {
+            1.0
+        };
+        rules.lockup_engage_rpm + x * (rules.lockup_engage_top_rpm - rules.lockup_engage_rpm)
+    };
     let lockup = spec.lockup.then(|| LockupParams {
         capacity_nm: 2.0 * t_max,
         min_gear,
         engage_speed_mps: (0..gears)
-            .map(|g| if g + 1 >= min_gear { 1250.0 * speed_per_turbine_rpm(g) } else { 1e3 })
+            .map(|g| {
+                if g + 1 >= min_gear {
+                    lock_rpm(g) * speed_per_turbine_rpm(g)
+                } else {
+                    1e3
+                }
+            })
             .collect(),
         release_speed_mps: (0..gears)
-            .map(|g| if g + 1 >= min_gear { 1000.0 * speed_per_turbine_rpm(g) } else { 0.0 })
+            .map(|g| {
+                if g + 1 >= min_gear {
+                    0.8 * lock_rpm(g) * speed_per_turbine_rpm(g)
+                } else {
+                    0.0
+                }
+            })
             .collect(),
         max_throttle_pct: 80.0,
         release_brake_nm: 1.0,
@@ -693,7 +769,9 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
     });
     if spec.lockup {
         note("lockup", format!(
-            "generic schedule: applied from gear {min_gear} when the turbine turns 1250 rpm, released below 1000 rpm, above 80 % throttle and when braking;\ncapacity 2 x peak torque; 0.5 s apply ramp, 0.2 s release, 0.5 s after a shift"
+            "generic schedule: applied from gear {min_gear} when the turbine turns {:.0} rpm ({:.0} rpm in the top gear, the gears between in proportion), released below 0.8 of that, above 80 % throttle and when braking;\ncapacity 2 x peak torque; 0.5 s apply ramp, 0.2 s release, 0.5 s after a shift",
+            rules.lockup_engage_rpm,
+            rules.lockup_engage_top_rpm
         ));
     }
     let mut losses = rules.losses.clone();
@@ -713,19 +791,43 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
         upshift_throttle_pct: vec![0.0, 100.0],
         upshift_speed_mps: vec![
             (0..gears)
-                .map(|g| if g + 1 < gears { 2000.0 * speed_per_turbine_rpm(g) } else { NEVER_UPSHIFT_MPS })
+                .map(|g| {
+                    if g + 1 < gears {
+                        2000.0 * speed_per_turbine_rpm(g)
+                    } else {
+                        NEVER_UPSHIFT_MPS
+                    }
+                })
                 .collect(),
             (0..gears)
-                .map(|g| if g + 1 < gears { 0.9 * n_limit * speed_per_turbine_rpm(g) } else { NEVER_UPSHIFT_MPS })
+                .map(|g| {
+                    if g + 1 < gears {
+                        0.9 * n_limit * speed_per_turbine_rpm(g)
+                    } else {
+                        NEVER_UPSHIFT_MPS
+                    }
+                })
                 .collect(),
         ],
         downshift_throttle_pct: vec![0.0, 100.0],
         downshift_speed_mps: vec![
             (0..gears)
-                .map(|g| if g == 0 { 0.0 } else { 1200.0 * speed_per_turbine_rpm(g - 1) })
+                .map(|g| {
+                    if g == 0 {
+                        0.0
+                    } else {
+                        1200.0 * speed_per_turbine_rpm(g - 1)
+                    }
+                })
                 .collect(),
             (0..gears)
-                .map(|g| if g == 0 { 0.0 } else { 0.6 * n_limit * speed_per_turbine_rpm(g - 1) })
+                .map(|g| {
+                    if g == 0 {
+                        0.0
+                    } else {
+                        0.6 * n_limit * speed_per_turbine_rpm(g - 1)
+                    }
+                })
                 .collect(),
         ],
         sample_period_s: 0.04,
@@ -773,8 +875,14 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
         shift_clutches: None,
         losses: Some(losses),
     };
-    note("driveline", "rigid: the fuel economy does not depend on the driveline's torsional mode".into());
-    note("solver", "adaptive Dormand-Prince 5(4), rtol = atol = 1e-5".into());
+    note(
+        "driveline",
+        "rigid: the fuel economy does not depend on the driveline's torsional mode".into(),
+    );
+    note(
+        "solver",
+        "adaptive Dormand-Prince 5(4), rtol = atol = 1e-5".into(),
+    );
     let opts = DesignOptions {
         economy_min_engine_speed_rpm: rules.shift_min_rpm,
         ..DesignOptions::default()
@@ -806,8 +914,18 @@ pub fn fmep_bar(n_rpm: f64) -> f64 {
     0.97 + 0.15 * k + 0.05 * k * k
 }
 
+/// Turbine speed at which the lock-up clutch applies in the top gear, rpm (generic).
+pub const LOCKUP_ENGAGE_TOP_RPM: f64 = 1000.0;
+/// Lowest fuel rate of a running engine, g/s (generic).
+pub const IDLE_FUEL_FLOOR_GPS: f64 = 0.2;
+/// Time constant of the engine's cooling while it is off, s (generic).
+pub const SOAK_TIME_CONSTANT_S: f64 = 1200.0;
+
+/// `f_tech`: fuel of a 2020s engine against the 2013-2015 EPA source maps (fitted).
+pub const TECHNOLOGY_FACTOR: f64 = 0.975;
+
 /// Lowest turbine speed after an economy upshift, rpm (generic).
-pub const SHIFT_MIN_RPM: f64 = 1250.0;
+pub const SHIFT_MIN_RPM: f64 = 1300.0;
 
 #[cfg(test)]
 mod tests;
