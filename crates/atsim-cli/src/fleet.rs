@@ -335,10 +335,13 @@ fn fleet_figure(points: &[(f64, f64, bool)]) -> Result<Vec<u8>> {
         let band = RGBColor(210, 210, 210);
         chart
             .draw_series(std::iter::once(Polygon::new(
+                // The band y = 0.95 x .. 1.05 x, clipped to the square.
                 vec![
-                    (lo, lo * 0.95),
+                    (lo, lo),
+                    (lo / 0.95, lo),
                     (hi, hi * 0.95),
-                    (hi, hi * 1.05),
+                    (hi, hi),
+                    (hi / 1.05, hi),
                     (lo, lo * 1.05),
                 ],
                 band.filled(),

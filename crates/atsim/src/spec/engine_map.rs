@@ -16,7 +16,7 @@
 //!
 //! ```text
 //! FuMEP_gen(s, BMEP) = (1/4) sum_k FuMEP_k(s, BMEP)
-//! m_f'(n, T) = FuMEP_gen(n / n_rated, 4 pi T / V_d) n V_d / (120 LHV)          fuel map of the car
+//! m_f'(n, T) = f_tech FuMEP_gen(n / n_rated, 4 pi T / V_d) n V_d / (120 LHV)   fuel map of the car (f_tech: spec::Rules)
 //! ```
 //!
 //! The full-load curve is the

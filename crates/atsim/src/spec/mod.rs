@@ -16,11 +16,21 @@
 //!                 when the tyre radius from N/V would fall outside 0.28..0.42 m
 //! tyre            r_w = 60 i_top i_axle / (2 pi N/V) * 0.44704   (N/V in rpm per mph in top gear)
 //! converter       4L60E K(SR), TR(SR) with K scaled to a stall speed of 2400 rpm at peak torque: K = 2400 / sqrt(T_max) at SR 0
-//! lock-up         from gear LOCKUP_MIN_GEAR (2nd with 7+ gears, 3rd below) when the turbine turns 1250 rpm, released at 1000
-//! shift map       design::shiftmap economy (never above 85 % of the limit), overspeed protection in control::shift
+//! lock-up         from 2nd (7+ gears; else 3rd) at LOCKUP_ENGAGE_RPM turbine rpm, falling linearly to LOCKUP_ENGAGE_TOP_RPM
+//!                 in top gear; released at 0.8 of that, above 80 % throttle and when braking
+//! shift map       design::shiftmap economy, never below SHIFT_MIN_RPM after an upshift (never above 85 % of the limit);
+//!                 overspeed protection in control::shift
 //! losses          LOSSES: accessories, transmission pump, spin (x1.5 with 4WD/AWD), gear mesh
-//! cold start      THERMAL: FTP-75 starts at 25 C
-//! fuel            Tier 2 certification gasoline: 0.743 kg/L, 42.9 MJ/kg, 3.15 kg CO2/kg; cut-off on overrun above 1000 rpm
+//! cold start      THERMAL (powertrain::thermal): 25 C at the start, the same heat capacity for every car
+//! fuel            map x TECHNOLOGY_FACTOR (2022 engines against the 2013-2015 source maps); at least IDLE_FUEL_FLOOR_GPS
+//!                 while running; Tier 2 certification gasoline: 0.743 kg/L, 42.9 MJ/kg, 3.15 kg CO2/kg; overrun cut-off
+//!                 above 1000 rpm
+//! ```
+//!
+//! The constants marked fitted were fitted on every third car of EPA's 2022 Test Car List
+//! (`data/vehicles/`, see `docs/validation.md` for the held-out error), never per car.
+//!
+//! ```text
 //! ```
 
 pub mod engine_map;
@@ -569,11 +579,8 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
         ),
     );
     note("engine.fuel", "EPA Tier 2 certification gasoline: 0.743 kg/L, LHV 42.9 MJ/kg, 3.15 kg CO2/kg; overrun cut-off above 1000 rpm".into());
-    note("engine.fuel.rate_map_gps", "m_f' = FuMEP_gen(n / n_rated, BMEP) n V_d / (120 LHV): the mean of the four EPA ALPHA engines' fitted fuel MEP (atsim::spec::engine_map)".into());
-    note(
-        "engine.fuel.idle_rate_gps",
-        "the fuel map at zero torque, scaled to 700 rpm".into(),
-    );
+    note("engine.fuel.rate_map_gps", format!("m_f' = {} FuMEP_gen(n / n_rated, BMEP) n V_d / (120 LHV): the mean of the four EPA ALPHA engines' fitted fuel MEP (atsim::spec::engine_map),\ntimes the technology factor of 2022 engines against the 2013-2015 maps (fitted)", rules.technology_factor));
+    note("engine.fuel.idle_rate_gps", format!("the fuel map at zero torque scaled to 700 rpm, at least {} g/s (generic idle floor, fitted)", rules.idle_fuel_floor_gps));
     let th = &rules.thermal;
     note("engine.thermal", format!(
         "cold start (atsim::powertrain::thermal): {} C at the start, warm at {} C; heat capacity {:.0} J/K, {:.0} % of the fuel heat warms the engine;\nextra friction {} x the closed-throttle torque and {:.0} % enrichment when fully cold (generic, fitted to the training file's bag 1 / bag 3)",

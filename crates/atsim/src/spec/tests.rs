@@ -84,7 +84,8 @@ fn ftp_bag1_costs_more_than_bag3_and_the_audit_closes() {
 
 #[test]
 fn bad_specs_name_the_field() {
-    let cases: Vec<(fn(&mut CarSpec), &str)> = vec![
+    type Mutate = fn(&mut CarSpec);
+    let cases: Vec<(Mutate, &str)> = vec![
         (|s| s.test_weight_lb = Some(0.0), "test_weight_lb"),
         (|s| s.displacement_l = -2.0, "displacement_l"),
         (|s| s.gears = 4, "gears"),

@@ -1,0 +1,99 @@
+//! End-to-end tests of `atsim vehicle from-spec` and `atsim fleet`.
+
+mod common;
+use common::*;
+
+const SPEC: &str = r#"
+name = "mazda3"
+test_weight_lb = 3375
+displacement_l = 2.5
+rated_power_hp = 186
+gears = 6
+axle_ratio = 3.2
+nv_ratio = 26.0
+[road_load]
+units = "epa"
+a_lbf = 27.5
+b_lbf_per_mph = -0.05
+c_lbf_per_mph2 = 0.0175
+"#;
+
+#[test]
+fn from_spec_writes_a_commented_vehicle_file_that_runs() {
+    let d = tmp("from_spec");
+    std::fs::write(d.join("spec.toml"), SPEC).unwrap();
+    let out = ok(
+        &["vehicle", "from-spec", "spec.toml", "--out", "car.toml"],
+        &d,
+    );
+    assert!(out.contains("6 gears"), "{out}");
+    let car = std::fs::read_to_string(d.join("car.toml")).unwrap();
+    for k in ["[losses]", "[engine.thermal]", "# from N/V", "GM 6T40"] {
+        assert!(car.contains(k), "{k}");
+    }
+    ok(
+        &[
+            "run",
+            "--vehicle",
+            "car.toml",
+            "--maneuver",
+            "passing",
+            "--plots",
+            "none",
+            "--duration",
+            "5",
+        ],
+        &d,
+    );
+    // A road load negative at speed is refused with the field and the rule; nothing is written.
+    let bad = SPEC.replace("b_lbf_per_mph = -0.05", "b_lbf_per_mph = -3");
+    std::fs::write(d.join("bad.toml"), bad).unwrap();
+    let e = fails(
+        &["vehicle", "from-spec", "bad.toml", "--out", "bad_car.toml"],
+        &d,
+    );
+    assert!(
+        e.contains("road_load.f1_n_per_mps") && e.contains("positive over 0..200 km/h"),
+        "{e}"
+    );
+    assert!(!d.join("bad_car.toml").exists());
+}
+
+#[test]
+fn fleet_models_the_good_rows_and_lists_the_bad_ones() {
+    let d = tmp("fleet");
+    let file =
+        include_str!("../../../data/vehicles/epa_2022_test_car_list_conventional_AT_train.csv");
+    let mut lines = file.lines();
+    let header = lines.next().unwrap();
+    // The first car's rows (its FTP and HWFE tests), then one row with a zero test weight.
+    let first: Vec<&str> = lines.clone().take(2).collect();
+    let bad = first[0]
+        .replacen(",3875,", ",0,", 1)
+        .replacen("8B66909", "BADCAR", 1);
+    let text = format!("\u{feff}{header}\n{}\n{}\n{bad}\n", first[0], first[1]);
+    std::fs::write(d.join("list.csv"), text).unwrap();
+    let out = ok(&["fleet", "list.csv", "--out", "res", "--jobs", "1"], &d);
+    assert!(out.contains("1 cars modelled, 1 skipped"), "{out}");
+    let mut f = files(&d.join("res"));
+    f.sort();
+    assert_eq!(f, ["fleet.csv", "fleet.png", "skipped.csv", "summary.json"]);
+    let fleet = std::fs::read_to_string(d.join("res/fleet.csv")).unwrap();
+    let row = fleet.lines().nth(1).unwrap();
+    assert!(row.starts_with("8B66909,0,BMW,230i Coupe"), "{row}");
+    let skipped = std::fs::read_to_string(d.join("res/skipped.csv")).unwrap();
+    assert!(
+        skipped.contains("BADCAR") && skipped.contains("Equivalent Test Weight"),
+        "{skipped}"
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("res/summary.json")).unwrap())
+            .unwrap();
+    let city = s["city"]["mae_pct"].as_f64().unwrap();
+    assert!(city.is_finite() && city < 25.0, "{s}");
+    // A file without EPA's columns is refused in one line and leaves nothing behind.
+    std::fs::write(d.join("other.csv"), "a,b\n1,2\n").unwrap();
+    let e = fails(&["fleet", "other.csv", "--out", "res2"], &d);
+    assert!(e.contains("Test Vehicle ID"), "{e}");
+    assert!(!d.join("res2").exists());
+}
