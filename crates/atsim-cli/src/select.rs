@@ -132,6 +132,9 @@ pub fn load(sel: &Selection) -> Result<Loaded> {
     if let Some(path) = &sel.shift_map {
         config.shift = read_shift_map(path, config.gearbox.gear_count())?;
     }
+    if let Some(w) = atsim::control::shift::map_misfit(&config) {
+        eprintln!("warning: {preset_name}: {w}");
+    }
     let model = Model::new(config).map_err(|e| anyhow!("preset '{preset_name}': {e}"))?;
     let cycle = match &sel.cycle {
         Some(spec) => Some(read_cycle(spec)?),

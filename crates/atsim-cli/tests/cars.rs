@@ -97,3 +97,32 @@ fn fleet_models_the_good_rows_and_lists_the_bad_ones() {
     assert!(e.contains("Test Vehicle ID"), "{e}");
     assert!(!d.join("res2").exists());
 }
+
+#[test]
+fn a_changed_final_drive_warns_and_does_not_strand_the_car() {
+    let d = tmp("stranded");
+    let car = ok(&["preset", "show", "compact"], &d)
+        .replace("final_drive_ratio = 3.73\n", "final_drive_ratio = 4.1\n");
+    assert!(car.contains("final_drive_ratio = 4.1\n"));
+    std::fs::write(d.join("car.toml"), car).unwrap();
+    let o = atsim(
+        &[
+            "run",
+            "--vehicle",
+            "car.toml",
+            "--plots",
+            "none",
+            "--sample-period",
+            "0.1",
+        ],
+        &d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("warning") && e.contains("does not fit"), "{e}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("out/summary.json")).unwrap())
+            .unwrap();
+    let rpm = s["max_engine_speed_rpm"].as_f64().unwrap();
+    assert!(rpm < 6200.0, "{rpm}");
+}

@@ -376,6 +376,41 @@ impl ShiftController {
     }
 }
 
+/// Whether the map fits the drivetrain of `config`: for each gear below the top, the turbine
+/// speed at the full-throttle upshift line, `n = v_up (30/pi) i_g i_0 / r_w`, must stay below the
+/// overspeed limit [`overspeed_limit_rpm`]; otherwise the map would leave the car on the
+/// limiter (the protection then shifts instead). Returns a one-line description of the first
+/// gear that does not fit.
+pub fn map_misfit(config: &crate::config::VehicleConfig) -> Option<String> {
+    let p = &config.shift;
+    let limit = overspeed_limit_rpm(&config.engine);
+    let gears = config.gearbox.gear_count();
+    let mut hint = 0;
+    for g in 1..gears {
+        let v = column_lookup(
+            &p.upshift_throttle_pct,
+            &p.upshift_speed_mps,
+            g - 1,
+            100.0,
+            &mut hint,
+        );
+        if v >= DISABLED_UPSHIFT_MPS {
+            continue;
+        }
+        let n = v / config.vehicle.wheel_radius_m
+            * config.gearbox.overall_ratio(g)
+            * crate::units::RPM_PER_RAD_S;
+        if n > limit {
+            return Some(format!(
+                "the shift map does not fit this drivetrain: its full-throttle {g}->{} upshift at {:.1} km/h means {n:.0} rpm in gear {g}, above the {limit:.0} rpm limit; the overspeed protection will shift at the limit instead",
+                g + 1,
+                v * 3.6
+            ));
+        }
+    }
+    None
+}
+
 /// The overspeed-protection limit `n_lim` of an engine, rpm: where its rev limiter starts
 /// cutting, else 98 % of its top speed.
 pub fn overspeed_limit_rpm(engine: &crate::powertrain::engine::EngineParams) -> f64 {
@@ -388,6 +423,15 @@ pub fn overspeed_limit_rpm(engine: &crate::powertrain::engine::EngineParams) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_map_for_another_final_drive_is_reported() {
+        let mut c = crate::preset::compact();
+        assert_eq!(map_misfit(&c), None);
+        c.gearbox.final_drive_ratio = 4.10;
+        let m = map_misfit(&c).unwrap();
+        assert!(m.contains("1->2") && m.contains("limit"), "{m}");
+    }
 
     #[test]
     fn overspeed_forces_the_upshift_and_refuses_the_downshift() {
