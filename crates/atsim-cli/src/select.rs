@@ -187,14 +187,33 @@ pub fn preset_by_name(name: &str) -> Result<atsim::VehicleConfig> {
     })
 }
 
-/// Reads and validates a vehicle file.
+/// Reads and validates a vehicle file; one with `base = "NAME"` extends a preset or another
+/// file (relative to it, when NAME ends in `.toml`), up to 8 levels.
 pub fn read_vehicle(path: &Path) -> Result<atsim::VehicleConfig> {
+    read_vehicle_depth(path, 0)
+}
+
+fn read_vehicle_depth(path: &Path, depth: usize) -> Result<atsim::VehicleConfig> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read vehicle file '{}'", path.display()))?;
-    Ok(atsim::VehicleConfig::from_toml_str(
-        &text,
-        &path.display().to_string(),
-    )?)
+    let name = path.display().to_string();
+    match atsim::config::base_of(&text, &name)? {
+        None => Ok(atsim::VehicleConfig::from_toml_str(&text, &name)?),
+        Some(b) => {
+            if depth >= 8 {
+                bail!("{name}: base = \"{b}\": more than 8 levels of base files (a cycle?)");
+            }
+            let base = if b.ends_with(".toml") {
+                let p = path.parent().unwrap_or(Path::new(".")).join(&b);
+                read_vehicle_depth(&p, depth + 1).with_context(|| format!("{name}: base"))?
+            } else {
+                preset_by_name(&b).with_context(|| format!("{name}: base"))?
+            };
+            Ok(atsim::VehicleConfig::from_toml_str_with_base(
+                &text, &name, &base,
+            )?)
+        }
+    }
 }
 
 /// A shift-map file: only a `[shift]` table with the keys of a vehicle file's `[shift]`.

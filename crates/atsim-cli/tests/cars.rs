@@ -126,3 +126,42 @@ fn a_changed_final_drive_warns_and_does_not_strand_the_car() {
     let rpm = s["max_engine_speed_rpm"].as_f64().unwrap();
     assert!(rpm < 6200.0, "{rpm}");
 }
+
+#[test]
+fn vehicle_files_extend_a_preset_or_another_file() {
+    let d = tmp("base");
+    std::fs::create_dir_all(d.join("cars")).unwrap();
+    std::fs::write(
+        d.join("cars/c410.toml"),
+        "base = \"compact\"\n[gearbox]\nfinal_drive_ratio = 4.1\n",
+    )
+    .unwrap();
+    std::fs::write(
+        d.join("cars/heavy.toml"),
+        "base = \"c410.toml\"\nname = \"heavy\"\n[vehicle]\nmass_kg = 1500\n",
+    )
+    .unwrap();
+    let args = ["run", "--vehicle", "cars/heavy.toml", "--plots", "none", "--duration", "5"];
+    let o = atsim(&args, &d);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).starts_with("heavy / passing"));
+    // The same car written out in full runs identically.
+    let full = ok(&["preset", "show", "compact"], &d)
+        .replace("final_drive_ratio = 3.73\n", "final_drive_ratio = 4.1\n")
+        .replace("mass_kg = 1247.0\n", "mass_kg = 1500.0\n")
+        .replace("name = \"compact\"\n", "name = \"heavy\"\n");
+    std::fs::write(d.join("full.toml"), full).unwrap();
+    let a = std::fs::read_to_string(d.join("out/summary.json")).unwrap();
+    ok(&["run", "--vehicle", "full.toml", "--plots", "none", "--duration", "5"], &d);
+    let b = std::fs::read_to_string(d.join("out/summary.json")).unwrap();
+    let strip = |s: &str| {
+        let mut v: serde_json::Value = serde_json::from_str(s).unwrap();
+        v.as_object_mut().unwrap().remove("wall_time_s");
+        v["final_speed_mps"].clone()
+    };
+    assert_eq!(strip(&a), strip(&b));
+    // A missing base is one clear error.
+    std::fs::write(d.join("cars/bad.toml"), "base = \"nope\"\n").unwrap();
+    let e = fails(&["run", "--vehicle", "cars/bad.toml"], &d);
+    assert!(e.contains("unknown preset 'nope'"), "{e}");
+}

@@ -152,7 +152,73 @@ impl VehicleConfig {
     }
 }
 
+/// The base a vehicle file extends: `base = "NAME"` (a preset, or a file relative to the file
+/// when the name ends in `.toml`), or `None`. The text must be TOML.
+pub fn base_of(text: &str, source_name: &str) -> Result<Option<String>, FileError> {
+    let t: toml::Table = toml::from_str(text).map_err(|e| syntax_error(source_name, text, &e))?;
+    match t.get("base") {
+        None => Ok(None),
+        Some(toml::Value::String(b)) => Ok(Some(b.clone())),
+        Some(v) => Err(FileError::Invalid {
+            source_name: source_name.to_string(),
+            error: ParamError::new("base", v, "must be a preset name or a file name in quotes"),
+        }),
+    }
+}
+
+/// Overlays the tables of `top` on `base`: a key of `top` replaces the base's, a table merges
+/// key by key, except a table whose `kind` differs from the base's (another variant), which
+/// replaces it whole. `base` (the key) is dropped.
+pub fn overlay(base: &mut toml::Table, top: toml::Table) {
+    for (k, v) in top {
+        if k == "base" {
+            continue;
+        }
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(t))
+                if b.get("kind") == t.get("kind") || t.get("kind").is_none() =>
+            {
+                overlay(b, t)
+            }
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
 impl VehicleConfig {
+    /// A vehicle file's text that extends `base` (its `base = ...` already resolved to the
+    /// complete configuration `base`): parsed, overlaid (see [`overlay`]) and validated.
+    pub fn from_toml_str_with_base(
+        text: &str,
+        source_name: &str,
+        base: &VehicleConfig,
+    ) -> Result<Self, FileError> {
+        let top: toml::Table =
+            toml::from_str(text).map_err(|e| syntax_error(source_name, text, &e))?;
+        let mut merged = toml::Table::try_from(base).map_err(|e| FileError::Invalid {
+            source_name: source_name.to_string(),
+            error: ParamError::new("base", "unserialisable", e.to_string()),
+        })?;
+        overlay(&mut merged, top);
+        let merged_text = toml::to_string(&merged).unwrap_or_default();
+        let c: VehicleConfig = toml::from_str(&merged_text).map_err(|e| {
+            let mut err = syntax_error(source_name, text, &e);
+            if let FileError::Syntax { line, column, .. } = &mut err {
+                // The position is in the merged table, not in the file: name no line.
+                *line = 1;
+                *column = 1;
+            }
+            err
+        })?;
+        c.validate().map_err(|error| FileError::Invalid {
+            source_name: source_name.to_string(),
+            error,
+        })?;
+        Ok(c)
+    }
+
     /// Parses and validates a vehicle file's text.
     pub fn from_toml_str(text: &str, source_name: &str) -> Result<Self, FileError> {
         let c: VehicleConfig =
@@ -217,5 +283,38 @@ impl VehicleConfig {
             out.push('\n');
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod base_tests {
+    use super::*;
+
+    #[test]
+    fn a_file_extends_a_preset_with_only_the_changed_keys() {
+        let base = crate::preset::compact();
+        let text = "base = \"compact\"\nname = \"c410\"\n[gearbox]\nfinal_drive_ratio = 4.1\n[vehicle]\nmass_kg = 1400\n";
+        assert_eq!(base_of(text, "c.toml").unwrap().as_deref(), Some("compact"));
+        let c = VehicleConfig::from_toml_str_with_base(text, "c.toml", &base).unwrap();
+        assert_eq!(c.gearbox.final_drive_ratio, 4.1);
+        assert_eq!(c.vehicle.mass_kg, 1400.0);
+        assert_eq!(c.name, "c410");
+        let mut expect = base.clone();
+        expect.gearbox.final_drive_ratio = 4.1;
+        expect.vehicle.mass_kg = 1400.0;
+        expect.name = "c410".into();
+        assert_eq!(c, expect);
+        // Another road-load kind replaces the table whole.
+        let t2 = "base = \"compact\"\n[vehicle.road_load]\nkind = \"coastdown\"\nf0_n = 100\nf1_n_per_mps = 0\nf2_n_per_mps2 = 0.4\n";
+        let c2 = VehicleConfig::from_toml_str_with_base(t2, "c.toml", &base).unwrap();
+        assert!(matches!(
+            c2.vehicle.road_load,
+            crate::vehicle::RoadLoad::Coastdown { .. }
+        ));
+        // Errors still name the key path.
+        let bad = "base = \"compact\"\n[gearbox]\nfinal_drive_ratio = -1\n";
+        let e = VehicleConfig::from_toml_str_with_base(bad, "c.toml", &base).unwrap_err();
+        assert!(e.to_string().contains("gearbox.final_drive_ratio"), "{e}");
+        assert!(base_of("base = 3", "c.toml").is_err());
     }
 }
