@@ -141,7 +141,15 @@ fn vehicle_files_extend_a_preset_or_another_file() {
         "base = \"c410.toml\"\nname = \"heavy\"\n[vehicle]\nmass_kg = 1500\n",
     )
     .unwrap();
-    let args = ["run", "--vehicle", "cars/heavy.toml", "--plots", "none", "--duration", "5"];
+    let args = [
+        "run",
+        "--vehicle",
+        "cars/heavy.toml",
+        "--plots",
+        "none",
+        "--duration",
+        "5",
+    ];
     let o = atsim(&args, &d);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(String::from_utf8_lossy(&o.stdout).starts_with("heavy / passing"));
@@ -152,7 +160,18 @@ fn vehicle_files_extend_a_preset_or_another_file() {
         .replace("name = \"compact\"\n", "name = \"heavy\"\n");
     std::fs::write(d.join("full.toml"), full).unwrap();
     let a = std::fs::read_to_string(d.join("out/summary.json")).unwrap();
-    ok(&["run", "--vehicle", "full.toml", "--plots", "none", "--duration", "5"], &d);
+    ok(
+        &[
+            "run",
+            "--vehicle",
+            "full.toml",
+            "--plots",
+            "none",
+            "--duration",
+            "5",
+        ],
+        &d,
+    );
     let b = std::fs::read_to_string(d.join("out/summary.json")).unwrap();
     let strip = |s: &str| {
         let mut v: serde_json::Value = serde_json::from_str(s).unwrap();
