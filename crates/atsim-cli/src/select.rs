@@ -243,6 +243,9 @@ pub fn load(sel: &Selection) -> Result<Loaded> {
     if let Some(path) = &sel.shift_map {
         config.shift = read_shift_map(path, config.gearbox.gear_count())?;
     }
+    if let Some(w) = atsim::control::shift::map_misfit(&config) {
+        eprintln!("warning: {preset_name}: {w}");
+    }
     let model = Model::new(config).map_err(|e| anyhow!("preset '{preset_name}': {e}"))?;
     let cycle = match &sel.cycle {
         Some(spec) => Some(read_cycle(spec)?),
@@ -304,13 +307,32 @@ pub fn preset_by_name(name: &str) -> Result<atsim::VehicleConfig> {
     })
 }
 
-/// Reads and validates a vehicle file.
+/// Reads and validates a vehicle file; one with `base = "NAME"` extends a preset or another
+/// file (relative to it, when NAME ends in `.toml`), up to 8 levels.
 pub fn read_vehicle(path: &Path) -> Result<atsim::VehicleConfig> {
+    read_vehicle_depth(path, 0)
+}
+
+fn read_vehicle_depth(path: &Path, depth: usize) -> Result<atsim::VehicleConfig> {
     let text = read_input(path, "vehicle file")?;
-    Ok(atsim::VehicleConfig::from_toml_str(
-        &text,
-        &path.display().to_string(),
-    )?)
+    let name = path.display().to_string();
+    match atsim::config::base_of(&text, &name)? {
+        None => Ok(atsim::VehicleConfig::from_toml_str(&text, &name)?),
+        Some(b) => {
+            if depth >= 8 {
+                bail!("{name}: base = \"{b}\": more than 8 levels of base files (a cycle?)");
+            }
+            let base = if b.ends_with(".toml") {
+                let p = path.parent().unwrap_or(Path::new(".")).join(&b);
+                read_vehicle_depth(&p, depth + 1).with_context(|| format!("{name}: base"))?
+            } else {
+                preset_by_name(&b).with_context(|| format!("{name}: base"))?
+            };
+            Ok(atsim::VehicleConfig::from_toml_str_with_base(
+                &text, &name, &base,
+            )?)
+        }
+    }
 }
 
 /// A shift-map file: only a `[shift]` table with the keys of a vehicle file's `[shift]`.

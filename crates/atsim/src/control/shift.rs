@@ -26,6 +26,13 @@
 //! the crossing was seen, if the condition still holds. One gear step per confirmation; a step
 //! past the first or last gear is ignored. The first tick, at `t = 0`, only enters the defaults.
 //! The gear acts on the plant from the tick that set it and is held between ticks.
+//!
+//! Overspeed protection ([`ShiftController::tick_protected`]), as a real TCU does it whatever
+//! the map says: at or above the limit speed `n_lim` (where the rev limiter starts cutting, else
+//! 98 % of the engine's top speed; [`overspeed_limit_rpm`]) in a gear below the top, shift up at
+//! once; a downshift whose lower gear would put the engine at or above `n_lim`
+//! (`n_e i_{g-1} / i_g >= n_lim`) is refused. A map drawn for another drivetrain (a changed final
+//! drive, ratios or tyre) can then not leave the car on the limiter.
 
 use serde::{Deserialize, Serialize};
 
@@ -396,11 +403,131 @@ impl ShiftController {
         }
         (self.gear != from).then_some((from, self.gear))
     }
+
+    /// [`tick`](Self::tick) with overspeed protection (module docs): `engine_rpm` the engine
+    /// speed now, `ratios` the gear ratios, `limit_rpm` the limit `n_lim`.
+    pub fn tick_protected(
+        &mut self,
+        p: &ShiftParams,
+        speed_mps: f64,
+        throttle_pct: impl FnOnce() -> f64,
+        engine_rpm: f64,
+        ratios: &[f64],
+        limit_rpm: f64,
+    ) -> Option<(usize, usize)> {
+        let before = self.gear;
+        let _ = self.tick_with(p, speed_mps, throttle_pct);
+        let ratio = |g: usize| ratios.get(g - 1).copied().unwrap_or(1.0);
+        if self.gear < before && engine_rpm * ratio(self.gear) / ratio(before) >= limit_rpm {
+            // Refused downshift: it would overspeed the engine.
+            self.gear = before;
+            self.selection = Selection::Steady;
+        } else if self.gear == before && engine_rpm >= limit_rpm && self.gear < self.gears {
+            self.gear += 1;
+            self.selection = Selection::Steady;
+            self.since_shift = 0;
+            self.last_step = 1;
+        }
+        (self.gear != before).then_some((before, self.gear))
+    }
+}
+
+/// Whether the map fits the drivetrain of `config`: for each gear below the top, the turbine
+/// speed at the full-throttle upshift line, `n = v_up (30/pi) i_g i_0 / r_w`, must stay below the
+/// overspeed limit [`overspeed_limit_rpm`]; otherwise the map would leave the car on the
+/// limiter (the protection then shifts instead). Returns a one-line description of the first
+/// gear that does not fit.
+pub fn map_misfit(config: &crate::config::VehicleConfig) -> Option<String> {
+    let p = &config.shift;
+    let limit = overspeed_limit_rpm(&config.engine);
+    let gears = config.gearbox.gear_count();
+    let mut hint = 0;
+    for g in 1..gears {
+        let v = column_lookup(
+            &p.upshift_throttle_pct,
+            &p.upshift_speed_mps,
+            g - 1,
+            100.0,
+            &mut hint,
+        );
+        if v >= DISABLED_UPSHIFT_MPS {
+            continue;
+        }
+        let n = v / config.vehicle.wheel_radius_m
+            * config.gearbox.overall_ratio(g)
+            * crate::units::RPM_PER_RAD_S;
+        if n > limit {
+            return Some(format!(
+                "the shift map does not fit this drivetrain: its full-throttle {g}->{} upshift at {:.1} km/h means {n:.0} rpm in gear {g}, above the {limit:.0} rpm limit; the overspeed protection will shift at the limit instead",
+                g + 1,
+                v * 3.6
+            ));
+        }
+    }
+    None
+}
+
+/// The overspeed-protection limit `n_lim` of an engine, rpm: where its rev limiter starts
+/// cutting, else 98 % of its top speed.
+pub fn overspeed_limit_rpm(engine: &crate::powertrain::engine::EngineParams) -> f64 {
+    match &engine.rev_limiter {
+        Some(r) => r.cut_speed_rpm - r.band_rpm,
+        None => 0.98 * engine.speed_max_rpm,
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_map_for_another_final_drive_is_reported() {
+        let mut c = crate::preset::compact();
+        assert_eq!(map_misfit(&c), None);
+        c.gearbox.final_drive_ratio = 4.10;
+        let m = map_misfit(&c).unwrap();
+        assert!(m.contains("1->2") && m.contains("limit"), "{m}");
+    }
+
+    #[test]
+    fn overspeed_forces_the_upshift_and_refuses_the_downshift() {
+        let p = params();
+        let ratios = [3.0, 1.5];
+        let mut c = ShiftController::new(&p, 2);
+        c.tick(&p, 0.0, 0.0);
+        // The map would hold 1st up to 10 m/s; at the limit it shifts up at once.
+        assert_eq!(
+            c.tick_protected(&p, 5.0, || 0.0, 6000.0, &ratios, 6000.0),
+            Some((1, 2))
+        );
+        // In 2nd below the downshift line, but 2nd -> 1st would double 3500 rpm: refused.
+        for _ in 0..5 {
+            assert_eq!(
+                c.tick_protected(&p, 1.0, || 100.0, 3500.0, &ratios, 6000.0),
+                None
+            );
+            assert_eq!(c.gear(), 2);
+        }
+        // At 2000 rpm the downshift is allowed.
+        let mut shifted = None;
+        for _ in 0..5 {
+            shifted = shifted.or(c.tick_protected(&p, 1.0, || 100.0, 2000.0, &ratios, 6000.0));
+        }
+        assert_eq!(shifted, Some((2, 1)));
+        // No gear above the top.
+        let mut c = ShiftController::new(
+            &ShiftParams {
+                initial_gear: 2,
+                ..p.clone()
+            },
+            2,
+        );
+        c.tick(&p, 0.0, 0.0);
+        assert_eq!(
+            c.tick_protected(&p, 25.0, || 50.0, 7000.0, &ratios, 6000.0),
+            None
+        );
+    }
 
     fn params() -> ShiftParams {
         ShiftParams {

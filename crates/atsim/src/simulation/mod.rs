@@ -12,6 +12,8 @@
 //! 6 x     distance                        13 m_f   fuel burnt, g
 //!                                         14 W_cl  lock-up clutch loss
 //!                                         15 W_sc  shift clutch loss
+//!                                         16 W_acc accessory loss
+//!                                         17 W_tx  transmission pump, spin and mesh loss
 //! ```
 //!
 //! Equations (see the component modules for each term). Four bodies: engine and pump `J_e`,
@@ -67,7 +69,7 @@ use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
 use crate::vehicle::Vehicle;
 
 /// Number of integrated states.
-pub const NX: usize = 16;
+pub const NX: usize = 18;
 
 /// State indices.
 pub mod idx {
@@ -103,6 +105,10 @@ pub mod idx {
     pub const E_CLUTCH: usize = 14;
     /// Shift clutch loss, J.
     pub const E_SHIFT_CLUTCH: usize = 15;
+    /// Accessory loss, J (losses module).
+    pub const E_ACCESSORY: usize = 16;
+    /// Transmission pump, spin and gear-mesh loss, J (losses module).
+    pub const E_TRANSMISSION: usize = 17;
 }
 
 /// A validated car with its derived constants, shareable between threads.

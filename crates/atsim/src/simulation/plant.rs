@@ -121,7 +121,26 @@ impl Plant<'_> {
         let i_s = m.overall_ratio[self.gear - 1];
         let r = m.vehicle.params.wheel_radius_m;
 
-        let (_, t_e, fuel_rate) = m.engine.operate(throttle, w_e, &mut h.engine);
+        // The engine's temperature (cold start): a function of the fuel burnt so far.
+        let temp_c = m
+            .config
+            .engine
+            .thermal
+            .as_ref()
+            .map(|th| match &m.config.engine.fuel {
+                Some(f) => th.warmed(
+                    th.initial_temp_c,
+                    y[idx::FUEL],
+                    f.lower_heating_value_mj_per_kg,
+                ),
+                None => th.initial_temp_c,
+            });
+        let (_, t_e, fuel_rate) = m.engine.operate_at(throttle, w_e, temp_c, &mut h.engine);
+        // Engine-side parasitic losses (accessories, transmission pump).
+        let (t_acc, t_pump) = match &m.config.losses {
+            Some(l) => l.engine_side_nm(w_e),
+            None => (0.0, 0.0),
+        };
         let v = w_v * r;
         let rf = m.vehicle.road_forces(v, grade);
         let capacity = rf.rolling_n * r + brake;
@@ -187,8 +206,21 @@ impl Plant<'_> {
         let slip_in = tau_off_slip + tau_on;
         let slip_out = i_s * tau_off_slip + r_on * tau_on;
         // Torques on each body other than those of stuck clutches.
-        let f_e = t_e - tc.pump_nm - t_c_slip;
-        let f_t = tc.turbine_nm + t_c_slip - slip_in;
+        let f_e = t_e - t_acc - t_pump - tc.pump_nm - t_c_slip;
+        // Turbine-side spin and mesh loss; the gear set carries the turbine and lock-up torques
+        // (the engine's net torque when locked).
+        let t_tx = match &m.config.losses {
+            Some(l) => {
+                let carried = if lock_stuck {
+                    f_e + tc.turbine_nm
+                } else {
+                    tc.turbine_nm + t_c_slip
+                };
+                l.turbine_side_nm(w_t, carried)
+            }
+            None => 0.0,
+        };
+        let f_t = tc.turbine_nm + t_c_slip - slip_in - t_tx;
         let (t_spring, damping_power, dphi) = match m.compliance {
             Some((k, c)) => {
                 let slip = w_o - w_v;
@@ -295,6 +327,8 @@ impl Plant<'_> {
         dy[idx::FUEL] = fuel_rate;
         dy[idx::E_CLUTCH] = t_c * (w_e - w_t);
         dy[idx::E_SHIFT_CLUTCH] = tau_off_slip * (w_t - i_s * w_o) + tau_on * (w_t - r_on * w_o);
+        dy[idx::E_ACCESSORY] = t_acc * w_e;
+        dy[idx::E_TRANSMISSION] = t_pump * w_e + t_tx * w_t;
 
         if let Some(s) = out {
             *s = Sample {

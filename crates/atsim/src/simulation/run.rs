@@ -5,6 +5,7 @@ use super::events::{apply_event, find_event};
 use super::plant::{ActiveShift, Hints, Plant};
 use super::records::{Tracker, OPEN_RECORDS};
 use super::*;
+use crate::control::shift::overspeed_limit_rpm;
 
 /// A controller's clock: it ticks at `t = k period`; `k` is the next tick.
 #[derive(Debug, Clone, Copy)]
@@ -132,6 +133,14 @@ impl<R: Recorder + ?Sized> Run<'_, '_, R> {
             self.chart.k += 1;
             let speed = self.stepper.dense_one(&mut self.plant, t, idx::W_V) * r;
             let (in_shift, gear) = (self.plant.shift.is_some(), self.plant.gear);
+            // Overspeed protection acts in gear only (during a shift the engine speed belongs
+            // to neither gear).
+            let protect = !in_shift && self.ctrl.gear() == gear;
+            let engine_rpm = if protect {
+                rad_s_to_rpm(self.stepper.dense_one(&mut self.plant, t, idx::W_E))
+            } else {
+                0.0
+            };
             let (plant, stepper) = (&mut self.plant, &mut self.stepper);
             let mut inputs = None;
             let mut commands = || {
@@ -143,8 +152,19 @@ impl<R: Recorder + ?Sized> Run<'_, '_, R> {
             let desired = match self.scenario.gear.as_ref() {
                 Some(g) => g.eval(t, false, &mut self.gear_hint) as usize,
                 None => {
-                    self.ctrl
-                        .tick_with(&self.model.config.shift, speed, || commands().0);
+                    let cfg = &self.model.config;
+                    if protect {
+                        self.ctrl.tick_protected(
+                            &cfg.shift,
+                            speed,
+                            || commands().0,
+                            engine_rpm,
+                            &cfg.gearbox.ratios,
+                            overspeed_limit_rpm(&cfg.engine),
+                        );
+                    } else {
+                        self.ctrl.tick_with(&cfg.shift, speed, || commands().0);
+                    }
                     self.ctrl.gear()
                 }
             };
@@ -400,6 +420,8 @@ impl<R: Recorder + ?Sized> Run<'_, '_, R> {
             limiter_j: y[idx::E_LIMITER] + plant.clamp_j,
             clutch_j: y[idx::E_CLUTCH],
             shift_clutch_j: y[idx::E_SHIFT_CLUTCH],
+            accessory_j: y[idx::E_ACCESSORY],
+            transmission_j: y[idx::E_TRANSMISSION],
             ..Default::default()
         }
         .close();
