@@ -235,8 +235,8 @@ fn table(name: &str, r: &PerformanceReport) -> String {
         "  start grade         {} (stall force: {}; tyre grip, mu {} on {:.0} % of the weight: {})",
         fmt(r.max_start_grade_pct, 1, "%"),
         fmt(r.max_start_grade_quasi_static_pct, 1, "%"),
-        atsim::design::performance::ADHESION_COEFFICIENT,
-        100.0 * atsim::design::performance::DRIVEN_AXLE_SHARE,
+        r.adhesion_mu,
+        100.0 * r.adhesion_load_share,
         fmt(r.max_start_grade_adhesion_pct, 1, "%")
     );
     for n in &r.notes {

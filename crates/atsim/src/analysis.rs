@@ -11,11 +11,13 @@
 //! limiter            W_lim = int ((T_e - T_b) - J_e dw_e/dt) w_e dt + clamp steps
 //! lock-up clutch     W_cl  = int T_c (w_e - w_t) dt
 //! shift clutches     W_sc  = int sum_k tau_k (w_t - r_k w_g) dt        (slipping clutches)
+//! tyre slip          W_ty  = int F_x (w_v r_w - v) dt                  (with a tyre model)
 //! shift              W_sh  = kinetic-energy steps of instant ratio changes (and of the
 //!                            output-side inertia of lumped gearboxes at clutch shifts)
 //! kinetic            dKE   = 0.5 (J_e w_e^2 + J_in w_t^2 + J_out w_g^2 + J_v w_v^2) |_0^T
+//!                            (with a tyre model J_5 w_v^2 + m v^2 in place of J_v w_v^2)
 //! spring             dSE   = 0.5 k_d phi^2 |_0^T
-//! residual           W_e - (dKE + dSE + W_tc + W_d + W_r + W_br + W_lim + W_cl + W_sc + W_sh)
+//! residual           W_e - (dKE + dSE + W_tc + W_d + W_r + W_br + W_lim + W_cl + W_sc + W_sh + W_ty)
 //! ```
 //!
 //! With exact integration the residual is zero; what remains measures the integration error
@@ -57,6 +59,9 @@ pub struct EnergyAudit {
     pub clutch_j: f64,
     /// Dissipated in the shift clutches.
     pub shift_clutch_j: f64,
+    /// Dissipated by tyre slip (0 without a tyre model; then not written).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub tyre_slip_j: f64,
     /// Chemical energy of the fuel burnt (lower heating value); 0 without a fuel model.
     pub fuel_energy_j: f64,
     /// Engine heat: fuel energy minus engine work (0 without a fuel model).
@@ -65,6 +70,10 @@ pub struct EnergyAudit {
     pub residual_j: f64,
     /// `|residual| / |engine work|`.
     pub residual_rel: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl EnergyAudit {
@@ -79,7 +88,8 @@ impl EnergyAudit {
             + self.shift_j
             + self.limiter_j
             + self.clutch_j
-            + self.shift_clutch_j;
+            + self.shift_clutch_j
+            + self.tyre_slip_j;
         if self.fuel_energy_j > 0.0 {
             self.engine_loss_j = self.fuel_energy_j - self.engine_work_j;
         }

@@ -12,6 +12,7 @@ use crate::powertrain::engine::EngineParams;
 use crate::powertrain::gearbox::{GearboxInertia, GearboxParams};
 use crate::powertrain::shift_clutch::ShiftClutchParams;
 use crate::powertrain::torque_converter::TorqueConverterParams;
+use crate::powertrain::tyre::TyreParams;
 use crate::solver::SolverConfig;
 use crate::vehicle::VehicleParams;
 
@@ -46,6 +47,9 @@ pub struct VehicleConfig {
     /// Clutch-to-clutch shifts (none: a shift changes the ratio instantly).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shift_clutches: Option<ShiftClutchParams>,
+    /// Longitudinal tyre of the driven axle (none: no grip limit, wheels and body as one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tyre: Option<TyreParams>,
 }
 
 impl VehicleConfig {
@@ -81,6 +85,16 @@ impl VehicleConfig {
             .validate()
             .map_err(|e| e.within("driveline"))?;
         self.vehicle.validate().map_err(|e| e.within("vehicle"))?;
+        if let Some(t) = &self.tyre {
+            t.validate().map_err(|e| e.within("tyre"))?;
+            if self.vehicle.wheel_inertia_kgm2 <= 0.0 {
+                return Err(ParamError::new(
+                    "vehicle.wheel_inertia_kgm2",
+                    self.vehicle.wheel_inertia_kgm2,
+                    "must be positive with a [tyre] table (the wheels turn apart from the body)",
+                ));
+            }
+        }
         self.shift
             .validate(self.gearbox.gear_count())
             .map_err(|e| e.within("shift"))?;

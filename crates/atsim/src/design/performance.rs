@@ -25,8 +25,10 @@
 //!   `max_start_grade_quasi_static_pct`: the grade where the stall force at full throttle in the
 //!   initial gear equals `m g (sin b + f cos b)` (bisection), which has no upper limit; and
 //!   the tyre-adhesion figure `max_start_grade_adhesion_pct`, the grade where the driven wheels'
-//!   grip `mu s m g cos b` ([`ADHESION_COEFFICIENT`] on [`DRIVEN_AXLE_SHARE`] of the weight,
-//!   static, load transfer ignored) equals the same resistance, so `tan b = mu s - f`. The
+//!   grip `mu s m g cos b` (the tyre model's peak `mu` and static share `s` when the car has
+//!   one, with the grade's load transfer, `mu m g (s cos b - (h_cg/L) sin b)` for a front-driven
+//!   car; else [`ADHESION_COEFFICIENT`] on [`DRIVEN_AXLE_SHARE`] of the weight, no transfer,
+//!   `tan b = mu s - f`) equals the same resistance. The
 //!   steepest grade the car really starts on is the smaller of the powertrain and adhesion
 //!   figures.
 //!
@@ -96,6 +98,12 @@ pub struct PerformanceReport {
     /// Steepest grade on which the driven wheels' grip still meets the grade and rolling
     /// resistance (module docs), %.
     pub max_start_grade_adhesion_pct: Option<f64>,
+    /// Friction coefficient of that estimate: the tyre model's peak, else
+    /// [`ADHESION_COEFFICIENT`].
+    pub adhesion_mu: f64,
+    /// Share of the weight on the driven axle in it: the tyre model's, else
+    /// [`DRIVEN_AXLE_SHARE`].
+    pub adhesion_load_share: f64,
     /// Why a figure is missing, and remarks.
     pub notes: Vec<String>,
 }
@@ -365,9 +373,9 @@ pub fn performance(model: &Model) -> Result<PerformanceReport, SimError> {
         }
         Some(lo)
     };
-    if max_grade.is_some() {
+    if max_grade.is_some() && model.config().tyre.is_none() {
         notes.push(
-            "max_start_grade_pct: powertrain limit; the simulation has no tyre-adhesion limit (see max_start_grade_adhesion_pct)".into(),
+            "max_start_grade_pct: powertrain limit; without a [tyre] table the simulation has no tyre-adhesion limit (see max_start_grade_adhesion_pct)".into(),
         );
     }
 
@@ -395,9 +403,19 @@ pub fn performance(model: &Model) -> Result<PerformanceReport, SimError> {
 
     // Grip of the driven wheels against grade and rolling resistance.
     let v = &model.config().vehicle;
+    let (adhesion_mu, adhesion_load_share) = match &model.config().tyre {
+        Some(t) => (t.peak().1, t.static_load_share),
+        None => (ADHESION_COEFFICIENT, DRIVEN_AXLE_SHARE),
+    };
+    // With a tyre model, the grade's load transfer off a front axle (at rest, no acceleration).
+    let transfer = model.config().tyre.as_ref().map_or(0.0, |t| t.transfer());
     let grip = |grade: f64| {
         let cos_b = 1.0 / (1.0 + (grade / 100.0).powi(2)).sqrt();
-        ADHESION_COEFFICIENT * DRIVEN_AXLE_SHARE * v.mass_kg * v.gravity_mps2 * cos_b
+        let sin_b = grade / 100.0 * cos_b;
+        adhesion_mu
+            * (adhesion_load_share * cos_b - transfer * sin_b)
+            * v.mass_kg
+            * v.gravity_mps2
             - qs.road_force_n(0.0, grade)
     };
     let grade_adhesion = if grip(0.0) <= 0.0 {
@@ -424,6 +442,8 @@ pub fn performance(model: &Model) -> Result<PerformanceReport, SimError> {
         max_start_grade_pct: max_grade,
         max_start_grade_quasi_static_pct: grade_qs,
         max_start_grade_adhesion_pct: grade_adhesion,
+        adhesion_mu,
+        adhesion_load_share,
         notes,
     })
 }
@@ -444,8 +464,8 @@ mod tests {
 
     #[test]
     fn compact_figures_are_plausible_and_consistent() {
-        // Measured: 0-100 km/h 8.95 s, 400 m 16.6 s at 134.8 km/h, 80-120 km/h 6.87 s (4 -> 2),
-        // top speed 213.2 km/h in 4th.
+        // Measured: 0-100 km/h 9.15 s, 400 m 16.8 s at 134.4 km/h, 80-120 km/h 7.47 s (4 -> 2),
+        // top speed 213.0 km/h in 4th (8.85 s, 16.5 s, 7.22 s without the tyre model).
         let r = report(None);
         let t100 = r.zero_to_100_kmh_s.unwrap();
         // A 95 kW, 1247 kg compact with a 4-speed automatic: magazine tests ~10 s; the model
@@ -472,10 +492,20 @@ mod tests {
         assert!((170.0..230.0).contains(&top), "{r:?}");
         assert!((top - qs).abs() < 1.0, "{r:?}");
         assert_eq!(r.top_speed_gear, Some(4));
-        // Gradeability: the model has no adhesion limit, so the powertrain pulls the
-        // scenario limit; the stall force says how much more.
-        assert_eq!(r.max_start_grade_pct, Some(100.0), "{r:?}");
+        // Gradeability: the stall force would pull far more than 100 %; the tyre's grip
+        // limits the start: mu (0.6 cos b - 0.21 sin b) = sin b + f cos b, so
+        // tan b = (0.6 - 0.010) / 1.21 = 0.488 with the peak mu; the simulated start spins the
+        // wheels (mu(1) = 0.91 of the peak), so it stays a little below that.
         assert!(r.max_start_grade_quasi_static_pct.unwrap() > 100.0, "{r:?}");
+        let a = r.max_start_grade_adhesion_pct.unwrap();
+        assert!((a - 48.8).abs() < 0.2, "{a}");
+        let sim = r.max_start_grade_pct.unwrap();
+        assert!(sim <= a && sim > 0.85 * a, "{sim} vs grip {a}");
+        // Without the tyre the powertrain pulls the scenario limit.
+        let mut c = preset::compact();
+        c.tyre = None;
+        let r = performance(&Model::new(c).unwrap()).unwrap();
+        assert_eq!(r.max_start_grade_pct, Some(100.0), "{r:?}");
         // Grip: tan b = 0.8 * 0.6 - f (0.010) = 0.47.
         let a = r.max_start_grade_adhesion_pct.unwrap();
         assert!((a - 47.0).abs() < 0.5, "{a}");

@@ -1,4 +1,4 @@
-//! The machine from crankshaft to final drive: engine, torque converter, gearbox, driveline.
+//! The machine from crankshaft to final drive: engine, torque converter, gearbox, driveline, tyre.
 
 pub mod clutch;
 pub mod driveline;
@@ -6,3 +6,4 @@ pub mod engine;
 pub mod gearbox;
 pub mod shift_clutch;
 pub mod torque_converter;
+pub mod tyre;

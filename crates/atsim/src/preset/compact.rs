@@ -21,6 +21,7 @@ use crate::config::VehicleConfig;
 use crate::control::lockup::LockupParams;
 use crate::control::shift::ShiftParams;
 use crate::powertrain::driveline::Driveline;
+use crate::powertrain::tyre::{DrivenAxle, TyreParams};
 use crate::powertrain::engine::{EngineParams, FuelParams, IdleControl, RevLimiter};
 use crate::powertrain::gearbox::{GearboxInertia, GearboxParams};
 use crate::powertrain::shift_clutch::ShiftClutchParams;
@@ -345,6 +346,7 @@ pub fn compact() -> VehicleConfig {
             release_ramp_s: 0.2,
             shift_delay_s: 1.0,
         }),
+        tyre: Some(TyreParams::dry(DrivenAxle::Front, 0.6, 0.21)),
         shift_clutches: Some(ShiftClutchParams {
             torque_phase_s: 0.15,
             inertia_phase_s: 0.35,
@@ -388,6 +390,7 @@ pub const COMPACT_NOTES: &[(&str, &str)] = &[
         "Lock-up clutch (estimates): applied in 3rd above 15 m/s and 4th above 17 m/s, released below 12 / 14 m/s,\non kickdown above 60 % throttle and when braking; 300 N m capacity (1.8 x peak engine torque),\n1 s slip-down ramp when applying, 0.2 s release, 1 s after a shift before applying again.",
     ),
     ("solver", "adaptive Dormand-Prince 5(4), rtol = atol = 1e-6; the steps are bounded by the compliant driveline's fast mode (about 0.026 s in 4th gear), not by the controllers' ticks"),
+    ("tyre", "Driven axle's tyre (ours, typical values): F_x = mu(kappa) F_z, simplified Pacejka mu = D sin(C atan(B kappa - E (B kappa - atan(B kappa)))),\nkappa = (w r_w - v) / max(|v|, min_speed_mps), F_z = static_load_share m g - m a cg_height_over_wheelbase (front-wheel drive).\nDry asphalt: peak_mu = D = 1.0 near 10 % slip; 60 % of the weight on the front axle, h_cg 0.55 m over a 2.6 m wheelbase.\nRemove this table for wheels that never slip."),
     ("shift_clutches", "clutch-to-clutch shifts (estimates for a 4L60E-class box): torque phase 0.15 s, inertia phase ~0.35 s, off-going clutch\nstarts 20 % above the torque it carries; 600 N m per clutch at the turbine shaft. Turbine side J_in = gearbox.inertia.input_side_kgm2"),
 ];
 

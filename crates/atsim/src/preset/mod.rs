@@ -12,6 +12,7 @@ pub use compact::{compact, COMPACT_NOTES};
 use crate::config::VehicleConfig;
 use crate::control::shift::ShiftParams;
 use crate::powertrain::driveline::Driveline;
+use crate::powertrain::tyre::{DrivenAxle, TyreParams};
 use crate::powertrain::engine::EngineParams;
 use crate::powertrain::gearbox::{GearboxInertia, GearboxParams};
 use crate::powertrain::shift_clutch::ShiftClutchParams;
@@ -246,6 +247,7 @@ pub fn sldemo() -> VehicleConfig {
         solver: SolverConfig::FixedDormandPrince { step_s: 0.01 },
         driver: Default::default(),
         lockup: None,
+        tyre: None,
         shift_clutches: None,
     }
 }
@@ -254,7 +256,9 @@ pub fn sldemo() -> VehicleConfig {
 pub fn seed() -> VehicleConfig {
     // Table 1: J_v = 163.601 kg m^2 at r_w = 0.32 m. With J_5 neglected, m_v = J_v / r_w^2.
     let wheel_radius = 0.32;
-    let mass = 163.601 / (wheel_radius * wheel_radius);
+    // J_v = J_5 + m r_w^2 of Table 1, with our estimate of J_5 (the tyre model needs one).
+    let wheel_inertia = 2.6;
+    let mass = (163.601 - wheel_inertia) / (wheel_radius * wheel_radius);
     // Converter: the benchmark's K values read directly as rpm/sqrt(N m), as the paper did. The
     // torque ratio gains the coupling point (SR 1, TR 1) so that the mirrored overrun rule is
     // lossless-consistent up to SR = 1; measured curves are held, not extrapolated.
@@ -296,7 +300,7 @@ pub fn seed() -> VehicleConfig {
         vehicle: VehicleParams {
             mass_kg: mass,
             wheel_radius_m: wheel_radius,          // Table 1, r_w
-            wheel_inertia_kgm2: 0.0,               // J_5 neglected (J_v is all body)
+            wheel_inertia_kgm2: wheel_inertia,     // J_5, ours (Table 1 lumps it into J_v)
             road_load: RoadLoad::Physical {
                 drag_area_m2: 0.7,                 // typical C_a A_f of a mid-size car (not in the paper)
                 air_density_kg_per_m3: 1.2,
@@ -318,6 +322,7 @@ pub fn seed() -> VehicleConfig {
         },
         driver: Default::default(),
         lockup: None,
+        tyre: Some(TyreParams::dry(DrivenAxle::Front, 0.6, 0.21)),
         shift_clutches: Some(ShiftClutchParams {
             torque_phase_s: 0.15,                  // clutch-to-clutch shift (not in the paper)
             inertia_phase_s: 0.35,
@@ -354,7 +359,8 @@ const SEED_NOTES: &[(&str, &str)] = &[
     ("gearbox.final_drive_ratio", "Table 1: i_0"),
     ("gearbox.inertia", "Table 1: J_g, reflected to the wheel side (the parts J_2, J_3, J_4 are not given, so it is one value for every gear)"),
     ("driveline", "Table 1: driveline stiffness (printed C_d, unit N m/rad) and damping (printed K_d, unit N m s/rad); the units decide which is which"),
-    ("vehicle.mass_kg", "J_v / r_w^2 with Table 1's J_v = 163.601 kg m^2 (J_5 neglected)"),
+    ("vehicle.mass_kg", "(J_v - J_5) / r_w^2 with Table 1's J_v = 163.601 kg m^2"),
+    ("vehicle.wheel_inertia_kgm2", "J_5: not in Table 1 (it lumps the wheels into J_v); ours, four wheels of ~0.65 kg m^2"),
     ("vehicle.wheel_radius_m", "Table 1: r_w"),
     ("vehicle.road_load", "not in the paper: typical passenger-car values (C_a A_f 0.7 m^2, air 1.2 kg/m^3, tyre rolling coefficient 0.013)"),
     ("vehicle.standstill", "rolling resistance and brake are friction: stick-slip at standstill, a braked car at rest stays at rest"),
@@ -362,6 +368,7 @@ const SEED_NOTES: &[(&str, &str)] = &[
     ("shift.upshift_speed_mps", "column g: the speed above which gear g shifts up; 447040 m/s (1e6 mph) = never"),
     ("shift.downshift_speed_mps", "column g: the speed below which gear g shifts down; 0 = never"),
     ("solver", "adaptive Dormand-Prince 5(4); the alternative is method = \"fixed_dormand_prince\" with step_s"),
+    ("tyre", "Driven axle's tyre (not in the paper; ours): F_x = mu(kappa) F_z, simplified Pacejka mu = D sin(C atan(B kappa - E (B kappa - atan(B kappa)))),\nkappa = (w r_w - v) / max(|v|, min_speed_mps), F_z = static_load_share m g - m a cg_height_over_wheelbase (front-wheel drive).\nDry asphalt: peak_mu = D = 1.0 near 10 % slip; a front-drive car of the size, 60 % on the front axle, h_cg 0.55 m over a 2.6 m wheelbase.\nRemove this table for wheels that never slip."),
     ("shift_clutches", "clutch-to-clutch shifts (not in the paper; typical values): the on-coming clutch takes the torque over in\ntorque_phase_s, then slows the turbine to the new gear in about inertia_phase_s; remove this table for instant ratio changes.\nThe lumped J_g is split into a turbine side J_in = turbine_inertia_kgm2 and an output side J_g - J_in r^2 per gear"),
 ];
 

@@ -3,16 +3,20 @@
 //! States (`[f64; NX]`, SI):
 //!
 //! ```text
-//! 0 w_e   engine + pump speed              7 W_e   engine work
-//! 1 w_g   gearbox output (wheel side)      8 W_tc  converter loss
-//! 2 w_v   wheel speed                      9 W_d   damping loss
-//! 3 phi   driveline twist                 10 W_r   road-load work
-//! 4 w_t   turbine speed                   11 W_br  brake work
-//! 5 I     driver's error integral, m      12 W_lim limiter work
-//! 6 x     distance                        13 m_f   fuel burnt, g
-//!                                         14 W_cl  lock-up clutch loss
-//!                                         15 W_sc  shift clutch loss
+//! 0 w_e   engine + pump speed              9 W_e   engine work
+//! 1 w_g   gearbox output (wheel side)     10 W_tc  converter loss
+//! 2 w_v   wheel speed                     11 W_d   damping loss
+//! 3 phi   driveline twist                 12 W_r   road-load work
+//! 4 w_t   turbine speed                   13 W_br  brake work
+//! 5 I     driver's error integral, m      14 W_lim limiter work
+//! 6 v     body speed (tyre model only)    15 m_f   fuel burnt, g
+//! 7 kappa tyre slip (tyre model only)     16 W_cl  lock-up clutch loss
+//! 8 x     distance                        17 W_sc  shift clutch loss
+//!                                         18 W_ty  tyre slip loss (tyre model only)
 //! ```
+//!
+//! Without a tyre model the three tyre states stay zero and are left out of the integration
+//! and its error norm, so such runs are exactly those of a model without them.
 //!
 //! Equations (see the component modules for each term). Four bodies: engine and pump `J_e`,
 //! turbine `J_in`, gearbox output `J_out` (wheel side; with `J_out + J_in r^2 = J_g`) and the
@@ -27,6 +31,14 @@
 //! J_v   dw_v/dt = T_x - T_f - (F_a + F_g) r_w,   T_x = k_d phi + c_d (w_g - w_v), dphi/dt = w_g - w_v
 //! rigid driveline: w_g = w_v, one body J_out + J_v
 //! dx/dt = w_v r_w;   T_f: friction torque of rolling resistance and brake (vehicle module)
+//! ```
+//!
+//! With a `[tyre]` table ([`tyre`](crate::powertrain::tyre)) wheels and body part: `w_v` is
+//! the wheels' speed (inertia `J_5`) and the body's speed `v` is a state of its own,
+//!
+//! ```text
+//! J_5 dw_v/dt = T_x - T_f - F_x r_w,   m dv/dt = F_x - F_a - F_g,   dx/dt = v
+//! F_x = mu(kappa) F_z,  sigma dkappa/dt = (w_v r_w - v) - max(|v|, v_min) kappa
 //! ```
 //!
 //! A stuck clutch joins the bodies on its two sides into one (their speeds in the clutch's
@@ -58,6 +70,7 @@ use crate::powertrain::clutch::{slipping_torque, ClutchMode};
 use crate::powertrain::driveline::Driveline;
 use crate::powertrain::engine::Engine;
 use crate::powertrain::shift_clutch::{ShiftClutchParams, ShiftPlan};
+use crate::powertrain::tyre::TyreParams;
 use crate::powertrain::torque_converter::{ConverterHints, ConverterTorques, TorqueConverter};
 use crate::scenario::cycle::Cycle;
 use crate::scenario::{Interpolation, Scenario, Signal};
@@ -67,7 +80,7 @@ use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
 use crate::vehicle::Vehicle;
 
 /// Number of integrated states.
-pub const NX: usize = 16;
+pub const NX: usize = 19;
 
 /// State indices.
 pub mod idx {
@@ -83,26 +96,33 @@ pub mod idx {
     pub const W_T: usize = 4;
     /// The driver's integral of the speed error, m (drive-cycle runs; 0 otherwise).
     pub const DRIVER_I: usize = 5;
+    /// Body speed, m/s (with a tyre model; 0 and unused otherwise, the body then moves with
+    /// the wheels).
+    pub const V_B: usize = 6;
+    /// Tyre slip ratio (with a tyre model, relaxation-length lag; 0 and unused otherwise).
+    pub const KAPPA: usize = 7;
     /// Distance, m.
-    pub const X: usize = 6;
+    pub const X: usize = 8;
     /// Engine work, J.
-    pub const E_ENGINE: usize = 7;
+    pub const E_ENGINE: usize = 9;
     /// Converter loss, J.
-    pub const E_CONVERTER: usize = 8;
+    pub const E_CONVERTER: usize = 10;
     /// Damping loss, J.
-    pub const E_DAMPING: usize = 9;
+    pub const E_DAMPING: usize = 11;
     /// Road-load work, J.
-    pub const E_ROAD: usize = 10;
+    pub const E_ROAD: usize = 12;
     /// Brake work, J.
-    pub const E_BRAKE: usize = 11;
+    pub const E_BRAKE: usize = 13;
     /// Limiter work, J.
-    pub const E_LIMITER: usize = 12;
+    pub const E_LIMITER: usize = 14;
     /// Fuel burnt, g.
-    pub const FUEL: usize = 13;
+    pub const FUEL: usize = 15;
     /// Lock-up clutch loss, J.
-    pub const E_CLUTCH: usize = 14;
+    pub const E_CLUTCH: usize = 16;
     /// Shift clutch loss, J.
-    pub const E_SHIFT_CLUTCH: usize = 15;
+    pub const E_SHIFT_CLUTCH: usize = 17;
+    /// Tyre slip loss, J (with a tyre model; 0 otherwise).
+    pub const E_TYRE: usize = 18;
 }
 
 /// A validated car with its derived constants, shareable between threads.
@@ -131,6 +151,10 @@ pub struct Model {
     /// In gear: the inertia of the body holding the output, `J_in r^2 + J_out` (+ `J_v` when
     /// rigid), and its inverse, per gear.
     in_gear_inertia: Vec<(f64, f64)>,
+    /// The driven axle's tyre (none: wheels and body move as one).
+    tyre: Option<TyreParams>,
+    /// Inertia on the wheel speed `w_v`: `J_v` without a tyre model, `J_5` with one.
+    j_wheel: f64,
 }
 
 impl Model {
@@ -148,11 +172,11 @@ impl Model {
         };
         let gearbox_inertia: Vec<f64> = (1..=n).map(|i| g.reflected_inertia(i)).collect();
         let j_in = config.turbine_inertia_kgm2();
-        let j_v = if compliance.is_some() {
-            0.0
-        } else {
-            config.vehicle.inertia()
+        let j_wheel = match config.tyre {
+            Some(_) => config.vehicle.wheel_inertia_kgm2,
+            None => config.vehicle.inertia(),
         };
+        let j_v = if compliance.is_some() { 0.0 } else { j_wheel };
         let in_gear_inertia = (1..=n)
             .map(|i| {
                 let r = g.overall_ratio(i);
@@ -162,6 +186,8 @@ impl Model {
             .collect();
         Ok(Model {
             in_gear_inertia,
+            tyre: config.tyre.clone(),
+            j_wheel,
             lockup: config.lockup.clone(),
             inv_engine_inertia: 1.0 / config.engine.inertia_kgm2,
             j_in: config.turbine_inertia_kgm2(),
@@ -197,7 +223,7 @@ impl Model {
         hints: &mut Hints,
     ) -> DriverView {
         let r = self.vehicle.params.wheel_radius_m;
-        let v = y[idx::W_V] * r;
+        let v = self.body_speed(y);
         let target = speed.eval(t, false, &mut hints.target);
         let ahead = speed.eval(t + p.look_ahead_s, false, &mut hints.ahead);
         let i_s = self.overall_ratio[gear - 1];
@@ -222,12 +248,32 @@ impl Model {
         }
     }
 
+    /// The body's speed, m/s: its own state with a tyre model, else the wheels' rim speed.
+    #[inline(always)]
+    fn body_speed(&self, y: &[f64; NX]) -> f64 {
+        match self.tyre {
+            Some(_) => y[idx::V_B],
+            None => y[idx::W_V] * self.vehicle.params.wheel_radius_m,
+        }
+    }
+
+    /// The grip-limited launch acceleration on the level (no drag), m/s^2; `None` without a
+    /// tyre model.
+    pub fn grip_limit_mps2(&self) -> Option<f64> {
+        let g = self.vehicle.params.gravity_mps2;
+        self.tyre.as_ref().map(|t| t.launch_limit_mps2(g))
+    }
+
     /// Kinetic plus spring energy of a state in gear `gear` (the off-going gear in a shift), J.
     fn stored_energy(&self, y: &[f64; NX], gear: usize) -> (f64, f64) {
         let ke = 0.5 * self.engine.inertia * y[idx::W_E] * y[idx::W_E]
             + 0.5 * self.j_in * y[idx::W_T] * y[idx::W_T]
             + 0.5 * self.j_out[gear - 1] * y[idx::W_G] * y[idx::W_G]
-            + 0.5 * self.vehicle.inertia * y[idx::W_V] * y[idx::W_V];
+            + 0.5 * self.j_wheel * y[idx::W_V] * y[idx::W_V]
+            + match self.tyre {
+                Some(_) => 0.5 * self.vehicle.params.mass_kg * y[idx::V_B] * y[idx::V_B],
+                None => 0.0,
+            };
         let se = match self.compliance {
             Some((k, _)) => 0.5 * k * y[idx::PHI] * y[idx::PHI],
             None => 0.0,

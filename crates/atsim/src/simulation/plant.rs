@@ -122,14 +122,31 @@ impl Plant<'_> {
         let r = m.vehicle.params.wheel_radius_m;
 
         let (_, t_e, fuel_rate) = m.engine.operate(throttle, w_e, &mut h.engine);
-        let v = w_v * r;
+        let v = match m.tyre {
+            Some(_) => y[idx::V_B],
+            None => w_v * r,
+        };
         let rf = m.vehicle.road_forces(v, grade);
         let capacity = rf.rolling_n * r + brake;
-        let t_road = (rf.drag_n + rf.grade_n) * r;
+        // The load on the wheels: the road's drag and grade, or with a tyre model the tyre's
+        // traction force (drag and grade then act on the body).
+        let (t_road, tyre) = match &m.tyre {
+            None => ((rf.drag_n + rf.grade_n) * r, None),
+            Some(ty) => {
+                let p = &m.vehicle.params;
+                let kappa = y[idx::KAPPA];
+                let weight = p.mass_kg * p.gravity_mps2;
+                // m g cos(beta), from m g sin(beta) = F_g.
+                let normal = (weight * weight - rf.grade_n * rf.grade_n).sqrt();
+                let (f_x, _) = ty.force(kappa, normal, rf.drag_n);
+                let resist = rf.drag_n + rf.grade_n;
+                (f_x * r, Some((kappa, f_x, (f_x - resist) / p.mass_kg)))
+            }
+        };
         let j_e = m.engine.inertia;
         let j_in = m.j_in;
         let j_out = m.j_out[self.gear - 1];
-        let j_v = m.vehicle.inertia;
+        let j_v = m.j_wheel;
 
         // Lock-up clutch across the converter: slipping it adds T_c to the turbine side and
         // takes it from the engine; stuck, engine and turbine turn as one.
@@ -282,10 +299,18 @@ impl Plant<'_> {
         dy[idx::W_T] = a_t;
         dy[idx::DRIVER_I] = d_integral;
         dy[idx::X] = v;
+        if let (Some((kappa, f_x, a_b)), Some(ty)) = (tyre, &m.tyre) {
+            dy[idx::V_B] = a_b;
+            dy[idx::KAPPA] = ty.slip_rate(w_v * r, v, kappa);
+            dy[idx::E_TYRE] = f_x * (w_v * r - v);
+        }
         dy[idx::E_ENGINE] = t_e * w_e;
         dy[idx::E_CONVERTER] = tc.pump_nm * w_e - tc.turbine_nm * w_t;
         dy[idx::E_DAMPING] = damping_power;
-        dy[idx::E_ROAD] = t_road * w_v + rolling_share * friction_power;
+        dy[idx::E_ROAD] = match tyre {
+            None => t_road * w_v,
+            Some(_) => (rf.drag_n + rf.grade_n) * v,
+        } + rolling_share * friction_power;
         dy[idx::E_BRAKE] = (1.0 - rolling_share) * friction_power;
         dy[idx::E_LIMITER] = if lock_stuck {
             0.0
@@ -312,7 +337,8 @@ impl Plant<'_> {
                 traction_torque_nm: t_x,
                 vehicle_speed_mps: v,
                 vehicle_speed_kmh: v * 3.6,
-                acceleration_mps2: a_v * r,
+                acceleration_mps2: tyre.map_or(a_v * r, |t| t.2),
+                wheel_slip: tyre.map_or(0.0, |t| t.0),
                 distance_m: y[idx::X],
                 driveline_twist_rad: y[idx::PHI],
                 friction_torque_nm: friction,
@@ -450,8 +476,25 @@ impl Plant<'_> {
 
 impl OdeSystem<NX> for Plant<'_> {
     // Distance and the energy integrals are quadratures: the equations read w_e, w_g, w_v, phi,
-    // w_t and the driver's integral.
-    const FEEDBACK: usize = 6;
+    // w_t, the driver's integral, the body speed and the tyre slip.
+    const FEEDBACK: usize = 8;
+
+    /// Without a tyre model the body speed and the slip are unused (see the module docs).
+    fn feedback(&self) -> usize {
+        if self.m.tyre.is_some() {
+            8
+        } else {
+            6
+        }
+    }
+
+    fn norm_states(&self) -> usize {
+        if self.m.tyre.is_some() {
+            NX
+        } else {
+            NX - 3
+        }
+    }
 
     #[inline]
     fn rhs(&mut self, t: f64, y: &[f64; NX], dy: &mut [f64; NX]) {

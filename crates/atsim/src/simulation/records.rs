@@ -36,6 +36,8 @@ pub struct Sample {
     pub vehicle_speed_kmh: f64,
     /// Vehicle acceleration, m/s^2.
     pub acceleration_mps2: f64,
+    /// Slip ratio of the driven wheels (0 without a tyre model; not a `signals.csv` column).
+    pub wheel_slip: f64,
     /// Distance travelled, m.
     pub distance_m: f64,
     /// Driveline twist, rad.

@@ -400,6 +400,7 @@ impl<R: Recorder + ?Sized> Run<'_, '_, R> {
             limiter_j: y[idx::E_LIMITER] + plant.clamp_j,
             clutch_j: y[idx::E_CLUTCH],
             shift_clutch_j: y[idx::E_SHIFT_CLUTCH],
+            tyre_slip_j: y[idx::E_TYRE],
             ..Default::default()
         }
         .close();
@@ -410,7 +411,7 @@ impl<R: Recorder + ?Sized> Run<'_, '_, R> {
             .map(|f| FuelSummary::new(f, y[idx::FUEL], y[idx::X], energy.engine_work_j));
         Ok(RunResult {
             duration_s: duration,
-            final_speed_mps: y[idx::W_V] * cfg.vehicle.wheel_radius_m,
+            final_speed_mps: model.body_speed(&y),
             max_speed_mps: run.out.max_speed,
             max_engine_speed_rpm: run.out.max_rpm,
             distance_m: y[idx::X],

@@ -561,9 +561,10 @@ mod shift_clutches {
         let (r, rec) = udds(preset::by_name("compact").unwrap());
         let e = &r.energy;
         assert!(e.residual_rel < 1e-4, "{e:?}");
-        // Ticks that decide nothing cost no steps (79 500 when every tick stopped the
-        // integrator), and the shifts still start on the chart's ticks.
-        assert!(r.solver.steps < 50_000, "{:?}", r.solver);
+        // Ticks that decide nothing cost no steps (79 500 without the tyre model when every
+        // tick stopped the integrator; the tyre's slip mode adds about 17 000 to the 45 000),
+        // and the shifts still start on the chart's ticks.
+        assert!(r.solver.steps < 70_000, "{:?}", r.solver);
         for s in &rec.shifts {
             let k = s.time_s / 0.04;
             assert!((k - k.round()).abs() < 1e-6, "{s:?}");
@@ -715,5 +716,89 @@ mod shift_clutches {
         }
         let e = Model::new(c).unwrap_err().to_string();
         assert!(e.contains("in gear 1"), "{e}");
+    }
+}
+
+mod tyre {
+    use super::*;
+
+    fn launch(name: &str, throttle: f64) -> (Model, RunResult, MemoryRecorder) {
+        let model = Model::new(preset::by_name(name).unwrap()).unwrap();
+        let mut rec = MemoryRecorder::default();
+        let sc = scenario(6.0, throttle, 0.0, 0.0);
+        let r = simulate(&model, &sc, &RunOptions::default(), &mut rec).unwrap();
+        (model, r, rec)
+    }
+
+    fn peak_acceleration(rec: &MemoryRecorder) -> f64 {
+        rec.samples
+            .iter()
+            .map(|s| s.acceleration_mps2)
+            .fold(f64::MIN, f64::max)
+    }
+
+    /// A full-throttle launch is held to `mu g psi / (1 + mu h/L)` (drag is small at launch).
+    #[test]
+    fn a_full_throttle_launch_is_grip_limited() {
+        for name in ["seed", "compact"] {
+            let (model, r, rec) = launch(name, 100.0);
+            let limit = model.grip_limit_mps2().unwrap();
+            let t = model.config().tyre.as_ref().unwrap();
+            let expect = t.peak_mu * 0.6 * STANDARD_GRAVITY / (1.0 + t.peak_mu * 0.21);
+            assert!((limit - expect).abs() < 1e-3 * expect, "{name}: {limit} vs {expect}");
+            let a = peak_acceleration(&rec);
+            assert!(a <= limit * 1.001, "{name}: {a} above the grip limit {limit}");
+            if name == "seed" {
+                assert!(a >= limit * 0.97, "{name}: {a} well under the grip limit {limit}");
+            }
+            assert!(r.energy.residual_rel < 1e-6, "{name}: {:?}", r.energy);
+            assert!(r.energy.tyre_slip_j > 0.0, "{name}");
+        }
+    }
+
+    #[test]
+    fn the_wheels_spin_when_the_torque_exceeds_the_grip() {
+        let (model, _, rec) = launch("seed", 100.0);
+        let (peak_slip, _) = model.config().tyre.as_ref().unwrap().peak();
+        let max_slip = rec
+            .samples
+            .iter()
+            .map(|s| s.wheel_slip)
+            .fold(f64::MIN, f64::max);
+        assert!(max_slip > 2.0 * peak_slip, "{max_slip} vs peak {peak_slip}");
+        // A gentle start stays on the rising branch.
+        let (_, _, rec) = launch("compact", 20.0);
+        let max_slip = rec.samples.iter().map(|s| s.wheel_slip).fold(0.0, f64::max);
+        assert!(max_slip > 0.0 && max_slip < peak_slip, "{max_slip}");
+    }
+
+    #[test]
+    fn seed_at_sixty_percent_stays_within_the_grip() {
+        let (model, r, rec) = launch("seed", 60.0);
+        let limit = model.grip_limit_mps2().unwrap();
+        let a = peak_acceleration(&rec);
+        assert!(a <= limit * 1.001, "{a} vs {limit}");
+        assert!(r.energy.residual_rel < 1e-6, "{:?}", r.energy);
+    }
+
+    #[test]
+    fn without_a_tyre_table_nothing_slips_and_no_tyre_loss_is_booked() {
+        let mut c = preset::by_name("seed").unwrap();
+        c.tyre = None;
+        let (r, rec) = run(c, &scenario(6.0, 100.0, 0.0, 0.0));
+        assert_eq!(r.energy.tyre_slip_j, 0.0);
+        assert!(rec.samples.iter().all(|s| s.wheel_slip == 0.0));
+        assert!(peak_acceleration(&rec) > 6.0);
+    }
+
+    #[test]
+    fn a_tyre_needs_wheel_inertia() {
+        let mut c = preset::by_name("seed").unwrap();
+        c.vehicle.wheel_inertia_kgm2 = 0.0;
+        let e = Model::new(c).unwrap_err();
+        assert_eq!(e.field, "vehicle.wheel_inertia_kgm2");
+        let mut c = preset::by_name("compact").unwrap();
+        c.tyre.as_mut().unwrap().peak_mu = -1.0;
+        assert_eq!(Model::new(c).unwrap_err().field, "tyre.peak_mu");
     }
 }

@@ -51,6 +51,17 @@ pub trait OdeSystem<const N: usize> {
     /// The right-hand side reads only the first `FEEDBACK` states; the others are quadratures
     /// (integrals of outputs, such as energies), whose stage values need not be formed.
     const FEEDBACK: usize = N;
+    /// The feedback states this instance uses, `<= FEEDBACK` (default all): states
+    /// `feedback()..FEEDBACK` are then unused (their derivatives are zero) and treated as
+    /// quadratures.
+    fn feedback(&self) -> usize {
+        Self::FEEDBACK
+    }
+    /// How many states the RMS error norm averages over (default all; a system with states
+    /// that stay zero may leave them out, so that adding an unused state changes no step).
+    fn norm_states(&self) -> usize {
+        N
+    }
     /// Writes `f(t, y)` into `dy`.
     fn rhs(&mut self, t: f64, y: &[f64; N], dy: &mut [f64; N]);
     /// Projects a state into its admissible set (default: nothing).
@@ -528,7 +539,7 @@ impl<const N: usize> Stepper<N> {
 
     fn stage_state<S: OdeSystem<N>>(&self, sys: &S, i: usize, h: f64, out: &mut [f64; N]) {
         let a = &DORMAND_PRINCE.a[i];
-        for n in 0..S::FEEDBACK.min(N) {
+        for n in 0..sys.feedback().min(N) {
             let mut acc = 0.0;
             for (j, aij) in a.iter().enumerate().take(i) {
                 acc += aij * self.k[j][n];
@@ -691,7 +702,7 @@ impl<const N: usize> Stepper<N> {
                         let r = h_try * e / sc;
                         sum += r * r;
                     }
-                    let err = (sum / N as f64).sqrt();
+                    let err = (sum / sys.norm_states() as f64).sqrt();
                     // Hairer's PI step-size control (dopri5: beta = 0.04, safety 0.9).
                     let fac11 = if err.is_finite() {
                         err.powf(0.17)
@@ -749,7 +760,7 @@ impl<const N: usize> Stepper<N> {
     fn jacobian<S: OdeSystem<N>>(&mut self, sys: &mut S, dt_max: f64) {
         let f0 = self.k[0];
         let mut f = [0.0; N];
-        for j in 0..S::FEEDBACK.min(N) {
+        for j in 0..sys.feedback().min(N) {
             // Hairer and Wanner's RODAS increment.
             let delta = (f64::EPSILON * self.y[j].abs().max(1e-5)).sqrt();
             let mut yp = self.y;
@@ -768,7 +779,7 @@ impl<const N: usize> Stepper<N> {
         for n in 0..N {
             self.dfdt[n] = (f[n] - f0[n]) / dt;
         }
-        self.stats.rhs_evals += S::FEEDBACK.min(N) as u64 + 1;
+        self.stats.rhs_evals += sys.feedback().min(N) as u64 + 1;
         self.jac_valid = true;
         self.jac_fresh = true;
     }
@@ -784,7 +795,7 @@ impl<const N: usize> Stepper<N> {
         atol: f64,
         y1: &mut [f64; N],
     ) -> f64 {
-        let m = S::FEEDBACK.min(N);
+        let m = sys.feedback().min(N);
         let r = &ROS34PW2;
         let gh = r.gamma * h;
         // W = I - gamma h J: its feedback block is factorised; the quadratures' rows are then
@@ -858,7 +869,7 @@ impl<const N: usize> Stepper<N> {
         }
         self.y_raw = *y1;
         sys.limit(y1);
-        let err = (sum / N as f64).sqrt();
+        let err = (sum / sys.norm_states() as f64).sqrt();
         if err.is_finite() {
             err
         } else {
