@@ -232,7 +232,7 @@ fn table(name: &str, r: &PerformanceReport) -> String {
     );
     let _ = writeln!(
         s,
-        "  start grade         {} (stall force: {}; tyre grip, mu {} on {:.0} % of the weight: {})",
+        "  start grade         {} (stall force: {}; tyre grip, mu {:.2} on {:.0} % of the weight: {})",
         fmt(r.max_start_grade_pct, 1, "%"),
         fmt(r.max_start_grade_quasi_static_pct, 1, "%"),
         r.adhesion_mu,

@@ -384,7 +384,7 @@ fn bad_vehicle_files_point_at_the_key() {
         ),
         (
             "mass",
-            edit("mass_kg = 1597.666015625", "mass_kg = -5.0"),
+            edit("mass_kg = 1572.275390625", "mass_kg = -5.0"),
             "vehicle.mass_kg = -5",
         ),
         (
@@ -400,8 +400,8 @@ fn bad_vehicle_files_point_at_the_key() {
         (
             "unknown",
             edit(
-                "mass_kg = 1597.666015625",
-                "mass_kg = 1597.666015625\ncolour = \"red\"",
+                "mass_kg = 1572.275390625",
+                "mass_kg = 1572.275390625\ncolour = \"red\"",
             ),
             "unknown field `colour`",
         ),

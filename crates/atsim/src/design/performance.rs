@@ -412,10 +412,7 @@ pub fn performance(model: &Model) -> Result<PerformanceReport, SimError> {
     let grip = |grade: f64| {
         let cos_b = 1.0 / (1.0 + (grade / 100.0).powi(2)).sqrt();
         let sin_b = grade / 100.0 * cos_b;
-        adhesion_mu
-            * (adhesion_load_share * cos_b - transfer * sin_b)
-            * v.mass_kg
-            * v.gravity_mps2
+        adhesion_mu * (adhesion_load_share * cos_b - transfer * sin_b) * v.mass_kg * v.gravity_mps2
             - qs.road_force_n(0.0, grade)
     };
     let grade_adhesion = if grip(0.0) <= 0.0 {

@@ -93,7 +93,11 @@ fn default_sigma() -> f64 {
 
 impl TyreParams {
     /// Dry asphalt on the given axle with the given static share and `h_cg / L`.
-    pub fn dry(driven_axle: DrivenAxle, static_load_share: f64, cg_height_over_wheelbase: f64) -> Self {
+    pub fn dry(
+        driven_axle: DrivenAxle,
+        static_load_share: f64,
+        cg_height_over_wheelbase: f64,
+    ) -> Self {
         TyreParams {
             driven_axle,
             static_load_share,
@@ -231,7 +235,11 @@ mod tests {
         assert_eq!(t.mu(0.0), 0.0);
         assert!((t.mu(-0.3) + t.mu(0.3)).abs() < 1e-12);
         assert!(t.mu(1.0) < mu, "no falling branch");
-        assert!((0.85..0.95).contains(&t.mu(1.0)), "sliding mu {}", t.mu(1.0));
+        assert!(
+            (0.85..0.95).contains(&t.mu(1.0)),
+            "sliding mu {}",
+            t.mu(1.0)
+        );
         assert_eq!(t.mu(5.0), t.mu(1.0));
     }
 

@@ -149,7 +149,21 @@ fn energy_audit_closes_on_every_manoeuvre() {
 fn seed_brakes_and_converter_absorb_energy_when_braking() {
     let (r, rec) = run(preset::seed(), &maneuver("hard-braking").unwrap());
     assert!(r.energy.brake_j > 1e5, "{:?}", r.energy);
-    // The car comes to rest and stays there: never backwards.
+    // The car comes to rest and stays there: the body swings back on the tyres' compliance
+    // (relaxation length) by a few millimetres as the braking force is released, no more.
+    let last = rec.samples.last().unwrap();
+    assert!(last.vehicle_speed_mps.abs() < 1e-9, "{last:?}");
+    assert!(rec.samples.iter().all(|s| s.vehicle_speed_mps >= -0.02));
+    let stop = rec
+        .samples
+        .iter()
+        .map(|s| s.distance_m)
+        .fold(f64::MIN, f64::max);
+    assert!(stop - last.distance_m < 0.01, "{stop} {}", last.distance_m);
+    // Without the tyre model the wheels are the body: never backwards.
+    let mut c = preset::seed();
+    c.tyre = None;
+    let (_, rec) = run(c, &maneuver("hard-braking").unwrap());
     let last = rec.samples.last().unwrap();
     assert!(last.vehicle_speed_mps.abs() < 1e-9, "{last:?}");
     assert!(rec.samples.iter().all(|s| s.vehicle_speed_mps >= 0.0));
@@ -745,11 +759,20 @@ mod tyre {
             let limit = model.grip_limit_mps2().unwrap();
             let t = model.config().tyre.as_ref().unwrap();
             let expect = t.peak_mu * 0.6 * STANDARD_GRAVITY / (1.0 + t.peak_mu * 0.21);
-            assert!((limit - expect).abs() < 1e-3 * expect, "{name}: {limit} vs {expect}");
+            assert!(
+                (limit - expect).abs() < 1e-3 * expect,
+                "{name}: {limit} vs {expect}"
+            );
             let a = peak_acceleration(&rec);
-            assert!(a <= limit * 1.001, "{name}: {a} above the grip limit {limit}");
+            assert!(
+                a <= limit * 1.001,
+                "{name}: {a} above the grip limit {limit}"
+            );
             if name == "seed" {
-                assert!(a >= limit * 0.97, "{name}: {a} well under the grip limit {limit}");
+                assert!(
+                    a >= limit * 0.97,
+                    "{name}: {a} well under the grip limit {limit}"
+                );
             }
             assert!(r.energy.residual_rel < 1e-6, "{name}: {:?}", r.energy);
             assert!(r.energy.tyre_slip_j > 0.0, "{name}");
