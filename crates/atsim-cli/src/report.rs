@@ -253,6 +253,7 @@ const ENERGY_TERMS: &[(&str, &str, u8)] = &[
     ("brake_j", "brakes", 1),
     ("clutch_j", "lock-up clutch", 1),
     ("shift_clutch_j", "shift clutches", 1),
+    ("tyre_slip_j", "tyre slip", 1),
     ("shift_j", "ratio-change step", 1),
     ("limiter_j", "engine-speed limiter", 1),
     ("residual_j", "residual (not accounted for)", 2),
