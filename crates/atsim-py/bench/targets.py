@@ -31,7 +31,7 @@ def median_time(f, runs):
 
 
 def bench_cli(exe, args, runs):
-    out = subprocess.run([exe, "bench", *args, "--runs", str(runs)], capture_output=True, text=True, check=True)
+    out = subprocess.run([exe, "bench", *args, "--runs", str(runs), "--json"], capture_output=True, text=True, check=True)
     return json.loads(out.stdout)["median_s"]
 
 

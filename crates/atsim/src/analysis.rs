@@ -14,11 +14,13 @@
 //! shift clutches     W_sc  = int sum_k tau_k (w_t - r_k w_g) dt        (slipping clutches)
 //! accessories        W_acc = int T_acc w_e dt                          (losses module)
 //! transmission       W_tx  = int (T_pump w_e + (T_spin + T_mesh) w_t) dt
+//! tyre slip          W_ty  = int F_x (w_v r_w - v) dt                  (with a tyre model)
 //! shift              W_sh  = kinetic-energy steps of instant ratio changes (and of the
 //!                            output-side inertia of lumped gearboxes at clutch shifts)
 //! kinetic            dKE   = 0.5 (J_e w_e^2 + J_in w_t^2 + J_out w_g^2 + J_v w_v^2) |_0^T
+//!                            (with a tyre model J_5 w_v^2 + m v^2 in place of J_v w_v^2)
 //! spring             dSE   = 0.5 k_d phi^2 |_0^T
-//! residual           W_e - (dKE + dSE + W_tc + W_d + W_r + W_br + W_lim + W_cl + W_sc + W_acc + W_tx + W_sh)
+//! residual           W_e - (dKE + dSE + W_tc + W_d + W_r + W_br + W_lim + W_cl + W_sc + W_acc + W_tx + W_sh + W_ty)
 //! ```
 //!
 //! With exact integration the residual is zero; what remains measures the integration error
@@ -67,6 +69,9 @@ pub struct EnergyAudit {
     /// Transmission oil pump, spin and gear-mesh losses.
     #[serde(default)]
     pub transmission_j: f64,
+    /// Dissipated by tyre slip (0 without a tyre model; then not written).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub tyre_slip_j: f64,
     /// Chemical energy of the fuel burnt (lower heating value); 0 without a fuel model.
     pub fuel_energy_j: f64,
     /// Engine heat: fuel energy minus engine work (0 without a fuel model).
@@ -81,6 +86,9 @@ pub struct EnergyAudit {
 pub const LIMITER_WARN_J: f64 = 1000.0;
 /// Limiter work above which a run is flagged, as a share of the engine work.
 pub const LIMITER_WARN_SHARE: f64 = 0.01;
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
 
 impl EnergyAudit {
     /// A warning when the engine-speed limits did work that the model's physics did not:
@@ -114,7 +122,8 @@ impl EnergyAudit {
             + self.clutch_j
             + self.shift_clutch_j
             + self.accessory_j
-            + self.transmission_j;
+            + self.transmission_j
+            + self.tyre_slip_j;
         if self.fuel_energy_j > 0.0 {
             self.engine_loss_j = self.fuel_energy_j - self.engine_work_j;
         }

@@ -1,4 +1,4 @@
-//! The machine from crankshaft to final drive: engine, torque converter, gearbox, driveline.
+//! The machine from crankshaft to final drive: engine, torque converter, gearbox, driveline, tyre.
 
 pub mod clutch;
 pub mod driveline;
@@ -8,3 +8,4 @@ pub mod losses;
 pub mod shift_clutch;
 pub mod thermal;
 pub mod torque_converter;
+pub mod tyre;

@@ -881,6 +881,8 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
         lockup,
         shift_clutches: None,
         losses: Some(losses),
+        // The fuel tests' gentle accelerations stay far inside the tyres' grip.
+        tyre: None,
     };
     note(
         "driveline",
