@@ -357,10 +357,11 @@ pub fn performance(model: &Model) -> Result<PerformanceReport, SimError> {
         ));
         None
     } else if moves(100.0)? {
+        // Not a figure: the search reached the steepest grade a scenario allows.
         notes.push(
-            "max_start_grade_pct: at least 100 % (the steepest grade a scenario allows)".into(),
+            "max_start_grade_pct: not reached: the car starts on every grade up to 100 %, the steepest a scenario allows".into(),
         );
-        Some(100.0)
+        None
     } else {
         let (mut lo, mut hi) = (0.0, 100.0);
         while hi - lo > 0.05 {
@@ -506,12 +507,14 @@ mod tests {
         let mut c = preset::compact();
         c.tyre = None;
         let r = performance(&Model::new(c).unwrap()).unwrap();
-        assert_eq!(r.max_start_grade_pct, Some(100.0), "{r:?}");
+        assert_eq!(r.max_start_grade_pct, None, "{r:?}");
         // Grip: tan b = 0.8 * 0.6 - f (0.010) = 0.47.
         let a = r.max_start_grade_adhesion_pct.unwrap();
         assert!((a - 47.0).abs() < 0.5, "{a}");
         assert!(
-            r.notes.iter().any(|n| n.contains("at least 100 %")),
+            r.notes
+                .iter()
+                .any(|n| n.contains("not reached: the car starts on every grade up to 100 %")),
             "{r:?}"
         );
     }
