@@ -108,7 +108,7 @@ pub struct CoSimState {
     gear: usize,
     hints: Hints,
     clamp_j: f64,
-    clutch: ClutchMode,
+    lockup_clutch: FrictionClutch,
     lockup_ramp: Ramp,
     shift: Option<ActiveShift>,
     shift_j: f64,
@@ -164,7 +164,7 @@ impl CoSim {
             gear: ctrl.gear(),
             hints: Hints::default(),
             clamp_j: 0.0,
-            clutch: ClutchMode::Slipping { direction: 0.0 },
+            lockup_clutch: FrictionClutch::OPEN,
             lockup_ramp: Ramp::OPEN,
             shift: None,
             shift_j: 0.0,
@@ -434,7 +434,7 @@ impl CoSim {
                 clamp_j: st.clamp_j,
                 trace: None,
                 hold: false,
-                clutch: st.clutch,
+                lockup_clutch: st.lockup_clutch,
                 lockup_ramp: st.lockup_ramp,
                 shift: st.shift,
                 shift_j: st.shift_j,
@@ -471,7 +471,7 @@ impl CoSim {
         st.gear = run.plant.gear;
         st.hints = run.plant.hints;
         st.clamp_j = run.plant.clamp_j;
-        st.clutch = run.plant.clutch;
+        st.lockup_clutch = run.plant.lockup_clutch;
         st.lockup_ramp = run.plant.lockup_ramp;
         st.shift = run.plant.shift;
         st.shift_j = run.plant.shift_j;

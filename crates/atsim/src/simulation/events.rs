@@ -1,5 +1,12 @@
-//! Clutch and fast-mode events: the slip and stick changes located inside a step, the reduced
-//! tyre nearing its grip limit, and the mode switches.
+//! Clutch and fast-mode events: the registry of the plant's root functions, which the solver
+//! locates inside a step ([`StepEnd::Root`]), and the mode switches at them.
+//!
+//! Each friction clutch element ([`FrictionClutch`]) has two roots, its slip `w_1 - w_2`
+//! (watched while slipping: a zero crossing is its sync) and its margin `C - |T_c|` (watched
+//! while stuck: negative when it cannot hold). The lock-up clutch's margin is also negative when
+//! the engine would leave its speed range, `min(w_e - w_min, w_max - w_e) <= 0`; its sync is
+//! watched only while it has capacity. The reduced tyre's root is `0.6 D - |mu(kappa_qs)|`.
+//! [`ClutchEvent::ROOTS`] orders them (the lower index wins at equal times).
 
 use super::plant::{Plant, EXPAND_AT_MU};
 use super::*;
@@ -19,142 +26,99 @@ pub(super) enum ClutchEvent {
     Grip,
 }
 
-/// Bisection on the continuous extension for the first sign change of `g` in `(t0, t1]`.
-pub(super) fn locate(
-    plant: &mut Plant,
-    stepper: &mut Stepper<NX>,
-    t0: f64,
-    t1: f64,
-    g: impl Fn(&mut Plant, f64, &[f64; NX]) -> f64,
-) -> f64 {
-    let (mut a, mut b) = (t0, t1);
-    let ya = stepper.dense(plant, a);
-    let ga = g(plant, a, &ya);
-    for _ in 0..60 {
-        let mid = 0.5 * (a + b);
-        if mid <= a || mid >= b {
-            break;
-        }
-        let ym = stepper.dense(plant, mid);
-        let gm = g(plant, mid, &ym);
-        if (gm > 0.0) == (ga > 0.0) && gm != 0.0 {
-            a = mid;
-        } else {
-            b = mid;
-        }
-    }
-    b
+impl ClutchEvent {
+    /// The plant's root functions in index order (the solver's [`StepEnd::Root`] index; the
+    /// lower index wins at equal times). A component with events registers them here.
+    pub(super) const ROOTS: [ClutchEvent; 5] = [
+        ClutchEvent::LockupSync,
+        ClutchEvent::LockupBreak,
+        ClutchEvent::OffgoingBreak,
+        ClutchEvent::OncomingSync,
+        ClutchEvent::Grip,
+    ];
 }
 
-/// A zero crossing of a slip between two states (sign change or exact zero at the end).
-pub(super) fn crosses(s0: f64, s1: f64) -> bool {
-    s0 != 0.0 && (s1 == 0.0 || s0.signum() != s1.signum())
-}
-
-/// Locates the earliest clutch mode change inside the last step and cuts the step there; the
-/// caller takes the samples before it and then switches the mode with [`apply_event`].
-pub(super) fn find_event(
-    plant: &mut Plant,
-    stepper: &mut Stepper<NX>,
-) -> Option<(f64, ClutchEvent)> {
-    let (t0, y0) = stepper.previous();
-    let (t0, y0) = (t0, *y0);
-    let t1 = stepper.t();
-    let y1 = *stepper.y();
-    if t1 <= t0 {
-        return None;
+/// The plant's root functions (see [`OdeSystem::root_count`]): each clutch element's slip and
+/// margin, and the reduced tyre's grip.
+impl Plant<'_> {
+    /// Whether the plant has any events (a lock-up clutch, shift clutches or the reduced tyre).
+    #[inline]
+    pub(super) fn has_events(&self) -> bool {
+        self.m.lockup.is_some()
+            || self.m.shift_clutches.is_some()
+            || (self.reduced && self.m.tyre.is_some())
     }
-    let lock_margin = |p: &mut Plant, t: f64, y: &[f64; NX]| {
-        let w_e = y[idx::W_E];
-        let e = &p.m.engine;
-        let inside = (w_e - e.w_min).min(e.w_max - w_e);
-        let held = p.lockup_ramp.at(t) - p.sample(t, y).lockup_torque_nm.abs();
-        // Break free when the torque exceeds the capacity or the engine would leave its
-        // speed range.
-        if inside <= 0.0 {
-            inside
-        } else {
-            held
+
+    /// Whether and how the root of `event` is watched over the step ending at `t_end`.
+    #[inline]
+    pub(super) fn event_kind(&self, event: ClutchEvent, t_end: f64) -> Option<RootKind> {
+        match event {
+            ClutchEvent::LockupSync if self.lockup_ramp.at(t_end) > 0.0 => self
+                .m
+                .lockup
+                .as_ref()
+                .and(self.lockup_clutch.watch(ClutchRoot::Sync)),
+            ClutchEvent::LockupSync => None,
+            ClutchEvent::LockupBreak => self
+                .m
+                .lockup
+                .as_ref()
+                .and(self.lockup_clutch.watch(ClutchRoot::Break)),
+            ClutchEvent::OffgoingBreak => self.shift.and_then(|sh| sh.off.watch(ClutchRoot::Break)),
+            // The on-coming clutch's sync ends the shift (or, in a downshift, starts the
+            // off-going clutch's release): it is watched until then.
+            ClutchEvent::OncomingSync => match self.shift {
+                Some(sh) if sh.released_from.is_none() => sh.on.watch(ClutchRoot::Sync),
+                _ => None,
+            },
+            ClutchEvent::Grip if self.reduced && self.m.tyre.is_some() => Some(RootKind::Negative),
+            ClutchEvent::Grip => None,
         }
-    };
-    let off_margin = |p: &mut Plant, t: f64, y: &[f64; NX]| {
-        let s = p.sample(t, y);
-        let c_off = match &p.shift {
-            Some(sh) => sh.plan.capacities(t, s.turbine_torque_nm).0,
-            None => 0.0,
-        };
-        c_off - s.gear_clutch_nm.abs()
-    };
-    let mut best: Option<(f64, ClutchEvent)> = None;
-    let mut consider = |t: f64, e: ClutchEvent| {
-        if best.is_none_or(|(tb, _)| t < tb) {
-            best = Some((t, e));
-        }
-    };
-    if plant.m.lockup.is_some() {
-        match plant.clutch {
-            ClutchMode::Slipping { .. } => {
-                let (s0, s1) = (plant.lockup_slip(&y0), plant.lockup_slip(&y1));
-                if plant.lockup_ramp.at(t1) > 0.0 && crosses(s0, s1) {
-                    let t = if s1 == 0.0 {
-                        t1
-                    } else {
-                        locate(plant, stepper, t0, t1, |p, _, y| p.lockup_slip(y))
-                    };
-                    consider(t, ClutchEvent::LockupSync);
+    }
+
+    /// The root function of `event` at `(t, y)`.
+    #[inline]
+    pub(super) fn event_root(&mut self, event: ClutchEvent, t: f64, y: &[f64; NX]) -> f64 {
+        match event {
+            ClutchEvent::LockupSync => self.lockup_slip(y),
+            ClutchEvent::LockupBreak => {
+                let w_e = y[idx::W_E];
+                let e = &self.m.engine;
+                let inside = (w_e - e.w_min).min(e.w_max - w_e);
+                let held = FrictionClutch::margin(
+                    self.lockup_ramp.at(t),
+                    self.sample(t, y).lockup_torque_nm,
+                );
+                // Break free when the torque exceeds the capacity or the engine would leave
+                // its speed range.
+                if inside <= 0.0 {
+                    inside
+                } else {
+                    held
                 }
             }
-            ClutchMode::Stuck => {
-                if lock_margin(plant, t1, &y1) < 0.0 {
-                    consider(
-                        locate(plant, stepper, t0, t1, lock_margin),
-                        ClutchEvent::LockupBreak,
-                    );
+            ClutchEvent::OffgoingBreak => {
+                let s = self.sample(t, y);
+                let c_off = match &self.shift {
+                    Some(sh) => sh.plan.capacities(t, s.turbine_torque_nm).0,
+                    None => 0.0,
+                };
+                FrictionClutch::margin(c_off, s.gear_clutch_nm)
+            }
+            ClutchEvent::OncomingSync => self.shift_slips(y).1,
+            ClutchEvent::Grip => {
+                let kappa = self.sample(t, y).wheel_slip;
+                match &self.m.tyre {
+                    Some(ty) => EXPAND_AT_MU * ty.peak_mu - ty.mu(kappa).abs(),
+                    None => 1.0,
                 }
             }
         }
     }
-    if let Some(sh) = plant.shift {
-        if sh.off == ClutchMode::Stuck && off_margin(plant, t1, &y1) < 0.0 {
-            consider(
-                locate(plant, stepper, t0, t1, off_margin),
-                ClutchEvent::OffgoingBreak,
-            );
-        }
-        let (s0, s1) = (plant.shift_slips(&y0).1, plant.shift_slips(&y1).1);
-        if sh.released_from.is_none() && crosses(s0, s1) {
-            let t = if s1 == 0.0 {
-                t1
-            } else {
-                locate(plant, stepper, t0, t1, |p, _, y| p.shift_slips(y).1)
-            };
-            consider(t, ClutchEvent::OncomingSync);
-        }
-    }
-    if let (Some(ty), true) = (&plant.m.tyre, plant.reduced) {
-        let limit = EXPAND_AT_MU * ty.peak_mu;
-        let grip_margin = move |p: &mut Plant, t: f64, y: &[f64; NX]| {
-            let kappa = p.sample(t, y).wheel_slip;
-            match &p.m.tyre {
-                Some(ty) => limit - ty.mu(kappa).abs(),
-                None => 1.0,
-            }
-        };
-        if grip_margin(plant, t1, &y1) < 0.0 {
-            consider(
-                locate(plant, stepper, t0, t1, grip_margin),
-                ClutchEvent::Grip,
-            );
-        }
-    }
-    let (t_star, event) = best?;
-    if t_star < t1 {
-        stepper.truncate(plant, t_star);
-    }
-    Some((t_star, event))
 }
 
-/// Switches the clutch mode at the event `(t_star, event)` found by [`find_event`].
+/// Switches the clutch mode at the event `(t_star, event)` the solver located
+/// ([`StepEnd::Root`]).
 pub(super) fn apply_event(
     plant: &mut Plant,
     stepper: &mut Stepper<NX>,
@@ -166,29 +130,24 @@ pub(super) fn apply_event(
         ClutchEvent::Grip => {}
         ClutchEvent::LockupSync => {
             // Stick if the clutch can hold what keeping the sides together needs.
-            plant.clutch = ClutchMode::Stuck;
+            plant.lockup_clutch.stick();
             plant.limit(&mut y);
             let need = plant.sample(t_star, &y).lockup_torque_nm;
-            if need.abs() > plant.lockup_ramp.at(t_star) {
-                plant.clutch = ClutchMode::Slipping {
-                    direction: need.signum(),
-                };
-            } else {
+            if plant
+                .lockup_clutch
+                .hold_or_slip(need, plant.lockup_ramp.at(t_star))
+            {
                 stepper.set_state(y);
             }
         }
         ClutchEvent::LockupBreak => {
             let need = plant.sample(t_star, &y).lockup_torque_nm;
-            plant.clutch = ClutchMode::Slipping {
-                direction: need.signum(),
-            };
+            plant.lockup_clutch.break_away(need);
         }
         ClutchEvent::OffgoingBreak => {
             let need = plant.sample(t_star, &y).gear_clutch_nm;
             if let Some(sh) = plant.shift.as_mut() {
-                sh.off = ClutchMode::Slipping {
-                    direction: need.signum(),
-                };
+                sh.off.break_away(need);
             }
         }
         ClutchEvent::OncomingSync => {
@@ -202,9 +161,7 @@ pub(super) fn apply_event(
                     // A downshift: the on-coming clutch sticks and the off-going one hands its
                     // torque over within the torque-phase time.
                     sh.released_from = Some((t_star, release));
-                    sh.off = ClutchMode::Slipping {
-                        direction: (sh.r_on - sh.r_off).signum(),
-                    };
+                    sh.off = FrictionClutch::slipping((sh.r_on - sh.r_off).signum());
                     plant.limit(&mut y);
                 }
                 _ => plant.complete_shift(t_star, &mut y),

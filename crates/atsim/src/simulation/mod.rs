@@ -47,8 +47,10 @@
 //! ratio); its torque is then the one that keeps them together, found from the joined body's
 //! acceleration. In gear the gear's clutch is stuck (`w_t = r w_g`); a slipping clutch
 //! transmits its capacity in the direction of its slip. Stick-slip changes, the off-going
-//! clutch's break-away and the on-coming clutch's synchronisation are state events located
-//! inside the step (bisection on the continuous extension).
+//! clutch's break-away and the on-coming clutch's synchronisation are state events: each clutch
+//! element ([`FrictionClutch`]) names its root functions, the solver locates their first zero
+//! inside the step (bisection on the continuous extension, [`StepEnd::Root`]) and cuts the step
+//! there, and the element changes its mode.
 //!
 //! Fast modes: with an adaptive method the driveline's twist and the tyre's slip are replaced by
 //! their quasi-steady values while they have settled (`Plant::reduced`): `w_g = w_v`, `phi` held,
@@ -81,7 +83,7 @@ use crate::control::driver::{self, DriverParams, DriverView};
 use crate::control::lockup::{Lockup, LockupParams, Ramp};
 use crate::control::shift::{ShiftController, ShiftParams};
 use crate::error::ParamError;
-use crate::powertrain::clutch::{slipping_torque, ClutchMode};
+use crate::powertrain::clutch::{slipping_torque, ClutchMode, ClutchRoot, FrictionClutch};
 use crate::powertrain::driveline::Driveline;
 use crate::powertrain::engine::Engine;
 use crate::powertrain::shift_clutch::{ShiftClutchParams, ShiftPlan};
@@ -89,7 +91,7 @@ use crate::powertrain::torque_converter::{ConverterHints, ConverterTorques, Torq
 use crate::powertrain::tyre::TyreParams;
 use crate::scenario::cycle::Cycle;
 use crate::scenario::{Interpolation, Scenario, Signal};
-use crate::solver::{OdeSystem, SolverError, SolverStats, StepEnd, Stepper};
+use crate::solver::{OdeSystem, RootKind, SolverError, SolverStats, StepEnd, Stepper};
 use crate::table::Hint2d;
 use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
 use crate::vehicle::Vehicle;

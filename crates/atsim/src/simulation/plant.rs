@@ -1,7 +1,9 @@
 //! The plant: the equations of the bodies and clutches with the inputs (see the module
 //! documentation of [`crate::simulation`]).
 
+use super::events::ClutchEvent;
 use super::*;
+use crate::vehicle::RoadForces;
 
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct Hints {
@@ -25,9 +27,9 @@ pub(super) struct ActiveShift {
     pub(super) r_on: f64,
     pub(super) plan: ShiftPlan,
     /// The off-going clutch: stuck until it breaks away.
-    pub(super) off: ClutchMode,
-    /// Direction of the on-coming clutch's slip.
-    pub(super) on_direction: f64,
+    pub(super) off: FrictionClutch,
+    /// The on-coming clutch: slipping until it synchronises.
+    pub(super) on: FrictionClutch,
     /// A downshift after synchronisation: the on-coming clutch holds and the off-going one
     /// lets go of its torque, `(sync time, off-going capacity then)`.
     pub(super) released_from: Option<(f64, f64)>,
@@ -61,8 +63,8 @@ pub(super) struct Plant<'a> {
     pub(super) trace: Option<&'a Signal>,
     /// The driver holds the car at rest.
     pub(super) hold: bool,
-    /// Lock-up clutch mode.
-    pub(super) clutch: ClutchMode,
+    /// The lock-up clutch.
+    pub(super) lockup_clutch: FrictionClutch,
     /// Lock-up clutch capacity over time.
     pub(super) lockup_ramp: Ramp,
     /// Clutch-to-clutch shift in progress.
@@ -77,6 +79,88 @@ pub(super) struct Plant<'a> {
     /// Time of the last excitation of the fast modes (a shift or lock-up event, the switch back
     /// to the full states), s.
     pub(super) excited_at: f64,
+}
+
+/// The speeds and flags of one evaluation of the plant.
+#[derive(Debug, Clone, Copy)]
+struct Frame {
+    w_e: f64,
+    w_t: f64,
+    w_v: f64,
+    phi: f64,
+    /// Output speed `w_g` (`w_v` when rigid).
+    w_o: f64,
+    /// The driveline's twist is a state (compliant and not reduced).
+    compliant: bool,
+    /// The tyre's slip is a state (a tyre model, not reduced).
+    tyre_on: bool,
+    /// Ratio of the engaged gear.
+    i_s: f64,
+    /// Wheel radius, m.
+    r: f64,
+}
+
+/// Engine, parasitic and road loads (see [`Plant::loads`]).
+#[derive(Debug, Clone, Copy)]
+struct Loads {
+    t_e: f64,
+    fuel_rate: f64,
+    t_acc: f64,
+    t_pump: f64,
+    /// Body speed, m/s.
+    v: f64,
+    rf: RoadForces,
+    /// Friction capacity of rolling resistance and brake, N m.
+    capacity: f64,
+    /// Load on the wheels, N m.
+    t_road: f64,
+    /// With the tyre's slip a state: `(kappa, F_x, body acceleration)`.
+    tyre: Option<(f64, f64, f64)>,
+}
+
+/// The clutches' slipping torques and stuck set (see [`Plant::clutch_torques`]).
+#[derive(Debug, Clone, Copy)]
+struct ClutchTorques {
+    lock_stuck: bool,
+    /// Slipping lock-up torque `T_c`, N m.
+    t_c_slip: f64,
+    /// The ratio of the stuck gear clutch, if one is stuck.
+    stuck_r: Option<f64>,
+    tau_off_slip: f64,
+    tau_on: f64,
+    r_on: f64,
+    phase: u8,
+    /// A downshift's release after synchronisation.
+    released: bool,
+}
+
+/// The torques on the bodies other than the stuck clutches' (see [`Plant::body_torques`]).
+#[derive(Debug, Clone, Copy)]
+struct BodyTorques {
+    slip_in: f64,
+    slip_out: f64,
+    f_e: f64,
+    t_tx: f64,
+    f_t: f64,
+    t_spring: f64,
+    damping_power: f64,
+    dphi: f64,
+    f_o: f64,
+}
+
+/// Accelerations and the torques found from them (see [`Plant::motion`]).
+#[derive(Debug, Clone, Copy)]
+struct Motion {
+    a_e: f64,
+    a_t: f64,
+    a_o: f64,
+    a_v: f64,
+    friction: f64,
+    slip_qs: f64,
+    t_slip: f64,
+    t_c: f64,
+    tau_g: f64,
+    t_x: f64,
 }
 
 /// Largest twist rate `|w_g - w_v|` at which the driveline counts as settled, rad/s.
@@ -108,14 +192,15 @@ impl Plant<'_> {
         match &self.shift {
             None => Some(self.m.overall_ratio[self.gear - 1]),
             Some(sh) if sh.released_from.is_some() => Some(sh.r_on),
-            Some(sh) => match sh.off {
-                ClutchMode::Stuck => Some(sh.r_off),
-                ClutchMode::Slipping { .. } => None,
-            },
+            Some(sh) if sh.off.is_stuck() => Some(sh.r_off),
+            Some(_) => None,
         }
     }
 
-    /// Derivatives and, when `out` is given, the output sample.
+    /// Derivatives and, when `out` is given, the output sample: the inputs, the loads
+    /// ([`Plant::loads`]), the clutches' torques ([`Plant::clutch_torques`]), the bodies'
+    /// torques ([`Plant::body_torques`]) and accelerations ([`Plant::motion`]), then the
+    /// derivatives ([`Plant::derivatives`]) and the sample ([`Plant::output`]).
     #[inline(always)]
     pub(super) fn eval(
         &mut self,
@@ -124,22 +209,64 @@ impl Plant<'_> {
         dy: &mut [f64; NX],
         out: Option<&mut Sample>,
     ) {
-        let m = self.m;
         let left = t >= self.left_at;
-        let w_e = y[idx::W_E];
-        let w_t = y[idx::W_T];
-        let tc = m.converter.torques(w_e, w_t, &mut self.hints.converter);
+        let tc = self
+            .m
+            .converter
+            .torques(y[idx::W_E], y[idx::W_T], &mut self.hints.converter);
         let (throttle, brake, d_integral) = self.inputs(t, y, left, &tc);
-        let h = &mut self.hints;
-        let grade = self.sc.grade_pct.eval(t, left, &mut h.grade);
+        let grade = self.sc.grade_pct.eval(t, left, &mut self.hints.grade);
+        let at = self.frame(y);
+        let loads = self.loads(y, &at, throttle, brake, grade);
+        let cl = self.clutch_torques(t, &tc);
+        let b = self.body_torques(&at, &tc, &loads, &cl);
+        let mo = self.motion(&at, &tc, &loads, &cl, &b);
+        self.derivatives(&at, &tc, &loads, &cl, &b, &mo, dy);
+        dy[idx::DRIVER_I] = d_integral;
+        if let Some(s) = out {
+            *s = Sample {
+                time_s: t,
+                throttle_pct: throttle,
+                brake_nm: brake,
+                grade_pct: grade,
+                ..self.output(y, &at, &tc, &loads, &cl, &mo)
+            };
+        }
+    }
 
+    /// The speeds and the configuration's flags of one evaluation at `y`.
+    #[inline(always)]
+    fn frame(&self, y: &[f64; NX]) -> Frame {
+        let m = self.m;
         let w_v = y[idx::W_V];
         let compliant = m.compliance.is_some() && !self.reduced;
-        let tyre_on = m.tyre.is_some() && !self.reduced;
-        let w_o = if compliant { y[idx::W_G] } else { w_v };
-        let i_s = m.overall_ratio[self.gear - 1];
-        let r = m.vehicle.params.wheel_radius_m;
+        Frame {
+            w_e: y[idx::W_E],
+            w_t: y[idx::W_T],
+            w_v,
+            phi: y[idx::PHI],
+            w_o: if compliant { y[idx::W_G] } else { w_v },
+            compliant,
+            tyre_on: m.tyre.is_some() && !self.reduced,
+            i_s: m.overall_ratio[self.gear - 1],
+            r: m.vehicle.params.wheel_radius_m,
+        }
+    }
 
+    /// The normal load `m g cos(beta)` from the grade force `m g sin(beta)`, N.
+    #[inline(always)]
+    fn normal_n(&self, grade_n: f64) -> f64 {
+        let p = &self.m.vehicle.params;
+        let weight = p.mass_kg * p.gravity_mps2;
+        (weight * weight - grade_n * grade_n).sqrt()
+    }
+
+    /// The engine's torque and fuel rate, the parasitic losses, and the road's load on the
+    /// wheels (or with a tyre model the tyre's traction force, drag and grade then acting on
+    /// the body).
+    #[inline(always)]
+    fn loads(&mut self, y: &[f64; NX], at: &Frame, throttle: f64, brake: f64, grade: f64) -> Loads {
+        let m = self.m;
         // The engine's temperature (cold start): a function of the fuel burnt so far.
         let temp_c = m
             .config
@@ -154,52 +281,62 @@ impl Plant<'_> {
                 ),
                 None => th.initial_temp_c,
             });
-        let (_, t_e, fuel_rate) = m.engine.operate_at(throttle, w_e, temp_c, &mut h.engine);
+        let (_, t_e, fuel_rate) =
+            m.engine
+                .operate_at(throttle, at.w_e, temp_c, &mut self.hints.engine);
         // Engine-side parasitic losses (accessories, transmission pump).
         let (t_acc, t_pump) = match &m.config.losses {
-            Some(l) => l.engine_side_nm(w_e),
+            Some(l) => l.engine_side_nm(at.w_e),
             None => (0.0, 0.0),
         };
-        let v = if tyre_on { y[idx::V_B] } else { w_v * r };
+        let r = at.r;
+        let v = if at.tyre_on { y[idx::V_B] } else { at.w_v * r };
         let rf = m.vehicle.road_forces(v, grade);
         let capacity = rf.rolling_n * r + brake;
-        // The load on the wheels: the road's drag and grade, or with a tyre model the tyre's
-        // traction force (drag and grade then act on the body).
-        let p = &m.vehicle.params;
-        let weight = p.mass_kg * p.gravity_mps2;
-        // m g cos(beta), from m g sin(beta) = F_g.
-        let normal = || (weight * weight - rf.grade_n * rf.grade_n).sqrt();
         let (t_road, tyre) = match &m.tyre {
-            Some(ty) if tyre_on => {
+            Some(ty) if at.tyre_on => {
                 let kappa = y[idx::KAPPA];
-                let (f_x, _) = ty.force(kappa, normal(), rf.drag_n);
+                let (f_x, _) = ty.force(kappa, self.normal_n(rf.grade_n), rf.drag_n);
                 let resist = rf.drag_n + rf.grade_n;
-                (f_x * r, Some((kappa, f_x, (f_x - resist) / p.mass_kg)))
+                (
+                    f_x * r,
+                    Some((kappa, f_x, (f_x - resist) / m.vehicle.params.mass_kg)),
+                )
             }
             _ => ((rf.drag_n + rf.grade_n) * r, None),
         };
-        let j_e = m.engine.inertia;
-        let j_in = m.j_in;
-        let j_out = m.j_out[self.gear - 1];
-        let j_v = if self.reduced { m.j_rigid } else { m.j_wheel };
+        Loads {
+            t_e,
+            fuel_rate,
+            t_acc,
+            t_pump,
+            v,
+            rf,
+            capacity,
+            t_road,
+            tyre,
+        }
+    }
 
-        // Lock-up clutch across the converter: slipping it adds T_c to the turbine side and
-        // takes it from the engine; stuck, engine and turbine turn as one.
+    /// The slipping clutches' torques and which clutches are stuck: the lock-up clutch across
+    /// the converter (slipping, it adds `T_c` to the turbine side and takes it from the engine;
+    /// stuck, engine and turbine turn as one) and the gear clutches (in gear one is stuck; in a
+    /// shift the off-going one may slip and the on-coming one slips until it synchronises).
+    #[inline(always)]
+    fn clutch_torques(&self, t: f64, tc: &ConverterTorques) -> ClutchTorques {
+        let m = self.m;
+        let i_s = m.overall_ratio[self.gear - 1];
         let lock_cap = match &m.lockup {
             Some(_) => self.lockup_ramp.at(t),
             None => 0.0,
         };
-        let lock_stuck = matches!(self.clutch, ClutchMode::Stuck);
         // The direction is held over a step (set from the slip at its start), so that no stage
         // sees the friction law's jump; the zero crossing is located as an event instead.
-        let t_c_slip = match self.clutch {
-            ClutchMode::Slipping { direction } if lock_cap > 0.0 => {
-                slipping_torque(lock_cap, 0.0, direction)
-            }
-            _ => 0.0,
+        let t_c_slip = if lock_cap > 0.0 {
+            self.lockup_clutch.slip_torque(lock_cap)
+        } else {
+            0.0
         };
-        // Gear clutches: in gear one is stuck; in a shift the off-going one may slip and the
-        // on-coming one slips until it synchronises.
         let (stuck_r, tau_off_slip, tau_on, r_on, phase) = match &self.shift {
             None => (Some(i_s), 0.0, 0.0, i_s, 0u8),
             Some(sh) if sh.released_from.is_some() => {
@@ -208,7 +345,7 @@ impl Plant<'_> {
                 let c_off = sh
                     .released_from
                     .map_or(0.0, |(t_sync, c)| sh.plan.release_capacity(t, t_sync, c));
-                let direction = match sh.off {
+                let direction = match sh.off.mode {
                     ClutchMode::Slipping { direction } => direction,
                     ClutchMode::Stuck => 1.0,
                 };
@@ -222,204 +359,315 @@ impl Plant<'_> {
             }
             Some(sh) => {
                 let (c_off, c_on) = sh.plan.capacities(t, tc.turbine_nm);
-                let tau_on = slipping_torque(c_on, 0.0, sh.on_direction);
-                match sh.off {
-                    ClutchMode::Stuck => (Some(sh.r_off), 0.0, tau_on, sh.r_on, 1),
-                    ClutchMode::Slipping { direction } => (
-                        None,
-                        slipping_torque(c_off, 0.0, direction),
-                        tau_on,
-                        sh.r_on,
-                        2,
-                    ),
+                let tau_on = sh.on.slip_torque(c_on);
+                if sh.off.is_stuck() {
+                    (Some(sh.r_off), 0.0, tau_on, sh.r_on, 1)
+                } else {
+                    (None, sh.off.slip_torque(c_off), tau_on, sh.r_on, 2)
                 }
             }
         };
-        let released = self.shift.is_some_and(|sh| sh.released_from.is_some());
-        let slip_in = tau_off_slip + tau_on;
-        let slip_out = i_s * tau_off_slip + r_on * tau_on;
-        // Torques on each body other than those of stuck clutches.
-        let f_e = t_e - t_acc - t_pump - tc.pump_nm - t_c_slip;
+        ClutchTorques {
+            lock_stuck: self.lockup_clutch.is_stuck(),
+            t_c_slip,
+            stuck_r,
+            tau_off_slip,
+            tau_on,
+            r_on,
+            phase,
+            released: self.shift.is_some_and(|sh| sh.released_from.is_some()),
+        }
+    }
+
+    /// The torques on each body other than those of stuck clutches, and the driveline spring's.
+    #[inline(always)]
+    fn body_torques(
+        &self,
+        at: &Frame,
+        tc: &ConverterTorques,
+        l: &Loads,
+        cl: &ClutchTorques,
+    ) -> BodyTorques {
+        let m = self.m;
+        let slip_in = cl.tau_off_slip + cl.tau_on;
+        let slip_out = at.i_s * cl.tau_off_slip + cl.r_on * cl.tau_on;
+        let f_e = l.t_e - l.t_acc - l.t_pump - tc.pump_nm - cl.t_c_slip;
         // Turbine-side spin and mesh loss; the gear set carries the turbine and lock-up torques
         // (the engine's net torque when locked).
         let t_tx = match &m.config.losses {
-            Some(l) => {
-                let carried = if lock_stuck {
+            Some(loss) => {
+                let carried = if cl.lock_stuck {
                     f_e + tc.turbine_nm
                 } else {
-                    tc.turbine_nm + t_c_slip
+                    tc.turbine_nm + cl.t_c_slip
                 };
-                l.turbine_side_nm(w_t, carried)
+                loss.turbine_side_nm(at.w_t, carried)
             }
             None => 0.0,
         };
-        let f_t = tc.turbine_nm + t_c_slip - slip_in - t_tx;
+        let f_t = tc.turbine_nm + cl.t_c_slip - slip_in - t_tx;
         let (t_spring, damping_power, dphi) = match m.compliance {
-            Some((k, c)) if compliant => {
-                let slip = w_o - w_v;
-                (k * y[idx::PHI] + c * slip, c * slip * slip, slip)
+            Some((k, c)) if at.compliant => {
+                let slip = at.w_o - at.w_v;
+                (k * at.phi + c * slip, c * slip * slip, slip)
             }
             _ => (0.0, 0.0, 0.0),
         };
-        let f_o = slip_out - if compliant { t_spring } else { t_road };
-        let j_o = if compliant { j_out } else { j_out + j_v };
-        // The body that holds the output: with a rigid driveline it carries the wheels, so the
-        // friction of rolling and brake acts on it.
-        let out_body = |drive: f64, j: f64| -> (f64, f64) {
-            if compliant {
-                (drive / j, 0.0)
-            } else {
-                let fr = m.vehicle.friction_torque(w_v, drive, capacity, j);
-                ((drive - fr) / j, fr)
-            }
-        };
-        let in_gear = if self.reduced {
-            &m.in_gear_inertia_rigid
+        let f_o = slip_out - if at.compliant { t_spring } else { l.t_road };
+        BodyTorques {
+            slip_in,
+            slip_out,
+            f_e,
+            t_tx,
+            f_t,
+            t_spring,
+            damping_power,
+            dphi,
+            f_o,
+        }
+    }
+
+    /// The output body's acceleration under `drive` with inertia `j` and its friction torque:
+    /// with a rigid driveline it carries the wheels, so the friction of rolling and brake acts
+    /// on it.
+    #[inline(always)]
+    fn out_body(&self, at: &Frame, l: &Loads, drive: f64, j: f64) -> (f64, f64) {
+        if at.compliant {
+            (drive / j, 0.0)
         } else {
-            &m.in_gear_inertia
-        };
-        let accelerations = |f_o: f64| match (lock_stuck, stuck_r) {
+            let fr = self.m.vehicle.friction_torque(at.w_v, drive, l.capacity, j);
+            ((drive - fr) / j, fr)
+        }
+    }
+
+    /// The accelerations `(a_e, a_t, a_o)` and the output body's friction under the output
+    /// torque `f_o`, the stuck clutches joining their bodies.
+    #[inline(always)]
+    fn accelerations(
+        &self,
+        at: &Frame,
+        l: &Loads,
+        cl: &ClutchTorques,
+        b: &BodyTorques,
+        f_o: f64,
+    ) -> (f64, f64, f64, f64) {
+        let m = self.m;
+        let (j_e, j_in) = (m.engine.inertia, m.j_in);
+        let j_out = m.j_out[self.gear - 1];
+        let j_v = if self.reduced { m.j_rigid } else { m.j_wheel };
+        let j_o = if at.compliant { j_out } else { j_out + j_v };
+        let (f_e, f_t) = (b.f_e, b.f_t);
+        match (cl.lock_stuck, cl.stuck_r) {
             (true, Some(rr)) => {
-                let (a, fr) = out_body(rr * (f_e + f_t) + f_o, (j_e + j_in) * rr * rr + j_o);
+                let (a, fr) =
+                    self.out_body(at, l, rr * (f_e + f_t) + f_o, (j_e + j_in) * rr * rr + j_o);
                 (rr * a, rr * a, a, fr)
             }
             (true, None) => {
                 let a_et = (f_e + f_t) / (j_e + j_in);
-                let (a, fr) = out_body(f_o, j_o);
+                let (a, fr) = self.out_body(at, l, f_o, j_o);
                 (a_et, a_et, a, fr)
             }
             (false, Some(rr)) if self.shift.is_none() => {
                 // In gear (the common case): the joined inertia is a constant of the gear.
-                let a_e = m.engine.limited_derivative(w_e, f_e * m.inv_engine_inertia);
+                let a_e = m
+                    .engine
+                    .limited_derivative(at.w_e, f_e * m.inv_engine_inertia);
                 let drive = rr * f_t + f_o;
+                let in_gear = if self.reduced {
+                    &m.in_gear_inertia_rigid
+                } else {
+                    &m.in_gear_inertia
+                };
                 let (j, inv_j) = in_gear[self.gear - 1];
-                let (a, fr) = if compliant {
+                let (a, fr) = if at.compliant {
                     (drive * inv_j, 0.0)
                 } else {
-                    let fr = m.vehicle.friction_torque(w_v, drive, capacity, j);
+                    let fr = m.vehicle.friction_torque(at.w_v, drive, l.capacity, j);
                     ((drive - fr) * inv_j, fr)
                 };
                 (a_e, rr * a, a, fr)
             }
             (false, Some(rr)) => {
-                let a_e = m.engine.limited_derivative(w_e, f_e * m.inv_engine_inertia);
-                let (a, fr) = out_body(rr * f_t + f_o, j_in * rr * rr + j_o);
+                let a_e = m
+                    .engine
+                    .limited_derivative(at.w_e, f_e * m.inv_engine_inertia);
+                let (a, fr) = self.out_body(at, l, rr * f_t + f_o, j_in * rr * rr + j_o);
                 (a_e, rr * a, a, fr)
             }
             (false, None) => {
-                let a_e = m.engine.limited_derivative(w_e, f_e * m.inv_engine_inertia);
-                let (a, fr) = out_body(f_o, j_o);
+                let a_e = m
+                    .engine
+                    .limited_derivative(at.w_e, f_e * m.inv_engine_inertia);
+                let (a, fr) = self.out_body(at, l, f_o, j_o);
                 (a_e, f_t / j_in, a, fr)
             }
-        };
-        let (mut a_e, mut a_t, mut a_o, mut fr_o) = accelerations(f_o);
+        }
+    }
+
+    /// The bodies' accelerations, the reduced tyre's quasi-steady slip and the stuck clutches'
+    /// torques (from the bodies' equations).
+    #[inline(always)]
+    fn motion(
+        &self,
+        at: &Frame,
+        tc: &ConverterTorques,
+        l: &Loads,
+        cl: &ClutchTorques,
+        b: &BodyTorques,
+    ) -> Motion {
+        let m = self.m;
+        let r = at.r;
+        let (mut a_e, mut a_t, mut a_o, mut fr_o) = self.accelerations(at, l, cl, b, b.f_o);
         // The reduced tyre: the traction force the joined wheels and body need, its
         // quasi-steady slip, and the slip loss as a torque against the joined body (one
         // correction pass; the slip loss is a few per cent of F_x r).
         let (mut slip_qs, mut t_slip) = (0.0, 0.0);
         if let (Some(ty), true) = (&m.tyre, self.reduced) {
-            let f_x = rf.drag_n + rf.grade_n + p.mass_kg * a_o * r;
-            slip_qs = ty.slip_for_mu(ty.mu_for_force(f_x, normal(), rf.drag_n));
-            t_slip = f_x * slip_qs * r * v / v.abs().max(ty.min_speed_mps);
-            (a_e, a_t, a_o, fr_o) = accelerations(f_o - t_slip);
+            let rf = &l.rf;
+            let f_x = rf.drag_n + rf.grade_n + m.vehicle.params.mass_kg * a_o * r;
+            slip_qs = ty.slip_for_mu(ty.mu_for_force(f_x, self.normal_n(rf.grade_n), rf.drag_n));
+            t_slip = f_x * slip_qs * r * l.v / l.v.abs().max(ty.min_speed_mps);
+            (a_e, a_t, a_o, fr_o) = self.accelerations(at, l, cl, b, b.f_o - t_slip);
         }
-        let (a_v, friction) = if compliant {
-            let drive = t_spring - t_road;
-            let fr = m.vehicle.friction_torque(w_v, drive, capacity, j_v);
+        let (a_v, friction) = if at.compliant {
+            let j_v = m.j_wheel;
+            let drive = b.t_spring - l.t_road;
+            let fr = m.vehicle.friction_torque(at.w_v, drive, l.capacity, j_v);
             ((drive - fr) / j_v, fr)
         } else {
             (a_o, fr_o)
         };
-        // Torques of the stuck clutches, from the bodies' equations.
-        let t_c = if lock_stuck {
-            f_e - j_e * a_e
+        let t_c = if cl.lock_stuck {
+            b.f_e - m.engine.inertia * a_e
         } else {
-            t_c_slip
+            cl.t_c_slip
         };
-        let tau_g = match stuck_r {
-            Some(_) => tc.turbine_nm + t_c - slip_in - j_in * a_t,
-            None => tau_off_slip,
+        let tau_g = match cl.stuck_r {
+            Some(_) => tc.turbine_nm + t_c - b.slip_in - m.j_in * a_t,
+            None => cl.tau_off_slip,
         };
-        let t_x = if compliant {
-            t_spring
+        let t_x = if at.compliant {
+            b.t_spring
         } else {
-            let into = match stuck_r {
-                Some(rr) => rr * tau_g + slip_out,
-                None => slip_out,
+            let into = match cl.stuck_r {
+                Some(rr) => rr * tau_g + b.slip_out,
+                None => b.slip_out,
             };
-            into - j_out * a_o
+            into - m.j_out[self.gear - 1] * a_o
         };
-        let rolling_share = if capacity > 0.0 {
-            rf.rolling_n * r / capacity
+        Motion {
+            a_e,
+            a_t,
+            a_o,
+            a_v,
+            friction,
+            slip_qs,
+            t_slip,
+            t_c,
+            tau_g,
+            t_x,
+        }
+    }
+
+    /// Writes the derivatives of the states (the driver's integral apart).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn derivatives(
+        &self,
+        at: &Frame,
+        tc: &ConverterTorques,
+        l: &Loads,
+        cl: &ClutchTorques,
+        b: &BodyTorques,
+        mo: &Motion,
+        dy: &mut [f64; NX],
+    ) {
+        let m = self.m;
+        let (w_e, w_t, w_v, r, v) = (at.w_e, at.w_t, at.w_v, at.r, l.v);
+        let rf = &l.rf;
+        let rolling_share = if l.capacity > 0.0 {
+            rf.rolling_n * r / l.capacity
         } else {
             0.0
         };
-        let friction_power = friction * w_v;
-
-        dy[idx::W_E] = a_e;
-        dy[idx::W_G] = a_o;
-        dy[idx::W_V] = a_v;
-        dy[idx::PHI] = dphi;
-        dy[idx::W_T] = a_t;
-        dy[idx::DRIVER_I] = d_integral;
+        let friction_power = mo.friction * w_v;
+        dy[idx::W_E] = mo.a_e;
+        dy[idx::W_G] = mo.a_o;
+        dy[idx::W_V] = mo.a_v;
+        dy[idx::PHI] = b.dphi;
+        dy[idx::W_T] = mo.a_t;
         dy[idx::X] = v;
-        if let (Some((kappa, f_x, a_b)), Some(ty)) = (tyre, &m.tyre) {
+        if let (Some((kappa, f_x, a_b)), Some(ty)) = (l.tyre, &m.tyre) {
             dy[idx::V_B] = a_b;
             dy[idx::KAPPA] = ty.slip_rate(w_v * r, v, kappa);
             dy[idx::E_TYRE] = f_x * (w_v * r - v);
         } else if self.reduced && m.tyre.is_some() {
-            dy[idx::V_B] = a_v * r;
+            dy[idx::V_B] = mo.a_v * r;
             dy[idx::KAPPA] = 0.0;
-            dy[idx::E_TYRE] = t_slip * w_v;
+            dy[idx::E_TYRE] = mo.t_slip * w_v;
         }
-        dy[idx::E_ENGINE] = t_e * w_e;
+        dy[idx::E_ENGINE] = l.t_e * w_e;
         dy[idx::E_CONVERTER] = tc.pump_nm * w_e - tc.turbine_nm * w_t;
-        dy[idx::E_DAMPING] = damping_power;
-        dy[idx::E_ROAD] = match tyre {
-            None => t_road * w_v,
+        dy[idx::E_DAMPING] = b.damping_power;
+        dy[idx::E_ROAD] = match l.tyre {
+            None => l.t_road * w_v,
             Some(_) => (rf.drag_n + rf.grade_n) * v,
         } + rolling_share * friction_power;
         dy[idx::E_BRAKE] = (1.0 - rolling_share) * friction_power;
-        dy[idx::E_LIMITER] = if lock_stuck {
+        dy[idx::E_LIMITER] = if cl.lock_stuck {
             0.0
         } else {
-            (f_e - j_e * a_e) * w_e
+            (b.f_e - m.engine.inertia * mo.a_e) * w_e
         };
-        dy[idx::FUEL] = fuel_rate;
-        dy[idx::E_CLUTCH] = t_c * (w_e - w_t);
-        dy[idx::E_SHIFT_CLUTCH] = tau_off_slip * (w_t - i_s * w_o) + tau_on * (w_t - r_on * w_o);
-        dy[idx::E_ACCESSORY] = t_acc * w_e;
-        dy[idx::E_TRANSMISSION] = t_pump * w_e + t_tx * w_t;
+        dy[idx::FUEL] = l.fuel_rate;
+        dy[idx::E_CLUTCH] = mo.t_c * (w_e - w_t);
+        dy[idx::E_SHIFT_CLUTCH] =
+            cl.tau_off_slip * (w_t - at.i_s * at.w_o) + cl.tau_on * (w_t - cl.r_on * at.w_o);
+        dy[idx::E_ACCESSORY] = l.t_acc * w_e;
+        dy[idx::E_TRANSMISSION] = l.t_pump * w_e + b.t_tx * w_t;
+    }
 
-        if let Some(s) = out {
-            *s = Sample {
-                time_s: t,
-                throttle_pct: throttle,
-                brake_nm: brake,
-                grade_pct: grade,
-                gear: self.gear,
-                engine_speed_rpm: rad_s_to_rpm(w_e),
-                engine_torque_nm: t_e,
-                impeller_torque_nm: tc.pump_nm,
-                turbine_speed_rpm: rad_s_to_rpm(w_t),
-                turbine_torque_nm: tc.turbine_nm,
-                speed_ratio: tc.speed_ratio,
-                traction_torque_nm: t_x,
-                vehicle_speed_mps: v,
-                vehicle_speed_kmh: v * 3.6,
-                acceleration_mps2: tyre.map_or(a_v * r, |t| t.2),
-                wheel_slip: tyre.map_or(slip_qs, |t| t.0),
-                distance_m: y[idx::X],
-                driveline_twist_rad: y[idx::PHI],
-                friction_torque_nm: friction,
-                fuel_rate_gps: fuel_rate,
-                fuel_g: y[idx::FUEL],
-                lockup_torque_nm: t_c,
-                lockup_locked: lock_stuck,
-                gear_clutch_nm: if released { tau_off_slip } else { tau_g } + 0.0,
-                oncoming_clutch_nm: if released { tau_g } else { tau_on } + 0.0,
-                shift_phase: phase,
-            };
+    /// The output sample (the inputs apart).
+    #[inline(always)]
+    fn output(
+        &self,
+        y: &[f64; NX],
+        at: &Frame,
+        tc: &ConverterTorques,
+        l: &Loads,
+        cl: &ClutchTorques,
+        mo: &Motion,
+    ) -> Sample {
+        let v = l.v;
+        Sample {
+            gear: self.gear,
+            engine_speed_rpm: rad_s_to_rpm(at.w_e),
+            engine_torque_nm: l.t_e,
+            impeller_torque_nm: tc.pump_nm,
+            turbine_speed_rpm: rad_s_to_rpm(at.w_t),
+            turbine_torque_nm: tc.turbine_nm,
+            speed_ratio: tc.speed_ratio,
+            traction_torque_nm: mo.t_x,
+            vehicle_speed_mps: v,
+            vehicle_speed_kmh: v * 3.6,
+            acceleration_mps2: l.tyre.map_or(mo.a_v * at.r, |t| t.2),
+            wheel_slip: l.tyre.map_or(mo.slip_qs, |t| t.0),
+            distance_m: y[idx::X],
+            driveline_twist_rad: y[idx::PHI],
+            friction_torque_nm: mo.friction,
+            fuel_rate_gps: l.fuel_rate,
+            fuel_g: y[idx::FUEL],
+            lockup_torque_nm: mo.t_c,
+            lockup_locked: cl.lock_stuck,
+            gear_clutch_nm: if cl.released {
+                cl.tau_off_slip
+            } else {
+                mo.tau_g
+            } + 0.0,
+            oncoming_clutch_nm: if cl.released { mo.tau_g } else { cl.tau_on } + 0.0,
+            shift_phase: cl.phase,
+            ..Sample::default()
         }
     }
 
@@ -501,30 +749,13 @@ impl Plant<'_> {
     pub(super) fn orient_clutches(&mut self, y: &[f64; NX]) -> bool {
         let mut changed = false;
         if self.m.lockup.is_some() {
-            if let ClutchMode::Slipping { direction } = self.clutch {
-                let slip = self.lockup_slip(y);
-                if slip != 0.0 && slip.signum() != direction {
-                    self.clutch = ClutchMode::Slipping {
-                        direction: slip.signum(),
-                    };
-                    changed = true;
-                }
-            }
+            let slip = self.lockup_slip(y);
+            changed |= self.lockup_clutch.orient(slip);
         }
         let (s_off, s_on) = self.shift_slips(y);
         if let Some(sh) = self.shift.as_mut() {
-            if let ClutchMode::Slipping { direction } = sh.off {
-                if s_off != 0.0 && s_off.signum() != direction {
-                    sh.off = ClutchMode::Slipping {
-                        direction: s_off.signum(),
-                    };
-                    changed = true;
-                }
-            }
-            if s_on != 0.0 && s_on.signum() != sh.on_direction {
-                sh.on_direction = s_on.signum();
-                changed = true;
-            }
+            changed |= sh.off.orient(s_off);
+            changed |= sh.on.orient(s_on);
         }
         changed
     }
@@ -599,7 +830,7 @@ impl Plant<'_> {
     fn gearbox_side_inertia(&self) -> f64 {
         let m = self.m;
         let rr = m.overall_ratio[self.gear - 1];
-        let locked = matches!(self.clutch, ClutchMode::Stuck);
+        let locked = self.lockup_clutch.is_stuck();
         let j_e = if locked { m.engine.inertia } else { 0.0 };
         m.j_out[self.gear - 1] + (m.j_in + j_e) * rr * rr
     }
@@ -727,12 +958,32 @@ impl OdeSystem<NX> for Plant<'_> {
             // A stuck gear clutch: the turbine turns with the output.
             y[idx::W_T] = rr * self.w_out(y);
         }
-        if matches!(self.clutch, ClutchMode::Stuck) {
+        if self.lockup_clutch.is_stuck() {
             // Stuck lock-up: the engine turns with the turbine.
             y[idx::W_E] = y[idx::W_T];
         } else {
             y[idx::W_E] = self.m.engine.clamp(y[idx::W_E]);
         }
+    }
+
+    /// The clutch elements' and the reduced tyre's events ([`ClutchEvent::ROOTS`]).
+    #[inline]
+    fn root_count(&self) -> usize {
+        if self.has_events() {
+            ClutchEvent::ROOTS.len()
+        } else {
+            0
+        }
+    }
+
+    #[inline]
+    fn root_kind(&self, index: usize, t_end: f64) -> Option<RootKind> {
+        self.event_kind(ClutchEvent::ROOTS[index], t_end)
+    }
+
+    #[inline]
+    fn root(&mut self, index: usize, t: f64, y: &[f64; NX]) -> f64 {
+        self.event_root(ClutchEvent::ROOTS[index], t, y)
     }
 
     fn on_accept(&mut self, raw: &[f64; NX], limited: &[f64; NX]) {

@@ -1,7 +1,7 @@
 //! The run loop: the integrator's steps, the controllers' ticks on the continuous extension,
 //! gear changes and samples.
 
-use super::events::{apply_event, find_event};
+use super::events::{apply_event, ClutchEvent};
 use super::plant::{ActiveShift, Hints, Plant};
 use super::records::{Halt, Tracker, OPEN_RECORDS};
 use super::*;
@@ -37,11 +37,13 @@ pub(super) const EPS: f64 = 1e-9;
 /// One run in progress: the plant, the integrator, the controllers and the recorder.
 ///
 /// The loop ([`Run::advance`]) takes one integrator step at a time, never past the next input
-/// breakpoint, clutch-profile kink or the end. After each step it locates the clutch events
-/// inside it ([`find_event`]) and evaluates the controllers' ticks that fall inside it on the
-/// continuous extension ([`Run::first_action`]); a tick that decides nothing new costs no
-/// stop. The step is cut at the earliest tick whose decision changes the plant, the samples
-/// before it are taken, and the decision is applied there ([`Run::apply`]). With a fixed-step
+/// breakpoint, clutch-profile kink or the end. The stepper locates the first clutch event
+/// inside each step and cuts the step there ([`StepEnd::Root`], the plant's root functions in
+/// [`ClutchEvent::ROOTS`]); the loop then evaluates the controllers' ticks that fall inside
+/// the step on the continuous extension ([`Run::first_action`]: [`Run::driver_tick`],
+/// [`Run::chart_tick`]); a tick that decides nothing new costs no stop. The step is cut at the earliest tick whose decision changes the plant, the samples
+/// before it are taken, and the decision is applied there ([`Run::apply`]); an event's mode
+/// change ([`apply_event`]) and the end of a shift ([`Run::end_shift`]) follow the samples. With a fixed-step
 /// method the steps land on every tick instead (the benchmark's exact ticks).
 pub(super) struct Run<'a, 'r, R: Sink + ?Sized> {
     pub(super) model: &'a Model,
@@ -111,87 +113,99 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
     /// returns the first whose decision changes the plant (its tick is consumed; the earlier
     /// ones are committed: the chart's counters advance as at every tick).
     pub(super) fn first_action(&mut self) -> Option<(f64, TickAction)> {
-        let r = self.model.vehicle.params.wheel_radius_m;
         loop {
             let (t, is_driver) = self.next_tick();
             if t > self.stepper.t() + EPS {
                 return None;
             }
-            if is_driver {
-                if let Some(d) = self.driver.as_mut() {
-                    d.k += 1;
-                }
-                if let Some(speed) = self.plant.trace {
-                    let p = &self.model.config.driver;
-                    let h = &mut self.plant.hints;
-                    let target = speed.eval(t, false, &mut h.target);
-                    let ahead = speed.eval(t + p.look_ahead_s, false, &mut h.ahead);
-                    let at_rest =
-                        target <= p.standstill_speed_mps && ahead <= p.standstill_speed_mps && {
-                            let w = self.stepper.dense_one(&mut self.plant, t, idx::W_V);
-                            driver::at_rest(p, target, ahead, w * r)
-                        };
-                    if at_rest != self.plant.hold {
-                        return Some((t, TickAction::Hold(at_rest)));
-                    }
-                }
-                continue;
-            }
-            self.chart.k += 1;
-            let speed = if self.plant.reduced && self.model.tyre.is_some() {
-                // The reduced tyre's wheels turn with the body: the chart reads the rim speed
-                // of the quasi-steady slip instead.
-                let y = self.stepper.dense(&mut self.plant, t);
-                self.plant.rim_speed(t, &y)
+            let action = if is_driver {
+                self.driver_tick(t)
             } else {
-                self.stepper.dense_one(&mut self.plant, t, idx::W_V) * r
+                self.chart_tick(t)
             };
-            let (in_shift, gear) = (self.plant.shift.is_some(), self.plant.gear);
-            // Overspeed protection acts in gear only (during a shift the engine speed belongs
-            // to neither gear).
-            let protect = !in_shift && self.ctrl.gear() == gear;
-            let engine_rpm = if protect {
-                rad_s_to_rpm(self.stepper.dense_one(&mut self.plant, t, idx::W_E))
-            } else {
-                0.0
-            };
-            let (plant, stepper) = (&mut self.plant, &mut self.stepper);
-            let mut inputs = None;
-            let mut commands = || {
-                *inputs.get_or_insert_with(|| {
-                    let y = stepper.dense(plant, t);
-                    plant.commands(t, &y)
-                })
-            };
-            let desired = match self.scenario.gear.as_ref() {
-                Some(g) => g.eval(t, false, &mut self.gear_hint) as usize,
-                None => {
-                    let cfg = &self.model.config;
-                    if protect {
-                        self.ctrl.tick_protected(
-                            &cfg.shift,
-                            speed,
-                            || commands().0,
-                            engine_rpm,
-                            &cfg.gearbox.ratios,
-                            overspeed_limit_rpm(&cfg.engine),
-                        );
-                    } else {
-                        self.ctrl.tick_with(&cfg.shift, speed, || commands().0);
-                    }
-                    self.ctrl.gear()
-                }
-            };
-            if !in_shift && desired != gear {
-                return Some((t, TickAction::Shift(desired)));
-            }
-            if let (Some(lp), false) = (&self.model.lockup, in_shift) {
-                let mut l = self.lockup;
-                if l.tick_with(lp, t, gear, speed, &mut commands) {
-                    return Some((t, TickAction::Lockup(l)));
-                }
+            if let Some(a) = action {
+                return Some((t, a));
             }
         }
+    }
+
+    /// The driver's tick at `t`: whether it starts or stops holding the car at rest.
+    fn driver_tick(&mut self, t: f64) -> Option<TickAction> {
+        if let Some(d) = self.driver.as_mut() {
+            d.k += 1;
+        }
+        let speed = self.plant.trace?;
+        let r = self.model.vehicle.params.wheel_radius_m;
+        let p = &self.model.config.driver;
+        let h = &mut self.plant.hints;
+        let target = speed.eval(t, false, &mut h.target);
+        let ahead = speed.eval(t + p.look_ahead_s, false, &mut h.ahead);
+        let at_rest = target <= p.standstill_speed_mps && ahead <= p.standstill_speed_mps && {
+            let w = self.stepper.dense_one(&mut self.plant, t, idx::W_V);
+            driver::at_rest(p, target, ahead, w * r)
+        };
+        (at_rest != self.plant.hold).then_some(TickAction::Hold(at_rest))
+    }
+
+    /// The shift chart's and the lock-up schedule's tick at `t`: a gear change or a new lock-up
+    /// command, if either decides one.
+    fn chart_tick(&mut self, t: f64) -> Option<TickAction> {
+        let r = self.model.vehicle.params.wheel_radius_m;
+        self.chart.k += 1;
+        let speed = if self.plant.reduced && self.model.tyre.is_some() {
+            // The reduced tyre's wheels turn with the body: the chart reads the rim speed
+            // of the quasi-steady slip instead.
+            let y = self.stepper.dense(&mut self.plant, t);
+            self.plant.rim_speed(t, &y)
+        } else {
+            self.stepper.dense_one(&mut self.plant, t, idx::W_V) * r
+        };
+        let (in_shift, gear) = (self.plant.shift.is_some(), self.plant.gear);
+        // Overspeed protection acts in gear only (during a shift the engine speed belongs
+        // to neither gear).
+        let protect = !in_shift && self.ctrl.gear() == gear;
+        let engine_rpm = if protect {
+            rad_s_to_rpm(self.stepper.dense_one(&mut self.plant, t, idx::W_E))
+        } else {
+            0.0
+        };
+        let (plant, stepper) = (&mut self.plant, &mut self.stepper);
+        let mut inputs = None;
+        let mut commands = || {
+            *inputs.get_or_insert_with(|| {
+                let y = stepper.dense(plant, t);
+                plant.commands(t, &y)
+            })
+        };
+        let desired = match self.scenario.gear.as_ref() {
+            Some(g) => g.eval(t, false, &mut self.gear_hint) as usize,
+            None => {
+                let cfg = &self.model.config;
+                if protect {
+                    self.ctrl.tick_protected(
+                        &cfg.shift,
+                        speed,
+                        || commands().0,
+                        engine_rpm,
+                        &cfg.gearbox.ratios,
+                        overspeed_limit_rpm(&cfg.engine),
+                    );
+                } else {
+                    self.ctrl.tick_with(&cfg.shift, speed, || commands().0);
+                }
+                self.ctrl.gear()
+            }
+        };
+        if !in_shift && desired != gear {
+            return Some(TickAction::Shift(desired));
+        }
+        if let (Some(lp), false) = (&self.model.lockup, in_shift) {
+            let mut l = self.lockup;
+            if l.tick_with(lp, t, gear, speed, &mut commands) {
+                return Some(TickAction::Lockup(l));
+            }
+        }
+        None
     }
 
     /// Applies a tick's decision at the present time `t`.
@@ -215,7 +229,7 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
                 self.lockup = l;
                 self.plant.lockup_ramp = l.ramp;
                 if !l.applied {
-                    self.plant.clutch = ClutchMode::Slipping { direction: 0.0 };
+                    self.plant.lockup_clutch = FrictionClutch::OPEN;
                 }
                 self.stepper.invalidate();
             }
@@ -235,7 +249,7 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
         if model.lockup.is_some() {
             self.lockup.shifted(t);
             plant.lockup_ramp = self.lockup.ramp;
-            plant.clutch = ClutchMode::Slipping { direction: 0.0 };
+            plant.lockup_clutch = FrictionClutch::OPEN;
         }
         let mut event = ShiftEvent {
             time_s: t,
@@ -259,8 +273,8 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
                     r_off,
                     r_on,
                     plan: ShiftPlan::new(p, t, carried, w_o, r_off, r_on, model.j_in),
-                    off: ClutchMode::Stuck,
-                    on_direction: (y[idx::W_T] - r_on * w_o).signum(),
+                    off: FrictionClutch::STUCK,
+                    on: FrictionClutch::slipping((y[idx::W_T] - r_on * w_o).signum()),
                     released_from: None,
                     loss0: y[idx::E_SHIFT_CLUTCH],
                     record,
@@ -318,21 +332,14 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
     /// One integrator step towards `seg_end` with its events, ticks and samples; true when it
     /// reached `seg_end`.
     pub(super) fn advance(&mut self, seg_end: f64) -> Result<bool, SimError> {
-        let events = self.model.lockup.is_some()
-            || self.model.shift_clutches.is_some()
-            || (self.plant.reduced && self.model.tyre.is_some());
-        if events && self.plant.orient_clutches(self.stepper.y()) {
+        if self.plant.has_events() && self.plant.orient_clutches(self.stepper.y()) {
             self.stepper.invalidate();
         }
         let mut end = self.stepper.step(&mut self.plant, seg_end)?;
-        let mut event = if events {
-            find_event(&mut self.plant, &mut self.stepper)
-        } else {
-            None
+        let mut event = match end {
+            StepEnd::Root { t_s, index } => Some((t_s, ClutchEvent::ROOTS[index])),
+            _ => None,
         };
-        if event.is_some() {
-            end = StepEnd::Advanced;
-        }
         let mut action = self.first_action();
         if let Some((t_k, _)) = action {
             if t_k < self.stepper.t() - EPS {
@@ -353,6 +360,23 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
             apply_event(&mut self.plant, &mut self.stepper, t_star, e);
         }
         let t = self.stepper.t();
+        self.end_shift(t);
+        // The tick's decision, then any other tick at the same time.
+        while let Some((t_k, a)) = action {
+            self.apply(t_k, a);
+            action = self.first_action();
+        }
+        self.reduce_if_settled();
+        if end == StepEnd::ReachedLimit {
+            return Ok(true);
+        }
+        self.samples_at(t);
+        Ok(false)
+    }
+
+    /// Ends the shift at `t` when a downshift's release is over, and books a shift that ended
+    /// (here or at the on-coming clutch's sync): its record, and the lock-up schedule's delay.
+    fn end_shift(&mut self, t: f64) {
         if let Some(release_end) = self.plant.shift.and_then(|sh| {
             sh.released_from
                 .map(|(t_sync, _)| sh.plan.release_end(t_sync))
@@ -372,17 +396,6 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
                 self.plant.lockup_ramp = self.lockup.ramp;
             }
         }
-        // The tick's decision, then any other tick at the same time.
-        while let Some((t_k, a)) = action {
-            self.apply(t_k, a);
-            action = self.first_action();
-        }
-        self.reduce_if_settled();
-        if end == StepEnd::ReachedLimit {
-            return Ok(true);
-        }
-        self.samples_at(t);
-        Ok(false)
     }
 
     /// Reduces the fast modes when they have settled (after a step, its events and ticks).
@@ -496,25 +509,9 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
     }
 }
 
-pub(super) fn run<R: Sink + ?Sized>(
-    model: &Model,
-    scenario: &Scenario,
-    trace: Option<&Signal>,
-    opts: &RunOptions,
-    rec: &mut R,
-) -> Result<RunResult, SimError> {
-    let (duration, n_samples) = run_length(scenario, opts)?;
-    let cfg = model.config();
-    let adaptive = cfg.solver.is_adaptive();
-    let breakpoints: Vec<f64> = scenario
-        .breakpoints()
-        .into_iter()
-        .filter(|&(t, jump)| (adaptive || jump) && t < duration)
-        .map(|(t, _)| t)
-        .collect();
-
-    let mut y0 = [0.0; NX];
-    y0[idx::W_E] = rpm_to_rad_s(cfg.engine.initial_speed_rpm);
+/// The shift controller of a run: the scenario's gear schedule (checked against the
+/// gearbox) fixes the initial gear, else the car's shift table does.
+fn controller(cfg: &VehicleConfig, scenario: &Scenario) -> Result<ShiftController, SimError> {
     let gears = cfg.gearbox.gear_count();
     if let Some(g) = &scenario.gear {
         if let Some((i, p)) = g
@@ -531,87 +528,127 @@ pub(super) fn run<R: Sink + ?Sized>(
             .into());
         }
     }
-    let ctrl = match scenario.gear.as_ref().map(|g| g.eval(0.0, false, &mut 0)) {
-        Some(g0) => ShiftController::new(
-            &ShiftParams {
-                initial_gear: g0 as usize,
-                ..cfg.shift.clone()
-            },
-            gears,
-        ),
-        None => ShiftController::new(&cfg.shift, gears),
-    };
-    let plant = Plant {
-        m: model,
-        sc: scenario,
-        gear: ctrl.gear(),
-        left_at: f64::INFINITY,
-        hints: Hints::default(),
-        clamp_j: 0.0,
-        trace,
-        hold: false,
-        clutch: ClutchMode::Slipping { direction: 0.0 },
-        lockup_ramp: Ramp::OPEN,
-        shift: None,
-        shift_j: 0.0,
-        completed: None,
-        reduced: false,
-        excited_at: 0.0,
-    };
-    // The turbine starts on the initial gear's constraint.
-    plant.limit(&mut y0);
-    let (ke0, se0) = model.stored_energy(&y0, plant.gear);
-    let stepper = Stepper::new(cfg.solver.clone(), 0.0, y0).map_err(|e| e.within("solver"))?;
-
-    rec.begin(n_samples);
-    let out = Tracker {
-        rec,
-        halt: None,
-        max_speed: f64::NEG_INFINITY,
-        max_rpm: f64::NEG_INFINITY,
-        count: 0,
-        last: None,
-        open: [None; OPEN_RECORDS],
-        next_id: 0,
-    };
-    let mut run = Run {
-        model,
-        scenario,
-        plant,
-        stepper,
-        ctrl,
-        lockup: Lockup::default(),
-        chart: Clock {
-            period: cfg.shift.sample_period_s,
-            k: 1,
+    Ok(
+        match scenario.gear.as_ref().map(|g| g.eval(0.0, false, &mut 0)) {
+            Some(g0) => ShiftController::new(
+                &ShiftParams {
+                    initial_gear: g0 as usize,
+                    ..cfg.shift.clone()
+                },
+                gears,
+            ),
+            None => ShiftController::new(&cfg.shift, gears),
         },
-        driver: trace.map(|_| Clock {
-            period: cfg.driver.sample_period_s,
-            k: 0,
-        }),
-        land_on_ticks: !adaptive,
-        out,
-        shift_count: 0,
-        gear_hint: 0,
-        sample_period: opts.sample_period_s,
-        n_samples,
-        next_sample: 0,
-    };
-    // t = 0: the driver's first decision, and the chart's first tick enters its defaults.
-    while let Some((t, a)) = run.first_action() {
-        run.apply(t, a);
-    }
-    let mut h0 = 0;
-    run.ctrl.tick(
-        &cfg.shift,
-        scenario.throttle_pct.eval(0.0, false, &mut h0),
-        0.0,
-    );
-    let s0 = run.plant.sample(0.0, run.stepper.y());
-    run.out.push(&s0);
-    run.next_sample = 1;
-    let mut bp_i = 0;
+    )
+}
 
+impl<'a, 'r, R: Sink + ?Sized> Run<'a, 'r, R> {
+    /// A run at `t = 0`, before its first ticks: the engine at its initial speed, the turbine
+    /// on the initial gear's constraint, the lock-up clutch open.
+    fn new(
+        model: &'a Model,
+        scenario: &'a Scenario,
+        trace: Option<&'a Signal>,
+        opts: &RunOptions,
+        rec: &'r mut R,
+        n_samples: usize,
+    ) -> Result<Self, SimError> {
+        let cfg = model.config();
+        let ctrl = controller(cfg, scenario)?;
+        let plant = Plant {
+            m: model,
+            sc: scenario,
+            gear: ctrl.gear(),
+            left_at: f64::INFINITY,
+            hints: Hints::default(),
+            clamp_j: 0.0,
+            trace,
+            hold: false,
+            lockup_clutch: FrictionClutch::OPEN,
+            lockup_ramp: Ramp::OPEN,
+            shift: None,
+            shift_j: 0.0,
+            completed: None,
+            reduced: false,
+            excited_at: 0.0,
+        };
+        let mut y0 = [0.0; NX];
+        y0[idx::W_E] = rpm_to_rad_s(cfg.engine.initial_speed_rpm);
+        plant.limit(&mut y0);
+        let stepper = Stepper::new(cfg.solver.clone(), 0.0, y0).map_err(|e| e.within("solver"))?;
+        rec.begin(n_samples);
+        let out = Tracker {
+            rec,
+            halt: None,
+            max_speed: f64::NEG_INFINITY,
+            max_rpm: f64::NEG_INFINITY,
+            count: 0,
+            last: None,
+            open: [None; OPEN_RECORDS],
+            next_id: 0,
+        };
+        Ok(Run {
+            model,
+            scenario,
+            plant,
+            stepper,
+            ctrl,
+            lockup: Lockup::default(),
+            chart: Clock {
+                period: cfg.shift.sample_period_s,
+                k: 1,
+            },
+            driver: trace.map(|_| Clock {
+                period: cfg.driver.sample_period_s,
+                k: 0,
+            }),
+            land_on_ticks: !cfg.solver.is_adaptive(),
+            out,
+            shift_count: 0,
+            gear_hint: 0,
+            sample_period: opts.sample_period_s,
+            n_samples,
+            next_sample: 0,
+        })
+    }
+
+    /// `t = 0`: the driver's first decision, the chart's first tick enters its defaults, and
+    /// the first sample.
+    fn start(&mut self) {
+        while let Some((t, a)) = self.first_action() {
+            self.apply(t, a);
+        }
+        let mut h0 = 0;
+        self.ctrl.tick(
+            &self.model.config().shift,
+            self.scenario.throttle_pct.eval(0.0, false, &mut h0),
+            0.0,
+        );
+        let s0 = self.plant.sample(0.0, self.stepper.y());
+        self.out.push(&s0);
+        self.next_sample = 1;
+    }
+}
+
+pub(super) fn run<R: Sink + ?Sized>(
+    model: &Model,
+    scenario: &Scenario,
+    trace: Option<&Signal>,
+    opts: &RunOptions,
+    rec: &mut R,
+) -> Result<RunResult, SimError> {
+    let (duration, n_samples) = run_length(scenario, opts)?;
+    let adaptive = model.config().solver.is_adaptive();
+    let breakpoints: Vec<f64> = scenario
+        .breakpoints()
+        .into_iter()
+        .filter(|&(t, jump)| (adaptive || jump) && t < duration)
+        .map(|(t, _)| t)
+        .collect();
+    let mut run = Run::new(model, scenario, trace, opts, rec, n_samples)?;
+    let (ke0, se0) = model.stored_energy(run.stepper.y(), run.plant.gear);
+    run.start();
+    let mut bp_i = 0;
     // The loop ends early when the sink stops the run (or fails).
     while !run.out.halted() {
         // The segment's end is found anew at every step: an event or a tick may have moved it.

@@ -76,6 +76,39 @@ pub trait OdeSystem<const N: usize> {
     /// Called when a step is accepted, with the propagated state before and after
     /// [`OdeSystem::limit`] (for accounting what the limit took away).
     fn on_accept(&mut self, _raw: &[f64; N], _limited: &[f64; N]) {}
+    /// Number of root functions `g_i(t, y)` whose zeros are events (default none). After
+    /// every accepted step [`Stepper::step`] locates the first one in the step (see
+    /// [`RootKind`]); at equal times the lower index wins.
+    fn root_count(&self) -> usize {
+        0
+    }
+    /// Whether and how root `index` is watched over the step that ends at `t_end` (default:
+    /// not watched). The system's discrete mode decides it: a slipping clutch watches its slip,
+    /// a stuck one its margin of capacity.
+    fn root_kind(&self, _index: usize, _t_end: f64) -> Option<RootKind> {
+        None
+    }
+    /// The value of root function `index` at `(t, y)`.
+    fn root(&mut self, _index: usize, _t: f64, _y: &[f64; N]) -> f64 {
+        0.0
+    }
+}
+
+/// How the zero of a root function is found over a step from `(t0, y0)` to `(t1, y1)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RootKind {
+    /// A zero crossing (a slip): `g(t0, y0) != 0` and `g(t1, y1)` is zero or of the other
+    /// sign. An exact zero at `t1` is the event's time; otherwise it is located by bisection.
+    Crossing,
+    /// A margin that must stay non-negative (a capacity less the torque it carries):
+    /// `g(t1, y1) < 0`, located by bisection from `t0`.
+    Negative,
+}
+
+/// A zero crossing of `g` between two values (a sign change, or an exact zero at the end).
+#[inline]
+pub fn crosses(g0: f64, g1: f64) -> bool {
+    g0 != 0.0 && (g1 == 0.0 || g0.signum() != g1.signum())
 }
 
 /// An explicit Runge-Kutta tableau with an embedded error estimate.
@@ -359,12 +392,20 @@ impl SolverConfig {
 }
 
 /// Why a call to [`Stepper::step`] returned.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum StepEnd {
     /// One step taken; the limit is still ahead.
     Advanced,
     /// The step landed exactly on the limit.
     ReachedLimit,
+    /// A root function's zero inside the step (see [`OdeSystem::root_count`]): the step was
+    /// cut there, and the system may change its mode before the next step.
+    Root {
+        /// Time of the zero, s (the step's end when the zero is exactly there).
+        t_s: f64,
+        /// The root function's index.
+        index: usize,
+    },
 }
 
 /// The integration failed.
@@ -750,103 +791,208 @@ impl<const N: usize> Stepper<N> {
         })
     }
 
-    /// Takes one step, not beyond `t_limit` (which must be ahead of the current time).
+    /// Takes one step, not beyond `t_limit` (which must be ahead of the current time), and
+    /// locates the first zero of the system's root functions inside it
+    /// ([`StepEnd::Root`]: the step is then cut there).
     pub fn step<S: OdeSystem<N>>(
         &mut self,
         sys: &mut S,
         t_limit: f64,
     ) -> Result<StepEnd, SolverError> {
-        match self.cfg {
-            SolverConfig::FixedDormandPrince { step_s } => {
-                let tol = 1e-7 * step_s;
-                let next_grid = self.grid_origin + (self.grid_k + 1) as f64 * step_s;
-                let (t_new, on_grid) = if t_limit < next_grid - tol {
-                    (t_limit, false)
-                } else if t_limit <= next_grid + tol {
-                    (t_limit, true)
-                } else {
-                    (next_grid, true)
-                };
-                let h = t_new - self.t;
-                let mut y1 = [0.0; N];
-                match sys.active() {
-                    Some(active) => self.stages_active(sys, h, active, &mut y1),
-                    None => self.stages(sys, h, &mut y1, false),
-                }
-                self.accept(sys, t_new, h, y1)?;
-                self.k1_valid = false;
-                self.fsal = false;
-                self.k7_valid = false;
-                if on_grid {
-                    self.grid_k += 1;
-                }
-                self.last_on_grid = on_grid;
-                Ok(if t_new == t_limit {
-                    StepEnd::ReachedLimit
-                } else {
-                    StepEnd::Advanced
-                })
-            }
+        let end = match self.cfg {
+            SolverConfig::FixedDormandPrince { step_s } => self.step_fixed(sys, t_limit, step_s)?,
             SolverConfig::AdaptiveDormandPrince {
                 rtol,
                 atol,
                 max_step_s,
                 min_step_s,
                 ..
-            } => {
-                let remaining = t_limit - self.t;
-                let mut h = self.h.min(max_step_s);
-                loop {
-                    let landing =
-                        h >= remaining * (1.0 - 1e-9) || remaining - h < 0.01 * min_step_s;
-                    let h_try = if landing { remaining } else { h };
-                    let mut y1 = [0.0; N];
-                    self.stages(sys, h_try, &mut y1, true);
-                    let d = &DORMAND_PRINCE;
-                    let mut sum = 0.0;
-                    for n in 0..N {
-                        let mut e = 0.0;
-                        for j in 0..7 {
-                            e += (d.b[j] - d.b_hat[j]) * self.k[j][n];
-                        }
-                        let sc = atol + rtol * self.y[n].abs().max(y1[n].abs());
-                        let r = h_try * e / sc;
-                        sum += r * r;
-                    }
-                    let err = (sum / sys.norm_states() as f64).sqrt();
-                    // Hairer's PI step-size control (dopri5: beta = 0.04, safety 0.9).
-                    let fac11 = if err.is_finite() {
-                        err.powf(0.17)
-                    } else {
-                        f64::INFINITY
-                    };
-                    if err <= 1.0 {
-                        let fac = (fac11 / self.err_old.powf(0.04) / 0.9).clamp(0.2, 10.0);
-                        self.k1_valid = false;
-                        self.fsal = true;
-                        self.k7_valid = true;
-                        let next = (h.max(h_try) / fac).min(max_step_s);
-                        return self.accept_adaptive(sys, err, next, h_try, landing, t_limit, y1);
-                    }
-                    self.stats.rejected += 1;
-                    let fac = (fac11 / 0.9).clamp(1.0, 5.0);
-                    h = h_try / fac;
-                    if h < min_step_s {
-                        return Err(SolverError::StepSizeUnderflow {
-                            t_s: self.t,
-                            h_s: h,
-                        });
-                    }
-                }
-            }
+            } => self.step_dopri(sys, t_limit, rtol, atol, max_step_s, min_step_s)?,
             SolverConfig::Rosenbrock {
                 rtol,
                 atol,
                 max_step_s,
                 min_step_s,
                 ..
-            } => self.step_rosenbrock(sys, t_limit, rtol, atol, max_step_s, min_step_s),
+            } => self.step_rosenbrock(sys, t_limit, rtol, atol, max_step_s, min_step_s)?,
+        };
+        if sys.root_count() == 0 {
+            return Ok(end);
         }
+        Ok(match self.first_root(sys) {
+            Some((t_s, index)) => StepEnd::Root { t_s, index },
+            None => end,
+        })
+    }
+
+    /// One fixed step of `ode5` on the grid `t = t0 + k step_s`, not beyond `t_limit`.
+    fn step_fixed<S: OdeSystem<N>>(
+        &mut self,
+        sys: &mut S,
+        t_limit: f64,
+        step_s: f64,
+    ) -> Result<StepEnd, SolverError> {
+        let tol = 1e-7 * step_s;
+        let next_grid = self.grid_origin + (self.grid_k + 1) as f64 * step_s;
+        let (t_new, on_grid) = if t_limit < next_grid - tol {
+            (t_limit, false)
+        } else if t_limit <= next_grid + tol {
+            (t_limit, true)
+        } else {
+            (next_grid, true)
+        };
+        let h = t_new - self.t;
+        let mut y1 = [0.0; N];
+        match sys.active() {
+            Some(active) => self.stages_active(sys, h, active, &mut y1),
+            None => self.stages(sys, h, &mut y1, false),
+        }
+        self.accept(sys, t_new, h, y1)?;
+        self.k1_valid = false;
+        self.fsal = false;
+        self.k7_valid = false;
+        if on_grid {
+            self.grid_k += 1;
+        }
+        self.last_on_grid = on_grid;
+        Ok(if t_new == t_limit {
+            StepEnd::ReachedLimit
+        } else {
+            StepEnd::Advanced
+        })
+    }
+
+    /// One accepted step of the adaptive Dormand-Prince pair, not beyond `t_limit`.
+    fn step_dopri<S: OdeSystem<N>>(
+        &mut self,
+        sys: &mut S,
+        t_limit: f64,
+        rtol: f64,
+        atol: f64,
+        max_step_s: f64,
+        min_step_s: f64,
+    ) -> Result<StepEnd, SolverError> {
+        let remaining = t_limit - self.t;
+        let mut h = self.h.min(max_step_s);
+        loop {
+            let landing = h >= remaining * (1.0 - 1e-9) || remaining - h < 0.01 * min_step_s;
+            let h_try = if landing { remaining } else { h };
+            let mut y1 = [0.0; N];
+            self.stages(sys, h_try, &mut y1, true);
+            let err = self.dopri_error(sys, h_try, rtol, atol, &y1);
+            // Hairer's PI step-size control (dopri5: beta = 0.04, safety 0.9).
+            let fac11 = if err.is_finite() {
+                err.powf(0.17)
+            } else {
+                f64::INFINITY
+            };
+            if err <= 1.0 {
+                let fac = (fac11 / self.err_old.powf(0.04) / 0.9).clamp(0.2, 10.0);
+                self.k1_valid = false;
+                self.fsal = true;
+                self.k7_valid = true;
+                let next = (h.max(h_try) / fac).min(max_step_s);
+                return self.accept_adaptive(sys, err, next, h_try, landing, t_limit, y1);
+            }
+            self.stats.rejected += 1;
+            let fac = (fac11 / 0.9).clamp(1.0, 5.0);
+            h = h_try / fac;
+            if h < min_step_s {
+                return Err(SolverError::StepSizeUnderflow {
+                    t_s: self.t,
+                    h_s: h,
+                });
+            }
+        }
+    }
+
+    /// The scaled RMS error of the embedded fourth-order solution for the stages of a step
+    /// `h_try` to `y1`.
+    #[inline]
+    fn dopri_error<S: OdeSystem<N>>(
+        &self,
+        sys: &S,
+        h_try: f64,
+        rtol: f64,
+        atol: f64,
+        y1: &[f64; N],
+    ) -> f64 {
+        let d = &DORMAND_PRINCE;
+        let mut sum = 0.0;
+        for n in 0..N {
+            let mut e = 0.0;
+            for j in 0..7 {
+                e += (d.b[j] - d.b_hat[j]) * self.k[j][n];
+            }
+            let sc = atol + rtol * self.y[n].abs().max(y1[n].abs());
+            let r = h_try * e / sc;
+            sum += r * r;
+        }
+        (sum / sys.norm_states() as f64).sqrt()
+    }
+
+    /// The earliest zero of the watched root functions inside the last step, `(t, index)`
+    /// (the lower index at equal times); the step is cut there.
+    fn first_root<S: OdeSystem<N>>(&mut self, sys: &mut S) -> Option<(f64, usize)> {
+        let (t0, t1) = (self.t_prev, self.t);
+        if t1 <= t0 {
+            return None;
+        }
+        let (y0, y1) = (self.y_prev, self.y);
+        let mut best: Option<(f64, usize)> = None;
+        for i in 0..sys.root_count() {
+            let t = match sys.root_kind(i, t1) {
+                None => continue,
+                Some(RootKind::Crossing) => {
+                    let (g0, g1) = (sys.root(i, t0, &y0), sys.root(i, t1, &y1));
+                    if !crosses(g0, g1) {
+                        continue;
+                    }
+                    if g1 == 0.0 {
+                        t1
+                    } else {
+                        self.locate_root(sys, i, t0, t1)
+                    }
+                }
+                Some(RootKind::Negative) => {
+                    if sys.root(i, t1, &y1) < 0.0 {
+                        self.locate_root(sys, i, t0, t1)
+                    } else {
+                        continue;
+                    }
+                }
+            };
+            if best.is_none_or(|(tb, _)| t < tb) {
+                best = Some((t, i));
+            }
+        }
+        let (t_star, index) = best?;
+        if t_star < t1 {
+            self.truncate(sys, t_star);
+        }
+        Some((t_star, index))
+    }
+
+    /// Bisection on the continuous extension for the first sign change of root `index` in
+    /// `(t0, t1]` (at most 60 halvings; the interval's right end).
+    fn locate_root<S: OdeSystem<N>>(&mut self, sys: &mut S, index: usize, t0: f64, t1: f64) -> f64 {
+        let (mut a, mut b) = (t0, t1);
+        let ya = self.dense(sys, a);
+        let ga = sys.root(index, a, &ya);
+        for _ in 0..60 {
+            let mid = 0.5 * (a + b);
+            if mid <= a || mid >= b {
+                break;
+            }
+            let ym = self.dense(sys, mid);
+            let gm = sys.root(index, mid, &ym);
+            if (gm > 0.0) == (ga > 0.0) && gm != 0.0 {
+                a = mid;
+            } else {
+                b = mid;
+            }
+        }
+        b
     }
 
     /// Makes `k[0] = f(t, y)` valid (from the cached end-of-step derivative when there is one).

@@ -374,3 +374,179 @@ fn lu_solves_with_row_exchanges() {
         assert!((b[n] - x_true[n]).abs() < 1e-12, "{b:?}");
     }
 }
+
+/// A body falling from `h0` under gravity, `[height, velocity]`: root 0 is the height
+/// (crossing), root 1 the margin `v + v_max` of a speed limit (negative past it), root 2 the
+/// height again but never watched.
+struct Falling {
+    g: f64,
+    v_max: f64,
+}
+impl OdeSystem<2> for Falling {
+    fn rhs(&mut self, _t: f64, y: &[f64; 2], dy: &mut [f64; 2]) {
+        dy[0] = y[1];
+        dy[1] = -self.g;
+    }
+    fn root_count(&self) -> usize {
+        3
+    }
+    fn root_kind(&self, index: usize, _t_end: f64) -> Option<RootKind> {
+        match index {
+            0 => Some(RootKind::Crossing),
+            1 => Some(RootKind::Negative),
+            _ => None,
+        }
+    }
+    fn root(&mut self, index: usize, _t: f64, y: &[f64; 2]) -> f64 {
+        match index {
+            1 => y[1] + self.v_max,
+            _ => y[0],
+        }
+    }
+}
+
+/// Steps until the limit or the first root: `(t, index)` of the root.
+fn first_root<S: OdeSystem<N>, const N: usize>(
+    st: &mut Stepper<N>,
+    sys: &mut S,
+    t_end: f64,
+) -> Option<(f64, usize)> {
+    loop {
+        match st.step(sys, t_end).unwrap() {
+            StepEnd::Root { t_s, index } => return Some((t_s, index)),
+            StepEnd::ReachedLimit => return None,
+            StepEnd::Advanced => {}
+        }
+    }
+}
+
+#[test]
+fn a_falling_body_hits_the_ground_where_it_must() {
+    // h(t) = h0 - g t^2 / 2: the ground at t = sqrt(2 h0 / g), the speed limit v_max at
+    // t = v_max / g.
+    let (h0, g): (f64, f64) = (20.0, 9.81);
+    let t_ground = (2.0 * h0 / g).sqrt();
+    for cfg in [
+        adaptive(1e-8),
+        SolverConfig::FixedDormandPrince { step_s: 0.05 },
+        SolverConfig::Rosenbrock {
+            rtol: 1e-8,
+            atol: 1e-10,
+            initial_step_s: 1e-3,
+            max_step_s: 0.5,
+            min_step_s: 1e-12,
+        },
+    ] {
+        let mut sys = Falling { g, v_max: 1e9 };
+        let mut st = Stepper::new(cfg.clone(), 0.0, [h0, 0.0]).unwrap();
+        let (t, index) = first_root(&mut st, &mut sys, 10.0).expect("a root");
+        assert_eq!(index, 0, "{cfg:?}");
+        // The extensions are exact on a quadratic: the bisection's accuracy remains.
+        assert!((t - t_ground).abs() < 1e-9, "{cfg:?}: {t} vs {t_ground}");
+        // The step was cut there.
+        assert_eq!(st.t(), t);
+        assert!(st.y()[0].abs() < 1e-8, "{cfg:?}: {:?}", st.y());
+        // The margin: the speed passes v_max = 5 m/s at t = 5 / g, before the ground.
+        let mut sys = Falling { g, v_max: 5.0 };
+        let mut st = Stepper::new(cfg.clone(), 0.0, [h0, 0.0]).unwrap();
+        let (t, index) = first_root(&mut st, &mut sys, 10.0).expect("a root");
+        assert_eq!(index, 1, "{cfg:?}");
+        assert!((t - 5.0 / g).abs() < 1e-9, "{cfg:?}: {t}");
+    }
+}
+
+#[test]
+fn without_a_watched_root_the_steps_are_unchanged() {
+    // Root 2 is never watched; without roots the same system takes the same steps.
+    struct Plain(Falling);
+    impl OdeSystem<2> for Plain {
+        fn rhs(&mut self, t: f64, y: &[f64; 2], dy: &mut [f64; 2]) {
+            self.0.rhs(t, y, dy)
+        }
+    }
+    let a = run(
+        adaptive(1e-6),
+        &mut Plain(Falling { g: 1.0, v_max: 0.0 }),
+        [-1.0, -1.0],
+        3.0,
+    );
+    // The height stays negative and the speed above -v_max: no root crosses.
+    let b = run(
+        adaptive(1e-6),
+        &mut Falling {
+            g: 1.0,
+            v_max: 10.0,
+        },
+        [-1.0, -1.0],
+        3.0,
+    );
+    assert!(b.y()[1] + 10.0 > 0.0 && b.y()[0] < 0.0, "{:?}", b.y());
+    assert_eq!(a.stats(), b.stats());
+    assert_eq!(a.y(), b.y());
+}
+
+/// The oscillator with its position as a root.
+struct Swinging(Oscillator);
+impl OdeSystem<2> for Swinging {
+    fn rhs(&mut self, t: f64, y: &[f64; 2], dy: &mut [f64; 2]) {
+        self.0.rhs(t, y, dy)
+    }
+    fn root_count(&self) -> usize {
+        1
+    }
+    fn root_kind(&self, _index: usize, _t_end: f64) -> Option<RootKind> {
+        Some(RootKind::Crossing)
+    }
+    fn root(&mut self, _index: usize, _t: f64, y: &[f64; 2]) -> f64 {
+        y[0]
+    }
+}
+
+#[test]
+fn an_oscillator_crosses_zero_at_every_half_period() {
+    // x = cos(w t): zeros at t_k = (k + 1/2) pi / w, each found once.
+    let w = 3.0;
+    let t_end = 10.0;
+    let mut sys = Swinging(Oscillator { w });
+    let mut st = Stepper::new(adaptive(1e-10), 0.0, [1.0, 0.0]).unwrap();
+    let mut zeros = Vec::new();
+    while let Some((t, _)) = first_root(&mut st, &mut sys, t_end) {
+        zeros.push(t);
+    }
+    let expected: Vec<f64> = (0..)
+        .map(|k| (k as f64 + 0.5) * std::f64::consts::PI / w)
+        .take_while(|&t| t < t_end)
+        .collect();
+    assert_eq!(zeros.len(), expected.len(), "{zeros:?}");
+    for (t, e) in zeros.iter().zip(&expected) {
+        assert!((t - e).abs() < 1e-7, "{t} vs {e}");
+    }
+    assert!((st.t() - t_end).abs() < 1e-12);
+}
+
+#[test]
+fn the_earliest_root_wins_and_the_lower_index_at_a_tie() {
+    // Two roots at the same time: index 0 wins; a later one loses to an earlier one.
+    struct Two(f64, f64);
+    impl OdeSystem<1> for Two {
+        fn rhs(&mut self, _t: f64, _y: &[f64; 1], dy: &mut [f64; 1]) {
+            dy[0] = 1.0;
+        }
+        fn root_count(&self) -> usize {
+            2
+        }
+        fn root_kind(&self, _index: usize, _t_end: f64) -> Option<RootKind> {
+            Some(RootKind::Crossing)
+        }
+        fn root(&mut self, index: usize, _t: f64, y: &[f64; 1]) -> f64 {
+            y[0] - if index == 0 { self.0 } else { self.1 }
+        }
+    }
+    let fixed = SolverConfig::FixedDormandPrince { step_s: 1.0 };
+    for (a, b, want) in [(0.3, 0.3, 0), (0.6, 0.2, 1), (0.2, 0.6, 0)] {
+        let mut st = Stepper::new(fixed.clone(), 0.0, [0.0]).unwrap();
+        let (t, index) = first_root(&mut st, &mut Two(a, b), 1.0).expect("a root");
+        assert_eq!(index, want);
+        assert!((t - a.min(b)).abs() < 1e-12, "{t}");
+    }
+}
