@@ -238,7 +238,9 @@ pub fn run(a: &OptimizeArgs) -> Result<()> {
     let map_gears = schedule_gears(&problem, &config.shift);
     let map = GearPlan::evaluate(&problem, &map_gears)?;
 
-    let model = Model::new(config).map_err(|e| anyhow!("preset '{preset_name}': {e}"))?;
+    // The forward runs start warm, as the DP's cells are (atsim::design::warm_engine).
+    let model = Model::new(atsim::design::warm_engine(&config))
+        .map_err(|e| anyhow!("preset '{preset_name}': {e}"))?;
     let opts = RunOptions {
         sample_period_s: 1.0,
         duration_s: None,

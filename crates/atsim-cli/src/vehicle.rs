@@ -1,5 +1,7 @@
 //! `atsim vehicle from-spec`: a complete vehicle file from a car's public specs; `atsim vehicle
-//! resolve`: the complete file of a vehicle file that extends another (`base = ...`).
+//! resolve`: the complete file of a vehicle file that extends another (`base = ...`); `atsim
+//! vehicle epa`: a car's unadjusted city (FTP-75) and highway (HWFET) fuel economy, driven as EPA
+//! drives them (`atsim::fleet::drive_epa_tests`, the same runs as `atsim fleet`).
 
 use std::path::PathBuf;
 
@@ -8,6 +10,7 @@ use clap::{Args, Subcommand};
 
 use crate::design::write_all_or_nothing;
 use crate::emit;
+use crate::select::{CarSelection, ModelArg};
 
 #[derive(Subcommand)]
 pub enum VehicleCommand {
@@ -15,6 +18,21 @@ pub enum VehicleCommand {
     FromSpec(FromSpecArgs),
     /// Write the complete vehicle file of a file that extends a preset or another file (`base = ...`).
     Resolve(ResolveArgs),
+    /// The car's unadjusted city (FTP-75 composite) and highway (HWFET) mpg, driven as EPA drives them.
+    Epa(EpaArgs),
+}
+
+#[derive(Args)]
+pub struct EpaArgs {
+    #[command(flatten)]
+    car: CarSelection,
+    /// Model of the cycle runs: `dynamic` (the forward simulation with the driver) or
+    /// `quasi-static` (backward from the trace).
+    #[arg(long, value_enum, default_value = "dynamic")]
+    model: ModelArg,
+    /// Print the figures as JSON.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -39,7 +57,36 @@ pub fn run(cmd: &VehicleCommand) -> Result<()> {
     match cmd {
         VehicleCommand::FromSpec(a) => from_spec(a),
         VehicleCommand::Resolve(a) => resolve(a),
+        VehicleCommand::Epa(a) => epa(a),
     }
+}
+
+fn epa(a: &EpaArgs) -> Result<()> {
+    let (config, name) = a.car.load()?;
+    if config.engine.fuel.is_none() {
+        anyhow::bail!(
+            "{name}: the car has no fuel model ([engine.fuel]); `vehicle epa` needs one (e.g. --preset compact)"
+        );
+    }
+    let p =
+        atsim::fleet::drive_epa_tests(config, atsim::spec::SOAK_TIME_CONSTANT_S, a.model.model())
+            .map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+    if a.json {
+        let j = serde_json::json!({
+            "vehicle": name,
+            "model": match a.model { ModelArg::Dynamic => "dynamic", ModelArg::QuasiStatic => "quasi-static" },
+            "city_mpg": p.city_mpg,
+            "highway_mpg": p.highway_mpg,
+            "bag1_mpg": p.bag_mpg[0],
+            "bag2_mpg": p.bag_mpg[1],
+            "bag3_mpg": p.bag_mpg[2],
+        });
+        return emit(&format!("{}\n", serde_json::to_string_pretty(&j)?));
+    }
+    emit(&format!(
+        "{name}: city {:.1} mpg (FTP-75 composite; bags 1 / 2 / 3 {:.1} / {:.1} / {:.1} mpg), highway {:.1} mpg (HWFET); unadjusted, as EPA drives them\n",
+        p.city_mpg, p.bag_mpg[0], p.bag_mpg[1], p.bag_mpg[2], p.highway_mpg
+    ))
 }
 
 fn resolve(a: &ResolveArgs) -> Result<()> {

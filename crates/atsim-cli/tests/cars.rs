@@ -262,3 +262,50 @@ fn vehicle_resolve_writes_the_complete_file_that_runs_identically() {
     assert!(e.contains("nope.toml") && e.lines().count() == 1, "{e}");
     assert!(!d.join("x.toml").exists());
 }
+
+#[test]
+fn vehicle_epa_gives_compact_within_10_percent_of_the_saturn_sl2() {
+    let d = tmp("vehicle_epa");
+    let j: serde_json::Value = serde_json::from_str(&ok(
+        &["vehicle", "epa", "--preset", "compact", "--json"],
+        &d,
+    ))
+    .unwrap();
+    assert_eq!(j["vehicle"], "compact");
+    assert_eq!(j["model"], "dynamic");
+    // Saturn SL2 4-speed automatic: label 24 / 34 mpg (pre-2008), unadjusted 24 / 0.9 and
+    // 34 / 0.78. Measured 28.68 (+7.6 %) and 44.78 mpg (+2.7 %).
+    let city = j["city_mpg"].as_f64().unwrap();
+    let highway = j["highway_mpg"].as_f64().unwrap();
+    assert!((city / (24.0 / 0.9) - 1.0).abs() < 0.10, "{j}");
+    assert!((highway / (34.0 / 0.78) - 1.0).abs() < 0.10, "{j}");
+    // The composite lies between the cold bag 1 and the hot bag 3.
+    let (b1, b3) = (
+        j["bag1_mpg"].as_f64().unwrap(),
+        j["bag3_mpg"].as_f64().unwrap(),
+    );
+    assert!(b1 < city && city < b3, "{j}");
+    // A vehicle file runs the same way; the text form names the car and both figures.
+    std::fs::write(
+        d.join("heavy.toml"),
+        "base = \"compact\"\nname = \"heavy\"\n[vehicle]\nmass_kg = 1600.0\n",
+    )
+    .unwrap();
+    let out = ok(&["vehicle", "epa", "--vehicle", "heavy.toml"], &d);
+    assert!(
+        out.starts_with("heavy: city ") && out.contains(" mpg (HWFET)"),
+        "{out}"
+    );
+    let heavy_city: f64 = out["heavy: city ".len()..]
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(heavy_city < city, "{out}");
+    // A car without a fuel model is refused by name.
+    let e = fails(&["vehicle", "epa", "--preset", "seed"], &d);
+    assert!(e.contains("seed") && e.contains("[engine.fuel]"), "{e}");
+    let e = fails(&["vehicle", "epa", "--vehicle", "missing.toml"], &d);
+    assert!(e.contains("missing.toml"), "{e}");
+}

@@ -30,9 +30,10 @@ fn check_simulates_the_cycle_it_names() {
         &d,
     );
     let r = robustness(&out);
-    // UDDS peaks near 3240 rpm (the passing manoeuvre, which was checked before, at 5321 rpm).
-    // A case and an alias of the name give the same run.
-    assert!((700.0..800.0).contains(&r), "{out}");
+    // UDDS peaks near 3467 rpm from the cold start with the losses (3221 rpm before compact had
+    // them; the passing manoeuvre, which was checked before, at 5321 rpm). A case and an alias
+    // of the name give the same run.
+    assert!((480.0..580.0).contains(&r), "{out}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["maneuver"], "udds");
     assert_eq!(v["duration_s"], 1369.0);

@@ -4,8 +4,8 @@
 //!
 //! For every schedule and cycle:
 //!
-//! - **Simulated** ([`Simulated`]): a forward simulation ([`crate::simulation::simulate_cycle`]) of the car with that
-//!   shift map, or, for the DP, with the DP's gear trace prescribed
+//! - **Simulated** ([`Simulated`]): a forward simulation ([`crate::simulation::simulate_cycle`]) of the car, its engine
+//!   started warm as the DP's cells are ([`super::warm_engine`]), with that shift map, or, for the DP, with the DP's gear trace prescribed
 //!   ([`simulate_cycle_with_gears`]): fuel, L/100 km, shifts per km and the time with the
 //!   lock-up clutch locked, counted from the samples' [`Sample::lockup_locked`] (every sample
 //!   counts until the next one, sampled every [`CompareOptions::sample_period_s`]).
@@ -301,7 +301,8 @@ pub fn compare_schedules(
     let models = maps
         .iter()
         .map(|shift| {
-            let mut c = config.clone();
+            // Warm, as the designs and the DP (module docs of `design`).
+            let mut c = super::warm_engine(config);
             c.shift = shift.clone();
             Model::new(c)
         })

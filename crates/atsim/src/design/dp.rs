@@ -63,8 +63,9 @@
 //! It is a bound for *this* representation: no shift transients (torque phase, inertia phase,
 //! engine-speed jumps), no lock-up ramps or the delay after a shift, no converter dynamics, a
 //! perfect driver, and the engine's inertia taken as if locked. A forward simulation of the
-//! optimal gear trace ([`crate::simulation::simulate_cycle_with_gears`]) shows how much of it
-//! is reachable.
+//! optimal gear trace ([`crate::simulation::simulate_cycle_with_gears`]), with the engine
+//! started warm as the cells are ([`super::warm_engine`]), shows how much of it is reachable. A
+//! cold start is not in it (it would cost the same in every gear sequence to first order).
 
 use serde::{Deserialize, Serialize};
 

@@ -134,8 +134,17 @@ fn constant_throttle(duration_s: f64, throttle_pct: f64, grade_pct: f64) -> Scen
     }
 }
 
-/// The performance figures of `model` with its own shift map (module docs).
+/// The performance figures of `model` with its own shift map (module docs), with the engine
+/// warm ([`super::warm_engine`]: a car with a cold start is run from its warm temperature).
 pub fn performance(model: &Model) -> Result<PerformanceReport, SimError> {
+    let warm;
+    let model = match &model.config().engine.thermal {
+        Some(t) if t.initial_temp_c < t.warm_temp_c => {
+            warm = Model::new(super::warm_engine(model.config()))?;
+            &warm
+        }
+        _ => model,
+    };
     let mut notes = Vec::new();
     let opts = RunOptions {
         sample_period_s: SAMPLE_S,
@@ -524,8 +533,10 @@ mod tests {
 
     #[test]
     fn unreached_figures_are_none_with_a_reason() {
-        // A car too weak for 100 km/h: the engine map scaled down to a tenth.
+        // A car too weak for 100 km/h: the engine map scaled down to a tenth (and no losses,
+        // which would leave it almost nothing).
         let mut c = preset::compact();
+        c.losses = None;
         c.engine.torque_map_nm = c.engine.torque_map_nm.map_values(|t| 0.1 * t);
         let r = performance(&Model::new(c).unwrap()).unwrap();
         assert_eq!(r.zero_to_100_kmh_s, None, "{r:?}");

@@ -43,7 +43,7 @@ pub const PRESETS: &[PresetInfo] = &[
     },
     PresetInfo {
         name: "compact",
-        description: "1990s compact sedan from public data: Saturn 1.9 L map, 4L60E converter (drive + coast) and ratios, fuel model",
+        description: "1990s compact sedan from public data: Saturn 1.9 L map, 4L60E converter (drive + coast) and ratios, fuel model, losses, cold start",
     },
 ];
 

@@ -57,10 +57,11 @@ fn compact_fuel_is_within_two_percent_of_the_dynamic_model() {
             (q.distance_m - d.distance_m).abs() < 0.005 * d.distance_m,
             "{cy}"
         );
-        // Where the car cannot follow at full throttle (US06: 3 s) the residual is the engine
-        // work it lacks; elsewhere the audit closes to the solver's tolerance.
+        // Where the car cannot follow at full throttle (US06: 6 s with the losses and the cold
+        // start, 3 s without) the residual is the engine work it lacks; elsewhere the audit
+        // closes to the solver's tolerance.
         let missed = q.trace.as_ref().unwrap().time_outside_band_s;
-        assert!(missed <= 5.0, "{cy}: {missed} s missed");
+        assert!(missed <= 8.0, "{cy}: {missed} s missed");
         assert!(
             q.energy.residual_rel < 1e-5 || missed > 0.0,
             "{cy}: {:?}",
@@ -101,7 +102,9 @@ fn seed_engine_work_is_within_two_percent_of_the_dynamic_model() {
 /// the dynamic one as closely, and both burn more than the warm car without losses.
 #[test]
 fn losses_and_cold_start_enter_as_in_the_dynamic_model() {
-    let base = preset::compact();
+    let mut base = preset::compact();
+    base.losses = None;
+    base.engine.thermal = None;
     let mut c = base.clone();
     c.losses = Some(LossParams {
         accessory_power_w: 400.0,

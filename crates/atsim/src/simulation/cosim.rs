@@ -567,7 +567,8 @@ mod tests {
         (v, s): &(Vec<f64>, Vec<(f64, usize, usize)>),
         (v_ref, s_ref): &(Vec<f64>, Vec<(f64, usize, usize)>),
     ) {
-        assert!(s_ref.len() >= 3, "{what}: {s_ref:?}");
+        // At least two shifts (compact, with its losses, reaches 3rd in the 20 s).
+        assert!(s_ref.len() >= 2, "{what}: {s_ref:?}");
         assert_eq!(s.len(), s_ref.len(), "{what}: {s:?} vs {s_ref:?}");
         for (a, b) in s.iter().zip(s_ref) {
             assert_eq!((a.1, a.2), (b.1, b.2), "{what}");

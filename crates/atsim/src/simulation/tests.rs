@@ -696,8 +696,11 @@ mod shift_clutches {
 
     #[test]
     fn a_shift_at_standstill_is_only_the_hand_over() {
+        // The shift mechanics alone: no parasitic losses, a warm engine.
         let mut c = preset::by_name("compact").unwrap();
         c.lockup = None;
+        c.losses = None;
+        c.engine.thermal = None;
         let sc = Scenario {
             duration_s: 3.0,
             throttle_pct: Signal::constant(0.0),
@@ -952,8 +955,9 @@ fn step_counts_are_pinned() {
     let cycle = crate::scenario::cycle::Cycle::builtin("udds").unwrap();
     let model = Model::new(preset::compact()).unwrap();
     let r = simulate_cycle(&model, &cycle, &RunOptions::default(), &mut NullRecorder).unwrap();
-    assert_eq!(r.solver.steps, 61510);
+    // 61510 -> 61688 when compact got its losses and cold start.
+    assert_eq!(r.solver.steps, 61688);
     let model = model.with_fast_modes(FastModes::Reduced);
     let r = simulate_cycle(&model, &cycle, &RunOptions::default(), &mut NullRecorder).unwrap();
-    assert_eq!(r.solver.steps, 34006);
+    assert_eq!(r.solver.steps, 34102); // 34006 before compact's losses and cold start
 }

@@ -245,7 +245,8 @@ fn forward_simulation_of_the_dp_trace_is_close_to_the_bound() {
             .map(|(&t, &g)| [t, g as f64])
             .collect(),
     );
-    let model = Model::new(c).unwrap();
+    // Warm, as the cells are.
+    let model = Model::new(crate::design::warm_engine(&c)).unwrap();
     let opts = RunOptions {
         sample_period_s: 1.0,
         duration_s: None,
@@ -279,6 +280,12 @@ fn cells_follow_the_stated_equations() {
     }
     let l = c.lockup.as_ref().unwrap();
     let r = c.vehicle.wheel_radius_m;
+    let engine_losses_nm = |n_rpm: f64| {
+        let (t_acc, t_pump) = c.losses.as_ref().map_or((0.0, 0.0), |l| {
+            l.engine_side_nm(n_rpm / crate::units::RPM_PER_RAD_S)
+        });
+        t_acc + t_pump
+    };
     for k in 0..p.steps() {
         let v = p.speed_mps()[k];
         for g in 1..=4 {
@@ -287,8 +294,9 @@ fn cells_follow_the_stated_equations() {
             if cell.locked {
                 assert!(g >= l.min_gear && v > l.engage_speed_mps[g - 1]);
                 assert!((cell.engine_speed_rpm - rad_s_to_rpm(w_t)).abs() < 1e-9);
-            } else if v > 0.0 && cell.engine_torque_nm > 0.0 {
-                // Converter in drive: the pump turns faster than the turbine.
+            } else if v > 0.0 && cell.engine_torque_nm > engine_losses_nm(cell.engine_speed_rpm) {
+                // Converter in drive (the engine drives the pump after the accessories and the
+                // oil pump): the pump turns faster than the turbine.
                 assert!(
                     cell.engine_speed_rpm >= rad_s_to_rpm(w_t) - 1e-6,
                     "{k} {g} {cell:?}"
