@@ -248,6 +248,19 @@ impl Engine {
         temp_c: Option<f64>,
         hint: &mut Hint2d,
     ) -> (f64, f64, f64) {
+        self.operate_hinted(throttle_pct, w, temp_c, hint, &mut Hint2d::default())
+    }
+
+    /// [`operate_at`](Self::operate_at) with a segment hint `fuel_hint` for the fuel map too.
+    #[inline]
+    pub fn operate_hinted(
+        &self,
+        throttle_pct: f64,
+        w: f64,
+        temp_c: Option<f64>,
+        hint: &mut Hint2d,
+        fuel_hint: &mut Hint2d,
+    ) -> (f64, f64, f64) {
         let (thr, torque, cold_nm, enrich, fuel_factor) = self.parts(throttle_pct, w, temp_c, hint);
         let n = w * RPM_PER_RAD_S;
         let fuel = match &self.params.fuel {
@@ -256,8 +269,7 @@ impl Engine {
                 if f.overrun_cutoff && thr <= 0.0 && n > f.cutoff_min_speed_rpm {
                     0.0
                 } else {
-                    let mut h = Hint2d::default();
-                    let mapped = f.rate_map_gps.eval_hint(n, torque.max(0.0), &mut h);
+                    let mapped = f.rate_map_gps.eval_hint(n, torque.max(0.0), fuel_hint);
                     enrich * fuel_factor * mapped.max(f.idle_rate_gps)
                 }
             }

@@ -19,7 +19,7 @@
 //!     = (x + s S) / (1 + s (1 - eta))   (otherwise)      gear-mesh efficiency eta (LossParams),
 //!                                                       s = clamp(w_t / w_0, -1, 1)
 //! lock-up applied:  w_e = w_t,            T_b = T_t
-//! converter open:   T_t(w_e, w_t) = T_t   solved for w_e (ConverterSteady; Illinois on a bracket)
+//! converter open:   T_t(w_e, w_t) = T_t   solved for w_e (ConverterSteady; bracketed secant)
 //! T_e = T_b + T_acc(w_e) + T_pump(w_e) + J_e dw_e,  dw_e = dw_t   engine torque (losses: LossParams;
 //!                                                                 engine inertia taken as if locked)
 //! ```
@@ -88,7 +88,7 @@ use crate::simulation::{
     TraceMetrics,
 };
 use crate::solver::SolverStats;
-use crate::table::Hint2d;
+use crate::table::{Hint2d, Table1d};
 use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
 use crate::vehicle::Vehicle;
 
@@ -113,20 +113,24 @@ impl CycleModel {
     }
 }
 
-/// Iterations of the converter's steady state (Illinois; converges in about 6-10).
+/// Iterations of the converter's steady state (bracketed secant; from a grid cell 2, on a wide
+/// bracket about 6-10).
 const ROOT_ITERATIONS: usize = 40;
 /// Relative tolerance of the converter's steady state on the pump speed.
-const ROOT_TOLERANCE: f64 = 1e-6;
+const ROOT_TOLERANCE: f64 = 1e-9;
 
 /// The torque converter at steady state: the pump speed for a turbine-torque demand, or for
 /// an engine that drives the pump. One solver, one bracket rule.
 ///
 /// The converter's torques are homogeneous of degree 2 in the speeds at a given speed ratio
 /// (`T = (n / K(SR))^2` times ratios), so `T_t(w_t / SR, w_t) = w_t^2 psi(SR)` with
-/// `psi(SR) = T_t(1 / SR, 1)`. `psi` is tabulated once on a grid of speed ratios; where it
-/// falls strictly (the drive and coast range of every converter of the presets), the grid cell
-/// that holds `T_t / w_t^2` is an exact bracket of the solution with both ends' residuals
-/// known, and the bracketed solve ([`crate::solver::illinois`]) starts from there.
+/// `psi(SR) = T_t(1 / SR, 1)`. `psi` is tabulated once on a grid of speed ratios that holds
+/// every breakpoint of the converter's tables (and their reciprocals, SR = 1 and the taper's
+/// start), so that `psi` is smooth inside each cell; where it falls strictly (the drive and
+/// coast range of every converter of the presets), the grid cell that holds `T_t / w_t^2` is an
+/// exact bracket of the solution with both ends' residuals known, and the bracketed solve
+/// ([`crate::solver::bracketed_secant`]) starts from there: the first secant is within about 1e-7 of
+/// the solution, the second within the tolerance (1e-9 of the pump speed).
 #[derive(Debug, Clone)]
 pub struct ConverterSteady {
     converter: TorqueConverter,
@@ -138,8 +142,8 @@ pub struct ConverterSteady {
     grid: Option<(Vec<f64>, Vec<f64>)>,
 }
 
-/// Points of the `psi` grid.
-const PSI_POINTS: usize = 384;
+/// Points of the `psi` grid (uniform in SR; the tables' breakpoints come on top).
+const PSI_POINTS: usize = 1024;
 /// Smallest speed ratio of the `psi` grid.
 const PSI_MIN_SR: f64 = 0.02;
 /// A steady converter point.
@@ -165,11 +169,33 @@ impl ConverterSteady {
             _ => 2.0,
         };
         let mut h = ConverterHints::default();
-        let sr: Vec<f64> = (0..PSI_POINTS)
+        // Where psi has kinks: the tables' breakpoints (at SR for the drive tables, at 1 / SR
+        // for the mirrored coupling), the taper's start and SR = 1.
+        let p = &converter.params;
+        let mut kinks: Vec<f64> = p.capacity_factor_rpm_per_sqrt_nm.x().to_vec();
+        kinks.extend_from_slice(p.torque_ratio.x());
+        let recip: Vec<f64> = kinks
+            .iter()
+            .filter(|&&x| x > 0.0)
+            .map(|&x| 1.0 / x)
+            .collect();
+        kinks.extend(recip);
+        kinks.push(1.0);
+        if let OverrunRule::CoastTable { speed_ratio, .. } = &p.overrun {
+            kinks.extend_from_slice(speed_ratio);
+        }
+        let mut sr: Vec<f64> = (0..PSI_POINTS)
             .map(|i| {
                 PSI_MIN_SR + (sr_coast_max - PSI_MIN_SR) * (i as f64 / (PSI_POINTS - 1) as f64)
             })
+            .chain(
+                kinks
+                    .into_iter()
+                    .filter(|&x| x > PSI_MIN_SR && x < sr_coast_max),
+            )
             .collect();
+        sr.sort_by(f64::total_cmp);
+        sr.dedup_by(|b, a| *b - *a < 1e-9 * *a);
         let mut psi: Vec<f64> = sr
             .iter()
             .map(|&x| converter.torques(1.0 / x, 1.0, &mut h).turbine_nm)
@@ -180,7 +206,6 @@ impl ConverterSteady {
             .windows(2)
             .take_while(|w| w[1] < w[0] && w[1].is_finite())
             .count();
-        let mut sr = sr;
         sr.truncate(falling);
         psi.truncate(falling);
         ConverterSteady {
@@ -220,60 +245,126 @@ impl ConverterSteady {
         h: &mut ConverterHints,
         residual: impl FnMut(&ConverterPoint) -> f64,
     ) -> ConverterPoint {
-        self.solve_from(w_t, w_min, w_max, None, h, residual)
+        self.solve_from(w_t, w_min, w_max, None, None, h, residual)
+            .0
+    }
+
+    /// The bracketed secant on the pump speed between `a` and `b` (speed and residual each, of
+    /// opposite signs); the point at the solution is the last one evaluated. Also the residual's slope
+    /// there (the secant through the last two points evaluated), per rad/s.
+    #[inline]
+    fn secant(
+        &self,
+        w_t: f64,
+        a: (f64, f64),
+        b: (f64, f64),
+        h: &mut ConverterHints,
+        mut residual: impl FnMut(&ConverterPoint) -> f64,
+    ) -> (ConverterPoint, f64) {
+        let mut last = ConverterPoint {
+            pump_speed_rad_s: f64::NAN,
+            pump_nm: 0.0,
+            turbine_nm: 0.0,
+            speed_ratio: 0.0,
+        };
+        let (mut prev, mut before) = (a, b);
+        let tol = ROOT_TOLERANCE * a.0.max(b.0);
+        let w = crate::solver::bracketed_secant(
+            |w| {
+                last = self.at(w, w_t, h);
+                before = prev;
+                let f = residual(&last);
+                prev = (w, f);
+                f
+            },
+            a,
+            b,
+            tol,
+            ROOT_ITERATIONS,
+        );
+        let slope = (prev.1 - before.1) / (prev.0 - before.0);
+        if last.pump_speed_rad_s == w {
+            (last, slope)
+        } else {
+            (self.at(w, w_t, h), slope)
+        }
     }
 
     /// [`solve`](Self::solve) with a point `known` inside the bracket whose residual is
-    /// `<= 0` (the solution lies above it), and a guess `w_t` tried as the upper end first.
+    /// `<= 0` (the solution lies above it) and the last solution of a similar balance,
+    /// `previous = (SR, w dr/dw)`, tried first: the pump speed at that SR, then a Newton step
+    /// from there with that slope, lengthened by half so that it crosses the root. Without a
+    /// bracket from them, `w_t` (SR = 1) is tried as the upper end, then the bracket's end.
+    /// Returns the point and its `(SR, w dr/dw)`.
+    #[allow(clippy::too_many_arguments)]
     fn solve_from(
         &self,
         w_t: f64,
         w_min: f64,
         w_max: f64,
         known: Option<(f64, f64)>,
+        previous: Option<(f64, f64)>,
         h: &mut ConverterHints,
         mut residual: impl FnMut(&ConverterPoint) -> f64,
-    ) -> ConverterPoint {
+    ) -> (ConverterPoint, (f64, f64)) {
         let (lo, hi) = self.bracket(w_t, w_min, w_max);
-        let (lo, f_lo) = match known {
+        let with_slope =
+            |(p, k): (ConverterPoint, f64)| (p, (p.speed_ratio, k * p.pump_speed_rad_s));
+        let mut lower = match known {
             Some((w, f)) if w >= lo && w <= hi && f <= 0.0 => (w, f),
             _ => {
                 let p_lo = self.at(lo, w_t, h);
                 let f_lo = residual(&p_lo);
                 if f_lo >= 0.0 || hi <= lo {
-                    return p_lo;
+                    return (p_lo, (p_lo.speed_ratio, 0.0));
                 }
                 (lo, f_lo)
             }
         };
-        if known.is_some() && w_t > lo && w_t < hi {
-            // SR = 1: a closed-throttle engine rarely drives the pump faster.
-            let p = self.at(w_t, w_t, h);
-            let f = residual(&p);
-            if f >= 0.0 {
-                let w = crate::solver::illinois(
-                    |w| residual(&self.at(w, w_t, h)),
-                    (lo, f_lo),
-                    (w_t, f),
-                    ROOT_TOLERANCE * hi,
-                    ROOT_ITERATIONS,
-                );
-                return self.at(w, w_t, h);
+        let mut upper: Option<(f64, f64)> = None;
+        if let Some((sr, k)) = previous.filter(|p| p.0 > 0.0) {
+            let g = w_t / sr;
+            if g > lower.0 && g < hi {
+                let f = residual(&self.at(g, w_t, h));
+                if f >= 0.0 {
+                    upper = Some((g, f));
+                } else {
+                    lower = (g, f);
+                }
+                if k > 0.0 {
+                    let x = g - 1.5 * f * g / k;
+                    if x > lower.0 && x < upper.map_or(hi, |u| u.0) {
+                        let fx = residual(&self.at(x, w_t, h));
+                        if fx >= 0.0 {
+                            upper = Some((x, fx));
+                        } else {
+                            lower = (x, fx);
+                        }
+                    }
+                }
             }
         }
-        let p_hi = self.at(hi, w_t, h);
-        let f_hi = residual(&p_hi);
-        if f_hi <= 0.0 {
-            return p_hi;
+        if upper.is_none() && known.is_some() && w_t > lower.0 && w_t < hi {
+            // SR = 1: a closed-throttle engine rarely drives the pump faster.
+            let f = residual(&self.at(w_t, w_t, h));
+            if f >= 0.0 {
+                upper = Some((w_t, f));
+            } else {
+                lower = (w_t, f);
+            }
         }
-        let w = crate::solver::illinois(
-            |w| residual(&self.at(w, w_t, h)),
-            (lo, f_lo),
-            (hi, f_hi),
-            ROOT_TOLERANCE * hi,
-            ROOT_ITERATIONS,
-        );
-        self.at(w, w_t, h)
+        let upper = match upper {
+            Some(u) => u,
+            None => {
+                let p_hi = self.at(hi, w_t, h);
+                let f_hi = residual(&p_hi);
+                if f_hi <= 0.0 {
+                    return (p_hi, (p_hi.speed_ratio, 0.0));
+                }
+                (hi, f_hi)
+            }
+        };
+        with_slope(self.secant(w_t, lower, upper, h, residual))
     }
 
     /// The pump speed at which the turbine torque is `turbine_nm` at `w_t` (the turbine torque
@@ -300,14 +391,10 @@ impl ConverterSteady {
                     if f_lo >= 0.0 {
                         return self.at(w_lo, w_t, h);
                     }
-                    let w = crate::solver::illinois(
-                        |w| self.converter.torques(w, w_t, h).turbine_nm - turbine_nm,
-                        (w_lo, f_lo),
-                        (w_hi, f_hi),
-                        ROOT_TOLERANCE * w_hi,
-                        ROOT_ITERATIONS,
-                    );
-                    return self.at(w, w_t, h);
+                    let (p, _) = self.secant(w_t, (w_lo, f_lo), (w_hi, f_hi), h, |p| {
+                        p.turbine_nm - turbine_nm
+                    });
+                    return p;
                 }
             }
         }
@@ -324,10 +411,26 @@ pub struct QuasiState {
     pub lockup: Lockup,
     /// Fuel burnt so far, g.
     pub fuel_g: f64,
-    hints: ConverterHints,
-    map_hint: Hint2d,
+    hints: PointHints,
     up_hint: usize,
     down_hint: usize,
+}
+
+/// What one operating point leaves for the next: the tables' segment hints and the last
+/// closed-throttle balance (the next one's first guess and slope).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct PointHints {
+    converter: ConverterHints,
+    /// Torque map at the driver's throttle.
+    map: Hint2d,
+    /// Torque map at closed throttle.
+    closed: Hint2d,
+    /// Its closed-throttle row.
+    closed_row: usize,
+    fuel: Hint2d,
+    /// `(SR, w dr/dw)` of the last closed-throttle balance with the converter open (SR 0:
+    /// none yet).
+    closed_balance: (f64, f64),
 }
 
 /// One step's operating point.
@@ -387,20 +490,45 @@ pub struct QuasiCar {
     limit_speed_rpm: f64,
     /// Idle speed of the warm engine at standstill, rad/s.
     warm_idle_rad_s: f64,
+    /// The warm engine's idle point at standstill.
+    warm_idle: QuasiPoint,
+    /// The torque map's closed-throttle row, when the map has one (throttle 0 %).
+    closed_row: Option<Table1d>,
+    /// Engine speeds where neither the idle controller nor the rev limiter acts, rad/s.
+    plain_closed_rad_s: (f64, f64),
+}
+
+/// The torque map's row at throttle 0 as a table of its own (the same breakpoints, values and
+/// extrapolation, so a lookup in it is the same arithmetic as the map's at throttle 0).
+fn closed_row(engine: &Engine) -> Option<Table1d> {
+    let m = &engine.params.torque_map_nm;
+    (m.rows()[0] == 0.0)
+        .then(|| {
+            let z = (0..m.cols().len()).map(|j| m.at(0, j)).collect();
+            Table1d::new(m.cols().to_vec(), z, m.extrapolation()).ok()
+        })
+        .flatten()
+}
+
+/// The engine speeds between which the closed-throttle torque is the map's alone: above the
+/// idle controller's target (it adds no throttle there), below the rev limiter's band.
+fn plain_closed(engine: &Engine) -> (f64, f64) {
+    let p = &engine.params;
+    let lo = p
+        .idle
+        .as_ref()
+        .map_or(0.0, |i| rpm_to_rad_s(i.target_speed_rpm));
+    let hi = p.rev_limiter.as_ref().map_or(f64::INFINITY, |r| {
+        rpm_to_rad_s(r.cut_speed_rpm - r.band_rpm)
+    });
+    (lo, hi)
 }
 
 /// The throttle at which the engine delivers `torque_nm` at `w` and temperature `temp_c`
 /// ([`Engine::operate_at`] undone: the rev limiter's blend, then the cold friction), and the
 /// closed-throttle torque there.
-fn throttle_for(
-    engine: &Engine,
-    w: f64,
-    torque_nm: f64,
-    temp_c: Option<f64>,
-    h: &mut Hint2d,
-) -> f64 {
+fn throttle_for(engine: &Engine, w: f64, torque_nm: f64, temp_c: Option<f64>, closed: f64) -> f64 {
     let p = &engine.params;
-    let closed = engine.torque(0.0, w, h);
     let cold = match (&p.thermal, temp_c) {
         (Some(t), Some(temp)) => t.friction_factor * t.coldness(temp) * closed.abs(),
         _ => 0.0,
@@ -438,12 +566,21 @@ impl QuasiCar {
             lockup: config.lockup.clone(),
             limit_speed_rpm: overspeed_limit_rpm(&config.engine),
             warm_idle_rad_s: 0.0,
+            warm_idle: QuasiPoint::default(),
+            closed_row: closed_row(&engine),
+            plain_closed_rad_s: plain_closed(&engine),
             engine,
             converter,
             vehicle,
             config: config.clone(),
         };
         car.warm_idle_rad_s = car.idle_speed(None, &mut ConverterHints::default());
+        car.warm_idle = car.idle_at(
+            car.warm_idle_rad_s,
+            None,
+            &mut ConverterHints::default(),
+            &mut Hint2d::default(),
+        );
         Ok(car)
     }
 
@@ -499,6 +636,35 @@ impl QuasiCar {
         })
     }
 
+    /// Whether the engine is warm at `temp_c` (no cold friction or enrichment).
+    #[inline]
+    fn is_warm(&self, temp_c: Option<f64>) -> bool {
+        match (&self.config.engine.thermal, temp_c) {
+            (Some(t), Some(temp)) => t.coldness(temp) <= 0.0,
+            _ => true,
+        }
+    }
+
+    /// The closed-throttle brake torque at `w` ([`Engine::torque_at`] at throttle 0 and
+    /// `temp_c`): warm and where neither the idle controller nor the rev limiter acts, the
+    /// map's closed-throttle row alone (the same arithmetic, one lookup in one dimension).
+    #[inline]
+    fn closed_torque(
+        &self,
+        w: f64,
+        temp_c: Option<f64>,
+        warm: bool,
+        row_hint: &mut usize,
+        hint: &mut Hint2d,
+    ) -> f64 {
+        match &self.closed_row {
+            Some(t) if warm && w >= self.plain_closed_rad_s.0 && w <= self.plain_closed_rad_s.1 => {
+                t.eval_hint(rad_s_to_rpm(w), row_hint)
+            }
+            _ => self.engine.torque_at(0.0, w, temp_c, hint),
+        }
+    }
+
     /// `(T_acc, T_pump)` at `w_e`.
     #[inline]
     fn engine_losses(&self, w_e: f64) -> (f64, f64) {
@@ -532,8 +698,7 @@ impl QuasiCar {
             gear: self.config.shift.initial_gear,
             lockup: Lockup::default(),
             fuel_g: 0.0,
-            hints: ConverterHints::default(),
-            map_hint: Hint2d::default(),
+            hints: PointHints::default(),
             up_hint: 0,
             down_hint: 0,
         }
@@ -553,6 +718,29 @@ impl QuasiCar {
         h: &mut ConverterHints,
         mh: &mut Hint2d,
     ) -> QuasiPoint {
+        let mut ph = PointHints {
+            converter: *h,
+            map: *mh,
+            ..PointHints::default()
+        };
+        let p = self.point_hinted(gear, v, a, grade_pct, locked, temp_c, &mut ph);
+        (*h, *mh) = (ph.converter, ph.map);
+        p
+    }
+
+    /// [`point`](Self::point) with all the hints a run carries from step to step.
+    #[allow(clippy::too_many_arguments)]
+    fn point_hinted(
+        &self,
+        gear: usize,
+        v: f64,
+        a: f64,
+        grade_pct: f64,
+        locked: bool,
+        temp_c: Option<f64>,
+        hs: &mut PointHints,
+    ) -> QuasiPoint {
+        let h = &mut hs.converter;
         let e = &self.engine;
         let temp = temp_c;
         let r = self.vehicle.params.wheel_radius_m;
@@ -613,23 +801,32 @@ impl QuasiCar {
             (c.pump_speed_rad_s, c)
         };
         let (mut t_e, mut acc, mut pl) = demand(w_e, conv.pump_nm);
-        let closed = e.torque_at(0.0, w_e, temp, mh);
+        let warm = self.is_warm(temp);
+        let closed = self.closed_torque(w_e, temp, warm, &mut hs.closed_row, &mut hs.closed);
         if t_e <= closed {
             // Closed throttle; the brakes take the rest. With the converter open the engine
-            // runs where it balances the pump.
+            // runs where it balances the pump, first tried at the last such balance's SR.
             if !pt.locked {
                 let known = Some((w_e, t_e - closed));
-                let c = self
-                    .converter
-                    .solve_from(w_t, e.w_min, e.w_max, known, h, |p| {
+                let (ch, cr) = (&mut hs.closed, &mut hs.closed_row);
+                let (c, last) = self.converter.solve_from(
+                    w_t,
+                    e.w_min,
+                    e.w_max,
+                    known,
+                    Some(hs.closed_balance),
+                    h,
+                    |p| {
                         let (t, _, _) = demand(p.pump_speed_rad_s, p.pump_nm);
-                        t - e.torque_at(0.0, p.pump_speed_rad_s, temp, &mut Hint2d::default())
-                    });
+                        t - self.closed_torque(p.pump_speed_rad_s, temp, warm, cr, ch)
+                    },
+                );
                 w_e = c.pump_speed_rad_s;
+                hs.closed_balance = last;
                 conv = c;
                 (t_e, acc, pl) = demand(w_e, conv.pump_nm);
             }
-            let (_, te, fuel) = e.operate_at(0.0, w_e, temp, mh);
+            let (_, te, fuel) = e.operate_hinted(0.0, w_e, temp, &mut hs.closed, &mut hs.fuel);
             if pt.locked {
                 // Whatever the engine gives beyond the demand goes into the brakes.
                 pt.brake_nm = ((te - t_e) * i_s).max(0.0);
@@ -644,8 +841,13 @@ impl QuasiCar {
                 conv.turbine_nm = conv.pump_nm;
             }
         } else {
-            let u = throttle_for(e, w_e, t_e, temp, mh);
-            let (_, te, fuel) = e.operate_at(u.min(100.0), w_e, temp, mh);
+            let map_closed = match &self.closed_row {
+                Some(t) => t.eval_hint(rad_s_to_rpm(w_e), &mut hs.closed_row),
+                None => e.torque(0.0, w_e, &mut hs.closed),
+            };
+            let u = throttle_for(e, w_e, t_e, temp, map_closed);
+            let (_, te, fuel) =
+                e.operate_hinted(u.min(100.0), w_e, temp, &mut hs.map, &mut hs.fuel);
             pt.missed = te < t_e - 1e-6 * t_e.abs().max(1.0);
             pt.throttle_pct = u.min(100.0);
             pt.engine_torque_nm = if pt.missed { te } else { t_e };
@@ -683,11 +885,21 @@ impl QuasiCar {
                 .as_ref()
                 .is_some_and(|th| th.coldness(t) > 0.0)
         });
-        let w = if cold {
-            self.idle_speed(temp, h)
-        } else {
-            self.warm_idle_rad_s
-        };
+        if !cold {
+            return self.warm_idle;
+        }
+        let w = self.idle_speed(temp, h);
+        self.idle_at(w, temp, h, mh)
+    }
+
+    /// The idle point at standstill at engine speed `w` and temperature `temp`.
+    fn idle_at(
+        &self,
+        w: f64,
+        temp: Option<f64>,
+        h: &mut ConverterHints,
+        mh: &mut Hint2d,
+    ) -> QuasiPoint {
         let (_, te, fuel) = self.engine.operate_at(0.0, w, temp, mh);
         let (acc, pl) = self.engine_losses(w);
         let c = self.converter.at(w, 0.0, h);
@@ -746,18 +958,9 @@ impl QuasiCar {
         let eval = |s: &mut QuasiState, g: usize, locked: bool| {
             let temp = self.temperature(s.fuel_g);
             if standstill {
-                self.idle_point(temp, &mut s.hints, &mut s.map_hint)
+                self.idle_point(temp, &mut s.hints.converter, &mut s.hints.map)
             } else {
-                self.point(
-                    g,
-                    v,
-                    a,
-                    grade_pct,
-                    locked,
-                    temp,
-                    &mut s.hints,
-                    &mut s.map_hint,
-                )
+                self.point_hinted(g, v, a, grade_pct, locked, temp, &mut s.hints)
             }
         };
         let from = s.gear;

@@ -187,13 +187,13 @@ fn the_converter_steady_state_meets_the_demand() {
 }
 
 #[test]
-fn illinois_finds_roots_inside_the_bracket() {
+fn the_bracketed_secant_finds_roots_inside_the_bracket() {
     let f = |x: f64| x * x * x - 2.0;
-    let r = crate::solver::illinois(f, (0.0, f(0.0)), (3.0, f(3.0)), 1e-12, 100);
+    let r = crate::solver::bracketed_secant(f, (0.0, f(0.0)), (3.0, f(3.0)), 1e-12, 100);
     assert!((r - 2f64.cbrt()).abs() < 1e-9, "{r}");
     // Falling functions too.
     let g = |x: f64| (-x).exp() - 0.5;
-    let r = crate::solver::illinois(g, (0.0, g(0.0)), (5.0, g(5.0)), 1e-12, 100);
+    let r = crate::solver::bracketed_secant(g, (0.0, g(0.0)), (5.0, g(5.0)), 1e-12, 100);
     assert!((r - 2f64.ln()).abs() < 1e-9, "{r}");
 }
 

@@ -1154,54 +1154,45 @@ pub fn bisect(mut f: impl FnMut(f64) -> f64, a: f64, b: f64, iterations: usize) 
 }
 
 /// A root of `f` in the bracket `[a, b]` with `f(a) < 0 < f(b)` (or the other way round), by
-/// the Illinois variant of regula falsi: each step takes the secant's root, and halves the
-/// weight of an end kept twice in a row, so that it converges superlinearly and never leaves
-/// the bracket. Stops when an estimate moves less than `tol` from the previous one, the
-/// bracket is narrower than `tol`, or after `iterations` steps; returns the last estimate.
-/// (The quasi-static model's steady states: converter, idle.)
-pub fn illinois(
+/// the secant through the last two points evaluated (the bracket's ends at first), safeguarded:
+/// a secant that would leave the bracket, which every evaluation narrows, is replaced by the
+/// bracket's midpoint. It converges superlinearly where `f` is smooth (order 1.6) and never
+/// leaves the bracket. Stops, before evaluating it, when the next estimate would move less than
+/// `tol` from the last one or the bracket is narrower than `tol`, or after `iterations`
+/// evaluations; returns the last estimate, which is the last point `f` was evaluated at (a
+/// caller can keep what it computed there). (The quasi-static model's steady states:
+/// converter, idle, the closed-throttle balance.)
+pub fn bracketed_secant(
     mut f: impl FnMut(f64) -> f64,
-    (mut a, mut fa): (f64, f64),
+    (mut a, fa): (f64, f64),
     (mut b, mut fb): (f64, f64),
     tol: f64,
     iterations: usize,
 ) -> f64 {
-    let mut side = 0i8;
-    let mut x = f64::NAN;
+    let (mut x0, mut f0, mut x1, mut f1) = (a, fa, b, fb);
+    let mut last = f64::NAN;
     for _ in 0..iterations {
-        let prev = x;
-        x = if fb != fa {
-            (a * fb - b * fa) / (fb - fa)
-        } else {
-            0.5 * (a + b)
-        };
-        if !(x > a.min(b) && x < a.max(b)) {
+        let (lo, hi) = (a.min(b), a.max(b));
+        let mut x = x1 - f1 * (x1 - x0) / (f1 - f0);
+        if !(x > lo && x < hi) {
             x = 0.5 * (a + b);
         }
+        if !last.is_nan() && ((x - last).abs() < tol || hi - lo < tol) {
+            return last;
+        }
         let fx = f(x);
-        if fx == 0.0 || (b - a).abs() < tol || (x - prev).abs() < tol {
+        last = x;
+        if fx == 0.0 {
             return x;
         }
+        (x0, f0, x1, f1) = (x1, f1, x, fx);
         if (fx > 0.0) == (fb > 0.0) {
-            b = x;
-            fb = fx;
-            if side == -1 {
-                fa *= 0.5;
-            }
-            side = -1;
+            (b, fb) = (x, fx);
         } else {
             a = x;
-            fa = fx;
-            if side == 1 {
-                fb *= 0.5;
-            }
-            side = 1;
-        }
-        if (b - a).abs() < tol {
-            return x;
         }
     }
-    x
+    last
 }
 
 #[cfg(test)]
