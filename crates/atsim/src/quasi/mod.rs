@@ -30,7 +30,9 @@
 //! cut-off, rev limiter, cold-start enrichment). When `T_e` is below the closed-throttle torque
 //! the engine runs at closed throttle and the brakes take the rest; with the converter open the
 //! engine speed is then where the closed-throttle engine balances the pump,
-//! `T_e(0, w_e) - T_acc - T_pump - J_e dw_e = T_b(w_e, w_t)` (the same solver). Beyond full
+//! `T_e(0, w_e) - T_acc - T_pump - J_e dw_e = T_b(w_e, w_t)` (the same solver, started where
+//! the pump torque on the tabulated `chi(SR)` equals the left side at the drive point, then a
+//! Newton step with the table's slope; [`ConverterSteady`]). Beyond full
 //! throttle the engine runs at full throttle and the step counts as missed (`trace`).
 //! At standstill (`v_k = v_k+1 = 0`) the engine idles against the stalled converter: the speed
 //! where the idle controller's torque less the losses equals the pump torque at `w_t = 0`.
@@ -64,7 +66,7 @@
 //!
 //! With forward differences and mean speeds `sum m a v h` is exactly the change of `m v^2 / 2`
 //! over a stretch in one gear. The residual checks the component torques against each other:
-//! it is the converter solve's tolerance (about 1e-6 of the engine work), plus, where full
+//! it is the converter solve's tolerance (about 1e-7 of the engine work), plus, where full
 //! throttle does not give the demanded torque (`time_outside_band_s`), the work the engine
 //! lacks.
 //!
@@ -116,8 +118,9 @@ impl CycleModel {
 /// Iterations of the converter's steady state (bracketed secant; from a grid cell 2, on a wide
 /// bracket about 6-10).
 const ROOT_ITERATIONS: usize = 40;
-/// Relative tolerance of the converter's steady state on the pump speed.
-const ROOT_TOLERANCE: f64 = 1e-9;
+/// Relative tolerance of the converter's steady state on the pump speed (the solve stops when
+/// the next step would be smaller; before the bracketed secant, 1e-6 on the last step).
+const ROOT_TOLERANCE: f64 = 1e-7;
 
 /// The torque converter at steady state: the pump speed for a turbine-torque demand, or for
 /// an engine that drives the pump. One solver, one bracket rule.
@@ -129,8 +132,9 @@ const ROOT_TOLERANCE: f64 = 1e-9;
 /// start), so that `psi` is smooth inside each cell; where it falls strictly (the drive and
 /// coast range of every converter of the presets), the grid cell that holds `T_t / w_t^2` is an
 /// exact bracket of the solution with both ends' residuals known, and the bracketed solve
-/// ([`crate::solver::bracketed_secant`]) starts from there: the first secant is within about 1e-7 of
-/// the solution, the second within the tolerance (1e-9 of the pump speed).
+/// ([`crate::solver::bracketed_secant`]) starts from there: the first secant is within about
+/// 1e-7 of the solution, the second within the tolerance (1e-7 of the pump speed, the error
+/// bounded by the step the solve would take next).
 #[derive(Debug, Clone)]
 pub struct ConverterSteady {
     converter: TorqueConverter,
@@ -140,6 +144,9 @@ pub struct ConverterSteady {
     sr_coast_max: f64,
     /// Grid of speed ratios, rising, and `psi` on it (falling), when `psi` falls strictly.
     grid: Option<(Vec<f64>, Vec<f64>)>,
+    /// The pump torque's `chi(SR) = T_b(1 / SR, 1)` on the same grid (`T_b(w_e, w_t) = w_t^2
+    /// chi(w_t / w_e)`), its strictly falling stretch: first guesses of balances on the pump.
+    chi: Vec<f64>,
 }
 
 /// Points of the `psi` grid (uniform in SR; the tables' breakpoints come on top).
@@ -196,22 +203,32 @@ impl ConverterSteady {
             .collect();
         sr.sort_by(f64::total_cmp);
         sr.dedup_by(|b, a| *b - *a < 1e-9 * *a);
-        let mut psi: Vec<f64> = sr
-            .iter()
-            .map(|&x| converter.torques(1.0 / x, 1.0, &mut h).turbine_nm)
-            .collect();
+        let at_unit = |x: f64, h: &mut ConverterHints| converter.torques(1.0 / x, 1.0, h);
+        let mut psi: Vec<f64> = sr.iter().map(|&x| at_unit(x, &mut h).turbine_nm).collect();
+        let mut chi: Vec<f64> = sr.iter().map(|&x| at_unit(x, &mut h).pump_nm).collect();
+        let chi_falling = 1 + chi
+            .windows(2)
+            .take_while(|w| w[1] < w[0] && w[1].is_finite())
+            .count();
+        chi.truncate(if chi[0].is_finite() { chi_falling } else { 0 });
         // The strictly falling stretch from the smallest ratio on (past the coast table's
         // peak braking the turbine torque rises again).
         let falling = 1 + psi
             .windows(2)
             .take_while(|w| w[1] < w[0] && w[1].is_finite())
             .count();
-        sr.truncate(falling);
+        let grid = falling >= 8 && psi[0].is_finite();
         psi.truncate(falling);
+        if !grid {
+            chi.clear();
+        }
+        chi.truncate(chi.len().min(falling));
+        sr.truncate(falling);
         ConverterSteady {
             converter,
             sr_coast_max,
-            grid: (falling >= 8 && psi[0].is_finite()).then_some((sr, psi)),
+            grid: grid.then_some((sr, psi)),
+            chi,
         }
     }
 
@@ -245,112 +262,111 @@ impl ConverterSteady {
         h: &mut ConverterHints,
         residual: impl FnMut(&ConverterPoint) -> f64,
     ) -> ConverterPoint {
-        self.solve_from(w_t, w_min, w_max, None, None, h, residual)
-            .0
+        self.solve_from(w_t, w_min, w_max, None, h, residual)
     }
 
     /// The bracketed secant on the pump speed between `a` and `b` (speed and residual each, of
-    /// opposite signs); the point at the solution is the last one evaluated. Also the residual's slope
-    /// there (the secant through the last two points evaluated), per rad/s.
+    /// opposite signs), continuing from `latest` (two points evaluated inside, the later one's
+    /// converter point with them); the point at the solution is the last one evaluated.
     #[inline]
     fn secant(
         &self,
         w_t: f64,
         a: (f64, f64),
         b: (f64, f64),
+        latest: Option<([(f64, f64); 2], ConverterPoint)>,
         h: &mut ConverterHints,
         mut residual: impl FnMut(&ConverterPoint) -> f64,
-    ) -> (ConverterPoint, f64) {
-        let mut last = ConverterPoint {
-            pump_speed_rad_s: f64::NAN,
-            pump_nm: 0.0,
-            turbine_nm: 0.0,
-            speed_ratio: 0.0,
+    ) -> ConverterPoint {
+        let mut last = match latest {
+            Some((_, p)) => p,
+            None => ConverterPoint {
+                pump_speed_rad_s: f64::NAN,
+                pump_nm: 0.0,
+                turbine_nm: 0.0,
+                speed_ratio: 0.0,
+            },
         };
-        let (mut prev, mut before) = (a, b);
         let tol = ROOT_TOLERANCE * a.0.max(b.0);
-        let w = crate::solver::bracketed_secant(
+        let w = crate::solver::bracketed_secant_from(
             |w| {
                 last = self.at(w, w_t, h);
-                before = prev;
-                let f = residual(&last);
-                prev = (w, f);
-                f
+                residual(&last)
             },
             a,
             b,
+            latest.map(|l| l.0),
             tol,
             ROOT_ITERATIONS,
         );
-        let slope = (prev.1 - before.1) / (prev.0 - before.0);
         if last.pump_speed_rad_s == w {
-            (last, slope)
+            last
         } else {
-            (self.at(w, w_t, h), slope)
+            self.at(w, w_t, h)
         }
     }
 
-    /// [`solve`](Self::solve) with a point `known` inside the bracket whose residual is
-    /// `<= 0` (the solution lies above it) and the last solution of a similar balance,
-    /// `previous = (SR, w dr/dw)`, tried first: the pump speed at that SR, then a Newton step
-    /// from there with that slope, lengthened by half so that it crosses the root. Without a
-    /// bracket from them, `w_t` (SR = 1) is tried as the upper end, then the bracket's end.
-    /// Returns the point and its `(SR, w dr/dw)`.
-    #[allow(clippy::too_many_arguments)]
+    /// [`solve`](Self::solve) with a point `known = (w_e, residual, T_b)` inside the bracket
+    /// whose residual is `<= 0` (the solution lies above it), for a residual `T_b - E(w_e)`
+    /// with a slowly varying `E`. Tried first: the pump speed where `T_b = E(known)` on the
+    /// `chi` grid ([`pump_guess`](Self::pump_guess)), then a Newton step from there with the
+    /// grid's `dT_b/dw_e`; the secant goes on from these two. Without a bracket from them,
+    /// `w_t` (SR = 1) is tried as the upper end, then the bracket's end.
     fn solve_from(
         &self,
         w_t: f64,
         w_min: f64,
         w_max: f64,
-        known: Option<(f64, f64)>,
-        previous: Option<(f64, f64)>,
+        known: Option<(f64, f64, f64)>,
         h: &mut ConverterHints,
         mut residual: impl FnMut(&ConverterPoint) -> f64,
-    ) -> (ConverterPoint, (f64, f64)) {
+    ) -> ConverterPoint {
         let (lo, hi) = self.bracket(w_t, w_min, w_max);
-        let with_slope =
-            |(p, k): (ConverterPoint, f64)| (p, (p.speed_ratio, k * p.pump_speed_rad_s));
         let mut lower = match known {
-            Some((w, f)) if w >= lo && w <= hi && f <= 0.0 => (w, f),
+            Some((w, f, _)) if w >= lo && w <= hi && f <= 0.0 => (w, f),
             _ => {
                 let p_lo = self.at(lo, w_t, h);
                 let f_lo = residual(&p_lo);
                 if f_lo >= 0.0 || hi <= lo {
-                    return (p_lo, (p_lo.speed_ratio, 0.0));
+                    return p_lo;
                 }
                 (lo, f_lo)
             }
         };
         let mut upper: Option<(f64, f64)> = None;
-        if let Some((sr, k)) = previous.filter(|p| p.0 > 0.0) {
-            let g = w_t / sr;
-            if g > lower.0 && g < hi {
-                let f = residual(&self.at(g, w_t, h));
-                if f >= 0.0 {
-                    upper = Some((g, f));
+        let mut latest = None;
+        let guess = known.and_then(|(_, f, pump)| self.pump_guess(w_t, pump - f));
+        // Below SR = 1 only: where the idle controller acts, E varies too fast for the guess.
+        let below = hi.min(w_t);
+        if let Some((g, slope)) = guess.filter(|&(g, k)| g > lower.0 && g < below && k > 0.0) {
+            let p = self.at(g, w_t, h);
+            let f = residual(&p);
+            if f >= 0.0 {
+                upper = Some((g, f));
+            } else {
+                lower = (g, f);
+            }
+            let x = g - f / slope;
+            if x > lower.0 && x < upper.map_or(hi, |u| u.0) {
+                let px = self.at(x, w_t, h);
+                let fx = residual(&px);
+                if fx >= 0.0 {
+                    upper = Some((x, fx));
                 } else {
-                    lower = (g, f);
+                    lower = (x, fx);
                 }
-                if k > 0.0 {
-                    let x = g - 1.5 * f * g / k;
-                    if x > lower.0 && x < upper.map_or(hi, |u| u.0) {
-                        let fx = residual(&self.at(x, w_t, h));
-                        if fx >= 0.0 {
-                            upper = Some((x, fx));
-                        } else {
-                            lower = (x, fx);
-                        }
-                    }
-                }
+                latest = Some(([(g, f), (x, fx)], px));
             }
         }
         if upper.is_none() && known.is_some() && w_t > lower.0 && w_t < hi {
             // SR = 1: a closed-throttle engine rarely drives the pump faster.
-            let f = residual(&self.at(w_t, w_t, h));
+            let p = self.at(w_t, w_t, h);
+            let f = residual(&p);
             if f >= 0.0 {
                 upper = Some((w_t, f));
             } else {
                 lower = (w_t, f);
+                latest = None;
             }
         }
         let upper = match upper {
@@ -359,12 +375,32 @@ impl ConverterSteady {
                 let p_hi = self.at(hi, w_t, h);
                 let f_hi = residual(&p_hi);
                 if f_hi <= 0.0 {
-                    return (p_hi, (p_hi.speed_ratio, 0.0));
+                    return p_hi;
                 }
                 (hi, f_hi)
             }
         };
-        with_slope(self.secant(w_t, lower, upper, h, residual))
+        self.secant(w_t, lower, upper, latest, h, residual)
+    }
+
+    /// A first guess of the pump speed at which the pump torque is `pump_nm` at `w_t`, from the
+    /// `chi` grid alone (linear in the cell, no evaluation), and `dT_b/dw_e` there:
+    /// `T_b = w_t^2 chi(SR)`, `dT_b/dw_e = -w_t^2 chi'(SR) SR / w_e`.
+    fn pump_guess(&self, w_t: f64, pump_nm: f64) -> Option<(f64, f64)> {
+        let (sr, _) = self.grid.as_ref()?;
+        let chi = &self.chi;
+        if !(w_t > 0.0) {
+            return None;
+        }
+        let target = pump_nm / (w_t * w_t);
+        let j = chi.partition_point(|&c| c > target);
+        if j == 0 || j >= chi.len() {
+            return None;
+        }
+        let slope = (chi[j] - chi[j - 1]) / (sr[j] - sr[j - 1]);
+        let s = sr[j - 1] + (target - chi[j - 1]) / slope;
+        let w = w_t / s;
+        Some((w, -w_t * w_t * slope * s / w))
     }
 
     /// The pump speed at which the turbine torque is `turbine_nm` at `w_t` (the turbine torque
@@ -391,10 +427,9 @@ impl ConverterSteady {
                     if f_lo >= 0.0 {
                         return self.at(w_lo, w_t, h);
                     }
-                    let (p, _) = self.secant(w_t, (w_lo, f_lo), (w_hi, f_hi), h, |p| {
+                    return self.secant(w_t, (w_lo, f_lo), (w_hi, f_hi), None, h, |p| {
                         p.turbine_nm - turbine_nm
                     });
-                    return p;
                 }
             }
         }
@@ -416,8 +451,7 @@ pub struct QuasiState {
     down_hint: usize,
 }
 
-/// What one operating point leaves for the next: the tables' segment hints and the last
-/// closed-throttle balance (the next one's first guess and slope).
+/// What one operating point leaves for the next: the tables' segment hints.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct PointHints {
     converter: ConverterHints,
@@ -428,9 +462,6 @@ pub struct PointHints {
     /// Its closed-throttle row.
     closed_row: usize,
     fuel: Hint2d,
-    /// `(SR, w dr/dw)` of the last closed-throttle balance with the converter open (SR 0:
-    /// none yet).
-    closed_balance: (f64, f64),
 }
 
 /// One step's operating point.
@@ -805,24 +836,17 @@ impl QuasiCar {
         let closed = self.closed_torque(w_e, temp, warm, &mut hs.closed_row, &mut hs.closed);
         if t_e <= closed {
             // Closed throttle; the brakes take the rest. With the converter open the engine
-            // runs where it balances the pump, first tried at the last such balance's SR.
+            // runs where it balances the pump.
             if !pt.locked {
-                let known = Some((w_e, t_e - closed));
+                let known = Some((w_e, t_e - closed, conv.pump_nm));
                 let (ch, cr) = (&mut hs.closed, &mut hs.closed_row);
-                let (c, last) = self.converter.solve_from(
-                    w_t,
-                    e.w_min,
-                    e.w_max,
-                    known,
-                    Some(hs.closed_balance),
-                    h,
-                    |p| {
+                let c = self
+                    .converter
+                    .solve_from(w_t, e.w_min, e.w_max, known, h, |p| {
                         let (t, _, _) = demand(p.pump_speed_rad_s, p.pump_nm);
                         t - self.closed_torque(p.pump_speed_rad_s, temp, warm, cr, ch)
-                    },
-                );
+                    });
                 w_e = c.pump_speed_rad_s;
-                hs.closed_balance = last;
                 conv = c;
                 (t_e, acc, pl) = demand(w_e, conv.pump_nm);
             }

@@ -1163,14 +1163,27 @@ pub fn bisect(mut f: impl FnMut(f64) -> f64, a: f64, b: f64, iterations: usize) 
 /// caller can keep what it computed there). (The quasi-static model's steady states:
 /// converter, idle, the closed-throttle balance.)
 pub fn bracketed_secant(
-    mut f: impl FnMut(f64) -> f64,
-    (mut a, fa): (f64, f64),
-    (mut b, mut fb): (f64, f64),
+    f: impl FnMut(f64) -> f64,
+    a: (f64, f64),
+    b: (f64, f64),
     tol: f64,
     iterations: usize,
 ) -> f64 {
-    let (mut x0, mut f0, mut x1, mut f1) = (a, fa, b, fb);
-    let mut last = f64::NAN;
+    bracketed_secant_from(f, a, b, None, tol, iterations)
+}
+
+/// [`bracketed_secant`] continuing from two points already evaluated inside the bracket,
+/// `latest = [(x0, f(x0)), (x1, f(x1))]` (`x1` the later): it may return `x1` itself.
+pub fn bracketed_secant_from(
+    mut f: impl FnMut(f64) -> f64,
+    (mut a, fa): (f64, f64),
+    (mut b, mut fb): (f64, f64),
+    latest: Option<[(f64, f64); 2]>,
+    tol: f64,
+    iterations: usize,
+) -> f64 {
+    let [(mut x0, mut f0), (mut x1, mut f1)] = latest.unwrap_or([(a, fa), (b, fb)]);
+    let mut last = if latest.is_some() { x1 } else { f64::NAN };
     for _ in 0..iterations {
         let (lo, hi) = (a.min(b), a.max(b));
         let mut x = x1 - f1 * (x1 - x0) / (f1 - f0);
