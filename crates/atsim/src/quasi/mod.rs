@@ -389,7 +389,7 @@ impl ConverterSteady {
     fn pump_guess(&self, w_t: f64, pump_nm: f64) -> Option<(f64, f64)> {
         let (sr, _) = self.grid.as_ref()?;
         let chi = &self.chi;
-        if !(w_t > 0.0) {
+        if w_t <= 0.0 {
             return None;
         }
         let target = pump_nm / (w_t * w_t);
@@ -453,7 +453,7 @@ pub struct QuasiState {
 
 /// What one operating point leaves for the next: the tables' segment hints.
 #[derive(Debug, Clone, Copy, Default)]
-pub struct PointHints {
+struct PointHints {
     converter: ConverterHints,
     /// Torque map at the driver's throttle.
     map: Hint2d,
