@@ -19,7 +19,7 @@
 //!     = (x + s S) / (1 + s (1 - eta))   (otherwise)      gear-mesh efficiency eta (LossParams),
 //!                                                       s = clamp(w_t / w_0, -1, 1)
 //! lock-up applied:  w_e = w_t,            T_b = T_t
-//! converter open:   T_t(w_e, w_t) = T_t   solved for w_e (ConverterSteady; Illinois on a bracket)
+//! converter open:   T_t(w_e, w_t) = T_t   solved for w_e (ConverterSteady; bracketed secant)
 //! T_e = T_b + T_acc(w_e) + T_pump(w_e) + J_e dw_e,  dw_e = dw_t   engine torque (losses: LossParams;
 //!                                                                 engine inertia taken as if locked)
 //! ```
@@ -30,7 +30,9 @@
 //! cut-off, rev limiter, cold-start enrichment). When `T_e` is below the closed-throttle torque
 //! the engine runs at closed throttle and the brakes take the rest; with the converter open the
 //! engine speed is then where the closed-throttle engine balances the pump,
-//! `T_e(0, w_e) - T_acc - T_pump - J_e dw_e = T_b(w_e, w_t)` (the same solver). Beyond full
+//! `T_e(0, w_e) - T_acc - T_pump - J_e dw_e = T_b(w_e, w_t)` (the same solver, started where
+//! the pump torque on the tabulated `chi(SR)` equals the left side at the drive point, then a
+//! Newton step with the table's slope; [`ConverterSteady`]). Beyond full
 //! throttle the engine runs at full throttle and the step counts as missed (`trace`).
 //! At standstill (`v_k = v_k+1 = 0`) the engine idles against the stalled converter: the speed
 //! where the idle controller's torque less the losses equals the pump torque at `w_t = 0`.
@@ -64,7 +66,7 @@
 //!
 //! With forward differences and mean speeds `sum m a v h` is exactly the change of `m v^2 / 2`
 //! over a stretch in one gear. The residual checks the component torques against each other:
-//! it is the converter solve's tolerance (about 1e-6 of the engine work), plus, where full
+//! it is the converter solve's tolerance (about 1e-7 of the engine work), plus, where full
 //! throttle does not give the demanded torque (`time_outside_band_s`), the work the engine
 //! lacks.
 //!
@@ -88,7 +90,7 @@ use crate::simulation::{
     TraceMetrics,
 };
 use crate::solver::SolverStats;
-use crate::table::Hint2d;
+use crate::table::{Hint2d, Table1d};
 use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
 use crate::vehicle::Vehicle;
 
@@ -113,20 +115,26 @@ impl CycleModel {
     }
 }
 
-/// Iterations of the converter's steady state (Illinois; converges in about 6-10).
+/// Iterations of the converter's steady state (bracketed secant; from a grid cell 2, on a wide
+/// bracket about 6-10).
 const ROOT_ITERATIONS: usize = 40;
-/// Relative tolerance of the converter's steady state on the pump speed.
-const ROOT_TOLERANCE: f64 = 1e-6;
+/// Relative tolerance of the converter's steady state on the pump speed (the solve stops when
+/// the next step would be smaller; before the bracketed secant, 1e-6 on the last step).
+const ROOT_TOLERANCE: f64 = 1e-7;
 
 /// The torque converter at steady state: the pump speed for a turbine-torque demand, or for
 /// an engine that drives the pump. One solver, one bracket rule.
 ///
 /// The converter's torques are homogeneous of degree 2 in the speeds at a given speed ratio
 /// (`T = (n / K(SR))^2` times ratios), so `T_t(w_t / SR, w_t) = w_t^2 psi(SR)` with
-/// `psi(SR) = T_t(1 / SR, 1)`. `psi` is tabulated once on a grid of speed ratios; where it
-/// falls strictly (the drive and coast range of every converter of the presets), the grid cell
-/// that holds `T_t / w_t^2` is an exact bracket of the solution with both ends' residuals
-/// known, and the bracketed solve ([`crate::solver::illinois`]) starts from there.
+/// `psi(SR) = T_t(1 / SR, 1)`. `psi` is tabulated once on a grid of speed ratios that holds
+/// every breakpoint of the converter's tables (and their reciprocals, SR = 1 and the taper's
+/// start), so that `psi` is smooth inside each cell; where it falls strictly (the drive and
+/// coast range of every converter of the presets), the grid cell that holds `T_t / w_t^2` is an
+/// exact bracket of the solution with both ends' residuals known, and the bracketed solve
+/// ([`crate::solver::bracketed_secant`]) starts from there: the first secant is within about
+/// 1e-7 of the solution, the second within the tolerance (1e-7 of the pump speed, the error
+/// bounded by the step the solve would take next).
 #[derive(Debug, Clone)]
 pub struct ConverterSteady {
     converter: TorqueConverter,
@@ -136,10 +144,13 @@ pub struct ConverterSteady {
     sr_coast_max: f64,
     /// Grid of speed ratios, rising, and `psi` on it (falling), when `psi` falls strictly.
     grid: Option<(Vec<f64>, Vec<f64>)>,
+    /// The pump torque's `chi(SR) = T_b(1 / SR, 1)` on the same grid (`T_b(w_e, w_t) = w_t^2
+    /// chi(w_t / w_e)`), its strictly falling stretch: first guesses of balances on the pump.
+    chi: Vec<f64>,
 }
 
-/// Points of the `psi` grid.
-const PSI_POINTS: usize = 384;
+/// Points of the `psi` grid (uniform in SR; the tables' breakpoints come on top).
+const PSI_POINTS: usize = 1024;
 /// Smallest speed ratio of the `psi` grid.
 const PSI_MIN_SR: f64 = 0.02;
 /// A steady converter point.
@@ -165,28 +176,59 @@ impl ConverterSteady {
             _ => 2.0,
         };
         let mut h = ConverterHints::default();
-        let sr: Vec<f64> = (0..PSI_POINTS)
+        // Where psi has kinks: the tables' breakpoints (at SR for the drive tables, at 1 / SR
+        // for the mirrored coupling), the taper's start and SR = 1.
+        let p = &converter.params;
+        let mut kinks: Vec<f64> = p.capacity_factor_rpm_per_sqrt_nm.x().to_vec();
+        kinks.extend_from_slice(p.torque_ratio.x());
+        let recip: Vec<f64> = kinks
+            .iter()
+            .filter(|&&x| x > 0.0)
+            .map(|&x| 1.0 / x)
+            .collect();
+        kinks.extend(recip);
+        kinks.push(1.0);
+        if let OverrunRule::CoastTable { speed_ratio, .. } = &p.overrun {
+            kinks.extend_from_slice(speed_ratio);
+        }
+        let mut sr: Vec<f64> = (0..PSI_POINTS)
             .map(|i| {
                 PSI_MIN_SR + (sr_coast_max - PSI_MIN_SR) * (i as f64 / (PSI_POINTS - 1) as f64)
             })
+            .chain(
+                kinks
+                    .into_iter()
+                    .filter(|&x| x > PSI_MIN_SR && x < sr_coast_max),
+            )
             .collect();
-        let mut psi: Vec<f64> = sr
-            .iter()
-            .map(|&x| converter.torques(1.0 / x, 1.0, &mut h).turbine_nm)
-            .collect();
+        sr.sort_by(f64::total_cmp);
+        sr.dedup_by(|b, a| *b - *a < 1e-9 * *a);
+        let at_unit = |x: f64, h: &mut ConverterHints| converter.torques(1.0 / x, 1.0, h);
+        let mut psi: Vec<f64> = sr.iter().map(|&x| at_unit(x, &mut h).turbine_nm).collect();
+        let mut chi: Vec<f64> = sr.iter().map(|&x| at_unit(x, &mut h).pump_nm).collect();
+        let chi_falling = 1 + chi
+            .windows(2)
+            .take_while(|w| w[1] < w[0] && w[1].is_finite())
+            .count();
+        chi.truncate(if chi[0].is_finite() { chi_falling } else { 0 });
         // The strictly falling stretch from the smallest ratio on (past the coast table's
         // peak braking the turbine torque rises again).
         let falling = 1 + psi
             .windows(2)
             .take_while(|w| w[1] < w[0] && w[1].is_finite())
             .count();
-        let mut sr = sr;
-        sr.truncate(falling);
+        let grid = falling >= 8 && psi[0].is_finite();
         psi.truncate(falling);
+        if !grid {
+            chi.clear();
+        }
+        chi.truncate(chi.len().min(falling));
+        sr.truncate(falling);
         ConverterSteady {
             converter,
             sr_coast_max,
-            grid: (falling >= 8 && psi[0].is_finite()).then_some((sr, psi)),
+            grid: grid.then_some((sr, psi)),
+            chi,
         }
     }
 
@@ -223,20 +265,65 @@ impl ConverterSteady {
         self.solve_from(w_t, w_min, w_max, None, h, residual)
     }
 
-    /// [`solve`](Self::solve) with a point `known` inside the bracket whose residual is
-    /// `<= 0` (the solution lies above it), and a guess `w_t` tried as the upper end first.
+    /// The bracketed secant on the pump speed between `a` and `b` (speed and residual each, of
+    /// opposite signs), continuing from `latest` (two points evaluated inside, the later one's
+    /// converter point with them); the point at the solution is the last one evaluated.
+    #[inline]
+    fn secant(
+        &self,
+        w_t: f64,
+        a: (f64, f64),
+        b: (f64, f64),
+        latest: Option<([(f64, f64); 2], ConverterPoint)>,
+        h: &mut ConverterHints,
+        mut residual: impl FnMut(&ConverterPoint) -> f64,
+    ) -> ConverterPoint {
+        let mut last = match latest {
+            Some((_, p)) => p,
+            None => ConverterPoint {
+                pump_speed_rad_s: f64::NAN,
+                pump_nm: 0.0,
+                turbine_nm: 0.0,
+                speed_ratio: 0.0,
+            },
+        };
+        let tol = ROOT_TOLERANCE * a.0.max(b.0);
+        let w = crate::solver::bracketed_secant_from(
+            |w| {
+                last = self.at(w, w_t, h);
+                residual(&last)
+            },
+            a,
+            b,
+            latest.map(|l| l.0),
+            tol,
+            ROOT_ITERATIONS,
+        );
+        if last.pump_speed_rad_s == w {
+            last
+        } else {
+            self.at(w, w_t, h)
+        }
+    }
+
+    /// [`solve`](Self::solve) with a point `known = (w_e, residual, T_b)` inside the bracket
+    /// whose residual is `<= 0` (the solution lies above it), for a residual `T_b - E(w_e)`
+    /// with a slowly varying `E`. Tried first: the pump speed where `T_b = E(known)` on the
+    /// `chi` grid ([`pump_guess`](Self::pump_guess)), then a Newton step from there with the
+    /// grid's `dT_b/dw_e`; the secant goes on from these two. Without a bracket from them,
+    /// `w_t` (SR = 1) is tried as the upper end, then the bracket's end.
     fn solve_from(
         &self,
         w_t: f64,
         w_min: f64,
         w_max: f64,
-        known: Option<(f64, f64)>,
+        known: Option<(f64, f64, f64)>,
         h: &mut ConverterHints,
         mut residual: impl FnMut(&ConverterPoint) -> f64,
     ) -> ConverterPoint {
         let (lo, hi) = self.bracket(w_t, w_min, w_max);
-        let (lo, f_lo) = match known {
-            Some((w, f)) if w >= lo && w <= hi && f <= 0.0 => (w, f),
+        let mut lower = match known {
+            Some((w, f, _)) if w >= lo && w <= hi && f <= 0.0 => (w, f),
             _ => {
                 let p_lo = self.at(lo, w_t, h);
                 let f_lo = residual(&p_lo);
@@ -246,34 +333,74 @@ impl ConverterSteady {
                 (lo, f_lo)
             }
         };
-        if known.is_some() && w_t > lo && w_t < hi {
+        let mut upper: Option<(f64, f64)> = None;
+        let mut latest = None;
+        let guess = known.and_then(|(_, f, pump)| self.pump_guess(w_t, pump - f));
+        // Below SR = 1 only: where the idle controller acts, E varies too fast for the guess.
+        let below = hi.min(w_t);
+        if let Some((g, slope)) = guess.filter(|&(g, k)| g > lower.0 && g < below && k > 0.0) {
+            let p = self.at(g, w_t, h);
+            let f = residual(&p);
+            if f >= 0.0 {
+                upper = Some((g, f));
+            } else {
+                lower = (g, f);
+            }
+            let x = g - f / slope;
+            if x > lower.0 && x < upper.map_or(hi, |u| u.0) {
+                let px = self.at(x, w_t, h);
+                let fx = residual(&px);
+                if fx >= 0.0 {
+                    upper = Some((x, fx));
+                } else {
+                    lower = (x, fx);
+                }
+                latest = Some(([(g, f), (x, fx)], px));
+            }
+        }
+        if upper.is_none() && known.is_some() && w_t > lower.0 && w_t < hi {
             // SR = 1: a closed-throttle engine rarely drives the pump faster.
             let p = self.at(w_t, w_t, h);
             let f = residual(&p);
             if f >= 0.0 {
-                let w = crate::solver::illinois(
-                    |w| residual(&self.at(w, w_t, h)),
-                    (lo, f_lo),
-                    (w_t, f),
-                    ROOT_TOLERANCE * hi,
-                    ROOT_ITERATIONS,
-                );
-                return self.at(w, w_t, h);
+                upper = Some((w_t, f));
+            } else {
+                lower = (w_t, f);
+                latest = None;
             }
         }
-        let p_hi = self.at(hi, w_t, h);
-        let f_hi = residual(&p_hi);
-        if f_hi <= 0.0 {
-            return p_hi;
+        let upper = match upper {
+            Some(u) => u,
+            None => {
+                let p_hi = self.at(hi, w_t, h);
+                let f_hi = residual(&p_hi);
+                if f_hi <= 0.0 {
+                    return p_hi;
+                }
+                (hi, f_hi)
+            }
+        };
+        self.secant(w_t, lower, upper, latest, h, residual)
+    }
+
+    /// A first guess of the pump speed at which the pump torque is `pump_nm` at `w_t`, from the
+    /// `chi` grid alone (linear in the cell, no evaluation), and `dT_b/dw_e` there:
+    /// `T_b = w_t^2 chi(SR)`, `dT_b/dw_e = -w_t^2 chi'(SR) SR / w_e`.
+    fn pump_guess(&self, w_t: f64, pump_nm: f64) -> Option<(f64, f64)> {
+        let (sr, _) = self.grid.as_ref()?;
+        let chi = &self.chi;
+        if w_t <= 0.0 {
+            return None;
         }
-        let w = crate::solver::illinois(
-            |w| residual(&self.at(w, w_t, h)),
-            (lo, f_lo),
-            (hi, f_hi),
-            ROOT_TOLERANCE * hi,
-            ROOT_ITERATIONS,
-        );
-        self.at(w, w_t, h)
+        let target = pump_nm / (w_t * w_t);
+        let j = chi.partition_point(|&c| c > target);
+        if j == 0 || j >= chi.len() {
+            return None;
+        }
+        let slope = (chi[j] - chi[j - 1]) / (sr[j] - sr[j - 1]);
+        let s = sr[j - 1] + (target - chi[j - 1]) / slope;
+        let w = w_t / s;
+        Some((w, -w_t * w_t * slope * s / w))
     }
 
     /// The pump speed at which the turbine torque is `turbine_nm` at `w_t` (the turbine torque
@@ -300,14 +427,9 @@ impl ConverterSteady {
                     if f_lo >= 0.0 {
                         return self.at(w_lo, w_t, h);
                     }
-                    let w = crate::solver::illinois(
-                        |w| self.converter.torques(w, w_t, h).turbine_nm - turbine_nm,
-                        (w_lo, f_lo),
-                        (w_hi, f_hi),
-                        ROOT_TOLERANCE * w_hi,
-                        ROOT_ITERATIONS,
-                    );
-                    return self.at(w, w_t, h);
+                    return self.secant(w_t, (w_lo, f_lo), (w_hi, f_hi), None, h, |p| {
+                        p.turbine_nm - turbine_nm
+                    });
                 }
             }
         }
@@ -324,10 +446,22 @@ pub struct QuasiState {
     pub lockup: Lockup,
     /// Fuel burnt so far, g.
     pub fuel_g: f64,
-    hints: ConverterHints,
-    map_hint: Hint2d,
+    hints: PointHints,
     up_hint: usize,
     down_hint: usize,
+}
+
+/// What one operating point leaves for the next: the tables' segment hints.
+#[derive(Debug, Clone, Copy, Default)]
+struct PointHints {
+    converter: ConverterHints,
+    /// Torque map at the driver's throttle.
+    map: Hint2d,
+    /// Torque map at closed throttle.
+    closed: Hint2d,
+    /// Its closed-throttle row.
+    closed_row: usize,
+    fuel: Hint2d,
 }
 
 /// One step's operating point.
@@ -387,20 +521,45 @@ pub struct QuasiCar {
     limit_speed_rpm: f64,
     /// Idle speed of the warm engine at standstill, rad/s.
     warm_idle_rad_s: f64,
+    /// The warm engine's idle point at standstill.
+    warm_idle: QuasiPoint,
+    /// The torque map's closed-throttle row, when the map has one (throttle 0 %).
+    closed_row: Option<Table1d>,
+    /// Engine speeds where neither the idle controller nor the rev limiter acts, rad/s.
+    plain_closed_rad_s: (f64, f64),
+}
+
+/// The torque map's row at throttle 0 as a table of its own (the same breakpoints, values and
+/// extrapolation, so a lookup in it is the same arithmetic as the map's at throttle 0).
+fn closed_row(engine: &Engine) -> Option<Table1d> {
+    let m = &engine.params.torque_map_nm;
+    (m.rows()[0] == 0.0)
+        .then(|| {
+            let z = (0..m.cols().len()).map(|j| m.at(0, j)).collect();
+            Table1d::new(m.cols().to_vec(), z, m.extrapolation()).ok()
+        })
+        .flatten()
+}
+
+/// The engine speeds between which the closed-throttle torque is the map's alone: above the
+/// idle controller's target (it adds no throttle there), below the rev limiter's band.
+fn plain_closed(engine: &Engine) -> (f64, f64) {
+    let p = &engine.params;
+    let lo = p
+        .idle
+        .as_ref()
+        .map_or(0.0, |i| rpm_to_rad_s(i.target_speed_rpm));
+    let hi = p.rev_limiter.as_ref().map_or(f64::INFINITY, |r| {
+        rpm_to_rad_s(r.cut_speed_rpm - r.band_rpm)
+    });
+    (lo, hi)
 }
 
 /// The throttle at which the engine delivers `torque_nm` at `w` and temperature `temp_c`
 /// ([`Engine::operate_at`] undone: the rev limiter's blend, then the cold friction), and the
 /// closed-throttle torque there.
-fn throttle_for(
-    engine: &Engine,
-    w: f64,
-    torque_nm: f64,
-    temp_c: Option<f64>,
-    h: &mut Hint2d,
-) -> f64 {
+fn throttle_for(engine: &Engine, w: f64, torque_nm: f64, temp_c: Option<f64>, closed: f64) -> f64 {
     let p = &engine.params;
-    let closed = engine.torque(0.0, w, h);
     let cold = match (&p.thermal, temp_c) {
         (Some(t), Some(temp)) => t.friction_factor * t.coldness(temp) * closed.abs(),
         _ => 0.0,
@@ -438,12 +597,21 @@ impl QuasiCar {
             lockup: config.lockup.clone(),
             limit_speed_rpm: overspeed_limit_rpm(&config.engine),
             warm_idle_rad_s: 0.0,
+            warm_idle: QuasiPoint::default(),
+            closed_row: closed_row(&engine),
+            plain_closed_rad_s: plain_closed(&engine),
             engine,
             converter,
             vehicle,
             config: config.clone(),
         };
         car.warm_idle_rad_s = car.idle_speed(None, &mut ConverterHints::default());
+        car.warm_idle = car.idle_at(
+            car.warm_idle_rad_s,
+            None,
+            &mut ConverterHints::default(),
+            &mut Hint2d::default(),
+        );
         Ok(car)
     }
 
@@ -499,6 +667,35 @@ impl QuasiCar {
         })
     }
 
+    /// Whether the engine is warm at `temp_c` (no cold friction or enrichment).
+    #[inline]
+    fn is_warm(&self, temp_c: Option<f64>) -> bool {
+        match (&self.config.engine.thermal, temp_c) {
+            (Some(t), Some(temp)) => t.coldness(temp) <= 0.0,
+            _ => true,
+        }
+    }
+
+    /// The closed-throttle brake torque at `w` ([`Engine::torque_at`] at throttle 0 and
+    /// `temp_c`): warm and where neither the idle controller nor the rev limiter acts, the
+    /// map's closed-throttle row alone (the same arithmetic, one lookup in one dimension).
+    #[inline]
+    fn closed_torque(
+        &self,
+        w: f64,
+        temp_c: Option<f64>,
+        warm: bool,
+        row_hint: &mut usize,
+        hint: &mut Hint2d,
+    ) -> f64 {
+        match &self.closed_row {
+            Some(t) if warm && w >= self.plain_closed_rad_s.0 && w <= self.plain_closed_rad_s.1 => {
+                t.eval_hint(rad_s_to_rpm(w), row_hint)
+            }
+            _ => self.engine.torque_at(0.0, w, temp_c, hint),
+        }
+    }
+
     /// `(T_acc, T_pump)` at `w_e`.
     #[inline]
     fn engine_losses(&self, w_e: f64) -> (f64, f64) {
@@ -532,8 +729,7 @@ impl QuasiCar {
             gear: self.config.shift.initial_gear,
             lockup: Lockup::default(),
             fuel_g: 0.0,
-            hints: ConverterHints::default(),
-            map_hint: Hint2d::default(),
+            hints: PointHints::default(),
             up_hint: 0,
             down_hint: 0,
         }
@@ -553,6 +749,29 @@ impl QuasiCar {
         h: &mut ConverterHints,
         mh: &mut Hint2d,
     ) -> QuasiPoint {
+        let mut ph = PointHints {
+            converter: *h,
+            map: *mh,
+            ..PointHints::default()
+        };
+        let p = self.point_hinted(gear, v, a, grade_pct, locked, temp_c, &mut ph);
+        (*h, *mh) = (ph.converter, ph.map);
+        p
+    }
+
+    /// [`point`](Self::point) with all the hints a run carries from step to step.
+    #[allow(clippy::too_many_arguments)]
+    fn point_hinted(
+        &self,
+        gear: usize,
+        v: f64,
+        a: f64,
+        grade_pct: f64,
+        locked: bool,
+        temp_c: Option<f64>,
+        hs: &mut PointHints,
+    ) -> QuasiPoint {
+        let h = &mut hs.converter;
         let e = &self.engine;
         let temp = temp_c;
         let r = self.vehicle.params.wheel_radius_m;
@@ -613,23 +832,25 @@ impl QuasiCar {
             (c.pump_speed_rad_s, c)
         };
         let (mut t_e, mut acc, mut pl) = demand(w_e, conv.pump_nm);
-        let closed = e.torque_at(0.0, w_e, temp, mh);
+        let warm = self.is_warm(temp);
+        let closed = self.closed_torque(w_e, temp, warm, &mut hs.closed_row, &mut hs.closed);
         if t_e <= closed {
             // Closed throttle; the brakes take the rest. With the converter open the engine
             // runs where it balances the pump.
             if !pt.locked {
-                let known = Some((w_e, t_e - closed));
+                let known = Some((w_e, t_e - closed, conv.pump_nm));
+                let (ch, cr) = (&mut hs.closed, &mut hs.closed_row);
                 let c = self
                     .converter
                     .solve_from(w_t, e.w_min, e.w_max, known, h, |p| {
                         let (t, _, _) = demand(p.pump_speed_rad_s, p.pump_nm);
-                        t - e.torque_at(0.0, p.pump_speed_rad_s, temp, &mut Hint2d::default())
+                        t - self.closed_torque(p.pump_speed_rad_s, temp, warm, cr, ch)
                     });
                 w_e = c.pump_speed_rad_s;
                 conv = c;
                 (t_e, acc, pl) = demand(w_e, conv.pump_nm);
             }
-            let (_, te, fuel) = e.operate_at(0.0, w_e, temp, mh);
+            let (_, te, fuel) = e.operate_hinted(0.0, w_e, temp, &mut hs.closed, &mut hs.fuel);
             if pt.locked {
                 // Whatever the engine gives beyond the demand goes into the brakes.
                 pt.brake_nm = ((te - t_e) * i_s).max(0.0);
@@ -644,8 +865,13 @@ impl QuasiCar {
                 conv.turbine_nm = conv.pump_nm;
             }
         } else {
-            let u = throttle_for(e, w_e, t_e, temp, mh);
-            let (_, te, fuel) = e.operate_at(u.min(100.0), w_e, temp, mh);
+            let map_closed = match &self.closed_row {
+                Some(t) => t.eval_hint(rad_s_to_rpm(w_e), &mut hs.closed_row),
+                None => e.torque(0.0, w_e, &mut hs.closed),
+            };
+            let u = throttle_for(e, w_e, t_e, temp, map_closed);
+            let (_, te, fuel) =
+                e.operate_hinted(u.min(100.0), w_e, temp, &mut hs.map, &mut hs.fuel);
             pt.missed = te < t_e - 1e-6 * t_e.abs().max(1.0);
             pt.throttle_pct = u.min(100.0);
             pt.engine_torque_nm = if pt.missed { te } else { t_e };
@@ -683,11 +909,21 @@ impl QuasiCar {
                 .as_ref()
                 .is_some_and(|th| th.coldness(t) > 0.0)
         });
-        let w = if cold {
-            self.idle_speed(temp, h)
-        } else {
-            self.warm_idle_rad_s
-        };
+        if !cold {
+            return self.warm_idle;
+        }
+        let w = self.idle_speed(temp, h);
+        self.idle_at(w, temp, h, mh)
+    }
+
+    /// The idle point at standstill at engine speed `w` and temperature `temp`.
+    fn idle_at(
+        &self,
+        w: f64,
+        temp: Option<f64>,
+        h: &mut ConverterHints,
+        mh: &mut Hint2d,
+    ) -> QuasiPoint {
         let (_, te, fuel) = self.engine.operate_at(0.0, w, temp, mh);
         let (acc, pl) = self.engine_losses(w);
         let c = self.converter.at(w, 0.0, h);
@@ -746,18 +982,9 @@ impl QuasiCar {
         let eval = |s: &mut QuasiState, g: usize, locked: bool| {
             let temp = self.temperature(s.fuel_g);
             if standstill {
-                self.idle_point(temp, &mut s.hints, &mut s.map_hint)
+                self.idle_point(temp, &mut s.hints.converter, &mut s.hints.map)
             } else {
-                self.point(
-                    g,
-                    v,
-                    a,
-                    grade_pct,
-                    locked,
-                    temp,
-                    &mut s.hints,
-                    &mut s.map_hint,
-                )
+                self.point_hinted(g, v, a, grade_pct, locked, temp, &mut s.hints)
             }
         };
         let from = s.gear;
