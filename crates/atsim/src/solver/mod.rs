@@ -15,19 +15,22 @@
 //!
 //! - [`SolverConfig::Rosenbrock`]: the Rosenbrock-W method ROS34PW2 of Rang and Angermann
 //!   ([`ROS34PW2`]), order 3 with an embedded order-2 error estimate, L-stable and stiffly
-//!   accurate. Each step solves four linear systems with `W = I - gamma h J`. `J` is a
-//!   forward-difference Jacobian over the first [`OdeSystem::FEEDBACK`] states only (the
-//!   quadratures' columns are zero, so only the leading `FEEDBACK` x `FEEDBACK` block of `W` is
-//!   factorised and the quadratures' rows are explicit), together with a forward-difference
-//!   `df/dt`. Being a W-method, it keeps its order with an old Jacobian, but not its stability:
-//!   `J` is formed after [`Stepper::invalidate`] (events, controller decisions), after a
-//!   rejection with an old `J` and after an accepted step that cannot grow, and reused
-//!   otherwise; `W` is refactorised every attempt. Error control as for the adaptive
-//!   Dormand-Prince (same scaled RMS norm) with a PI controller for the order-2 estimate (`h
-//!   err^(-0.7/3) err_prev^(0.4/3)`, safety 0.9). Dense output is the cubic Hermite
-//!   interpolant of the step's end states and derivatives (third order, like the method).
-//!   Four right-hand sides per step (the end derivative is the next step's first stage) plus
-//!   `FEEDBACK + 1` per Jacobian.
+//!   accurate. Each step solves four linear systems with `W = I - gamma h T`. `T` is a
+//!   forward-difference Jacobian of the first `m = `[`OdeSystem::feedback`] states with respect
+//!   to themselves, together with a forward-difference `df/dt` of those states; its rows and
+//!   columns for the quadratures are zero, so only the leading `m x m` block of `W` is
+//!   factorised and the quadratures are integrated explicitly by the method's own weights,
+//!   `q1 = q0 + h sum_i b_i f_q(t + c_i h, Y_i)` (a W-method keeps its order 3 with any `T`;
+//!   the test `rosenbrock_keeps_its_order_with_an_approximate_jacobian` checks it). `T` and
+//!   the factors of `W` are kept across steps: `T` is formed anew after [`Stepper::invalidate`]
+//!   (events, controller decisions), after a rejection with an old `T`, and after an accepted
+//!   step that cannot grow once `T` has served four steps (a W-method keeps its order with an
+//!   old `T`, not its stability); `W` is factorised again only when `gamma h` changes or `T`
+//!   was formed. Error control as for the adaptive Dormand-Prince (same scaled RMS norm over
+//!   all states) with a PI controller for the order-2 estimate (`h err^(-0.7/3)
+//!   err_prev^(0.4/3)`, safety 0.9). Dense output is the cubic Hermite interpolant of the
+//!   step's end states and derivatives (third order, like the method). Four right-hand sides
+//!   per step (the end derivative is the next step's first stage) plus `m + 1` per Jacobian.
 //!
 //! [`Stepper::step`] advances by one accepted step but never past the limit it is given, and says
 //! whether it landed on it ([`StepEnd`]): the caller lands exactly on input breakpoints by
@@ -431,16 +434,62 @@ pub struct Stepper<const N: usize> {
     grid_k: u64,
     /// The last fixed step ended on the grid.
     last_on_grid: bool,
-    /// Rosenbrock: finite-difference Jacobian by columns, `jac[j][n] = df_n/dy_j`, for the
-    /// feedback states `j < FEEDBACK` (the quadratures' columns are zero).
-    jac: [[f64; N]; N],
-    /// Rosenbrock: finite-difference `df/dt` at the Jacobian's point.
-    dfdt: [f64; N],
-    /// `jac` and `dfdt` may be used (a W-method tolerates their age).
-    jac_valid: bool,
-    /// `jac` was formed at the current `(t, y)` (recomputing it after a rejection is useless).
-    jac_fresh: bool,
+    /// Rosenbrock: the Jacobian, the iteration matrix and their bookkeeping.
+    ros: RosState<N>,
     stats: SolverStats,
+}
+
+/// Accepted steps a Rosenbrock Jacobian serves at least before a step that cannot grow forms it
+/// anew (events and rejections form it anew at once).
+const ROS_JACOBIAN_AGE: u32 = 4;
+
+/// The Rosenbrock-W method's linear algebra and its bookkeeping: the Jacobian of the feedback
+/// block, the factorised iteration matrix, and when to form them anew.
+#[derive(Debug, Clone)]
+struct RosState<const N: usize> {
+    /// Finite-difference Jacobian by columns, `jac[j][n] = df_n/dy_j`, for `j, n < m` (the
+    /// feedback block; the W-method's matrix has zero rows and columns for the quadratures).
+    jac: [[f64; N]; N],
+    /// Finite-difference `df/dt` at the Jacobian's point (feedback rows).
+    dfdt: [f64; N],
+    /// `jac` and `dfdt` may be used (a W-method keeps its order with any matrix).
+    jac_valid: bool,
+    /// `jac` was formed at the current `(t, y)`: forming it again would change nothing.
+    jac_fresh: bool,
+    /// Accepted steps since `jac` was formed.
+    jac_age: u32,
+    /// LU factors of the feedback block of `W = I - gamma h J` and the pivots.
+    lu: [[f64; N]; N],
+    piv: [usize; N],
+    /// `gamma h` the factors are for (0: none).
+    lu_gh: f64,
+    /// Jacobians formed.
+    jacobians: u64,
+    /// Factorisations of `W` made.
+    factorisations: u64,
+}
+
+impl<const N: usize> RosState<N> {
+    fn new() -> Self {
+        RosState {
+            jac: [[0.0; N]; N],
+            dfdt: [0.0; N],
+            jac_valid: false,
+            jac_fresh: false,
+            jac_age: 0,
+            lu: [[0.0; N]; N],
+            piv: [0; N],
+            lu_gh: 0.0,
+            jacobians: 0,
+            factorisations: 0,
+        }
+    }
+
+    /// The system changed discretely.
+    fn event(&mut self) {
+        self.jac_fresh = false;
+        self.jac_valid = false;
+    }
 }
 
 /// LU factorisation with partial pivoting of the leading `m` x `m` block of `a` (row-major),
@@ -536,10 +585,7 @@ impl<const N: usize> Stepper<N> {
             grid_origin: t0,
             grid_k: 0,
             last_on_grid: false,
-            jac: [[0.0; N]; N],
-            dfdt: [0.0; N],
-            jac_valid: false,
-            jac_fresh: false,
+            ros: RosState::new(),
             stats: SolverStats::default(),
         })
     }
@@ -557,6 +603,12 @@ impl<const N: usize> Stepper<N> {
     /// Work counters.
     pub fn stats(&self) -> SolverStats {
         self.stats
+    }
+
+    /// Rosenbrock work: `(Jacobians formed, factorisations of W)` (both 0 for the other
+    /// methods).
+    pub fn rosenbrock_work(&self) -> (u64, u64) {
+        (self.ros.jacobians, self.ros.factorisations)
     }
 
     /// Time and state at the start of the last step.
@@ -594,8 +646,7 @@ impl<const N: usize> Stepper<N> {
         self.k1_valid = false;
         self.fsal = false;
         self.at_end = false;
-        self.jac_valid = false;
-        self.jac_fresh = false;
+        self.ros.event();
     }
 
     fn stage_state<S: OdeSystem<N>>(&self, sys: &S, i: usize, h: f64, out: &mut [f64; N]) {
@@ -869,17 +920,18 @@ impl<const N: usize> Stepper<N> {
     /// (`k[0]` must hold `f(t, y)`); perturbed states are limited like stage states, so this is
     /// the Jacobian of the limited system. `dt_max` keeps the time difference inside the segment.
     fn jacobian<S: OdeSystem<N>>(&mut self, sys: &mut S, dt_max: f64) {
+        let m = sys.feedback().min(N);
         let f0 = self.k[0];
         let mut f = [0.0; N];
-        for j in 0..sys.feedback().min(N) {
+        for j in 0..m {
             // Hairer and Wanner's RODAS increment.
             let delta = (f64::EPSILON * self.y[j].abs().max(1e-5)).sqrt();
             let mut yp = self.y;
             yp[j] += delta;
             sys.limit(&mut yp);
             sys.rhs(self.t, &yp, &mut f);
-            for n in 0..N {
-                self.jac[j][n] = (f[n] - f0[n]) / delta;
+            for n in 0..m {
+                self.ros.jac[j][n] = (f[n] - f0[n]) / delta;
             }
         }
         let mut dt = f64::EPSILON.sqrt() * self.t.abs().max(1.0);
@@ -887,17 +939,22 @@ impl<const N: usize> Stepper<N> {
             dt = dt.min(dt_max);
         }
         sys.rhs(self.t + dt, &self.y, &mut f);
-        for n in 0..N {
-            self.dfdt[n] = (f[n] - f0[n]) / dt;
+        for n in 0..m {
+            self.ros.dfdt[n] = (f[n] - f0[n]) / dt;
         }
-        self.stats.rhs_evals += sys.feedback().min(N) as u64 + 1;
-        self.jac_valid = true;
-        self.jac_fresh = true;
+        self.stats.rhs_evals += m as u64 + 1;
+        let ros = &mut self.ros;
+        ros.jacobians += 1;
+        ros.jac_valid = true;
+        ros.jac_fresh = true;
+        ros.jac_age = 0;
+        ros.lu_gh = 0.0;
     }
 
     /// One attempt of ROS34PW2 with step `h` from `(t, y)`: the stages go to `k[1..=4]`, the
     /// propagated (limited) state to `y1`; returns the scaled RMS error, infinite when the
-    /// iteration matrix is singular.
+    /// iteration matrix is singular. `W` is factorised only when `gamma h` differs from that of
+    /// the factors held.
     fn rosenbrock_attempt<S: OdeSystem<N>>(
         &mut self,
         sys: &mut S,
@@ -909,24 +966,27 @@ impl<const N: usize> Stepper<N> {
         let m = sys.feedback().min(N);
         let r = &ROS34PW2;
         let gh = r.gamma * h;
-        // W = I - gamma h J: its feedback block is factorised; the quadratures' rows are then
-        // explicit (their columns of J are zero).
-        let mut w = [[0.0; N]; N];
-        for row in 0..m {
-            for col in 0..m {
-                w[row][col] = -gh * self.jac[col][row];
+        let ros = &mut self.ros;
+        if ros.lu_gh != gh {
+            for row in 0..m {
+                for col in 0..m {
+                    ros.lu[row][col] = -gh * ros.jac[col][row];
+                }
+                ros.lu[row][row] += 1.0;
             }
-            w[row][row] += 1.0;
-        }
-        let mut piv = [0usize; N];
-        if !lu_factor(&mut w, &mut piv, m) {
-            return f64::INFINITY;
+            ros.factorisations += 1;
+            if !lu_factor(&mut ros.lu, &mut ros.piv, m) {
+                ros.lu_gh = 0.0;
+                return f64::INFINITY;
+            }
+            ros.lu_gh = gh;
         }
         let mut ys = self.y;
-        let mut fi = [0.0; N];
         for i in 0..4 {
+            // x = f(t + c_i h, y + sum_j a_ij k_j), then the stage's right-hand side.
+            let mut x = [0.0; N];
             if i == 0 {
-                fi = self.k[0];
+                x = self.k[0];
             } else {
                 for n in 0..m {
                     let mut acc = 0.0;
@@ -936,33 +996,29 @@ impl<const N: usize> Stepper<N> {
                     ys[n] = self.y[n] + acc;
                 }
                 sys.limit(&mut ys);
-                sys.rhs(self.t + r.c[i] * h, &ys, &mut fi);
+                sys.rhs(self.t + r.c[i] * h, &ys, &mut x);
                 self.stats.rhs_evals += 1;
             }
-            // g = sum_j gamma_ij k_j over the feedback states (J's other columns are zero).
-            let mut g = [0.0; N];
+            // J sum_j gamma_ij k_j over the feedback block (by columns of J).
+            let mut jg = [0.0; N];
             for j in 0..i {
-                for n in 0..m {
-                    g[n] += r.g[i][j] * self.k[1 + j][n];
+                let gij = r.g[i][j];
+                for c in 0..m {
+                    let gc = gij * self.k[1 + j][c];
+                    for n in 0..m {
+                        jg[n] += self.ros.jac[c][n] * gc;
+                    }
                 }
             }
             let hd = h * h * r.d[i];
-            let mut x = [0.0; N];
-            for n in 0..N {
-                let mut jg = 0.0;
-                for c in 0..m {
-                    jg += self.jac[c][n] * g[c];
-                }
-                x[n] = h * (fi[n] + jg) + hd * self.dfdt[n];
+            for n in 0..m {
+                x[n] = h * (x[n] + jg[n]) + hd * self.ros.dfdt[n];
             }
-            lu_solve(&w, &piv, m, &mut x);
-            for n in m..N {
-                let mut jk = 0.0;
-                for c in 0..m {
-                    jk += self.jac[c][n] * x[c];
-                }
-                x[n] += gh * jk;
+            // The quadratures' rows of the matrix are zero: explicit, `k_i = h f_i`.
+            for xn in x.iter_mut().skip(m) {
+                *xn *= h;
             }
+            lu_solve(&self.ros.lu, &self.ros.piv, m, &mut x);
             self.k[1 + i] = x;
         }
         let mut sum = 0.0;
@@ -1003,7 +1059,7 @@ impl<const N: usize> Stepper<N> {
         loop {
             let landing = h >= remaining * (1.0 - 1e-9) || remaining - h < 0.01 * min_step_s;
             let h_try = if landing { remaining } else { h };
-            if !self.jac_valid {
+            if !self.ros.jac_valid {
                 self.jacobian(sys, 0.5 * remaining);
             }
             let mut y1 = [0.0; N];
@@ -1015,18 +1071,21 @@ impl<const N: usize> Stepper<N> {
                 self.k1_valid = false;
                 self.fsal = false;
                 self.k7_valid = false;
-                self.jac_fresh = false;
+                let ros = &mut self.ros;
+                ros.jac_fresh = false;
+                ros.jac_age += 1;
                 let next = (h.max(h_try) / fac).min(max_step_s);
-                if next < 1.2 * h_try && next < max_step_s {
+                if next < 1.2 * h_try && next < max_step_s && ros.jac_age >= ROS_JACOBIAN_AGE {
                     // The step cannot grow: an old Jacobian may be what holds it back (a
-                    // W-method keeps its order with any J, not its stability), so form it anew.
-                    self.jac_valid = false;
+                    // W-method keeps its order with any J, not its stability), so form it
+                    // anew once it has served a few steps.
+                    ros.jac_valid = false;
                 }
                 return self.accept_adaptive(sys, err, next, h_try, landing, t_limit, y1);
             }
             self.stats.rejected += 1;
-            if !self.jac_fresh {
-                self.jac_valid = false;
+            if !self.ros.jac_fresh {
+                self.ros.jac_valid = false;
             }
             let fac = if err.is_finite() {
                 (err.powf(1.0 / 3.0) / 0.9).clamp(1.0, 5.0)

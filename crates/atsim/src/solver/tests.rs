@@ -374,3 +374,147 @@ fn lu_solves_with_row_exchanges() {
         assert!((b[n] - x_true[n]).abs() < 1e-12, "{b:?}");
     }
 }
+
+/// ROS34PW2 as a W-method: with a deliberately wrong matrix (a third of the Jacobian, no
+/// `df/dt`) held over every step it is still third order.
+#[test]
+fn rosenbrock_keeps_its_order_with_an_approximate_jacobian() {
+    let reference = run(adaptive(1e-12), &mut ForcedOscillator, [1.0, 0.0], 2.0);
+    let err = |n: usize| {
+        let h = 2.0 / n as f64;
+        let cfg = SolverConfig::Rosenbrock {
+            rtol: 1e3,
+            atol: 1e3,
+            initial_step_s: h,
+            max_step_s: h,
+            min_step_s: 1e-12,
+        };
+        let mut st = Stepper::new(cfg, 0.0, [1.0, 0.0]).unwrap();
+        for k in 1..=n {
+            if k > 1 {
+                // The step was accepted at the largest step: the matrix is kept, and replaced here.
+                assert!(st.ros.jac_valid);
+                st.ros.jac = [[0.0, -4.25 / 3.0], [1.0 / 3.0, -1.0 / 3.0]];
+                st.ros.dfdt = [0.0; 2];
+                st.ros.lu_gh = 0.0;
+            }
+            assert_eq!(
+                st.step(&mut ForcedOscillator, k as f64 * h).unwrap(),
+                StepEnd::ReachedLimit
+            );
+        }
+        assert_eq!(st.rosenbrock_work().0, 1, "the first step's Jacobian only");
+        (st.y()[0] - reference.y()[0]).hypot(st.y()[1] - reference.y()[1])
+    };
+    let (e1, e2) = (err(40), err(80));
+    let order = (e1 / e2).log2();
+    assert!(
+        (2.7..3.4).contains(&order),
+        "observed order {order} ({e1:e}, {e2:e})"
+    );
+}
+
+/// y' = -lambda y.
+struct Decay2(f64);
+impl OdeSystem<1> for Decay2 {
+    fn rhs(&mut self, _t: f64, y: &[f64; 1], dy: &mut [f64; 1]) {
+        dy[0] = -self.0 * y[0];
+    }
+}
+
+#[test]
+fn rosenbrock_is_l_stable() {
+    // R(z) -> 0 as z -> -infinity: one step of h lambda = 1e8 removes the mode (an A-stable
+    // method that is not L-stable, the trapezoidal rule, would give -1).
+    let one_step = |lambda: f64| {
+        let cfg = SolverConfig::Rosenbrock {
+            rtol: 1e3,
+            atol: 1e3,
+            initial_step_s: 1.0,
+            max_step_s: 1.0,
+            min_step_s: 1e-12,
+        };
+        let mut st = Stepper::new(cfg, 0.0, [1.0]).unwrap();
+        st.step(&mut Decay2(lambda), 1.0).unwrap();
+        st.y()[0]
+    };
+    assert!(one_step(1e8).abs() < 1e-6, "{}", one_step(1e8));
+    // and |R(z)| <= 1 all along the negative axis.
+    for z in [0.1, 1.0, 3.0, 10.0, 100.0, 1e4] {
+        let r = one_step(z);
+        assert!(r.abs() <= 1.0, "R(-{z}) = {r}");
+    }
+}
+
+/// The stiff problem y' = -1000 (y - cos t) at a fixed step far beyond the explicit limit:
+/// accurate (the transient is gone; the error is that of the smooth solution) and converging.
+#[test]
+fn rosenbrock_converges_on_a_stiff_problem_at_long_steps() {
+    // Started on the particular solution k (k cos t + sin t) / (k^2 + 1): no transient.
+    let k = 1000.0f64;
+    let exact = |t: f64| k * (k * t.cos() + t.sin()) / (k * k + 1.0);
+    let y0 = exact(0.0);
+    let err = |n: usize| {
+        let y = rosenbrock_fixed(&mut Stiff, [y0], 2.0 / n as f64, n);
+        (y[0] - exact(2.0)).abs()
+    };
+    let (e1, e2) = (err(20), err(40));
+    // h lambda = 100 and 50: stiff; the error is small and falls with the step.
+    assert!(e1 < 1e-5, "{e1:e}");
+    assert!(e2 < e1 / 2.0, "{e1:e} -> {e2:e}");
+}
+
+/// Work of the adaptive Rosenbrock method on the stiff problem, pinned: steps, rejections,
+/// right-hand sides, Jacobians and factorisations (a change here is a change of the method or
+/// of its Jacobian and matrix reuse, to be explained).
+#[test]
+fn rosenbrock_work_on_the_stiff_problem_is_pinned() {
+    let st = run(rosenbrock(1e-6, 1.0), &mut Stiff, [0.0], 10.0);
+    let s = st.stats();
+    let (jac, lu) = st.rosenbrock_work();
+    assert_eq!(
+        (s.steps, s.rejected, s.rhs_evals, jac, lu),
+        (273, 4, 1238, 67, 277),
+        "steps, rejected, RHS, Jacobians, factorisations"
+    );
+}
+
+/// `compact` over UDDS: the Rosenbrock method at a tight tolerance against the preset's
+/// Dormand-Prince (rtol 1e-6): the same shifts, the fuel within 0.1 %, the audit closed.
+#[test]
+fn rosenbrock_agrees_with_dormand_prince_on_compact_udds() {
+    use crate::preset;
+    use crate::scenario::cycle::Cycle;
+    use crate::simulation::{simulate_cycle, MemoryRecorder, Model, RunOptions};
+    let cycle = Cycle::builtin("udds").unwrap();
+    let opts = RunOptions {
+        sample_period_s: 1.0,
+        ..Default::default()
+    };
+    let drive = |solver: Option<SolverConfig>| {
+        let mut cfg = preset::by_name("compact").unwrap();
+        if let Some(s) = solver {
+            cfg.solver = s;
+        }
+        let model = Model::new(cfg).unwrap();
+        simulate_cycle(&model, &cycle, &opts, &mut MemoryRecorder::default()).unwrap()
+    };
+    let dp = drive(None);
+    let ros = drive(Some(SolverConfig::Rosenbrock {
+        rtol: 1e-5,
+        atol: 1e-5,
+        initial_step_s: 1e-3,
+        max_step_s: 0.5,
+        min_step_s: 1e-9,
+    }));
+    let fuel = |r: &crate::simulation::RunResult| r.fuel.as_ref().unwrap().fuel_g;
+    let rel = fuel(&ros) / fuel(&dp) - 1.0;
+    assert!(rel.abs() < 1e-3, "fuel {} vs {} g", fuel(&ros), fuel(&dp));
+    assert_eq!(ros.shift_count, dp.shift_count);
+    let rmse = |r: &crate::simulation::RunResult| r.trace.as_ref().unwrap().speed_rmse_kmh;
+    assert!((rmse(&ros) - rmse(&dp)).abs() < 2e-3, "{} vs {}", rmse(&ros), rmse(&dp));
+    // The audit closes to the quadratures' local error at this tolerance (3e-5).
+    assert!(ros.energy.residual_rel < 1e-4, "{:?}", ros.energy);
+    // Not bound by the driveline's fast mode: fewer steps than Dormand-Prince.
+    assert!(ros.solver.steps < dp.solver.steps, "{:?} vs {:?}", ros.solver, dp.solver);
+}
