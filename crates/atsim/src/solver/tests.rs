@@ -512,9 +512,19 @@ fn rosenbrock_agrees_with_dormand_prince_on_compact_udds() {
     assert!(rel.abs() < 1e-3, "fuel {} vs {} g", fuel(&ros), fuel(&dp));
     assert_eq!(ros.shift_count, dp.shift_count);
     let rmse = |r: &crate::simulation::RunResult| r.trace.as_ref().unwrap().speed_rmse_kmh;
-    assert!((rmse(&ros) - rmse(&dp)).abs() < 2e-3, "{} vs {}", rmse(&ros), rmse(&dp));
+    assert!(
+        (rmse(&ros) - rmse(&dp)).abs() < 2e-3,
+        "{} vs {}",
+        rmse(&ros),
+        rmse(&dp)
+    );
     // The audit closes to the quadratures' local error at this tolerance (3e-5).
     assert!(ros.energy.residual_rel < 1e-4, "{:?}", ros.energy);
     // Not bound by the driveline's fast mode: fewer steps than Dormand-Prince.
-    assert!(ros.solver.steps < dp.solver.steps, "{:?} vs {:?}", ros.solver, dp.solver);
+    assert!(
+        ros.solver.steps < dp.solver.steps,
+        "{:?} vs {:?}",
+        ros.solver,
+        dp.solver
+    );
 }
