@@ -127,13 +127,13 @@ pub fn run(a: &FleetArgs) -> Result<()> {
     }
 
     let staging = Staging::new(&a.out)?;
-    let mut csv = String::from("test_vehicle_id,configuration,make,model,family,vehicle_type,displacement_l,rated_hp,gears,etw_lb,city_mpg,highway_mpg,city_mpg_measured,highway_mpg_measured,city_error_pct,highway_error_pct,bag1_mpg,bag2_mpg,bag3_mpg,bag1_mpg_measured,bag2_mpg_measured,bag3_mpg_measured\n");
+    let mut csv = String::from("test_vehicle_id,configuration,make,model,family,vehicle_type,displacement_l,rated_hp,gears,etw_lb,city_mpg,highway_mpg,city_mpg_measured,highway_mpg_measured,city_error_pct,highway_error_pct,bag1_mpg,bag2_mpg,bag3_mpg,bag1_mpg_measured,bag2_mpg_measured,bag3_mpg_measured,measured_note\n");
     for r in &rows {
         let c = r.car;
         let m = &c.measured;
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{},{},{},{},{},{:.3},{:.3},{},{},{},{},{:.3},{:.3},{:.3},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{:.3},{:.3},{},{},{},{},{:.3},{:.3},{:.3},{},{},{},{}",
             csv_field(&c.test_vehicle_id),
             csv_field(&c.configuration),
             csv_field(&c.make),
@@ -156,6 +156,7 @@ pub fn run(a: &FleetArgs) -> Result<()> {
             opt(m.bag_mpg[0], 3),
             opt(m.bag_mpg[1], 3),
             opt(m.bag_mpg[2], 3),
+            csv_field(&m.note),
         );
     }
     std::fs::write(staging.path("fleet.csv"), csv).context("cannot write fleet.csv")?;
@@ -188,6 +189,7 @@ pub fn run(a: &FleetArgs) -> Result<()> {
         "cars_in_file": cars.len() + skipped_in_file,
         "cars_modelled": rows.len(),
         "cars_skipped": skipped.len(),
+        "cars_without_reference": rows.iter().filter(|r| !r.car.measured.note.is_empty()).count(),
         "jobs": jobs,
         "model": a.model.model().name(),
         "wall_s": wall,

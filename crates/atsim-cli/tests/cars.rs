@@ -79,6 +79,10 @@ fn fleet_models_the_good_rows_and_lists_the_bad_ones() {
     f.sort();
     assert_eq!(f, ["fleet.csv", "fleet.png", "skipped.csv", "summary.json"]);
     let fleet = std::fs::read_to_string(d.join("res/fleet.csv")).unwrap();
+    assert!(
+        fleet.lines().next().unwrap().ends_with(",measured_note"),
+        "{fleet}"
+    );
     let row = fleet.lines().nth(1).unwrap();
     assert!(row.starts_with("8B66909,0,BMW,230i Coupe"), "{row}");
     let skipped = std::fs::read_to_string(d.join("res/skipped.csv")).unwrap();
@@ -91,6 +95,7 @@ fn fleet_models_the_good_rows_and_lists_the_bad_ones() {
             .unwrap();
     let city = s["city"]["mae_pct"].as_f64().unwrap();
     assert!(city.is_finite() && city < 25.0, "{s}");
+    assert_eq!(s["cars_without_reference"], 0, "{s}");
     // A file without EPA's columns is refused in one line and leaves nothing behind.
     std::fs::write(d.join("other.csv"), "a,b\n1,2\n").unwrap();
     let e = fails(&["fleet", "other.csv", "--out", "res2"], &d);

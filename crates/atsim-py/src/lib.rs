@@ -800,6 +800,7 @@ fn fleet_report<'py>(
         for k in 0..3 {
             d.set_item(format!("bag{}_mpg_measured", k + 1), m.bag_mpg[k])?;
         }
+        d.set_item("measured_note", &m.note)?;
         rows.push(d);
     }
     let mut sk = Vec::with_capacity(skipped.len());

@@ -16,7 +16,8 @@ from conftest import ROOT
 
 TRAIN = ROOT / "data" / "vehicles" / "epa_2022_test_car_list_conventional_AT_train.csv"
 ETW = "Equivalent Test Weight (lbs.)"
-TEXT_COLUMNS = ("test_vehicle_id", "configuration", "make", "model", "family", "vehicle_type")
+TEXT_COLUMNS = ("test_vehicle_id", "configuration", "make", "model", "family", "vehicle_type",
+                "measured_note")
 KEY = ("Test Vehicle ID", "Test Veh Configuration #")
 
 

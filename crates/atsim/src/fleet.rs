@@ -8,11 +8,13 @@
 //! `FE Bag 1..3` where a car has several; rows of other tests (US06, SC03, cold CO, ...) are
 //! ignored. A car is modelled only with a torque-converter automatic (transmission codes `A`,
 //! `SA`) on gasoline; any other car, a malformed row or a missing or nonsensical field is
-//! skipped with the field and the rule.
+//! skipped with the field and the rule. Repeats of one cycle that disagree by more than
+//! [`MAX_REPEAT_SPREAD`] (15 %) are no reference: that figure is left empty, with a note.
 //!
 //! ```text
 //! city    = FTP-75 composite per 40 CFR 600: 1 / (0.43 / FE_ct + 0.57 / FE_ht),   FE_ct over bags 1+2, FE_ht over bags 3+2
 //! highway = HWFET
+//! measured = mean of the repeats, none when max / min - 1 > MAX_REPEAT_SPREAD = 0.15
 //! error   = 100 (predicted - measured) / measured  %
 //! MAE     = sum |error| / n,   bias = sum error / n,   max_abs = max |error|   (over the cars with a measurement)
 //! ```
@@ -133,6 +135,32 @@ pub struct Measured {
     pub highway_mpg: Option<f64>,
     /// `FE Bag 1..3` of the FTP rows, means.
     pub bag_mpg: [Option<f64>; 3],
+    /// Why a test the file has is not used as the reference (repeats that disagree by more than
+    /// [`MAX_REPEAT_SPREAD`]); empty when every test is used.
+    pub note: String,
+}
+
+/// Largest spread `max / min - 1` of one car's repeated `RND_ADJ_FE` on one cycle that is still a
+/// reference. Repeats of one car agree within a few percent (EPA's test-to-test repeatability; in
+/// the training file 128 of the 131 cars with repeats are within 11 %); two that differ by more
+/// measured different things (a drive mode, a calibration, a faulty test) and say nothing about
+/// the car of the row's specs, so that cycle's figure (and, for FTP, the bags) is left empty and
+/// the car's `note` says why.
+pub const MAX_REPEAT_SPREAD: f64 = 0.15;
+
+/// The mean of `v` unless its spread exceeds [`MAX_REPEAT_SPREAD`]: then `None` and a note.
+fn consistent_mean(v: &[f64], test: &str, notes: &mut Vec<String>) -> Option<f64> {
+    let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = v.iter().copied().fold(0.0, f64::max);
+    if v.len() > 1 && hi / lo - 1.0 > MAX_REPEAT_SPREAD {
+        notes.push(format!(
+            "{test} tests disagree: RND_ADJ_FE {lo} .. {hi} mpg, {:.0} % apart (more than {:.0} %): no reference",
+            100.0 * (hi / lo - 1.0),
+            100.0 * MAX_REPEAT_SPREAD
+        ));
+        return None;
+    }
+    mean(v)
 }
 
 /// One car of the file.
@@ -296,16 +324,23 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
             continue;
         }
         let fe_col = Some(idx["RND_ADJ_FE"]);
+        let mut notes = Vec::new();
+        let city_fe: Vec<f64> = ftp.iter().filter_map(|r| fe(r, fe_col)).collect();
+        let hwy_fe: Vec<f64> = hwy.iter().filter_map(|r| fe(r, fe_col)).collect();
+        let city_mpg = consistent_mean(&city_fe, "FTP", &mut notes);
         let measured = Measured {
-            city_mpg: mean(&ftp.iter().filter_map(|r| fe(r, fe_col)).collect::<Vec<_>>()),
-            highway_mpg: mean(&hwy.iter().filter_map(|r| fe(r, fe_col)).collect::<Vec<_>>()),
+            city_mpg,
+            highway_mpg: consistent_mean(&hwy_fe, "HWFE", &mut notes),
             bag_mpg: [1, 2, 3].map(|k| {
-                mean(
-                    &ftp.iter()
-                        .filter_map(|r| fe(r, opt_idx[k]))
-                        .collect::<Vec<_>>(),
-                )
+                city_mpg.and_then(|_| {
+                    mean(
+                        &ftp.iter()
+                            .filter_map(|r| fe(r, opt_idx[k]))
+                            .collect::<Vec<_>>(),
+                    )
+                })
             }),
+            note: notes.join("; "),
         };
         match spec_of(&get, opt_idx[0].map(|i| first[i].trim())) {
             Ok(spec) => {
@@ -830,7 +865,63 @@ mod tests {
             .unwrap();
         assert_eq!(bmw.measured.city_mpg, Some(33.7));
         assert_eq!(bmw.spec.gears, 8);
-        assert!(cars.iter().all(|c| c.measured.city_mpg.is_some()));
+        // Four cars' repeats disagree by 17-50 % (the next largest spread is 11 %): no reference.
+        let refused: Vec<&FleetCar> = cars
+            .iter()
+            .filter(|c| !c.measured.note.is_empty())
+            .collect();
+        assert_eq!(refused.len(), 4, "{refused:?}");
+        for c in &cars {
+            let has = c.measured.note.is_empty();
+            assert_eq!(c.measured.city_mpg.is_some(), has, "{c:?}");
+            assert_eq!(c.measured.highway_mpg.is_some(), has, "{c:?}");
+        }
+    }
+
+    #[test]
+    fn repeats_that_disagree_are_no_reference() {
+        let mut lines = FILE.lines();
+        let header = lines.next().unwrap();
+        let cols: Vec<String> = split_csv(header)[0].1.clone().unwrap();
+        let col = |n: &str| cols.iter().position(|c| c == n).unwrap();
+        let ftp = lines
+            .map(|l| split_csv(l)[0].1.clone().unwrap())
+            .find(|f| f[col("Test Category")] == "FTP")
+            .unwrap();
+        let fe: f64 = ftp[col("RND_ADJ_FE")].parse().unwrap();
+        let join = |f: &[String]| {
+            f.iter()
+                .map(|x| format!("\"{}\"", x.replace('"', "\"\"")))
+                .collect::<Vec<_>>()
+                .join(",")
+        };
+        let with = |id: &str, factor: f64| {
+            let mut f = ftp.clone();
+            f[col("Test Vehicle ID")] = id.into();
+            let twice = join(&f);
+            f[col("RND_ADJ_FE")] = format!("{}", fe * factor);
+            format!("{twice}\n{}", join(&f))
+        };
+        let text = format!(
+            "{header}\n{}\n{}\n",
+            with("CLOSE", 1.10),
+            with("APART", 1.20)
+        );
+        let (cars, skipped) = read_test_car_list(&text).unwrap();
+        assert!(skipped.is_empty(), "{skipped:?}");
+        let close = cars.iter().find(|c| c.test_vehicle_id == "CLOSE").unwrap();
+        let apart = cars.iter().find(|c| c.test_vehicle_id == "APART").unwrap();
+        assert!((close.measured.city_mpg.unwrap() - 1.05 * fe).abs() < 1e-9);
+        assert!(close.measured.note.is_empty());
+        assert!(close.measured.bag_mpg[0].is_some());
+        assert_eq!(apart.measured.city_mpg, None);
+        assert_eq!(apart.measured.bag_mpg, [None; 3]);
+        assert!(
+            apart.measured.note.contains("FTP tests disagree")
+                && apart.measured.note.contains("20 %"),
+            "{}",
+            apart.measured.note
+        );
     }
 
     #[test]

@@ -19,7 +19,7 @@ FLEET_COLUMNS: Tuple[str, ...] = (
     "displacement_l", "rated_hp", "gears", "etw_lb", "city_mpg", "highway_mpg",
     "city_mpg_measured", "highway_mpg_measured", "city_error_pct", "highway_error_pct",
     "bag1_mpg", "bag2_mpg", "bag3_mpg", "bag1_mpg_measured", "bag2_mpg_measured",
-    "bag3_mpg_measured",
+    "bag3_mpg_measured", "measured_note",
 )
 #: The ``skipped.csv`` columns.
 SKIPPED_COLUMNS: Tuple[str, ...] = ("test_vehicle_id", "configuration", "make", "model", "reason")
@@ -68,7 +68,8 @@ def fleet(
     ``skipped`` a DataFrame with those of ``skipped.csv`` (the cars skipped reading the file, then
     any whose simulation failed, ``reason`` ``"simulation failed: ..."``: a failed car is a row
     there, never a lost fleet), ``summary`` the ``summary.json`` keys (``file``, ``cars_in_file``,
-    ``cars_modelled``, ``cars_skipped``, ``jobs`` (threads or cluster workers), ``model``,
+    ``cars_modelled``, ``cars_skipped``, ``cars_without_reference``, ``jobs`` (threads or cluster
+    workers), ``model``,
     ``wall_s``, ``city``, ``highway``, ``bag1_over_bag3``, ``bag2_over_bag3``, ``worst``,
     ``by_gears``, ``by_vehicle_type``) except ``outputs``.
 
@@ -129,6 +130,7 @@ def fleet(
         "cars_in_file": n + read_skipped,
         "cars_modelled": len(rows),
         "cars_skipped": len(skipped),
+        "cars_without_reference": int((cars["measured_note"].fillna("") != "").sum()),
         "jobs": jobs,
         "model": model,
         "wall_s": wall,

@@ -98,11 +98,13 @@ pub const RATIO_SETS: &[(usize, &str, &[f64])] = &[
     ),
 ];
 
-/// Generic parasitic losses (fitted on the training file's families, the same for every car).
+/// Generic parasitic losses, the same for every car (accessories and the pump's speed term
+/// fitted jointly with the other constants on the training file's even rows; the pump loss of a
+/// fixed-displacement pump grows with its speed, the 4L60E map's shape).
 pub const LOSSES: LossParams = LossParams {
-    accessory_power_w: 600.0,
+    accessory_power_w: 630.0,
     pump_torque_nm: 1.5,
-    pump_torque_per_krpm_nm: 0.75,
+    pump_torque_per_krpm_nm: 1.5,
     spin_torque_nm: 0.5,
     spin_torque_per_krpm_nm: 0.25,
     gear_efficiency: 0.975,
@@ -120,8 +122,8 @@ pub const THERMAL: ThermalParams = ThermalParams {
     enrichment: 0.35,
 };
 
-/// Turbine speed at which the lock-up clutch applies, rpm (generic; released at 0.8 of it).
-pub const LOCKUP_ENGAGE_RPM: f64 = 1800.0;
+/// Turbine speed at which the lock-up clutch applies, rpm (released at 0.8 of it; fitted jointly).
+pub const LOCKUP_ENGAGE_RPM: f64 = 1900.0;
 
 /// Road load as coast-down coefficients, EPA units or SI.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -385,9 +387,9 @@ pub fn build_check(spec: &CarSpec) -> Result<(), ParamError> {
 /// `atsim vehicle from-spec` and `atsim fleet` use).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rules {
-    /// Parasitic losses (before the 4WD/AWD spin factor).
+    /// Parasitic losses (the same for every drive).
     pub losses: LossParams,
-    /// Cold-start model (its heat capacity is replaced by the per-litre figure).
+    /// Cold-start model (the same heat capacity for every car).
     pub thermal: ThermalParams,
     /// Turbine speed at which the lock-up clutch applies, rpm (released at 0.8 of it).
     pub lockup_engage_rpm: f64,
@@ -925,23 +927,23 @@ pub fn fmep_bar(n_rpm: f64) -> f64 {
     0.97 + 0.15 * k + 0.05 * k * k
 }
 
-/// Turbine speed at which the lock-up clutch applies in the top gear, rpm (generic).
-pub const LOCKUP_ENGAGE_TOP_RPM: f64 = 1000.0;
-/// Lowest fuel rate of a running engine, g/s (generic).
-pub const IDLE_FUEL_FLOOR_GPS: f64 = 0.2;
+/// Turbine speed at which the lock-up clutch applies in the top gear, rpm (fitted jointly).
+pub const LOCKUP_ENGAGE_TOP_RPM: f64 = 890.0;
+/// Lowest fuel rate of a running engine, g/s (fitted jointly).
+pub const IDLE_FUEL_FLOOR_GPS: f64 = 0.21;
 /// Time constant of the engine's cooling while it is off, s (generic).
 pub const SOAK_TIME_CONSTANT_S: f64 = 1200.0;
 
 /// `f_tech`: fuel of a 2020s engine against the 2013-2015 EPA source maps (fitted).
-pub const TECHNOLOGY_FACTOR: f64 = 0.9325;
+pub const TECHNOLOGY_FACTOR: f64 = 0.922;
 
 /// `f_turbo`: fuel of a turbocharged engine against the generic (mostly naturally aspirated)
 /// map at the same normalised point: a turbocharged engine's compression ratio is lower
 /// (typically 9.5-10.5 against 11-13), which costs part-load efficiency (fitted).
-pub const TURBO_FUEL_FACTOR: f64 = 1.055;
+pub const TURBO_FUEL_FACTOR: f64 = 1.05;
 
-/// Lowest turbine speed after an economy upshift, rpm (generic).
-pub const SHIFT_MIN_RPM: f64 = 1300.0;
+/// Lowest turbine speed after an economy upshift, rpm (fitted jointly).
+pub const SHIFT_MIN_RPM: f64 = 1220.0;
 
 #[cfg(test)]
 mod tests;
