@@ -2,6 +2,11 @@
 //! `compact` car over UDDS (driver, lock-up, clutch shifts), and the least-fuel gear DP over UDDS.
 //!
 //! `cargo bench -p atsim` (criterion). `atsim bench` gives the same figures from the shell.
+//!
+//! The group `floor` times the C loop of the benchmark model's arithmetic (crate `atsim-floor`)
+//! and the `sldemo` passing run interleaved: each timed run of one is preceded by an untimed run
+//! of the other, so both see the same machine load (`cargo bench -p atsim --bench simulate --
+//! floor`).
 
 use atsim::design::dp;
 use atsim::scenario::cycle::Cycle;
@@ -12,6 +17,7 @@ use atsim::simulation::{
 use atsim::{preset, VehicleConfig};
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
+use std::time::{Duration, Instant};
 
 fn bench_preset(c: &mut Criterion, config: VehicleConfig) {
     let name = config.name.clone();
@@ -53,7 +59,46 @@ fn bench_cycles(c: &mut Criterion) {
     g.finish();
 }
 
+/// The C loop and `sldemo`'s passing run (no recording, 0.01 s samples computed), interleaved.
+fn bench_floor(c: &mut Criterion) {
+    let model = Model::new(preset::sldemo()).expect("preset is valid");
+    let passing = maneuver("passing").expect("built in");
+    let opts = RunOptions::default();
+    let atsim_run = || simulate(black_box(&model), &passing, &opts, &mut NullRecorder);
+    // The same manoeuvre: both end at the same speed (the C loop in mph, its own rounding).
+    let v_mps = atsim_run().expect("runs").final_speed_mps;
+    let v_c = atsim_floor::run() * 0.44704;
+    assert!((v_mps - v_c).abs() < 1e-6 * v_c, "{v_mps} vs {v_c}");
+    let mut g = c.benchmark_group("floor");
+    g.bench_function("c-loop", |b| {
+        b.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            for _ in 0..iters {
+                black_box(atsim_run().is_ok());
+                let start = Instant::now();
+                black_box(atsim_floor::run());
+                total += start.elapsed();
+            }
+            total
+        })
+    });
+    g.bench_function("sldemo/passing", |b| {
+        b.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            for _ in 0..iters {
+                black_box(atsim_floor::run());
+                let start = Instant::now();
+                black_box(atsim_run().is_ok());
+                total += start.elapsed();
+            }
+            total
+        })
+    });
+    g.finish();
+}
+
 fn benches(c: &mut Criterion) {
+    bench_floor(c);
     bench_preset(c, preset::sldemo());
     bench_preset(c, preset::seed());
     bench_cycles(c);
