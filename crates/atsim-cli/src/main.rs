@@ -304,21 +304,24 @@ fn cmd_bench(a: &BenchArgs) -> Result<()> {
     };
     // One untimed warm-up run.
     let first = l.simulate(&opts, &mut NullRecorder)?;
+    let floor = floor_loop(&l);
     let mut times = Vec::with_capacity(a.runs);
+    let mut floor_times = Vec::with_capacity(a.runs);
     for _ in 0..a.runs {
         let start = Instant::now();
         let r = l.simulate(&opts, &mut NullRecorder)?;
         times.push(start.elapsed().as_secs_f64());
         std::hint::black_box(r);
+        if let Some(run) = floor {
+            let start = Instant::now();
+            std::hint::black_box(run());
+            floor_times.push(start.elapsed().as_secs_f64());
+        }
     }
-    times.sort_by(f64::total_cmp);
+    let median = sorted_median(&mut times);
     let n = times.len();
-    let median = if n % 2 == 1 {
-        times[n / 2]
-    } else {
-        0.5 * (times[n / 2 - 1] + times[n / 2])
-    };
-    let out = serde_json::json!({
+    let floor_median = floor.map(|_| sorted_median(&mut floor_times));
+    let mut out = serde_json::json!({
         "preset": l.preset_name,
         "maneuver": l.maneuver_name,
         "model": l.cycle_model().name(),
@@ -331,11 +334,22 @@ fn cmd_bench(a: &BenchArgs) -> Result<()> {
         "rhs_evaluations": first.solver.rhs_evals,
         "simulated_s": first.duration_s,
     });
+    if let Some(m) = floor_median {
+        out["c_loop_median_s"] = m.into();
+    }
     if a.json {
         return emit(&format!("{}\n", serde_json::to_string_pretty(&out)?));
     }
+    let beside = match floor_median {
+        Some(m) => format!(
+            "; the C loop interleaved: median {:.3} ms ({:.2} of it)",
+            m * 1e3,
+            median / m
+        ),
+        None => String::new(),
+    };
     emit(&format!(
-        "{} / {}{}: {} runs of {} s, median {:.3} ms (min {:.3}, max {:.3}), {} steps, {} RHS evaluations\n",
+        "{} / {}{}: {} runs of {} s, median {:.3} ms (min {:.3}, max {:.3}), {} steps, {} RHS evaluations{beside}\n",
         l.preset_name,
         l.maneuver_name,
         match l.quasi {
@@ -350,6 +364,36 @@ fn cmd_bench(a: &BenchArgs) -> Result<()> {
         first.solver.steps,
         first.solver.rhs_evals
     ))
+}
+
+/// Sorts `times` and returns their median.
+fn sorted_median(times: &mut [f64]) -> f64 {
+    times.sort_by(f64::total_cmp);
+    let n = times.len();
+    if n % 2 == 1 {
+        times[n / 2]
+    } else {
+        0.5 * (times[n / 2 - 1] + times[n / 2])
+    }
+}
+
+/// The C loop of the benchmark model's arithmetic (crate `atsim-floor`, in builds with
+/// `--features floor`) when the selection is exactly its run: the `sldemo` preset as built in,
+/// its passing manoeuvre over 30 s.
+#[cfg(feature = "floor")]
+fn floor_loop(l: &select::Loaded) -> Option<fn() -> f64> {
+    let same = l.model.config() == &preset::sldemo()
+        && l.cycle.is_none()
+        && l.quasi.is_none()
+        && atsim::scenario::maneuver("passing").is_some_and(|p| p == l.scenario)
+        && l.duration.is_none_or(|d| d == 30.0);
+    same.then_some(atsim_floor::run as fn() -> f64)
+}
+
+/// Without the `floor` feature there is no C loop to time.
+#[cfg(not(feature = "floor"))]
+fn floor_loop(_: &select::Loaded) -> Option<fn() -> f64> {
+    None
 }
 
 fn cmd_cycles(a: &JsonFlag) -> Result<()> {

@@ -125,9 +125,35 @@ fn segment(x: &[f64], u: f64, hint: &mut usize) -> usize {
     i
 }
 
-/// `1 / (x[i+1] - x[i])` for every segment: lookups multiply instead of dividing.
-fn inverse_widths(x: &[f64]) -> Vec<f64> {
-    x.windows(2).map(|w| 1.0 / (w[1] - w[0])).collect()
+/// One segment of an axis: `[x0, x1)` and `1 / (x1 - x0)` (lookups multiply instead of
+/// dividing), kept together so that a hinted lookup reads one record.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Span {
+    x0: f64,
+    x1: f64,
+    inv_dx: f64,
+}
+
+fn spans(x: &[f64]) -> Vec<Span> {
+    x.windows(2)
+        .map(|w| Span {
+            x0: w[0],
+            x1: w[1],
+            inv_dx: 1.0 / (w[1] - w[0]),
+        })
+        .collect()
+}
+
+/// [`segment`], with the hinted segment tried first from its record.
+#[inline(always)]
+fn locate(spans: &[Span], x: &[f64], u: f64, hint: &mut usize) -> usize {
+    let h = *hint;
+    if let Some(s) = spans.get(h) {
+        if u >= s.x0 && u < s.x1 {
+            return h;
+        }
+    }
+    segment(x, u, hint)
 }
 
 #[inline(always)]
@@ -152,7 +178,9 @@ pub struct Table1d {
     x: Vec<f64>,
     y: Vec<f64>,
     extrapolation: Extrapolation,
-    inv_dx: Vec<f64>,
+    spans: Vec<Span>,
+    /// `(y[i], y[i+1])` of every segment.
+    pairs: Vec<[f64; 2]>,
 }
 
 /// The serialised form of a [`Table1d`]: breakpoints, values and policy.
@@ -198,7 +226,8 @@ impl Table1d {
         }
         check_finite(&y, "values")?;
         Ok(Table1d {
-            inv_dx: inverse_widths(&x),
+            spans: spans(&x),
+            pairs: y.windows(2).map(|w| [w[0], w[1]]).collect(),
             x,
             y,
             extrapolation,
@@ -224,8 +253,9 @@ impl Table1d {
     #[inline(always)]
     pub fn eval_hint(&self, u: f64, hint: &mut usize) -> f64 {
         let u = apply_policy(&self.x, u, self.extrapolation);
-        let i = segment(&self.x, u, hint);
-        interp(self.x[i], self.inv_dx[i], self.y[i], self.y[i + 1], u)
+        let i = locate(&self.spans, &self.x, u, hint);
+        let (s, [y0, y1]) = (&self.spans[i], self.pairs[i]);
+        interp(s.x0, s.inv_dx, y0, y1, u)
     }
 
     /// Lookup without a hint.
@@ -253,8 +283,10 @@ pub struct Table2d {
     /// Row-major, `rows.len() * cols.len()` values.
     z: Vec<f64>,
     extrapolation: Extrapolation,
-    inv_dr: Vec<f64>,
-    inv_dc: Vec<f64>,
+    row_spans: Vec<Span>,
+    col_spans: Vec<Span>,
+    /// `[z(i, j), z(i, j+1), z(i+1, j), z(i+1, j+1)]` of every cell, row-major.
+    cells: Vec<[f64; 4]>,
 }
 
 /// The serialised form of a [`Table2d`].
@@ -328,14 +360,32 @@ impl Table2d {
         }
         let z: Vec<f64> = values.into_iter().flatten().collect();
         check_finite(&z, "values")?;
-        Ok(Table2d {
-            inv_dr: inverse_widths(&rows),
-            inv_dc: inverse_widths(&cols),
+        Ok(Table2d::build(rows, cols, z, extrapolation))
+    }
+
+    /// The table over checked breakpoints and values, with its lookup records.
+    fn build(rows: Vec<f64>, cols: Vec<f64>, z: Vec<f64>, extrapolation: Extrapolation) -> Self {
+        let n = cols.len();
+        let cells = (0..rows.len() - 1)
+            .flat_map(|i| (0..n - 1).map(move |j| (i, j)))
+            .map(|(i, j)| {
+                [
+                    z[i * n + j],
+                    z[i * n + j + 1],
+                    z[(i + 1) * n + j],
+                    z[(i + 1) * n + j + 1],
+                ]
+            })
+            .collect();
+        Table2d {
+            row_spans: spans(&rows),
+            col_spans: spans(&cols),
+            cells,
             rows,
             cols,
             z,
             extrapolation,
-        })
+        }
     }
 
     /// Row breakpoints.
@@ -363,19 +413,13 @@ impl Table2d {
     pub fn eval_hint(&self, r: f64, c: f64, hint: &mut Hint2d) -> f64 {
         let r = apply_policy(&self.rows, r, self.extrapolation);
         let c = apply_policy(&self.cols, c, self.extrapolation);
-        let i = segment(&self.rows, r, &mut hint.row);
-        let j = segment(&self.cols, c, &mut hint.col);
-        let n = self.cols.len();
-        let (c0, idc) = (self.cols[j], self.inv_dc[j]);
-        let lo = interp(c0, idc, self.z[i * n + j], self.z[i * n + j + 1], c);
-        let hi = interp(
-            c0,
-            idc,
-            self.z[(i + 1) * n + j],
-            self.z[(i + 1) * n + j + 1],
-            c,
-        );
-        interp(self.rows[i], self.inv_dr[i], lo, hi, r)
+        let i = locate(&self.row_spans, &self.rows, r, &mut hint.row);
+        let j = locate(&self.col_spans, &self.cols, c, &mut hint.col);
+        let (ri, cj) = (&self.row_spans[i], &self.col_spans[j]);
+        let z = &self.cells[i * self.col_spans.len() + j];
+        let lo = interp(cj.x0, cj.inv_dx, z[0], z[1], c);
+        let hi = interp(cj.x0, cj.inv_dx, z[2], z[3], c);
+        interp(ri.x0, ri.inv_dx, lo, hi, r)
     }
 
     /// Lookup without hints.
@@ -386,21 +430,24 @@ impl Table2d {
 
     /// The same table with every value mapped by `f`.
     pub fn map_values(&self, f: impl Fn(f64) -> f64) -> Self {
-        Table2d {
-            z: self.z.iter().map(|&v| f(v)).collect(),
-            ..self.clone()
-        }
+        Table2d::build(
+            self.rows.clone(),
+            self.cols.clone(),
+            self.z.iter().map(|&v| f(v)).collect(),
+            self.extrapolation,
+        )
     }
 
     /// The same table with the column breakpoints mapped by `f` (must stay increasing).
     pub fn map_cols(&self, f: impl Fn(f64) -> f64) -> Result<Self, TableError> {
         let cols: Vec<f64> = self.cols.iter().map(|&v| f(v)).collect();
         check_breakpoints(&cols, "column breakpoints")?;
-        Ok(Table2d {
-            inv_dc: inverse_widths(&cols),
+        Ok(Table2d::build(
+            self.rows.clone(),
             cols,
-            ..self.clone()
-        })
+            self.z.clone(),
+            self.extrapolation,
+        ))
     }
 }
 

@@ -430,7 +430,11 @@ impl CoSim {
                 sc: &self.scenario,
                 gear: st.gear,
                 left_at: f64::INFINITY,
-                hints: st.hints,
+                // The inputs may change between calls: their pieces are looked up anew.
+                hints: Hints {
+                    rigid: Default::default(),
+                    ..st.hints
+                },
                 clamp_j: st.clamp_j,
                 trace: None,
                 hold: false,

@@ -14,6 +14,8 @@ pub(super) struct Hints {
     pub(super) ahead: usize,
     pub(super) coast: Hint2d,
     pub(super) map: Hint2d,
+    /// The rigid plant's inputs and converter tables.
+    pub(super) rigid: super::reduced::RigidHints,
 }
 
 /// A clutch-to-clutch shift in progress.
@@ -706,12 +708,17 @@ impl OdeSystem<NX> for Plant<'_> {
         }
     }
 
-    fn active(&self) -> Option<&'static [usize]> {
-        if self.rigid() {
-            Some(&super::reduced::RIGID_STATES)
-        } else {
-            None
-        }
+    #[inline]
+    fn fixed_stages(
+        &mut self,
+        t: f64,
+        h: f64,
+        y: &[f64; NX],
+        k: &mut [[f64; NX]; 7],
+        k0_valid: bool,
+        y1: &mut [f64; NX],
+    ) -> bool {
+        self.rigid() && self.rigid_stages(t, h, y, k, k0_valid, y1)
     }
 
     #[inline]

@@ -17,11 +17,16 @@
 //! and the energy integrals of the general plant. Every expression is evaluated in the order
 //! the general plant evaluates it for such a car, so the derivatives are bit-identical (a test
 //! checks it); only the branches the car cannot take are left out. The fixed-step `ode5`
-//! integrates only the [`RIGID_STATES`] (see [`OdeSystem::active`]): the others have zero
-//! derivatives and keep their values.
+//! integrates only the [`RIGID_STATES`] (see [`OdeSystem::fixed_stages`]): the others have zero
+//! derivatives and keep their values. Only the engine and wheel speeds are formed at the
+//! stages; the inputs' pieces are carried from call to call ([`Piece`]); an output sample at a
+//! step's end hands its derivative to the next step ([`Stepper::supply_end_derivative`]).
 
 use super::plant::Plant;
 use super::*;
+use crate::powertrain::torque_converter::OverrunRule;
+use crate::solver::DORMAND_PRINCE;
+use crate::units::RPM_PER_RAD_S;
 
 /// The states with nonzero derivatives in the rigid plant: engine, gearbox-output, wheel and
 /// turbine speed, distance, and the engine, converter, road, brake, limiter and fuel integrals.
@@ -53,6 +58,98 @@ impl Model {
     }
 }
 
+/// A scenario signal's present piece, carried from call to call: strictly inside `(lo, hi)` the
+/// signal is `v0 + (t - lo) / dt * dv` (a linear piece) or `v0`, the arithmetic of
+/// [`Signal::eval`]; at the ends and outside it is evaluated by [`Signal::eval`] and the piece
+/// is looked up again.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct Piece {
+    lo: f64,
+    hi: f64,
+    v0: f64,
+    dt: f64,
+    dv: f64,
+    linear: bool,
+}
+
+impl Piece {
+    #[inline(always)]
+    fn eval(&mut self, s: &Signal, t: f64, left: bool, hint: &mut usize) -> f64 {
+        if t > self.lo && t < self.hi {
+            return if self.linear {
+                self.v0 + (t - self.lo) / self.dt * self.dv
+            } else {
+                self.v0
+            };
+        }
+        let v = s.eval(t, left, hint);
+        self.find(s, t, *hint);
+        v
+    }
+
+    /// The piece with `t` strictly inside (none at a breakpoint: the next call looks again).
+    #[cold]
+    fn find(&mut self, s: &Signal, t: f64, hint: usize) {
+        let p = &s.points;
+        let n = p.len();
+        let constant = |lo: f64, hi: f64, v0: f64| Piece {
+            lo,
+            hi,
+            v0,
+            dt: 1.0,
+            dv: 0.0,
+            linear: false,
+        };
+        *self = if n == 1 {
+            constant(f64::NEG_INFINITY, f64::INFINITY, p[0][1])
+        } else if t < p[0][0] {
+            constant(f64::NEG_INFINITY, p[0][0], p[0][1])
+        } else if t > p[n - 1][0] {
+            constant(p[n - 1][0], f64::INFINITY, p[n - 1][1])
+        } else {
+            let i = hint.min(n - 2);
+            if p[i][0] < t && t < p[i + 1][0] {
+                Piece {
+                    lo: p[i][0],
+                    hi: p[i + 1][0],
+                    v0: p[i][1],
+                    dt: p[i + 1][0] - p[i][0],
+                    dv: p[i + 1][1] - p[i][1],
+                    linear: s.interpolation == Interpolation::Linear,
+                }
+            } else {
+                Piece::default()
+            }
+        };
+    }
+}
+
+/// The rigid plant's lookup state: the pieces of the three inputs (throttle, brake, grade) and
+/// the segments of the converter's two tables.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct RigidHints {
+    pieces: [Piece; 3],
+    k: usize,
+    tr: usize,
+}
+
+/// What one evaluation of the rigid plant gives: its derivatives and the sample's quantities.
+#[derive(Debug, Clone, Copy)]
+struct Rates {
+    throttle: f64,
+    brake: f64,
+    grade: f64,
+    tc: ConverterTorques,
+    t_e: f64,
+    fuel_rate: f64,
+    v: f64,
+    friction: f64,
+    a_v: f64,
+    a_t: f64,
+    /// The derivatives of [`RIGID_STATES`], in its order.
+    d: [f64; 11],
+}
+
 impl Plant<'_> {
     /// Whether this run integrates the rigid plant: a rigid-plant car following the
     /// scenario's inputs, in gear.
@@ -61,46 +158,60 @@ impl Plant<'_> {
         self.m.rigid_plant && self.trace.is_none() && self.shift.is_none() && !self.reduced
     }
 
-    /// [`Plant::eval`] for a rigid-plant car: the same derivatives, bit for bit, in every
-    /// component the general plant writes, and the same sample.
+    /// The rigid plant at time `t` with engine, turbine and wheel speeds `w_e`, `w_t`, `w_v`:
+    /// the general plant's expressions in its order, for such a car.
     #[inline(always)]
-    pub(super) fn eval_rigid(
-        &mut self,
-        t: f64,
-        y: &[f64; NX],
-        dy: &mut [f64; NX],
-        out: Option<&mut Sample>,
-    ) {
+    fn rates(&mut self, t: f64, w_e: f64, w_t: f64, w_v: f64) -> Rates {
         let m = self.m;
         let left = t >= self.left_at;
-        let w_e = y[idx::W_E];
-        let w_t = y[idx::W_T];
-        let tc = m.converter.torques(w_e, w_t, &mut self.hints.converter);
         let h = &mut self.hints;
-        let throttle = self.sc.throttle_pct.eval(t, left, &mut h.throttle);
-        let brake = self.sc.brake_nm.eval(t, left, &mut h.brake);
-        let grade = self.sc.grade_pct.eval(t, left, &mut h.grade);
+        let cp = &m.converter.params;
+        let tc = if cp.overrun == OverrunRule::Benchmark {
+            // [`TorqueConverter::torques`] for the benchmark's rule, with the hints here.
+            let sr = w_t / w_e;
+            let k = cp
+                .capacity_factor_rpm_per_sqrt_nm
+                .eval_hint(sr, &mut h.rigid.k);
+            let r = w_e * RPM_PER_RAD_S / k;
+            let pump = r * r;
+            ConverterTorques {
+                speed_ratio: sr,
+                pump_nm: pump,
+                turbine_nm: cp.torque_ratio.eval_hint(sr, &mut h.rigid.tr) * pump,
+            }
+        } else {
+            m.converter.torques(w_e, w_t, &mut h.converter)
+        };
+        let sc = self.sc;
+        let pieces = &mut h.rigid.pieces;
+        let throttle = pieces[0].eval(&sc.throttle_pct, t, left, &mut h.throttle);
+        let brake = pieces[1].eval(&sc.brake_nm, t, left, &mut h.brake);
+        let grade = pieces[2].eval(&sc.grade_pct, t, left, &mut h.grade);
 
-        let w_v = y[idx::W_V];
-        let w_o = w_v;
         let gear = self.gear - 1;
         let i_s = m.overall_ratio[gear];
         let r = m.vehicle.params.wheel_radius_m;
-        let (_, t_e, fuel_rate) = m.engine.operate_at(throttle, w_e, None, &mut h.engine);
+        let e = &m.engine.params;
+        let (t_e, fuel_rate) = if e.idle.is_none() && e.rev_limiter.is_none() && e.fuel.is_none() {
+            // [`Engine::operate_at`] of an engine with only its torque map: no idle control,
+            // rev limiter, fuel map or thermal model.
+            (m.engine.torque(throttle, w_e, &mut h.engine), 0.0)
+        } else {
+            let (_, t_e, fuel_rate) = m.engine.operate_at(throttle, w_e, None, &mut h.engine);
+            (t_e, fuel_rate)
+        };
         let v = w_v * r;
         let rf = m.vehicle.road_forces(v, grade);
         let capacity = rf.rolling_n * r + brake;
         let t_road = (rf.drag_n + rf.grade_n) * r;
         let j_e = m.engine.inertia;
-        let j_in = m.j_in;
-        let j_out = m.j_out[gear];
 
         // No lock-up clutch, no shift in progress, no losses: the general plant's zero terms
         // are kept where they can change a sign of zero.
         let t_c_slip = 0.0;
-        let (tau_off_slip, tau_on, r_on) = (0.0, 0.0, i_s);
+        let (tau_off_slip, tau_on) = (0.0, 0.0);
         let slip_in = tau_off_slip + tau_on;
-        let slip_out = i_s * tau_off_slip + r_on * tau_on;
+        let slip_out = i_s * tau_off_slip + i_s * tau_on;
         let f_e = t_e - tc.pump_nm;
         let f_t = tc.turbine_nm + t_c_slip - slip_in;
         let f_o = slip_out - t_road;
@@ -113,58 +224,95 @@ impl Plant<'_> {
         let a_v = (drive - friction) * inv_j;
         let a_t = i_s * a_v;
 
-        let t_c = t_c_slip;
         let rolling_share = if capacity > 0.0 {
             rf.rolling_n * r / capacity
         } else {
             0.0
         };
         let friction_power = friction * w_v;
+        Rates {
+            throttle,
+            brake,
+            grade,
+            tc,
+            t_e,
+            fuel_rate,
+            v,
+            friction,
+            a_v,
+            a_t,
+            d: [
+                a_e,
+                a_v,
+                a_v,
+                a_t,
+                v,
+                t_e * w_e,
+                tc.pump_nm * w_e - tc.turbine_nm * w_t,
+                t_road * w_v + rolling_share * friction_power,
+                (1.0 - rolling_share) * friction_power,
+                (f_e - j_e * a_e) * w_e,
+                fuel_rate,
+            ],
+        }
+    }
 
-        dy[idx::W_E] = a_e;
-        dy[idx::W_G] = a_v;
-        dy[idx::W_V] = a_v;
+    /// [`Plant::eval`] for a rigid-plant car: the same derivatives, bit for bit, in every
+    /// component the general plant writes, and the same sample.
+    #[inline(always)]
+    pub(super) fn eval_rigid(
+        &mut self,
+        t: f64,
+        y: &[f64; NX],
+        dy: &mut [f64; NX],
+        out: Option<&mut Sample>,
+    ) {
+        let (w_e, w_t, w_v) = (y[idx::W_E], y[idx::W_T], y[idx::W_V]);
+        let k = self.rates(t, w_e, w_t, w_v);
+        let i_s = self.m.overall_ratio[self.gear - 1];
+        let w_o = w_v;
+        let (tau_off_slip, tau_on, r_on) = (0.0, 0.0, i_s);
+        let t_c = 0.0;
+        for (&n, &d) in RIGID_STATES.iter().zip(&k.d) {
+            dy[n] = d;
+        }
         dy[idx::PHI] = 0.0;
-        dy[idx::W_T] = a_t;
         dy[idx::DRIVER_I] = 0.0;
-        dy[idx::X] = v;
-        dy[idx::E_ENGINE] = t_e * w_e;
-        dy[idx::E_CONVERTER] = tc.pump_nm * w_e - tc.turbine_nm * w_t;
         dy[idx::E_DAMPING] = 0.0;
-        dy[idx::E_ROAD] = t_road * w_v + rolling_share * friction_power;
-        dy[idx::E_BRAKE] = (1.0 - rolling_share) * friction_power;
-        dy[idx::E_LIMITER] = (f_e - j_e * a_e) * w_e;
-        dy[idx::FUEL] = fuel_rate;
         dy[idx::E_CLUTCH] = t_c * (w_e - w_t);
         dy[idx::E_SHIFT_CLUTCH] = tau_off_slip * (w_t - i_s * w_o) + tau_on * (w_t - r_on * w_o);
         dy[idx::E_ACCESSORY] = 0.0 * w_e;
         dy[idx::E_TRANSMISSION] = 0.0 * w_e + 0.0 * w_t;
 
         if let Some(s) = out {
+            let m = self.m;
+            let tc = k.tc;
+            let slip_in = tau_off_slip + tau_on;
+            let slip_out = i_s * tau_off_slip + r_on * tau_on;
             // Torques of the stuck gear clutch and on the wheels, from the bodies' equations.
-            let tau_g = tc.turbine_nm + t_c - slip_in - j_in * a_t;
-            let t_x = i_s * tau_g + slip_out - j_out * a_v;
+            let tau_g = tc.turbine_nm + t_c - slip_in - m.j_in * k.a_t;
+            let t_x = i_s * tau_g + slip_out - m.j_out[self.gear - 1] * k.a_v;
             *s = Sample {
                 time_s: t,
-                throttle_pct: throttle,
-                brake_nm: brake,
-                grade_pct: grade,
+                throttle_pct: k.throttle,
+                brake_nm: k.brake,
+                grade_pct: k.grade,
                 gear: self.gear,
                 engine_speed_rpm: rad_s_to_rpm(w_e),
-                engine_torque_nm: t_e,
+                engine_torque_nm: k.t_e,
                 impeller_torque_nm: tc.pump_nm,
                 turbine_speed_rpm: rad_s_to_rpm(w_t),
                 turbine_torque_nm: tc.turbine_nm,
                 speed_ratio: tc.speed_ratio,
                 traction_torque_nm: t_x,
-                vehicle_speed_mps: v,
-                vehicle_speed_kmh: v * 3.6,
-                acceleration_mps2: a_v * r,
+                vehicle_speed_mps: k.v,
+                vehicle_speed_kmh: k.v * 3.6,
+                acceleration_mps2: k.a_v * m.vehicle.params.wheel_radius_m,
                 wheel_slip: 0.0,
                 distance_m: y[idx::X],
                 driveline_twist_rad: y[idx::PHI],
-                friction_torque_nm: friction,
-                fuel_rate_gps: fuel_rate,
+                friction_torque_nm: k.friction,
+                fuel_rate_gps: k.fuel_rate,
                 fuel_g: y[idx::FUEL],
                 lockup_torque_nm: t_c,
                 lockup_locked: false,
@@ -173,6 +321,68 @@ impl Plant<'_> {
                 shift_phase: 0,
             };
         }
+    }
+
+    /// [`Plant::sample`] at `stepper`'s present time `t` and state `y`: the rigid plant hands
+    /// the derivative it evaluates there to the stepper, whose next step starts from it.
+    pub(super) fn sample_now(
+        &mut self,
+        t: f64,
+        y: &[f64; NX],
+        stepper: &mut Stepper<NX>,
+    ) -> Sample {
+        if !self.rigid() || t != stepper.t() {
+            return self.sample(t, y);
+        }
+        let mut dy = [0.0; NX];
+        let mut s = Sample::default();
+        self.eval_rigid(t, y, &mut dy, Some(&mut s));
+        stepper.supply_end_derivative(t, &dy);
+        s
+    }
+
+    /// [`OdeSystem::fixed_stages`] for the rigid plant: the stages of `ode5` on the
+    /// [`RIGID_STATES`], with only the engine and wheel speeds formed at the stages (the
+    /// turbine's is the limit's `i_S w_v`; nothing else feeds back).
+    #[inline(always)]
+    pub(super) fn rigid_stages(
+        &mut self,
+        t: f64,
+        h: f64,
+        y: &[f64; NX],
+        k: &mut [[f64; NX]; 7],
+        k0_valid: bool,
+        y1: &mut [f64; NX],
+    ) -> bool {
+        let tab = &DORMAND_PRINCE;
+        if !k0_valid {
+            self.eval_rigid(t, y, &mut k[0], None);
+        }
+        let i_s = self.m.overall_ratio[self.gear - 1];
+        for i in 1..6 {
+            let a = &tab.a[i];
+            let (mut acc_e, mut acc_v) = (0.0, 0.0);
+            for j in 0..i {
+                acc_e += a[j] * k[j][idx::W_E];
+                acc_v += a[j] * k[j][idx::W_V];
+            }
+            let w_v = y[idx::W_V] + h * acc_v;
+            let w_e = self.m.engine.clamp(y[idx::W_E] + h * acc_e);
+            let r = self.rates(t + tab.c[i] * h, w_e, i_s * w_v, w_v);
+            for (&n, &d) in RIGID_STATES.iter().zip(&r.d) {
+                k[i][n] = d;
+            }
+        }
+        let b = &tab.b;
+        for &n in &RIGID_STATES {
+            y1[n] = y[n]
+                + h * (b[0] * k[0][n]
+                    + b[2] * k[2][n]
+                    + b[3] * k[3][n]
+                    + b[4] * k[4][n]
+                    + b[5] * k[5][n]);
+        }
+        true
     }
 }
 

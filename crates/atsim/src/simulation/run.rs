@@ -90,7 +90,7 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
         let y = *self.stepper.y();
         while self.next_sample < self.n_samples && self.sample_time(self.next_sample) <= t + EPS {
             let ts = self.sample_time(self.next_sample);
-            let s = self.plant.sample(ts, &y);
+            let s = self.plant.sample_now(ts, &y, &mut self.stepper);
             self.next_sample += 1;
             if !self.out.push(&s) {
                 return;

@@ -62,12 +62,22 @@ pub trait OdeSystem<const N: usize> {
     fn norm_states(&self) -> usize {
         N
     }
-    /// The states the fixed-step method integrates, when not all (default `None`: all): the
-    /// others must have zero derivatives, and keep their values. [`OdeSystem::rhs`] then
-    /// writes the derivatives straight into the stages, so it must write every component it
-    /// ever writes in every call.
-    fn active(&self) -> Option<&'static [usize]> {
-        None
+    /// The stages of one fixed step of `h` from `(t, y)`, specialised by the system (default:
+    /// not specialised, `false`, and the generic stages run). A system that returns `true` has
+    /// done the generic arithmetic bit for bit on the states it integrates (the others must
+    /// have zero derivatives and keep their values): `k[0] = f(t, y)` unless `k0_valid`,
+    /// `k[1..6]` at the limited stage states, and `y1` (holding `y` on entry) set to the
+    /// propagated state before [`OdeSystem::limit`].
+    fn fixed_stages(
+        &mut self,
+        _t: f64,
+        _h: f64,
+        _y: &[f64; N],
+        _k: &mut [[f64; N]; 7],
+        _k0_valid: bool,
+        _y1: &mut [f64; N],
+    ) -> bool {
+        false
     }
     /// Writes `f(t, y)` into `dy`.
     fn rhs(&mut self, t: f64, y: &[f64; N], dy: &mut [f64; N]);
@@ -414,6 +424,9 @@ pub struct Stepper<const N: usize> {
     fsal: bool,
     /// `k[6] == f(t_prev + h_prev, y)` is valid (for dense output).
     k7_valid: bool,
+    /// `k[6]` was given by the caller ([`Stepper::supply_end_derivative`]) and is counted as
+    /// a right-hand-side evaluation where the stepper would have evaluated it.
+    k7_supplied: bool,
     t_prev: f64,
     h_prev: f64,
     y_prev: [f64; N],
@@ -525,6 +538,7 @@ impl<const N: usize> Stepper<N> {
             k1_valid: false,
             fsal: false,
             k7_valid: false,
+            k7_supplied: false,
             t_prev: t0,
             h_prev: 0.0,
             y_prev: y0,
@@ -598,6 +612,19 @@ impl<const N: usize> Stepper<N> {
         self.jac_fresh = false;
     }
 
+    /// Gives the derivative `dy = f(t, y)` at the last step's end, computed by the caller (an
+    /// output sample there): the continuous extension and the next step use it instead of
+    /// evaluating it again. Ignored unless `(t, y)` is still that end, untouched, and the
+    /// derivative is not known yet. Counted as an evaluation where one would have been made, so
+    /// the statistics do not change.
+    pub fn supply_end_derivative(&mut self, t: f64, dy: &[f64; N]) {
+        if self.at_end && !self.k7_valid && t == self.t && self.h_prev != 0.0 {
+            self.k[6] = *dy;
+            self.k7_valid = true;
+            self.k7_supplied = true;
+        }
+    }
+
     fn stage_state<S: OdeSystem<N>>(&self, sys: &S, i: usize, h: f64, out: &mut [f64; N]) {
         let a = &DORMAND_PRINCE.a[i];
         for n in 0..sys.feedback().min(N) {
@@ -652,53 +679,6 @@ impl<const N: usize> Stepper<N> {
         }
     }
 
-    /// [`Stepper::stages`] for a fixed step on the states `active` (see
-    /// [`OdeSystem::active`]): the same arithmetic on those states, the others kept.
-    fn stages_active<S: OdeSystem<N>>(
-        &mut self,
-        sys: &mut S,
-        h: f64,
-        active: &[usize],
-        y1: &mut [f64; N],
-    ) {
-        let t = self.t;
-        if self.fsal {
-            self.k[0] = self.k[6];
-            self.fsal = false;
-        } else if !self.k1_valid {
-            sys.rhs(t, &self.y, &mut self.k[0]);
-            self.stats.rhs_evals += 1;
-        }
-        self.k1_valid = true;
-        let feedback = sys.feedback().min(N);
-        let mut ys = self.y;
-        for i in 1..6 {
-            let a = &DORMAND_PRINCE.a[i];
-            for &n in active.iter().filter(|&&n| n < feedback) {
-                let mut acc = 0.0;
-                for (j, aij) in a.iter().enumerate().take(i) {
-                    acc += aij * self.k[j][n];
-                }
-                ys[n] = self.y[n] + h * acc;
-            }
-            sys.limit(&mut ys);
-            sys.rhs(t + DORMAND_PRINCE.c[i] * h, &ys, &mut self.k[i]);
-        }
-        self.stats.rhs_evals += 5;
-        let b = &DORMAND_PRINCE.b;
-        *y1 = self.y;
-        for &n in active {
-            y1[n] = self.y[n]
-                + h * (b[0] * self.k[0][n]
-                    + b[2] * self.k[2][n]
-                    + b[3] * self.k[3][n]
-                    + b[4] * self.k[4][n]
-                    + b[5] * self.k[5][n]);
-        }
-        self.y_raw = *y1;
-        sys.limit(y1);
-    }
-
     fn accept<S: OdeSystem<N>>(
         &mut self,
         sys: &mut S,
@@ -706,12 +686,18 @@ impl<const N: usize> Stepper<N> {
         h: f64,
         y1: [f64; N],
     ) -> Result<(), SolverError> {
-        if let Some(index) = y1.iter().position(|v| !v.is_finite()) {
-            return Err(SolverError::NonFinite {
-                t_s: t_new,
-                index,
-                value: y1[index],
-            });
+        // A value is NaN or infinite when its exponent bits are all set: the largest exponent
+        // field (a vectorisable reduction) says whether any is, before the search for which.
+        const EXPONENT: u64 = 0x7ff0_0000_0000_0000;
+        let widest = y1.iter().fold(0, |m, v| m.max(v.to_bits() & EXPONENT));
+        if widest == EXPONENT {
+            if let Some(index) = y1.iter().position(|v| !v.is_finite()) {
+                return Err(SolverError::NonFinite {
+                    t_s: t_new,
+                    index,
+                    value: y1[index],
+                });
+            }
         }
         sys.on_accept(&self.y_raw, &y1);
         self.y_prev = self.y;
@@ -768,15 +754,30 @@ impl<const N: usize> Stepper<N> {
                     (next_grid, true)
                 };
                 let h = t_new - self.t;
-                let mut y1 = [0.0; N];
-                match sys.active() {
-                    Some(active) => self.stages_active(sys, h, active, &mut y1),
-                    None => self.stages(sys, h, &mut y1, false),
+                let mut y1 = self.y;
+                if self.k7_supplied && self.at_end {
+                    // The caller's derivative at the step's start (see `supply_end_derivative`).
+                    self.k7_supplied = false;
+                    self.fsal = true;
+                    self.stats.rhs_evals += 1;
+                }
+                if self.fsal {
+                    self.k[0] = self.k[6];
+                    self.fsal = false;
+                    self.k1_valid = true;
+                }
+                if sys.fixed_stages(self.t, h, &self.y, &mut self.k, self.k1_valid, &mut y1) {
+                    self.stats.rhs_evals += if self.k1_valid { 5 } else { 6 };
+                    self.y_raw = y1;
+                    sys.limit(&mut y1);
+                } else {
+                    self.stages(sys, h, &mut y1, false);
                 }
                 self.accept(sys, t_new, h, y1)?;
                 self.k1_valid = false;
                 self.fsal = false;
                 self.k7_valid = false;
+                self.k7_supplied = false;
                 if on_grid {
                     self.grid_k += 1;
                 }
@@ -1046,6 +1047,11 @@ impl<const N: usize> Stepper<N> {
     /// Makes `k[6]` the derivative at the last step's end (fixed-step mode computes it only
     /// when an output needs it; `k[0..6]` still belong to the last step).
     fn ensure_end_derivative<S: OdeSystem<N>>(&mut self, sys: &mut S) {
+        if self.k7_supplied {
+            self.k7_supplied = false;
+            self.stats.rhs_evals += 1;
+            self.fsal = self.at_end;
+        }
         if !self.k7_valid {
             let mut k6 = [0.0; N];
             sys.rhs(self.t_prev + self.h_prev, &self.y_end, &mut k6);
