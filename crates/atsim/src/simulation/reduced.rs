@@ -394,9 +394,13 @@ mod tests {
 
     /// A run of `model` as `(result, samples, shifts)` printed with every bit (`{:?}` of
     /// `f64` round-trips).
-    fn record(model: &Model, sc: &Scenario) -> (String, String, String) {
+    fn record(model: &Model, sc: &Scenario, sample_period_s: f64) -> (String, String, String) {
         let mut rec = MemoryRecorder::default();
-        let r = simulate(model, sc, &RunOptions::default(), &mut rec).unwrap();
+        let opts = RunOptions {
+            sample_period_s,
+            duration_s: None,
+        };
+        let r = simulate(model, sc, &opts, &mut rec).unwrap();
         (
             format!("{r:?}"),
             format!("{:?}", rec.samples),
@@ -422,7 +426,8 @@ mod tests {
     }
 
     /// The rigid plant and its 11 states give the general plant's run bit for bit: samples,
-    /// shifts, energy audit and solver statistics.
+    /// shifts, energy audit and solver statistics (right-hand-side counts included), at three
+    /// sample periods.
     #[test]
     fn rigid_plant_runs_are_bit_identical_to_the_general_plant() {
         let rigid = Model::new(preset::sldemo()).unwrap();
@@ -436,10 +441,28 @@ mod tests {
         cases.push(scenario(0.0, 300.0, 0.0));
         cases.push(scenario(10.0, 0.0, 12.0));
         cases.push(scenario(35.0, 50.0, -4.0));
+        // Throttle steps (breakpoints the steps land on) and a brake ramp whose kinks fall
+        // inside steps and on stage times.
+        cases.push(Scenario {
+            throttle_pct: Signal::new(
+                Interpolation::Previous,
+                vec![[0.0, 20.0], [5.0, 60.0], [12.5, 0.0], [16.0, 45.0]],
+            ),
+            brake_nm: Signal::new(
+                Interpolation::Linear,
+                vec![[0.0, 0.0], [12.5, 0.0], [13.002, 400.0], [15.0, 0.0]],
+            ),
+            ..scenario(0.0, 0.0, 0.0)
+        });
         for sc in &cases {
-            let (a, b) = (record(&rigid, sc), record(&general, sc));
-            assert!(!a.1.is_empty());
-            assert_eq!(a, b);
+            // The steps' own samples (their derivatives reused), samples inside the steps
+            // (the continuous extension) and samples on the chart's ticks only.
+            for sample_period_s in [0.01, 0.003, 0.04] {
+                let a = record(&rigid, sc, sample_period_s);
+                let b = record(&general, sc, sample_period_s);
+                assert!(!a.1.is_empty());
+                assert_eq!(a, b, "sample period {sample_period_s}");
+            }
         }
     }
 }
