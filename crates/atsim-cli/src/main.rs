@@ -342,7 +342,7 @@ fn cmd_bench(a: &BenchArgs) -> Result<()> {
     }
     let beside = match floor_median {
         Some(m) => format!(
-            "; the C loop interleaved: median {:.3} ms ({:.2} of it)",
+            "; the C loop interleaved: median {:.3} ms (atsim / C = {:.2})",
             m * 1e3,
             median / m
         ),

@@ -5,8 +5,8 @@
 //!
 //! The group `floor` times the C loop of the benchmark model's arithmetic (crate `atsim-floor`)
 //! and the `sldemo` passing run interleaved: each timed run of one is preceded by an untimed run
-//! of the other, so both see the same machine load (`cargo bench -p atsim --bench simulate --
-//! floor`).
+//! of the other, so both see the same machine load, and each sample is the median run
+//! (`cargo bench -p atsim --bench simulate -- floor`).
 
 use atsim::design::dp;
 use atsim::scenario::cycle::Cycle;
@@ -59,6 +59,16 @@ fn bench_cycles(c: &mut Criterion) {
     g.finish();
 }
 
+/// `iters` times the median of `iters` timed runs: on a shared machine the runs the process
+/// was descheduled in do not count (a sum would include that time).
+fn median_of(iters: u64, mut timed: impl FnMut() -> Duration) -> Duration {
+    let mut times: Vec<Duration> = (0..iters).map(|_| timed()).collect();
+    times.sort();
+    times
+        .get(times.len() / 2)
+        .map_or(Duration::ZERO, |&m| m * iters as u32)
+}
+
 /// The C loop and `sldemo`'s passing run (no recording, 0.01 s samples computed), interleaved.
 fn bench_floor(c: &mut Criterion) {
     let model = Model::new(preset::sldemo()).expect("preset is valid");
@@ -72,26 +82,22 @@ fn bench_floor(c: &mut Criterion) {
     let mut g = c.benchmark_group("floor");
     g.bench_function("c-loop", |b| {
         b.iter_custom(|iters| {
-            let mut total = Duration::ZERO;
-            for _ in 0..iters {
+            median_of(iters, || {
                 black_box(atsim_run().is_ok());
                 let start = Instant::now();
                 black_box(atsim_floor::run());
-                total += start.elapsed();
-            }
-            total
+                start.elapsed()
+            })
         })
     });
     g.bench_function("sldemo/passing", |b| {
         b.iter_custom(|iters| {
-            let mut total = Duration::ZERO;
-            for _ in 0..iters {
+            median_of(iters, || {
                 black_box(atsim_floor::run());
                 let start = Instant::now();
                 black_box(atsim_run().is_ok());
-                total += start.elapsed();
-            }
-            total
+                start.elapsed()
+            })
         })
     });
     g.finish();
