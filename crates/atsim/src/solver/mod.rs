@@ -771,13 +771,9 @@ impl<const N: usize> Stepper<N> {
         }
     }
 
-    fn accept<S: OdeSystem<N>>(
-        &mut self,
-        sys: &mut S,
-        t_new: f64,
-        h: f64,
-        y1: [f64; N],
-    ) -> Result<(), SolverError> {
+    /// The first non-finite value of `y1`, as the error of a step ending at `t_new`.
+    #[inline(always)]
+    fn check_finite(y1: &[f64; N], t_new: f64) -> Result<(), SolverError> {
         // A value is NaN or infinite when its exponent bits are all set: the largest exponent
         // field (a vectorisable reduction) says whether any is, before the search for which.
         const EXPONENT: u64 = 0x7ff0_0000_0000_0000;
@@ -791,6 +787,39 @@ impl<const N: usize> Stepper<N> {
                 });
             }
         }
+        Ok(())
+    }
+
+    /// [`Stepper::accept`] of a step whose start is already in `y_prev` and whose new state is
+    /// already in `y` (a non-finite one puts the start back).
+    fn accept_in_place<S: OdeSystem<N>>(
+        &mut self,
+        sys: &mut S,
+        t_new: f64,
+        h: f64,
+    ) -> Result<(), SolverError> {
+        if let Err(e) = Self::check_finite(&self.y, t_new) {
+            self.y = self.y_prev;
+            return Err(e);
+        }
+        sys.on_accept(&self.y_raw, &self.y);
+        self.t_prev = self.t;
+        self.h_prev = h;
+        self.y_end = self.y;
+        self.at_end = true;
+        self.t = t_new;
+        self.stats.steps += 1;
+        Ok(())
+    }
+
+    fn accept<S: OdeSystem<N>>(
+        &mut self,
+        sys: &mut S,
+        t_new: f64,
+        h: f64,
+        y1: [f64; N],
+    ) -> Result<(), SolverError> {
+        Self::check_finite(&y1, t_new)?;
         sys.on_accept(&self.y_raw, &y1);
         self.y_prev = self.y;
         self.t_prev = self.t;
@@ -879,7 +908,6 @@ impl<const N: usize> Stepper<N> {
             (next_grid, true)
         };
         let h = t_new - self.t;
-        let mut y1 = self.y;
         if self.k7_supplied && self.at_end {
             // The caller's derivative at the step's start (see `supply_end_derivative`).
             self.k7_supplied = false;
@@ -891,14 +919,27 @@ impl<const N: usize> Stepper<N> {
             self.fsal = false;
             self.k1_valid = true;
         }
-        if sys.fixed_stages(self.t, h, &self.y, &mut self.k, self.k1_valid, &mut y1) {
+        // The step's start moves to `y_prev` and the system writes the new state over `y` in
+        // place (it holds the start on entry, as `fixed_stages` requires).
+        self.y_prev = self.y;
+        if sys.fixed_stages(
+            self.t,
+            h,
+            &self.y_prev,
+            &mut self.k,
+            self.k1_valid,
+            &mut self.y,
+        ) {
             self.stats.rhs_evals += if self.k1_valid { 5 } else { 6 };
-            self.y_raw = y1;
-            sys.limit(&mut y1);
+            self.y_raw = self.y;
+            sys.limit(&mut self.y);
+            self.accept_in_place(sys, t_new, h)?;
         } else {
+            let mut y1 = self.y;
             self.stages(sys, h, &mut y1, false);
+            self.y = y1;
+            self.accept_in_place(sys, t_new, h)?;
         }
-        self.accept(sys, t_new, h, y1)?;
         self.k1_valid = false;
         self.fsal = false;
         self.k7_valid = false;
