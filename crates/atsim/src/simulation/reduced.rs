@@ -20,7 +20,7 @@
 //! integrates only the [`RIGID_STATES`] (see [`OdeSystem::fixed_stages`]): the others have zero
 //! derivatives and keep their values. Only the engine and wheel speeds are formed at the
 //! stages; the inputs' pieces are carried from call to call ([`Piece`]); an output sample at a
-//! step's end hands its derivative to the next step ([`Stepper::supply_end_derivative`]).
+//! step's end hands its derivative to the next step ([`Stepper::with_end_derivative`]).
 
 use super::plant::Plant;
 use super::*;
@@ -283,6 +283,10 @@ impl Plant<'_> {
         dy[idx::E_SHIFT_CLUTCH] = tau_off_slip * (w_t - i_s * w_o) + tau_on * (w_t - r_on * w_o);
         dy[idx::E_ACCESSORY] = 0.0 * w_e;
         dy[idx::E_TRANSMISSION] = 0.0 * w_e + 0.0 * w_t;
+        // The tyre's states stay; `dy` may be the stepper's own buffer, so they are written.
+        dy[idx::V_B] = 0.0;
+        dy[idx::KAPPA] = 0.0;
+        dy[idx::E_TYRE] = 0.0;
 
         if let Some(s) = out {
             let m = self.m;
@@ -323,21 +327,14 @@ impl Plant<'_> {
         }
     }
 
-    /// [`Plant::sample`] at `stepper`'s present time `t` and state `y`: the rigid plant hands
-    /// the derivative it evaluates there to the stepper, whose next step starts from it.
-    pub(super) fn sample_now(
-        &mut self,
-        t: f64,
-        y: &[f64; NX],
-        stepper: &mut Stepper<NX>,
-    ) -> Sample {
+    /// [`Plant::sample`] at time `t` of `stepper`'s present state: the rigid plant hands the
+    /// derivative it evaluates there to the stepper, whose next step starts from it.
+    pub(super) fn sample_now(&mut self, t: f64, stepper: &mut Stepper<NX>) -> Sample {
         if !self.rigid() || t != stepper.t() {
-            return self.sample(t, y);
+            return self.sample(t, stepper.y());
         }
-        let mut dy = [0.0; NX];
         let mut s = Sample::default();
-        self.eval_rigid(t, y, &mut dy, Some(&mut s));
-        stepper.supply_end_derivative(t, &dy);
+        stepper.with_end_derivative(t, |y, dy| self.eval_rigid(t, y, dy, Some(&mut s)));
         s
     }
 

@@ -89,10 +89,9 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
 
     /// Takes the samples up to `t` (the present) from the current state.
     pub(super) fn samples_at(&mut self, t: f64) {
-        let y = *self.stepper.y();
         while self.next_sample < self.n_samples && self.sample_time(self.next_sample) <= t + EPS {
             let ts = self.sample_time(self.next_sample);
-            let s = self.plant.sample_now(ts, &y, &mut self.stepper);
+            let s = self.plant.sample_now(ts, &mut self.stepper);
             self.next_sample += 1;
             if !self.out.push(&s) {
                 return;

@@ -468,7 +468,7 @@ pub struct Stepper<const N: usize> {
     fsal: bool,
     /// `k[6] == f(t_prev + h_prev, y)` is valid (for dense output).
     k7_valid: bool,
-    /// `k[6]` was given by the caller ([`Stepper::supply_end_derivative`]) and is counted as
+    /// `k[6]` was given by the caller ([`Stepper::with_end_derivative`]) and is counted as
     /// a right-hand-side evaluation where the stepper would have evaluated it.
     k7_supplied: bool,
     t_prev: f64,
@@ -704,16 +704,26 @@ impl<const N: usize> Stepper<N> {
         self.ros.event();
     }
 
-    /// Gives the derivative `dy = f(t, y)` at the last step's end, computed by the caller (an
-    /// output sample there): the continuous extension and the next step use it instead of
-    /// evaluating it again. Ignored unless `(t, y)` is still that end, untouched, and the
-    /// derivative is not known yet. Counted as an evaluation where one would have been made, so
-    /// the statistics do not change.
-    pub fn supply_end_derivative(&mut self, t: f64, dy: &[f64; N]) {
+    /// Calls `f(y, dy)` with the present state `y` and a buffer for its derivative
+    /// `dy = f(t, y)`, which the caller computes (an output sample at the last step's end): the
+    /// continuous extension and the next step use it instead of evaluating it again. The
+    /// buffer is the stepper's own when `t` is still the last step's end, untouched, and its
+    /// derivative is not known yet, else a scratch one. Counted as an evaluation where one
+    /// would have been made, so the statistics do not change.
+    #[inline(always)]
+    pub fn with_end_derivative<R>(
+        &mut self,
+        t: f64,
+        f: impl FnOnce(&[f64; N], &mut [f64; N]) -> R,
+    ) -> R {
         if self.at_end && !self.k7_valid && t == self.t && self.h_prev != 0.0 {
-            self.k[6] = *dy;
+            let r = f(&self.y, &mut self.k[6]);
             self.k7_valid = true;
             self.k7_supplied = true;
+            r
+        } else {
+            let mut dy = [0.0; N];
+            f(&self.y, &mut dy)
         }
     }
 
@@ -909,7 +919,7 @@ impl<const N: usize> Stepper<N> {
         };
         let h = t_new - self.t;
         if self.k7_supplied && self.at_end {
-            // The caller's derivative at the step's start (see `supply_end_derivative`).
+            // The caller's derivative at the step's start (see `with_end_derivative`).
             self.k7_supplied = false;
             self.fsal = true;
             self.stats.rhs_evals += 1;
