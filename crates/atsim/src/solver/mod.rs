@@ -475,8 +475,12 @@ pub struct Stepper<const N: usize> {
     h_prev: f64,
     y_prev: [f64; N],
     /// State at the end of the last step (`t_prev + h_prev`): the continuous extension's end,
-    /// kept when the step is cut short or the state is changed afterwards.
+    /// kept when the step is cut short or the state is changed afterwards (see
+    /// [`Stepper::end_state`]).
     y_end: [f64; N],
+    /// `y` still holds the last step's end and `y_end` is not written yet (it is when `y`
+    /// changes).
+    end_in_y: bool,
     /// `(t, y)` is still the last step's end, untouched.
     at_end: bool,
     /// Propagated state of the last attempt before the limit was applied.
@@ -633,6 +637,7 @@ impl<const N: usize> Stepper<N> {
             h_prev: 0.0,
             y_prev: y0,
             y_end: y0,
+            end_in_y: false,
             at_end: false,
             y_raw: y0,
             h,
@@ -684,6 +689,7 @@ impl<const N: usize> Stepper<N> {
             self.grid_k -= 1;
         }
         self.last_on_grid = false;
+        self.keep_end_state();
         self.y = y;
         self.t = t;
         self.invalidate();
@@ -691,8 +697,28 @@ impl<const N: usize> Stepper<N> {
 
     /// Replaces the state after a discrete change (and forgets cached derivatives).
     pub fn set_state(&mut self, y: [f64; N]) {
+        self.keep_end_state();
         self.y = y;
         self.invalidate();
+    }
+
+    /// Writes the last step's end into `y_end` before `y` changes.
+    #[inline]
+    fn keep_end_state(&mut self) {
+        if self.end_in_y {
+            self.y_end = self.y;
+            self.end_in_y = false;
+        }
+    }
+
+    /// The state at the end of the last step.
+    #[inline(always)]
+    fn end_state(&self) -> &[f64; N] {
+        if self.end_in_y {
+            &self.y
+        } else {
+            &self.y_end
+        }
     }
 
     /// Forgets cached derivatives: call when the system changed discretely (an event). The
@@ -815,7 +841,7 @@ impl<const N: usize> Stepper<N> {
         sys.on_accept(&self.y_raw, &self.y);
         self.t_prev = self.t;
         self.h_prev = h;
-        self.y_end = self.y;
+        self.end_in_y = true;
         self.at_end = true;
         self.t = t_new;
         self.stats.steps += 1;
@@ -835,7 +861,7 @@ impl<const N: usize> Stepper<N> {
         self.t_prev = self.t;
         self.h_prev = h;
         self.y = y1;
-        self.y_end = y1;
+        self.end_in_y = true;
         self.at_end = true;
         self.t = t_new;
         self.stats.steps += 1;
@@ -930,7 +956,9 @@ impl<const N: usize> Stepper<N> {
             self.k1_valid = true;
         }
         // The step's start moves to `y_prev` and the system writes the new state over `y` in
-        // place (it holds the start on entry, as `fixed_stages` requires).
+        // place (it holds the start on entry, as `fixed_stages` requires); the last step's end
+        // is not needed any more.
+        self.end_in_y = false;
         self.y_prev = self.y;
         if sys.fixed_stages(
             self.t,
@@ -1310,7 +1338,7 @@ impl<const N: usize> Stepper<N> {
         }
         if !self.k7_valid {
             let mut k6 = [0.0; N];
-            sys.rhs(self.t_prev + self.h_prev, &self.y_end, &mut k6);
+            sys.rhs(self.t_prev + self.h_prev, self.end_state(), &mut k6);
             self.stats.rhs_evals += 1;
             self.k[6] = k6;
             self.k7_valid = true;
@@ -1334,7 +1362,7 @@ impl<const N: usize> Stepper<N> {
         let mut out = [0.0; N];
         for n in 0..N {
             let y0 = self.y_prev[n];
-            let r2 = self.y_end[n] - y0;
+            let r2 = self.end_state()[n] - y0;
             let r3 = h * self.k[0][n] - r2;
             let r4 = r2 - h * self.k[6][n] - r3;
             let mut acc = 0.0;
@@ -1367,7 +1395,7 @@ impl<const N: usize> Stepper<N> {
         let h = self.h_prev;
         let th = ((t - self.t_prev) / h).clamp(0.0, 1.0);
         let y0 = self.y_prev[n];
-        let dy = self.y_end[n] - y0;
+        let dy = self.end_state()[n] - y0;
         y0 + th * dy
             + th * (th - 1.0)
                 * ((1.0 - 2.0 * th) * dy + (th - 1.0) * h * self.k[0][n] + th * h * self.k[6][n])
@@ -1387,7 +1415,7 @@ impl<const N: usize> Stepper<N> {
         let th = ((t - self.t_prev) / h).clamp(0.0, 1.0);
         let th1 = 1.0 - th;
         let y0 = self.y_prev[n];
-        let r2 = self.y_end[n] - y0;
+        let r2 = self.end_state()[n] - y0;
         let r3 = h * self.k[0][n] - r2;
         let r4 = r2 - h * self.k[6][n] - r3;
         let mut acc = 0.0;
