@@ -25,6 +25,7 @@
 use super::plant::Plant;
 use super::*;
 use crate::powertrain::torque_converter::OverrunRule;
+use crate::solver::OdeSystem;
 use crate::solver::DORMAND_PRINCE;
 use crate::units::RPM_PER_RAD_S;
 
@@ -378,6 +379,14 @@ impl Plant<'_> {
                     + b[3] * k[3][n]
                     + b[4] * k[4][n]
                     + b[5] * k[5][n]);
+        }
+        // The limit and its accounting ([`OdeSystem::on_accept`]: of the states the limit
+        // changes only the engine speed's clamp is accounted), without a copy of the state.
+        let raw_w_e = y1[idx::W_E];
+        self.limit(y1);
+        let (a, b) = (raw_w_e, y1[idx::W_E]);
+        if a != b {
+            self.clamp_j += 0.5 * self.m.engine.inertia * (a * a - b * b);
         }
         true
     }

@@ -70,7 +70,8 @@ pub trait OdeSystem<const N: usize> {
     /// done the generic arithmetic bit for bit on the states it integrates (the others must
     /// have zero derivatives and keep their values): `k[0] = f(t, y)` unless `k0_valid`,
     /// `k[1..6]` at the limited stage states, and `y1` (holding `y` on entry) set to the
-    /// propagated state before [`OdeSystem::limit`].
+    /// propagated state with [`OdeSystem::limit`] applied and [`OdeSystem::on_accept`] called
+    /// (the stepper then checks that it is finite).
     fn fixed_stages(
         &mut self,
         _t: f64,
@@ -827,18 +828,13 @@ impl<const N: usize> Stepper<N> {
     }
 
     /// [`Stepper::accept`] of a step whose start is already in `y_prev` and whose new state is
-    /// already in `y` (a non-finite one puts the start back).
-    fn accept_in_place<S: OdeSystem<N>>(
-        &mut self,
-        sys: &mut S,
-        t_new: f64,
-        h: f64,
-    ) -> Result<(), SolverError> {
+    /// already in `y`, limited and accounted ([`OdeSystem::on_accept`]); a non-finite one puts
+    /// the start back.
+    fn accept_in_place(&mut self, t_new: f64, h: f64) -> Result<(), SolverError> {
         if let Err(e) = Self::check_finite(&self.y, t_new) {
             self.y = self.y_prev;
             return Err(e);
         }
-        sys.on_accept(&self.y_raw, &self.y);
         self.t_prev = self.t;
         self.h_prev = h;
         self.end_in_y = true;
@@ -969,14 +965,13 @@ impl<const N: usize> Stepper<N> {
             &mut self.y,
         ) {
             self.stats.rhs_evals += if self.k1_valid { 5 } else { 6 };
-            self.y_raw = self.y;
-            sys.limit(&mut self.y);
-            self.accept_in_place(sys, t_new, h)?;
+            self.accept_in_place(t_new, h)?;
         } else {
             let mut y1 = self.y;
             self.stages(sys, h, &mut y1, false);
             self.y = y1;
-            self.accept_in_place(sys, t_new, h)?;
+            sys.on_accept(&self.y_raw, &self.y);
+            self.accept_in_place(t_new, h)?;
         }
         self.k1_valid = false;
         self.fsal = false;
