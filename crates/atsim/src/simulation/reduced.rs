@@ -328,15 +328,15 @@ impl Plant<'_> {
         }
     }
 
-    /// [`Plant::sample`] at time `t` of `stepper`'s present state: the rigid plant hands the
-    /// derivative it evaluates there to the stepper, whose next step starts from it.
-    pub(super) fn sample_now(&mut self, t: f64, stepper: &mut Stepper<NX>) -> Sample {
+    /// [`Plant::sample`] at time `t` of `stepper`'s present state, written into `s`: the rigid
+    /// plant hands the derivative it evaluates there to the stepper, whose next step starts
+    /// from it.
+    pub(super) fn sample_now(&mut self, t: f64, stepper: &mut Stepper<NX>, s: &mut Sample) {
         if !self.rigid() || t != stepper.t() {
-            return self.sample(t, stepper.y());
+            *s = self.sample(t, stepper.y());
+            return;
         }
-        let mut s = Sample::default();
-        stepper.with_end_derivative(t, |y, dy| self.eval_rigid(t, y, dy, Some(&mut s)));
-        s
+        stepper.with_end_derivative(t, |y, dy| self.eval_rigid(t, y, dy, Some(s)));
     }
 
     /// [`OdeSystem::fixed_stages`] for the rigid plant: the stages of `ode5` on the

@@ -89,9 +89,10 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
 
     /// Takes the samples up to `t` (the present) from the current state.
     pub(super) fn samples_at(&mut self, t: f64) {
+        let mut s = Sample::default();
         while self.next_sample < self.n_samples && self.sample_time(self.next_sample) <= t + EPS {
             let ts = self.sample_time(self.next_sample);
-            let s = self.plant.sample_now(ts, &mut self.stepper);
+            self.plant.sample_now(ts, &mut self.stepper, &mut s);
             self.next_sample += 1;
             if !self.out.push(&s) {
                 return;
