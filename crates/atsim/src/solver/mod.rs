@@ -70,7 +70,8 @@ pub trait OdeSystem<const N: usize> {
     /// done the generic arithmetic bit for bit on the states it integrates (the others must
     /// have zero derivatives and keep their values): `k[0] = f(t, y)` unless `k0_valid`,
     /// `k[1..6]` at the limited stage states, and `y1` (holding `y` on entry) set to the
-    /// propagated state before [`OdeSystem::limit`].
+    /// propagated state with [`OdeSystem::limit`] applied and [`OdeSystem::on_accept`] called
+    /// (the stepper then checks that it is finite).
     fn fixed_stages(
         &mut self,
         _t: f64,
@@ -468,15 +469,19 @@ pub struct Stepper<const N: usize> {
     fsal: bool,
     /// `k[6] == f(t_prev + h_prev, y)` is valid (for dense output).
     k7_valid: bool,
-    /// `k[6]` was given by the caller ([`Stepper::supply_end_derivative`]) and is counted as
+    /// `k[6]` was given by the caller ([`Stepper::with_end_derivative`]) and is counted as
     /// a right-hand-side evaluation where the stepper would have evaluated it.
     k7_supplied: bool,
     t_prev: f64,
     h_prev: f64,
     y_prev: [f64; N],
     /// State at the end of the last step (`t_prev + h_prev`): the continuous extension's end,
-    /// kept when the step is cut short or the state is changed afterwards.
+    /// kept when the step is cut short or the state is changed afterwards (see
+    /// [`Stepper::end_state`]).
     y_end: [f64; N],
+    /// `y` still holds the last step's end and `y_end` is not written yet (it is when `y`
+    /// changes).
+    end_in_y: bool,
     /// `(t, y)` is still the last step's end, untouched.
     at_end: bool,
     /// Propagated state of the last attempt before the limit was applied.
@@ -633,6 +638,7 @@ impl<const N: usize> Stepper<N> {
             h_prev: 0.0,
             y_prev: y0,
             y_end: y0,
+            end_in_y: false,
             at_end: false,
             y_raw: y0,
             h,
@@ -684,6 +690,7 @@ impl<const N: usize> Stepper<N> {
             self.grid_k -= 1;
         }
         self.last_on_grid = false;
+        self.keep_end_state();
         self.y = y;
         self.t = t;
         self.invalidate();
@@ -691,8 +698,28 @@ impl<const N: usize> Stepper<N> {
 
     /// Replaces the state after a discrete change (and forgets cached derivatives).
     pub fn set_state(&mut self, y: [f64; N]) {
+        self.keep_end_state();
         self.y = y;
         self.invalidate();
+    }
+
+    /// Writes the last step's end into `y_end` before `y` changes.
+    #[inline]
+    fn keep_end_state(&mut self) {
+        if self.end_in_y {
+            self.y_end = self.y;
+            self.end_in_y = false;
+        }
+    }
+
+    /// The state at the end of the last step.
+    #[inline(always)]
+    fn end_state(&self) -> &[f64; N] {
+        if self.end_in_y {
+            &self.y
+        } else {
+            &self.y_end
+        }
     }
 
     /// Forgets cached derivatives: call when the system changed discretely (an event). The
@@ -704,16 +731,26 @@ impl<const N: usize> Stepper<N> {
         self.ros.event();
     }
 
-    /// Gives the derivative `dy = f(t, y)` at the last step's end, computed by the caller (an
-    /// output sample there): the continuous extension and the next step use it instead of
-    /// evaluating it again. Ignored unless `(t, y)` is still that end, untouched, and the
-    /// derivative is not known yet. Counted as an evaluation where one would have been made, so
-    /// the statistics do not change.
-    pub fn supply_end_derivative(&mut self, t: f64, dy: &[f64; N]) {
+    /// Calls `f(y, dy)` with the present state `y` and a buffer for its derivative
+    /// `dy = f(t, y)`, which the caller computes (an output sample at the last step's end): the
+    /// continuous extension and the next step use it instead of evaluating it again. The
+    /// buffer is the stepper's own when `t` is still the last step's end, untouched, and its
+    /// derivative is not known yet, else a scratch one. Counted as an evaluation where one
+    /// would have been made, so the statistics do not change.
+    #[inline(always)]
+    pub fn with_end_derivative<R>(
+        &mut self,
+        t: f64,
+        f: impl FnOnce(&[f64; N], &mut [f64; N]) -> R,
+    ) -> R {
         if self.at_end && !self.k7_valid && t == self.t && self.h_prev != 0.0 {
-            self.k[6] = *dy;
+            let r = f(&self.y, &mut self.k[6]);
             self.k7_valid = true;
             self.k7_supplied = true;
+            r
+        } else {
+            let mut dy = [0.0; N];
+            f(&self.y, &mut dy)
         }
     }
 
@@ -771,13 +808,9 @@ impl<const N: usize> Stepper<N> {
         }
     }
 
-    fn accept<S: OdeSystem<N>>(
-        &mut self,
-        sys: &mut S,
-        t_new: f64,
-        h: f64,
-        y1: [f64; N],
-    ) -> Result<(), SolverError> {
+    /// The first non-finite value of `y1`, as the error of a step ending at `t_new`.
+    #[inline(always)]
+    fn check_finite(y1: &[f64; N], t_new: f64) -> Result<(), SolverError> {
         // A value is NaN or infinite when its exponent bits are all set: the largest exponent
         // field (a vectorisable reduction) says whether any is, before the search for which.
         const EXPONENT: u64 = 0x7ff0_0000_0000_0000;
@@ -791,12 +824,40 @@ impl<const N: usize> Stepper<N> {
                 });
             }
         }
+        Ok(())
+    }
+
+    /// [`Stepper::accept`] of a step whose start is already in `y_prev` and whose new state is
+    /// already in `y`, limited and accounted ([`OdeSystem::on_accept`]); a non-finite one puts
+    /// the start back.
+    fn accept_in_place(&mut self, t_new: f64, h: f64) -> Result<(), SolverError> {
+        if let Err(e) = Self::check_finite(&self.y, t_new) {
+            self.y = self.y_prev;
+            return Err(e);
+        }
+        self.t_prev = self.t;
+        self.h_prev = h;
+        self.end_in_y = true;
+        self.at_end = true;
+        self.t = t_new;
+        self.stats.steps += 1;
+        Ok(())
+    }
+
+    fn accept<S: OdeSystem<N>>(
+        &mut self,
+        sys: &mut S,
+        t_new: f64,
+        h: f64,
+        y1: [f64; N],
+    ) -> Result<(), SolverError> {
+        Self::check_finite(&y1, t_new)?;
         sys.on_accept(&self.y_raw, &y1);
         self.y_prev = self.y;
         self.t_prev = self.t;
         self.h_prev = h;
         self.y = y1;
-        self.y_end = y1;
+        self.end_in_y = true;
         self.at_end = true;
         self.t = t_new;
         self.stats.steps += 1;
@@ -879,9 +940,8 @@ impl<const N: usize> Stepper<N> {
             (next_grid, true)
         };
         let h = t_new - self.t;
-        let mut y1 = self.y;
         if self.k7_supplied && self.at_end {
-            // The caller's derivative at the step's start (see `supply_end_derivative`).
+            // The caller's derivative at the step's start (see `with_end_derivative`).
             self.k7_supplied = false;
             self.fsal = true;
             self.stats.rhs_evals += 1;
@@ -891,14 +951,28 @@ impl<const N: usize> Stepper<N> {
             self.fsal = false;
             self.k1_valid = true;
         }
-        if sys.fixed_stages(self.t, h, &self.y, &mut self.k, self.k1_valid, &mut y1) {
+        // The step's start moves to `y_prev` and the system writes the new state over `y` in
+        // place (it holds the start on entry, as `fixed_stages` requires); the last step's end
+        // is not needed any more.
+        self.end_in_y = false;
+        self.y_prev = self.y;
+        if sys.fixed_stages(
+            self.t,
+            h,
+            &self.y_prev,
+            &mut self.k,
+            self.k1_valid,
+            &mut self.y,
+        ) {
             self.stats.rhs_evals += if self.k1_valid { 5 } else { 6 };
-            self.y_raw = y1;
-            sys.limit(&mut y1);
+            self.accept_in_place(t_new, h)?;
         } else {
+            let mut y1 = self.y;
             self.stages(sys, h, &mut y1, false);
+            self.y = y1;
+            sys.on_accept(&self.y_raw, &self.y);
+            self.accept_in_place(t_new, h)?;
         }
-        self.accept(sys, t_new, h, y1)?;
         self.k1_valid = false;
         self.fsal = false;
         self.k7_valid = false;
@@ -1259,7 +1333,7 @@ impl<const N: usize> Stepper<N> {
         }
         if !self.k7_valid {
             let mut k6 = [0.0; N];
-            sys.rhs(self.t_prev + self.h_prev, &self.y_end, &mut k6);
+            sys.rhs(self.t_prev + self.h_prev, self.end_state(), &mut k6);
             self.stats.rhs_evals += 1;
             self.k[6] = k6;
             self.k7_valid = true;
@@ -1283,7 +1357,7 @@ impl<const N: usize> Stepper<N> {
         let mut out = [0.0; N];
         for n in 0..N {
             let y0 = self.y_prev[n];
-            let r2 = self.y_end[n] - y0;
+            let r2 = self.end_state()[n] - y0;
             let r3 = h * self.k[0][n] - r2;
             let r4 = r2 - h * self.k[6][n] - r3;
             let mut acc = 0.0;
@@ -1316,7 +1390,7 @@ impl<const N: usize> Stepper<N> {
         let h = self.h_prev;
         let th = ((t - self.t_prev) / h).clamp(0.0, 1.0);
         let y0 = self.y_prev[n];
-        let dy = self.y_end[n] - y0;
+        let dy = self.end_state()[n] - y0;
         y0 + th * dy
             + th * (th - 1.0)
                 * ((1.0 - 2.0 * th) * dy + (th - 1.0) * h * self.k[0][n] + th * h * self.k[6][n])
@@ -1336,7 +1410,7 @@ impl<const N: usize> Stepper<N> {
         let th = ((t - self.t_prev) / h).clamp(0.0, 1.0);
         let th1 = 1.0 - th;
         let y0 = self.y_prev[n];
-        let r2 = self.y_end[n] - y0;
+        let r2 = self.end_state()[n] - y0;
         let r3 = h * self.k[0][n] - r2;
         let r4 = r2 - h * self.k[6][n] - r3;
         let mut acc = 0.0;
