@@ -178,6 +178,16 @@ pub(super) const EXPAND_AT_MU: f64 = 0.6;
 const SETTLE_DWELL_S: f64 = 0.1;
 
 impl Plant<'_> {
+    /// The energy the limit takes out when it clamps the engine speed from `raw_w_e` to
+    /// `limited_w_e` (of the states the limit changes only this one is accounted).
+    #[inline]
+    pub(super) fn account_clamp(&mut self, raw_w_e: f64, limited_w_e: f64) {
+        let (a, b) = (raw_w_e, limited_w_e);
+        if a != b {
+            self.clamp_j += 0.5 * self.m.engine.inertia * (a * a - b * b);
+        }
+    }
+
     /// Output speed `w_g` (the wheel speed when rigid).
     #[inline(always)]
     pub(super) fn w_out(&self, y: &[f64; NX]) -> f64 {
@@ -994,9 +1004,6 @@ impl OdeSystem<NX> for Plant<'_> {
     }
 
     fn on_accept(&mut self, raw: &[f64; NX], limited: &[f64; NX]) {
-        let (a, b) = (raw[idx::W_E], limited[idx::W_E]);
-        if a != b {
-            self.clamp_j += 0.5 * self.m.engine.inertia * (a * a - b * b);
-        }
+        self.account_clamp(raw[idx::W_E], limited[idx::W_E]);
     }
 }

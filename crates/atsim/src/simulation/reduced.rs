@@ -384,10 +384,7 @@ impl Plant<'_> {
         // changes only the engine speed's clamp is accounted), without a copy of the state.
         let raw_w_e = y1[idx::W_E];
         self.limit(y1);
-        let (a, b) = (raw_w_e, y1[idx::W_E]);
-        if a != b {
-            self.clamp_j += 0.5 * self.m.engine.inertia * (a * a - b * b);
-        }
+        self.account_clamp(raw_w_e, y1[idx::W_E]);
         true
     }
 }
