@@ -258,6 +258,26 @@ impl Table1d {
         interp(s.x0, s.inv_dx, y0, y1, u)
     }
 
+    /// Whether `other` has the same breakpoints and policy, so that its lookups find the
+    /// same segments ([`Table1d::eval_pair_hint`]).
+    pub fn same_axis(&self, other: &Table1d) -> bool {
+        self.x == other.x && self.extrapolation == other.extrapolation
+    }
+
+    /// `(self(u), other(u))` with one segment lookup for both, bit for bit the two
+    /// [`Table1d::eval_hint`]s; `other` must have the same axis ([`Table1d::same_axis`]).
+    #[inline(always)]
+    pub fn eval_pair_hint(&self, other: &Table1d, u: f64, hint: &mut usize) -> (f64, f64) {
+        debug_assert!(self.same_axis(other));
+        let u = apply_policy(&self.x, u, self.extrapolation);
+        let i = locate(&self.spans, &self.x, u, hint);
+        let (s, [a0, a1], [b0, b1]) = (&self.spans[i], self.pairs[i], other.pairs[i]);
+        (
+            interp(s.x0, s.inv_dx, a0, a1, u),
+            interp(s.x0, s.inv_dx, b0, b1, u),
+        )
+    }
+
     /// Lookup without a hint.
     pub fn eval(&self, u: f64) -> f64 {
         let mut h = 0;

@@ -616,7 +616,8 @@ impl<R: Sink + ?Sized> Tracker<'_, R> {
         self.count += 1;
         if let Some((t0, a0)) = self.last {
             let dt = s.time_s - t0;
-            if dt > 0.0 {
+            // The jerk only for an open record (most samples have none).
+            if dt > 0.0 && self.open.iter().any(Option::is_some) {
                 let jerk = ((s.acceleration_mps2 - a0) / dt).abs();
                 for (_, r) in self.open.iter_mut().flatten() {
                     if s.time_s > r.event.time_s

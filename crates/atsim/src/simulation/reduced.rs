@@ -20,7 +20,13 @@
 //! integrates only the [`RIGID_STATES`] (see [`OdeSystem::fixed_stages`]): the others have zero
 //! derivatives and keep their values. Only the engine and wheel speeds are formed at the
 //! stages; the inputs' pieces are carried from call to call ([`Piece`]); an output sample at a
-//! step's end hands its derivative to the next step ([`Stepper::with_end_derivative`]).
+//! step's end hands its derivative to the next step ([`Stepper::with_end_derivative`]). What
+//! holds for the whole run is decided once ([`RigidHints::for_run`]): constant brake and grade
+//! signals give constant `F_roll r_w + T_b`, `F_grade` and friction shares; the converter's two
+//! tables on one axis share their segment lookup; the benchmark's converter rule and an engine
+//! with only its torque map take their short forms. Of the 11 states, the gearbox output speed
+//! takes the wheel speed's update (same derivatives, same start) and the turbine speed the
+//! limit's `i_S w_v`.
 
 use super::plant::Plant;
 use super::*;
@@ -36,6 +42,20 @@ pub(super) const RIGID_STATES: [usize; 11] = [
     idx::W_G,
     idx::W_V,
     idx::W_T,
+    idx::X,
+    idx::E_ENGINE,
+    idx::E_CONVERTER,
+    idx::E_ROAD,
+    idx::E_BRAKE,
+    idx::E_LIMITER,
+    idx::FUEL,
+];
+
+/// The [`RIGID_STATES`] whose update [`Plant::rigid_stages`] forms: all but the gearbox
+/// output speed (the wheel speed's, when they start equal) and the turbine speed (the limit's).
+const UPDATED_STATES: [usize; 9] = [
+    idx::W_E,
+    idx::W_V,
     idx::X,
     idx::E_ENGINE,
     idx::E_CONVERTER,
@@ -126,12 +146,78 @@ impl Piece {
 }
 
 /// The rigid plant's lookup state: the pieces of the three inputs (throttle, brake, grade) and
-/// the segments of the converter's two tables.
+/// the segments of the converter's two tables, and what is decided once per run
+/// ([`RigidHints::for_run`]; the default decides nothing and takes the general functions).
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct RigidHints {
     pieces: [Piece; 3],
     k: usize,
     tr: usize,
+    /// Brake and grade are constant over the run: the loads that do not depend on the speed.
+    steady: Option<SteadyLoads>,
+    /// The converter follows the benchmark's rule ([`OverrunRule::Benchmark`]).
+    benchmark_rule: bool,
+    /// ... and its two tables share their breakpoints: one segment lookup serves both.
+    shared_axis: bool,
+    /// The engine has only its torque map (no idle control, rev limiter or fuel map).
+    torque_map_only: bool,
+}
+
+/// The loads of a run whose brake and grade signals are constant (one point each): the
+/// values the general plant computes at every evaluation, computed once with the same
+/// arithmetic.
+#[derive(Debug, Clone, Copy)]
+struct SteadyLoads {
+    brake: f64,
+    grade: f64,
+    /// `F_grade`, N.
+    grade_n: f64,
+    /// `F_roll r_w + T_b`, N m.
+    capacity: f64,
+    /// The rolling resistance's share of the friction, and `1 -` it (the brake's).
+    rolling_share: f64,
+    brake_share: f64,
+}
+
+impl RigidHints {
+    /// The hints of a run of `m` over `sc`, with the choices that hold for the whole run made
+    /// here instead of at every evaluation.
+    pub(super) fn for_run(m: &Model, sc: &Scenario) -> Self {
+        let constant = |s: &Signal| (s.points.len() == 1).then(|| s.points[0][1]);
+        let steady = match (constant(&sc.brake_nm), constant(&sc.grade_pct)) {
+            (Some(brake), Some(grade)) => {
+                let r = m.vehicle.params.wheel_radius_m;
+                // `rolling_n` and `grade_n` do not depend on the speed.
+                let rf = m.vehicle.road_forces(0.0, grade);
+                let capacity = rf.rolling_n * r + brake;
+                let rolling_share = if capacity > 0.0 {
+                    rf.rolling_n * r / capacity
+                } else {
+                    0.0
+                };
+                Some(SteadyLoads {
+                    brake,
+                    grade,
+                    grade_n: rf.grade_n,
+                    capacity,
+                    rolling_share,
+                    brake_share: 1.0 - rolling_share,
+                })
+            }
+            _ => None,
+        };
+        let cp = &m.converter.params;
+        let e = &m.engine.params;
+        RigidHints {
+            steady,
+            benchmark_rule: cp.overrun == OverrunRule::Benchmark,
+            shared_axis: cp
+                .capacity_factor_rpm_per_sqrt_nm
+                .same_axis(&cp.torque_ratio),
+            torque_map_only: e.idle.is_none() && e.rev_limiter.is_none() && e.fuel.is_none(),
+            ..RigidHints::default()
+        }
+    }
 }
 
 /// What one evaluation of the rigid plant gives: its derivatives and the sample's quantities.
@@ -167,18 +253,28 @@ impl Plant<'_> {
         let left = t >= self.left_at;
         let h = &mut self.hints;
         let cp = &m.converter.params;
-        let tc = if cp.overrun == OverrunRule::Benchmark {
+        let tc = if h.rigid.benchmark_rule {
             // [`TorqueConverter::torques`] for the benchmark's rule, with the hints here.
             let sr = w_t / w_e;
-            let k = cp
-                .capacity_factor_rpm_per_sqrt_nm
-                .eval_hint(sr, &mut h.rigid.k);
+            let (k, ratio) = if h.rigid.shared_axis {
+                cp.capacity_factor_rpm_per_sqrt_nm.eval_pair_hint(
+                    &cp.torque_ratio,
+                    sr,
+                    &mut h.rigid.k,
+                )
+            } else {
+                (
+                    cp.capacity_factor_rpm_per_sqrt_nm
+                        .eval_hint(sr, &mut h.rigid.k),
+                    cp.torque_ratio.eval_hint(sr, &mut h.rigid.tr),
+                )
+            };
             let r = w_e * RPM_PER_RAD_S / k;
             let pump = r * r;
             ConverterTorques {
                 speed_ratio: sr,
                 pump_nm: pump,
-                turbine_nm: cp.torque_ratio.eval_hint(sr, &mut h.rigid.tr) * pump,
+                turbine_nm: ratio * pump,
             }
         } else {
             m.converter.torques(w_e, w_t, &mut h.converter)
@@ -186,14 +282,9 @@ impl Plant<'_> {
         let sc = self.sc;
         let pieces = &mut h.rigid.pieces;
         let throttle = pieces[0].eval(&sc.throttle_pct, t, left, &mut h.throttle);
-        let brake = pieces[1].eval(&sc.brake_nm, t, left, &mut h.brake);
-        let grade = pieces[2].eval(&sc.grade_pct, t, left, &mut h.grade);
 
-        let gear = self.gear - 1;
-        let i_s = m.overall_ratio[gear];
         let r = m.vehicle.params.wheel_radius_m;
-        let e = &m.engine.params;
-        let (t_e, fuel_rate) = if e.idle.is_none() && e.rev_limiter.is_none() && e.fuel.is_none() {
+        let (t_e, fuel_rate) = if h.rigid.torque_map_only {
             // [`Engine::operate_at`] of an engine with only its torque map: no idle control,
             // rev limiter, fuel map or thermal model.
             (m.engine.torque(throttle, w_e, &mut h.engine), 0.0)
@@ -202,9 +293,37 @@ impl Plant<'_> {
             (t_e, fuel_rate)
         };
         let v = w_v * r;
-        let rf = m.vehicle.road_forces(v, grade);
-        let capacity = rf.rolling_n * r + brake;
-        let t_road = (rf.drag_n + rf.grade_n) * r;
+        let (brake, grade, capacity, t_road, rolling_share, brake_share) = match h.rigid.steady {
+            Some(l) => {
+                // The drag does not depend on the grade.
+                let drag_n = m.vehicle.road_forces(v, 0.0).drag_n;
+                let t_road = (drag_n + l.grade_n) * r;
+                let (b, g, c) = (l.brake, l.grade, l.capacity);
+                (b, g, c, t_road, l.rolling_share, l.brake_share)
+            }
+            None => {
+                let brake = pieces[1].eval(&sc.brake_nm, t, left, &mut h.brake);
+                let grade = pieces[2].eval(&sc.grade_pct, t, left, &mut h.grade);
+                let rf = m.vehicle.road_forces(v, grade);
+                let capacity = rf.rolling_n * r + brake;
+                let t_road = (rf.drag_n + rf.grade_n) * r;
+                let rolling_share = if capacity > 0.0 {
+                    rf.rolling_n * r / capacity
+                } else {
+                    0.0
+                };
+                (
+                    brake,
+                    grade,
+                    capacity,
+                    t_road,
+                    rolling_share,
+                    1.0 - rolling_share,
+                )
+            }
+        };
+        let gear = self.gear - 1;
+        let i_s = m.overall_ratio[gear];
         let j_e = m.engine.inertia;
 
         // No lock-up clutch, no shift in progress, no losses: the general plant's zero terms
@@ -212,7 +331,8 @@ impl Plant<'_> {
         let t_c_slip = 0.0;
         let (tau_off_slip, tau_on) = (0.0, 0.0);
         let slip_in = tau_off_slip + tau_on;
-        let slip_out = i_s * tau_off_slip + i_s * tau_on;
+        // `i_S tau_off + i_S tau_on` of zero torques and a positive ratio: `+0`.
+        let slip_out = 0.0;
         let f_e = t_e - tc.pump_nm;
         let f_t = tc.turbine_nm + t_c_slip - slip_in;
         let f_o = slip_out - t_road;
@@ -225,11 +345,6 @@ impl Plant<'_> {
         let a_v = (drive - friction) * inv_j;
         let a_t = i_s * a_v;
 
-        let rolling_share = if capacity > 0.0 {
-            rf.rolling_n * r / capacity
-        } else {
-            0.0
-        };
         let friction_power = friction * w_v;
         Rates {
             throttle,
@@ -251,7 +366,7 @@ impl Plant<'_> {
                 t_e * w_e,
                 tc.pump_nm * w_e - tc.turbine_nm * w_t,
                 t_road * w_v + rolling_share * friction_power,
-                (1.0 - rolling_share) * friction_power,
+                brake_share * friction_power,
                 (f_e - j_e * a_e) * w_e,
                 fuel_rate,
             ],
@@ -372,14 +487,25 @@ impl Plant<'_> {
             }
         }
         let b = &tab.b;
-        for &n in &RIGID_STATES {
-            y1[n] = y[n]
-                + h * (b[0] * k[0][n]
+        let update = |n: usize| {
+            y[n] + h
+                * (b[0] * k[0][n]
                     + b[2] * k[2][n]
                     + b[3] * k[3][n]
                     + b[4] * k[4][n]
-                    + b[5] * k[5][n]);
+                    + b[5] * k[5][n])
+        };
+        for n in UPDATED_STATES {
+            y1[n] = update(n);
         }
+        // The gearbox output speed has the wheel speed's derivatives: from the same start
+        // it reaches the same value. The turbine speed is the limit's (the stuck gear
+        // clutch's `i_S w_v`).
+        y1[idx::W_G] = if y[idx::W_G].to_bits() == y[idx::W_V].to_bits() {
+            y1[idx::W_V]
+        } else {
+            update(idx::W_G)
+        };
         // The limit and its accounting ([`OdeSystem::on_accept`]: of the states the limit
         // changes only the engine speed's clamp is accounted), without a copy of the state.
         let raw_w_e = y1[idx::W_E];

@@ -4,6 +4,7 @@
 use super::events::{apply_event, ClutchEvent};
 use super::plant::{ActiveShift, Hints, Plant};
 use super::records::{Halt, Tracker, OPEN_RECORDS};
+use super::reduced::RigidHints;
 use super::*;
 use crate::control::shift::overspeed_limit_rpm;
 
@@ -173,8 +174,18 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
         let mut inputs = None;
         let mut commands = || {
             *inputs.get_or_insert_with(|| {
-                let y = stepper.dense(plant, t);
-                plant.commands(t, &y)
+                if plant.trace.is_none() && t >= stepper.t() {
+                    // What `Plant::commands` returns without a driver: the scenario's
+                    // inputs, which need no state.
+                    let (sc, h) = (plant.sc, &mut plant.hints);
+                    (
+                        sc.throttle_pct.eval(t, false, &mut h.throttle),
+                        sc.brake_nm.eval(t, false, &mut h.brake),
+                    )
+                } else {
+                    let y = stepper.dense(plant, t);
+                    plant.commands(t, &y)
+                }
             })
         };
         let desired = match self.scenario.gear.as_ref() {
@@ -560,7 +571,10 @@ impl<'a, 'r, R: Sink + ?Sized> Run<'a, 'r, R> {
             sc: scenario,
             gear: ctrl.gear(),
             left_at: f64::INFINITY,
-            hints: Hints::default(),
+            hints: Hints {
+                rigid: RigidHints::for_run(model, scenario),
+                ..Hints::default()
+            },
             clamp_j: 0.0,
             trace,
             hold: false,

@@ -811,11 +811,15 @@ impl<const N: usize> Stepper<N> {
     /// The first non-finite value of `y1`, as the error of a step ending at `t_new`.
     #[inline(always)]
     fn check_finite(y1: &[f64; N], t_new: f64) -> Result<(), SolverError> {
-        // A value is NaN or infinite when its exponent bits are all set: the largest exponent
-        // field (a vectorisable reduction) says whether any is, before the search for which.
+        // A value is NaN or infinite when its exponent bits are all set: adding one to the
+        // exponent field then carries into the sign bit, so an OR of these sums (a
+        // vectorisable reduction) says whether any is, before the search for which.
         const EXPONENT: u64 = 0x7ff0_0000_0000_0000;
-        let widest = y1.iter().fold(0, |m, v| m.max(v.to_bits() & EXPONENT));
-        if widest == EXPONENT {
+        const EXPONENT_ONE: u64 = 1 << 52;
+        let carries = y1
+            .iter()
+            .fold(0, |m, v| m | ((v.to_bits() & EXPONENT) + EXPONENT_ONE));
+        if carries >> 63 != 0 {
             if let Some(index) = y1.iter().position(|v| !v.is_finite()) {
                 return Err(SolverError::NonFinite {
                     t_s: t_new,
