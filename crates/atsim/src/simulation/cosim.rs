@@ -445,6 +445,7 @@ impl CoSim {
                 completed: None,
                 reduced: false,
                 excited_at: 0.0,
+                rim_ahead_mps: 0.0,
             },
             stepper,
             ctrl: std::mem::replace(&mut st.ctrl, placeholder()),

@@ -5,10 +5,16 @@
 //! (watched while slipping: a zero crossing is its sync) and its margin `C - |T_c|` (watched
 //! while stuck: negative when it cannot hold). The lock-up clutch's margin is also negative when
 //! the engine would leave its speed range, `min(w_e - w_min, w_max - w_e) <= 0`; its sync is
-//! watched only while it has capacity. The reduced tyre's root is `0.6 D - |mu(kappa_qs)|`.
+//! watched only while it has capacity. The reduced tyre's root is
+//! `min(0.6 D - |mu(kappa_qs)|, |v| / v_min - 1)`, and its rim lead's
+//! `4 mm/s - ||v| kappa_qs - (w_v r_w - v)|`.
 //! [`ClutchEvent::ROOTS`] orders them (the lower index wins at equal times).
 
 use super::plant::{Plant, EXPAND_AT_MU};
+
+/// How far the reduced tyre's quasi-steady rim lead may move from the one the driveline holds
+/// before it is renewed inside a step (an event), m/s.
+const RIM_LEAD_EVENT_MPS: f64 = 4e-3;
 use super::*;
 
 /// A clutch mode change found inside a step.
@@ -22,19 +28,24 @@ pub(super) enum ClutchEvent {
     OffgoingBreak,
     /// The on-coming shift clutch's slip crosses zero: the shift ends.
     OncomingSync,
-    /// The reduced tyre needs [`EXPAND_AT_MU`] of its peak friction: back to the full states.
+    /// The reduced tyre needs [`EXPAND_AT_MU`] of its peak friction, or the body slows to the
+    /// tyre's `v_min`: back to the full states.
     Grip,
+    /// The reduced tyre's quasi-steady rim lead has moved by [`RIM_LEAD_EVENT_MPS`] from the
+    /// one the driveline holds: the lead is renewed.
+    RimLead,
 }
 
 impl ClutchEvent {
     /// The plant's root functions in index order (the solver's [`StepEnd::Root`] index; the
     /// lower index wins at equal times). A component with events registers them here.
-    pub(super) const ROOTS: [ClutchEvent; 5] = [
+    pub(super) const ROOTS: [ClutchEvent; 6] = [
         ClutchEvent::LockupSync,
         ClutchEvent::LockupBreak,
         ClutchEvent::OffgoingBreak,
         ClutchEvent::OncomingSync,
         ClutchEvent::Grip,
+        ClutchEvent::RimLead,
     ];
 }
 
@@ -73,6 +84,10 @@ impl Plant<'_> {
             },
             ClutchEvent::Grip if self.reduced && self.m.tyre.is_some() => Some(RootKind::Negative),
             ClutchEvent::Grip => None,
+            ClutchEvent::RimLead if self.reduced && self.m.tyre.is_some() => {
+                Some(RootKind::Negative)
+            }
+            ClutchEvent::RimLead => None,
         }
     }
 
@@ -106,12 +121,18 @@ impl Plant<'_> {
                 FrictionClutch::margin(c_off, s.gear_clutch_nm)
             }
             ClutchEvent::OncomingSync => self.shift_slips(y).1,
-            ClutchEvent::Grip => {
-                let kappa = self.sample(t, y).wheel_slip;
-                match &self.m.tyre {
-                    Some(ty) => EXPAND_AT_MU * ty.peak_mu - ty.mu(kappa).abs(),
-                    None => 1.0,
+            ClutchEvent::Grip => match &self.m.tyre {
+                Some(ty) => {
+                    let kappa = self.sample(t, y).wheel_slip;
+                    let grip = EXPAND_AT_MU * ty.peak_mu - ty.mu(kappa).abs();
+                    // (In grip units: `v_min` is about the slip's scale.)
+                    grip.min(y[idx::V_B].abs() / ty.min_speed_mps - 1.0)
                 }
+                None => 1.0,
+            },
+            ClutchEvent::RimLead => {
+                let lead = y[idx::V_B].abs() * self.sample(t, y).wheel_slip;
+                RIM_LEAD_EVENT_MPS - (lead - self.rim_ahead_mps).abs()
             }
         }
     }
@@ -127,6 +148,13 @@ pub(super) fn apply_event(
 ) {
     let mut y = *stepper.y();
     match event {
+        ClutchEvent::RimLead => {
+            // Not an excitation: the driveline moves to the new lead, the modes stay reduced.
+            if plant.renew_rim_ahead(t_star, &mut y) {
+                stepper.set_state(y);
+            }
+            return;
+        }
         ClutchEvent::Grip => {}
         ClutchEvent::LockupSync => {
             // Stick if the clutch can hold what keeping the sides together needs.

@@ -54,13 +54,18 @@
 //!
 //! Fast modes: with an adaptive method the driveline's twist and the tyre's slip are replaced by
 //! their quasi-steady values while they have settled (`Plant::reduced`): `w_g = w_v`, `phi` held,
-//! `w_v r_w = v` (one body `J_in r^2 + J_out + J_5 + m r_w^2`), the slip `kappa_qs = mu^-1(F_x /
-//! F_z)` of the force `F_x = m a + F_a + F_g` the body needs, and the slip loss as a torque
-//! `F_x kappa_qs r_w v / max(|v|, v_min)` against the joined body. The run enters the reduced
-//! states after a settled step (joins keep momentum, their kinetic-energy loss booked as damping
-//! and tyre slip) and leaves them at a shift's start, at lock-up clutch events and when the tyre
-//! needs 0.6 of its peak friction (a located event), with `phi = T_x / k_d`, `kappa = kappa_qs`
-//! and the energy steps booked against the same losses, so the audit closes.
+//! one body `J_in r^2 + J_out + J_5 + m r_w^2` whose driveline (wheels, gearbox, turbine) runs
+//! ahead of the body by the quasi-steady slip, `w_v r_w = v + |v| kappa_qs`, with `kappa_qs =
+//! mu^-1(F_x / F_z)` of the force `F_x = m a + F_a + F_g` the body needs; the slip loss is
+//! `F_x (w_v r_w - v)`. The lead is held over a step and renewed at its start and when it has
+//! moved by 4 mm/s (an event). The run enters the reduced states after a settled step if the
+//! reduced solution starts within 15 N m of traction torque and 0.03 m/s^2 of the full one
+//! (the body keeps its speed, the driveline's sides join keeping momentum, the energy steps
+//! booked as damping and tyre slip) and leaves them at a shift's start, at lock-up clutch
+//! events and releases, when the tyre needs 0.6 of its peak friction and when the body slows to
+//! the tyre's `v_min` (located events), with `phi = T_x / k_d` and `kappa = kappa_qs` (the full
+//! states start on the reduced solution) and the energy steps booked against the same losses,
+//! so the audit closes.
 //!
 //! The loop (`Run`): the shift controller and the lock-up schedule tick every `T_c` seconds
 //! (`t = k T_c`), the cycle driver's standstill decision every `T_d`. The integrator lands
@@ -191,9 +196,8 @@ pub struct Model {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum FastModes {
     /// Replaced by their quasi-steady values while nothing excites them (see
-    /// [`crate::simulation`], "Fast modes"): about half the steps, at the error stated there
-    /// (the reduced tyre drops the wheels' slip from the driveline's kinematics, so a switch
-    /// makes a short torque transient).
+    /// [`crate::simulation`], "Fast modes"): fewer steps, at the error stated there; the
+    /// switches are consistent (no output steps by more than the stated tolerances).
     Reduced,
     /// Always integrated as states (the default: the faithful model).
     #[default]

@@ -81,6 +81,10 @@ pub(super) struct Plant<'a> {
     /// Time of the last excitation of the fast modes (a shift or lock-up event, the switch back
     /// to the full states), s.
     pub(super) excited_at: f64,
+    /// With the tyre reduced: how far the rim (and the driveline) runs ahead of the body,
+    /// `w_v r_w - v = max(|v|, v_min) kappa_qs`, m/s, held over a step and renewed at its start
+    /// ([`Plant::orient_clutches`]).
+    pub(super) rim_ahead_mps: f64,
 }
 
 /// The speeds and flags of one evaluation of the plant.
@@ -159,7 +163,8 @@ struct Motion {
     a_v: f64,
     friction: f64,
     slip_qs: f64,
-    t_slip: f64,
+    /// The reduced tyre's traction force, N.
+    f_x_qs: f64,
     t_c: f64,
     tau_g: f64,
     t_x: f64,
@@ -170,8 +175,17 @@ const SETTLED_TWIST_RATE: f64 = 0.05;
 /// Largest distance `|w_v r_w - v - max(|v|, v_min) kappa|` of the tyre from its quasi-steady
 /// slip at which it counts as settled, m/s.
 const SETTLED_SLIP_SPEED: f64 = 0.02;
+/// Largest step of the traction torque a reduction may make, N m.
+const SETTLED_TORQUE_NM: f64 = 15.0;
+/// Largest step of the acceleration a reduction may make, m/s^2.
+const SETTLED_ACCEL_MPS2: f64 = 0.03;
+/// Change of the reduced tyre's quasi-steady rim lead below which it is held, m/s.
+const RIM_AHEAD_TOLERANCE_MPS: f64 = 1e-3;
 /// Share of the peak friction below which the tyre may be reduced.
 const REDUCE_BELOW_MU: f64 = 0.4;
+/// Multiple of the tyre's `v_min` above which it may be reduced (it returns to its states at
+/// `v_min`, an event).
+const REDUCE_ABOVE_SPEED: f64 = 2.0;
 /// Share of the peak friction at which the reduced tyre returns to its states (an event).
 pub(super) const EXPAND_AT_MU: f64 = 0.6;
 /// Least time in the full states after an excitation before the modes are reduced again, s.
@@ -302,7 +316,11 @@ impl Plant<'_> {
             None => (0.0, 0.0),
         };
         let r = at.r;
-        let v = if at.tyre_on { y[idx::V_B] } else { at.w_v * r };
+        let v = if m.tyre.is_some() {
+            y[idx::V_B]
+        } else {
+            at.w_v * r
+        };
         let rf = m.vehicle.road_forces(v, grade);
         let capacity = rf.rolling_n * r + brake;
         let (t_road, tyre) = match &m.tyre {
@@ -517,8 +535,8 @@ impl Plant<'_> {
         }
     }
 
-    /// The bodies' accelerations, the reduced tyre's quasi-steady slip and the stuck clutches'
-    /// torques (from the bodies' equations).
+    /// The bodies' accelerations, the reduced tyre's quasi-steady slip and traction force, and
+    /// the stuck clutches' torques (from the bodies' equations).
     #[inline(always)]
     fn motion(
         &self,
@@ -530,17 +548,14 @@ impl Plant<'_> {
     ) -> Motion {
         let m = self.m;
         let r = at.r;
-        let (mut a_e, mut a_t, mut a_o, mut fr_o) = self.accelerations(at, l, cl, b, b.f_o);
-        // The reduced tyre: the traction force the joined wheels and body need, its
-        // quasi-steady slip, and the slip loss as a torque against the joined body (one
-        // correction pass; the slip loss is a few per cent of F_x r).
-        let (mut slip_qs, mut t_slip) = (0.0, 0.0);
+        let (a_e, a_t, a_o, fr_o) = self.accelerations(at, l, cl, b, b.f_o);
+        // The reduced tyre: the traction force the joined wheels and body need and its
+        // quasi-steady slip.
+        let (mut slip_qs, mut f_x_qs) = (0.0, 0.0);
         if let (Some(ty), true) = (&m.tyre, self.reduced) {
             let rf = &l.rf;
-            let f_x = rf.drag_n + rf.grade_n + m.vehicle.params.mass_kg * a_o * r;
-            slip_qs = ty.slip_for_mu(ty.mu_for_force(f_x, self.normal_n(rf.grade_n), rf.drag_n));
-            t_slip = f_x * slip_qs * r * l.v / l.v.abs().max(ty.min_speed_mps);
-            (a_e, a_t, a_o, fr_o) = self.accelerations(at, l, cl, b, b.f_o - t_slip);
+            f_x_qs = rf.drag_n + rf.grade_n + m.vehicle.params.mass_kg * a_o * r;
+            slip_qs = ty.slip_for_mu(ty.mu_for_force(f_x_qs, self.normal_n(rf.grade_n), rf.drag_n));
         }
         let (a_v, friction) = if at.compliant {
             let j_v = m.j_wheel;
@@ -575,7 +590,7 @@ impl Plant<'_> {
             a_v,
             friction,
             slip_qs,
-            t_slip,
+            f_x_qs,
             t_c,
             tau_g,
             t_x,
@@ -615,14 +630,17 @@ impl Plant<'_> {
             dy[idx::KAPPA] = ty.slip_rate(w_v * r, v, kappa);
             dy[idx::E_TYRE] = f_x * (w_v * r - v);
         } else if self.reduced && m.tyre.is_some() {
+            // The driveline turns ahead of the body by `rim_ahead_mps`: the traction force's
+            // power over that speed is the slip loss.
             dy[idx::V_B] = mo.a_v * r;
             dy[idx::KAPPA] = 0.0;
-            dy[idx::E_TYRE] = mo.t_slip * w_v;
+            dy[idx::E_TYRE] = mo.f_x_qs * (w_v * r - v);
         }
         dy[idx::E_ENGINE] = l.t_e * w_e;
         dy[idx::E_CONVERTER] = tc.pump_nm * w_e - tc.turbine_nm * w_t;
         dy[idx::E_DAMPING] = b.damping_power;
         dy[idx::E_ROAD] = match l.tyre {
+            None if self.reduced && m.tyre.is_some() => (rf.drag_n + rf.grade_n) * v,
             None => l.t_road * w_v,
             Some(_) => (rf.drag_n + rf.grade_n) * v,
         } + rolling_share * friction_power;
@@ -757,9 +775,11 @@ impl Plant<'_> {
         s
     }
 
-    /// Holds the slipping clutches' directions to their slips at the start of a step.
-    pub(super) fn orient_clutches(&mut self, y: &[f64; NX]) -> bool {
-        let mut changed = false;
+    /// Holds the slipping clutches' directions to their slips at the start of a step at
+    /// `(t, y)`, and renews how far the reduced tyre's rim runs ahead of the body
+    /// ([`Plant::renew_rim_ahead`]); true when either changed.
+    pub(super) fn orient_clutches(&mut self, t: f64, y: &mut [f64; NX]) -> bool {
+        let mut changed = self.renew_rim_ahead(t, y);
         if self.m.lockup.is_some() {
             let slip = self.lockup_slip(y);
             changed |= self.lockup_clutch.orient(slip);
@@ -818,22 +838,9 @@ impl Plant<'_> {
                 let off = y[idx::W_V] * r - v - v.abs().max(ty.min_speed_mps) * kappa;
                 off.abs() <= SETTLED_SLIP_SPEED
                     && ty.mu(kappa).abs() <= REDUCE_BELOW_MU * ty.peak_mu
+                    && v.abs() >= REDUCE_ABOVE_SPEED * ty.min_speed_mps
             }
             None => m.compliance.is_some(),
-        }
-    }
-
-    /// The wheels' rim speed `w_v r_w` at `(t, y)`, m/s; with the tyre reduced, that of its
-    /// quasi-steady slip, `v + max(|v|, v_min) kappa`.
-    pub(super) fn rim_speed(&mut self, t: f64, y: &[f64; NX]) -> f64 {
-        let r = self.m.vehicle.params.wheel_radius_m;
-        match (&self.m.tyre, self.reduced) {
-            (Some(ty), true) => {
-                let v = y[idx::V_B];
-                let kappa = self.sample(t, y).wheel_slip;
-                v + v.abs().max(ty.min_speed_mps) * kappa
-            }
-            _ => y[idx::W_V] * r,
         }
     }
 
@@ -847,37 +854,64 @@ impl Plant<'_> {
         m.j_out[self.gear - 1] + (m.j_in + j_e) * rr * rr
     }
 
-    /// Reduces the fast modes at state `y`: wheels and body, then the driveline's two sides,
-    /// join as in an inelastic collision (momentum kept); the kinetic energy the joins take is
-    /// booked as tyre slip and damping loss. The twist is held (its spring energy stays stored).
-    pub(super) fn reduce(&mut self, y: &mut [f64; NX]) {
+    /// Reduces the fast modes at `(t, y)` if the reduced solution starts where the full one
+    /// is (traction torque within [`SETTLED_TORQUE_NM`], acceleration within
+    /// [`SETTLED_ACCEL_MPS2`]; else nothing changes and it returns false): the driveline's two
+    /// sides join as in an inelastic collision (momentum kept), the body keeps its speed and the
+    /// rim runs ahead of it by what it does ([`Plant::rim_ahead_mps`]). The kinetic-energy step
+    /// of the join is booked as damping loss; the twist is held (its spring energy stays
+    /// stored).
+    pub(super) fn reduce(&mut self, t: f64, y: &mut [f64; NX]) -> bool {
         let m = self.m;
-        let (ke0, _) = m.stored_energy(y, self.gear);
-        let r = m.vehicle.params.wheel_radius_m;
-        let mut tyre_j = 0.0;
-        if m.tyre.is_some() {
-            let (j5, mr2) = (m.j_wheel, m.vehicle.params.mass_kg * r * r);
-            let (w, wb) = (y[idx::W_V], y[idx::V_B] / r);
-            let joined = if w == 0.0 {
-                // Wheels held at rest by the brakes: the body stops on them.
-                0.0
-            } else {
-                (j5 * w + mr2 * wb) / (j5 + mr2)
-            };
-            tyre_j = 0.5 * (j5 * w * w + mr2 * wb * wb - (j5 + mr2) * joined * joined);
-            y[idx::W_V] = joined;
-            y[idx::V_B] = joined * r;
+        let before = self.sample(t, y);
+        let mut y1 = *y;
+        let (ke0, _) = m.stored_energy(&y1, self.gear);
+        if m.compliance.is_some() && y1[idx::W_V] != 0.0 {
+            let (ja, jb) = (self.gearbox_side_inertia(), m.j_wheel);
+            y1[idx::W_V] = (ja * y1[idx::W_G] + jb * y1[idx::W_V]) / (ja + jb);
         }
-        if m.compliance.is_some() && y[idx::W_V] != 0.0 {
-            // (Wheels held at rest stay there: the gearbox side stops on them.)
-            let (ja, jb) = (self.gearbox_side_inertia(), m.j_rigid);
-            y[idx::W_V] = (ja * y[idx::W_G] + jb * y[idx::W_V]) / (ja + jb);
+        let ahead = self.rim_ahead_mps;
+        if m.tyre.is_some() {
+            self.rim_ahead_mps = y1[idx::W_V] * m.vehicle.params.wheel_radius_m - y1[idx::V_B];
         }
         self.reduced = true;
+        self.limit(&mut y1);
+        let after = self.sample(t, &y1);
+        if (after.traction_torque_nm - before.traction_torque_nm).abs() > SETTLED_TORQUE_NM
+            || (after.acceleration_mps2 - before.acceleration_mps2).abs() > SETTLED_ACCEL_MPS2
+        {
+            (self.reduced, self.rim_ahead_mps) = (false, ahead);
+            return false;
+        }
+        let (ke1, _) = m.stored_energy(&y1, self.gear);
+        y1[idx::E_DAMPING] += ke0 - ke1;
+        *y = y1;
+        #[cfg(test)]
+        probe::record(t, false, before, after);
+        true
+    }
+
+    /// Renews, with the tyre reduced, how far the rim runs ahead of the body to the
+    /// quasi-steady slip at `(t, y)`, `w_v r_w - v = |v| kappa_qs` (the body keeps its speed, the
+    /// driveline moves; the kinetic-energy step is booked against the tyre slip loss), when it
+    /// has moved by more than [`RIM_AHEAD_TOLERANCE_MPS`]; true if it did.
+    pub(super) fn renew_rim_ahead(&mut self, t: f64, y: &mut [f64; NX]) -> bool {
+        let m = self.m;
+        if !self.reduced || m.tyre.is_none() {
+            return false;
+        }
+        let v = y[idx::V_B];
+        let ahead = v.abs() * self.sample(t, y).wheel_slip;
+        if (ahead - self.rim_ahead_mps).abs() <= RIM_AHEAD_TOLERANCE_MPS {
+            return false;
+        }
+        let (ke0, _) = m.stored_energy(y, self.gear);
+        self.rim_ahead_mps = ahead;
+        y[idx::W_V] = (v + ahead) / m.vehicle.params.wheel_radius_m;
         self.limit(y);
         let (ke1, _) = m.stored_energy(y, self.gear);
-        y[idx::E_TYRE] += tyre_j;
-        y[idx::E_DAMPING] += ke0 - ke1 - tyre_j;
+        y[idx::E_TYRE] -= ke1 - ke0;
+        true
     }
 
     /// Returns to the full states at `(t, y)`: the twist takes the quasi-steady value of the
@@ -889,25 +923,20 @@ impl Plant<'_> {
         if !self.reduced {
             return;
         }
+        #[cfg(test)]
+        let before = self.sample(t, y);
+        self.renew_rim_ahead(t, y);
         let m = self.m;
         let s = self.sample(t, y);
         let (ke0, se0) = m.stored_energy(y, self.gear);
-        let r = m.vehicle.params.wheel_radius_m;
         self.reduced = false;
         if let Some((k, _)) = m.compliance {
             y[idx::PHI] = s.traction_torque_nm / k;
         }
-        if let Some(ty) = &m.tyre {
-            let kappa = s.wheel_slip;
-            let v = y[idx::V_B];
-            let slip_mps = v.abs().max(ty.min_speed_mps) * kappa;
-            // The rotating side of the split: the wheels and the gearbox side (in quasi-steady
-            // state the whole driveline runs ahead of the body), as a mass at the rim.
-            let j_rot = m.j_wheel + self.gearbox_side_inertia();
-            let (m_rot, m_b) = (j_rot / (r * r), m.vehicle.params.mass_kg);
-            y[idx::V_B] = v - m_rot * slip_mps / (m_rot + m_b);
-            y[idx::W_V] = (v + m_b * slip_mps / (m_rot + m_b)) / r;
-            y[idx::KAPPA] = kappa;
+        if m.tyre.is_some() {
+            // The reduced solution: the body at its speed, the wheels (and the driveline) ahead
+            // of it by the quasi-steady slip.
+            y[idx::KAPPA] = s.wheel_slip;
             y[idx::W_G] = y[idx::W_V];
         }
         self.limit(y);
@@ -915,6 +944,8 @@ impl Plant<'_> {
         y[idx::E_DAMPING] -= se1 - se0;
         y[idx::E_TYRE] -= ke1 - ke0;
         self.excited_at = t;
+        #[cfg(test)]
+        probe::record(t, true, before, self.sample(t, y));
     }
 }
 
@@ -965,10 +996,12 @@ impl OdeSystem<NX> for Plant<'_> {
     #[inline]
     fn limit(&self, y: &mut [f64; NX]) {
         if self.reduced {
-            // Rigid driveline, wheels and body as one (a rigid driveline's `w_g` mirrors `w_v`).
+            // Rigid driveline, wheels and body as one, the rim ahead of the body by
+            // `rim_ahead_mps` (a rigid driveline's `w_g` mirrors `w_v`).
             y[idx::W_G] = y[idx::W_V];
             if self.m.tyre.is_some() {
-                y[idx::V_B] = y[idx::W_V] * self.m.vehicle.params.wheel_radius_m;
+                y[idx::V_B] =
+                    y[idx::W_V] * self.m.vehicle.params.wheel_radius_m - self.rim_ahead_mps;
             }
         }
         if let Some(rr) = self.stuck_ratio() {
@@ -1005,5 +1038,43 @@ impl OdeSystem<NX> for Plant<'_> {
 
     fn on_accept(&mut self, raw: &[f64; NX], limited: &[f64; NX]) {
         self.account_clamp(raw[idx::W_E], limited[idx::W_E]);
+    }
+}
+
+/// The switches between the full and the reduced states a test run made, with the output
+/// samples just before and after each (per thread: each test runs on its own).
+#[cfg(test)]
+pub(super) mod probe {
+    use super::Sample;
+    use std::cell::RefCell;
+
+    /// One switch: its time, its direction and the samples on either side.
+    #[derive(Debug, Clone, Copy)]
+    pub(in crate::simulation) struct Switch {
+        pub(in crate::simulation) t: f64,
+        /// Back to the full states (else into the reduced ones).
+        pub(in crate::simulation) expand: bool,
+        pub(in crate::simulation) before: Sample,
+        pub(in crate::simulation) after: Sample,
+    }
+
+    thread_local! {
+        static SWITCHES: RefCell<Vec<Switch>> = const { RefCell::new(Vec::new()) };
+    }
+
+    pub(super) fn record(t: f64, expand: bool, before: Sample, after: Sample) {
+        SWITCHES.with(|s| {
+            s.borrow_mut().push(Switch {
+                t,
+                expand,
+                before,
+                after,
+            })
+        });
+    }
+
+    /// The switches recorded on this thread since the last call.
+    pub(in crate::simulation) fn take() -> Vec<Switch> {
+        SWITCHES.with(|s| std::mem::take(&mut *s.borrow_mut()))
     }
 }

@@ -152,14 +152,8 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
     fn chart_tick(&mut self, t: f64) -> Option<TickAction> {
         let r = self.model.vehicle.params.wheel_radius_m;
         self.chart.k += 1;
-        let speed = if self.plant.reduced && self.model.tyre.is_some() {
-            // The reduced tyre's wheels turn with the body: the chart reads the rim speed
-            // of the quasi-steady slip instead.
-            let y = self.stepper.dense(&mut self.plant, t);
-            self.plant.rim_speed(t, &y)
-        } else {
-            self.stepper.dense_one(&mut self.plant, t, idx::W_V) * r
-        };
+        // (With the tyre reduced the wheels turn at the rim speed of the quasi-steady slip.)
+        let speed = self.stepper.dense_one(&mut self.plant, t, idx::W_V) * r;
         let (in_shift, gear) = (self.plant.shift.is_some(), self.plant.gear);
         // Overspeed protection acts in gear only (during a shift the engine speed belongs
         // to neither gear).
@@ -229,6 +223,12 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
                 self.lockup = l;
                 self.plant.lockup_ramp = l.ramp;
                 if !l.applied {
+                    if self.plant.reduced {
+                        // The release steps the torque: the fast modes return to their states.
+                        let mut y = *self.stepper.y();
+                        self.plant.expand(t, &mut y);
+                        self.stepper.set_state(y);
+                    }
                     self.plant.lockup_clutch = FrictionClutch::OPEN;
                 }
                 self.stepper.invalidate();
@@ -332,8 +332,15 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
     /// One integrator step towards `seg_end` with its events, ticks and samples; true when it
     /// reached `seg_end`.
     pub(super) fn advance(&mut self, seg_end: f64) -> Result<bool, SimError> {
-        if self.plant.has_events() && self.plant.orient_clutches(self.stepper.y()) {
-            self.stepper.invalidate();
+        if self.plant.has_events() {
+            let mut y = *self.stepper.y();
+            if self.plant.orient_clutches(self.stepper.t(), &mut y) {
+                if y == *self.stepper.y() {
+                    self.stepper.invalidate();
+                } else {
+                    self.stepper.set_state(y);
+                }
+            }
         }
         let mut end = self.stepper.step(&mut self.plant, seg_end)?;
         let mut event = match end {
@@ -405,8 +412,7 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
         }
         let t = self.stepper.t();
         let mut y = *self.stepper.y();
-        if self.plant.settled(t, &y) {
-            self.plant.reduce(&mut y);
+        if self.plant.settled(t, &y) && self.plant.reduce(t, &mut y) {
             self.stepper.set_state(y);
         }
     }
@@ -571,6 +577,7 @@ impl<'a, 'r, R: Sink + ?Sized> Run<'a, 'r, R> {
             completed: None,
             reduced: false,
             excited_at: 0.0,
+            rim_ahead_mps: 0.0,
         };
         let mut y0 = [0.0; NX];
         y0[idx::W_E] = rpm_to_rad_s(cfg.engine.initial_speed_rpm);

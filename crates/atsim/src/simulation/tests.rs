@@ -898,10 +898,12 @@ mod fast_modes {
             preset_full.solver.steps,
             reduced.energy.residual_rel
         );
-        assert!((fr / ff - 1.0).abs() < 2e-3, "fuel {fr} vs {ff}");
-        assert!(reduced.shift_count.abs_diff(full.shift_count) <= 2);
-        assert!(tr.speed_rmse_kmh <= tf.speed_rmse_kmh + 0.02);
-        assert!((reduced.distance_m / full.distance_m - 1.0).abs() < 1e-3);
+        // Measured: fuel +0.016 %, 80 = 80 shifts, RMSE 0.2559 vs 0.2557 km/h, distance
+        // +0.0001 % (before the driveline ran ahead of the body by the slip: -0.06 %, 80 = 80).
+        assert!((fr / ff - 1.0).abs() < 5e-4, "fuel {fr} vs {ff}");
+        assert_eq!(reduced.shift_count, full.shift_count);
+        assert!(tr.speed_rmse_kmh <= tf.speed_rmse_kmh + 0.005);
+        assert!((reduced.distance_m / full.distance_m - 1.0).abs() < 1e-4);
         assert!(reduced.energy.residual_rel < 1e-6, "{:?}", reduced.energy);
         assert!(10 * reduced.solver.steps < 7 * preset_full.solver.steps);
     }
@@ -921,9 +923,31 @@ mod fast_modes {
                     (a.0 - b.0).abs()
                 })
                 .fold(0.0, f64::max);
+            // The traction torque sample by sample, away from the shifts (0.5 s after each
+            // start, in either run: the shifts' own transients at times up to dt apart).
+            let near_shift = |t: f64| {
+                shift_times(&rec)
+                    .iter()
+                    .chain(&shift_times(&recf))
+                    .any(|s| t >= s.0 - 0.05 && t <= s.0 + 0.5)
+            };
+            let dev = rec
+                .samples
+                .iter()
+                .zip(&recf.samples)
+                .filter(|(a, _)| !near_shift(a.time_s))
+                .map(|(a, b)| {
+                    (
+                        (a.traction_torque_nm - b.traction_torque_nm).abs(),
+                        a.time_s,
+                    )
+                })
+                .fold((0.0, 0.0), |m, x| if x.0 > m.0 { x } else { m });
+            let (dev, dev_t) = dev;
             eprintln!(
                 "{name} passing: final speed {:+.4} %, distance {:+.4} %, shift times within {:.4} s, \
-                 steps {} (full {}), residual {:.1e}",
+                 traction within {dev:.1} N m away from shifts (at {dev_t:.2} s), steps {} (full {}), \
+                 residual {:.1e}",
                 100.0 * (r.final_speed_mps / f.final_speed_mps - 1.0),
                 100.0 * (r.distance_m / f.distance_m - 1.0),
                 dt,
@@ -932,12 +956,19 @@ mod fast_modes {
                 r.energy.residual_rel
             );
             assert_eq!(r.shift_count, f.shift_count, "{name}");
-            // Measured: seed within 0.08 s (two chart ticks), -0.25 % final speed, -0.13 %
-            // distance; compact 0.12 s, -0.65 %, -0.56 % (the reduced wheels turn with the body,
-            // so at full throttle the engine turns slower by the slip).
-            assert!(dt < 0.15, "{name}: shift times {dt} s apart");
-            assert!((r.final_speed_mps / f.final_speed_mps - 1.0).abs() < 1e-2);
-            assert!((r.distance_m / f.distance_m - 1.0).abs() < 1e-2);
+            // Measured: seed within 0.04 s (one chart tick), +0.017 % final speed, +0.032 %
+            // distance; compact 0 s, +0.009 %, +0.013 % (before the driveline ran ahead of the
+            // body by the slip: 0.08 s, -0.25 %, -0.13 %; 0.12 s, -0.65 %, -0.56 %). The
+            // traction torque differs most (about 100 N m of 1200) in the kickdown's throttle
+            // rise just before 15 s, a transient of the full states the reduced ones follow
+            // quasi-statically.
+            assert!(dt <= 0.05, "{name}: shift times {dt} s apart");
+            assert!((r.final_speed_mps / f.final_speed_mps - 1.0).abs() < 1e-3);
+            assert!((r.distance_m / f.distance_m - 1.0).abs() < 1e-3);
+            assert!(
+                dev < 130.0,
+                "{name}: traction torque {dev} N m apart at {dev_t} s"
+            );
             assert!(r.energy.residual_rel < 1e-6, "{name}: {:?}", r.energy);
             assert!(r.solver.steps < p.solver.steps, "{name}");
         }
@@ -950,7 +981,9 @@ mod fast_modes {
 fn step_counts_are_pinned() {
     let sc = maneuver("passing").unwrap();
     assert_eq!(run(preset::sldemo(), &sc).0.solver.steps, 3000);
-    assert_eq!(run_reduced(preset::seed(), &sc).0.solver.steps, 5536);
+    // 5536 -> 5585 when the reduced driveline ran ahead of the body by the tyre's slip (the
+    // rim lead's renewals, the reductions only where they start on the full solution).
+    assert_eq!(run_reduced(preset::seed(), &sc).0.solver.steps, 5585);
     assert_eq!(run(preset::seed(), &sc).0.solver.steps, 18037);
     let cycle = crate::scenario::cycle::Cycle::builtin("udds").unwrap();
     let model = Model::new(preset::compact()).unwrap();
@@ -959,5 +992,89 @@ fn step_counts_are_pinned() {
     assert_eq!(r.solver.steps, 61688);
     let model = model.with_fast_modes(FastModes::Reduced);
     let r = simulate_cycle(&model, &cycle, &RunOptions::default(), &mut NullRecorder).unwrap();
-    assert_eq!(r.solver.steps, 34102); // 34006 before compact's losses and cold start
+    // 34006 before compact's losses and cold start, 34102 after; 42240 when the reduced driveline
+    // ran ahead of the body by the slip (reductions only where they start on the full solution).
+    assert_eq!(r.solver.steps, 42240);
+}
+
+/// The switches between the full and the reduced fast modes are consistent: the full states
+/// start on the reduced solution (the driveline ahead of the body by the quasi-steady slip, the
+/// twist at the transmitted torque), and a reduction is taken only where the reduced solution
+/// starts on the full one, so no output steps there (before the fix the expansions stepped by
+/// up to 100 N m, 0.26 m/s^2 and 44 rpm at the turbine).
+mod fast_mode_switches {
+    use super::*;
+    use crate::scenario::cycle::Cycle;
+    use crate::simulation::plant::probe;
+
+    /// The largest steps at the switches into the reduced states and back, each `[traction
+    /// N m, acceleration m/s^2, engine rpm, turbine rpm]`, and the number of switches.
+    fn jumps(name: &str) -> ([[f64; 4]; 2], usize) {
+        let switches = probe::take();
+        let mut worst = [[0.0f64; 4]; 2];
+        let mut worst_at = [0.0; 2];
+        for s in &switches {
+            let (a, b) = (&s.before, &s.after);
+            let d = [
+                b.traction_torque_nm - a.traction_torque_nm,
+                b.acceleration_mps2 - a.acceleration_mps2,
+                b.engine_speed_rpm - a.engine_speed_rpm,
+                b.turbine_speed_rpm - a.turbine_speed_rpm,
+            ];
+            let k = usize::from(s.expand);
+            if d[0].abs() > worst[k][0] {
+                worst_at[k] = s.t;
+            }
+            for (w, d) in worst[k].iter_mut().zip(d) {
+                *w = w.max(d.abs());
+            }
+        }
+        for ((dir, w), t) in ["reduce", "expand"].iter().zip(worst).zip(worst_at) {
+            eprintln!(
+                "{name}: {} switches; {dir}: traction {:.2} N m (at {t:.2} s), acceleration \
+                 {:.4} m/s2, engine {:.2} rpm, turbine {:.2} rpm",
+                switches.len(),
+                w[0],
+                w[1],
+                w[2],
+                w[3]
+            );
+        }
+        (worst, switches.len())
+    }
+
+    fn assert_small(name: &str, (worst, n): ([[f64; 4]; 2], usize)) {
+        assert!(n >= 8, "{name}: {n} switches");
+        // Into the reduced states: within the tolerances the switch checks (15 N m, 0.03 m/s^2).
+        let [r, e] = worst;
+        assert!(
+            r[0] <= 15.0 && r[1] <= 0.03,
+            "{name}: reductions step by {r:?}"
+        );
+        assert!(r[2] < 2.0 && r[3] < 2.0, "{name}: reductions step by {r:?}");
+        // Back to the full states: the full states start on the reduced solution.
+        assert!(
+            e[0] < 5.0 && e[1] < 0.015,
+            "{name}: expansions step by {e:?}"
+        );
+        assert!(e[2] < 5.0 && e[3] < 5.0, "{name}: expansions step by {e:?}");
+    }
+
+    #[test]
+    fn seed_passing_switches_without_a_step() {
+        probe::take();
+        run_reduced(preset::seed(), &maneuver("passing").unwrap());
+        assert_small("seed passing", jumps("seed passing"));
+    }
+
+    #[test]
+    fn compact_udds_switches_without_a_step() {
+        probe::take();
+        let model = Model::new(preset::compact())
+            .unwrap()
+            .with_fast_modes(FastModes::Reduced);
+        let cycle = Cycle::builtin("udds").unwrap();
+        simulate_cycle(&model, &cycle, &RunOptions::default(), &mut NullRecorder).unwrap();
+        assert_small("compact UDDS", jumps("compact UDDS"));
+    }
 }
