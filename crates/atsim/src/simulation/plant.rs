@@ -914,11 +914,12 @@ impl Plant<'_> {
         true
     }
 
-    /// Returns to the full states at `(t, y)`: the twist takes the quasi-steady value of the
-    /// torque the rigid driveline carried, `phi = T_x / k_d`, and the tyre its quasi-steady slip,
-    /// the wheels running ahead of the body by `max(|v|, v_min) kappa` (momentum kept). The
-    /// steps of spring and kinetic energy this makes are booked against the damping and the tyre
-    /// slip loss.
+    /// Returns to the full states at `(t, y)`, starting them on the reduced solution: the rim
+    /// lead is renewed to the quasi-steady slip ([`Plant::renew_rim_ahead`]), the speeds are
+    /// kept (the wheels ahead of the body by `|v| kappa_qs`), the tyre takes `kappa = kappa_qs`
+    /// and the twist the quasi-steady value of the torque the rigid driveline carried,
+    /// `phi = T_x / k_d`. The steps of spring and kinetic energy this makes are booked against
+    /// the damping and the tyre slip loss.
     pub(super) fn expand(&mut self, t: f64, y: &mut [f64; NX]) {
         if !self.reduced {
             return;
