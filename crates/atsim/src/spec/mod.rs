@@ -16,8 +16,10 @@
 //!                 when the tyre radius from N/V would fall outside 0.28..0.42 m
 //! tyre            r_w = 60 i_top i_axle / (2 pi N/V) * 0.44704   (N/V in rpm per mph in top gear)
 //! converter       4L60E K(SR), TR(SR) with K scaled to a stall speed of 2400 rpm at peak torque: K = 2400 / sqrt(T_max) at SR 0
-//! lock-up         from 2nd (7+ gears; else 3rd) at LOCKUP_ENGAGE_RPM turbine rpm, falling linearly to LOCKUP_ENGAGE_TOP_RPM
-//!                 in top gear; released at 0.8 of that, above 80 % throttle and when braking
+//! lock-up         from 2nd (7+ gears; else 3rd) at a road speed per gear, v_g = n_g i_top / (NV_ref i_g) (mph), the speed
+//!                 at which a car of the reference N/V (LOCKUP_REFERENCE_NV_RATIO) turns its turbine at n_g: n_g falls
+//!                 linearly from LOCKUP_ENGAGE_RPM in the lowest lock-up gear to LOCKUP_ENGAGE_TOP_RPM in top gear;
+//!                 released at 0.8 of that, above 80 % throttle and when braking
 //! shift map       design::shiftmap economy, never below SHIFT_MIN_RPM after an upshift (never above 85 % of the limit);
 //!                 overspeed protection in control::shift
 //! losses          LOSSES: accessories, transmission pump, spin, gear mesh (the same with 4WD/AWD: the drag behind the
@@ -122,7 +124,8 @@ pub const THERMAL: ThermalParams = ThermalParams {
     enrichment: 0.35,
 };
 
-/// Turbine speed at which the lock-up clutch applies, rpm (released at 0.8 of it; fitted jointly).
+/// Turbine speed at which the lock-up clutch applies in the lowest lock-up gear, rpm, of a car
+/// with the reference N/V ([`LOCKUP_REFERENCE_NV_RATIO`]; released at 0.8 of it; fitted jointly).
 pub const LOCKUP_ENGAGE_RPM: f64 = 1900.0;
 
 /// Road load as coast-down coefficients, EPA units or SI.
@@ -391,14 +394,16 @@ pub struct Rules {
     pub losses: LossParams,
     /// Cold-start model (the same heat capacity for every car).
     pub thermal: ThermalParams,
-    /// Turbine speed at which the lock-up clutch applies, rpm (released at 0.8 of it).
+    /// Turbine speed at which the lock-up clutch applies in the lowest lock-up gear, rpm, of a
+    /// car with the reference N/V (the schedule is in road speed; released at 0.8 of it).
     pub lockup_engage_rpm: f64,
     /// Lowest turbine speed after an economy upshift, rpm.
     pub shift_min_rpm: f64,
     /// `f_tech`: fuel of a 2020s engine against the 2013-2015 source maps at the same point.
     pub technology_factor: f64,
-    /// Turbine speed at which the lock-up clutch applies in the top gear, rpm (the lowest gear
-    /// with lock-up applies at `lockup_engage_rpm`, the gears between in proportion).
+    /// Turbine speed at which the lock-up clutch applies in the top gear, rpm, of a car with the
+    /// reference N/V (the lowest gear with lock-up applies at `lockup_engage_rpm`, the gears
+    /// between in proportion).
     pub lockup_engage_top_rpm: f64,
     /// `tau_soak`: time constant of the engine's cooling while it is off, s.
     pub soak_time_constant_s: f64,
@@ -742,8 +747,11 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
             final_drive_kgm2: 0.08,
         },
     };
+    // Lock-up at a road speed per gear: the speed at which a car of the reference N/V turns
+    // its turbine at lock_rpm(g) in gear g (module docs).
+    let top_ratio = ratios[gears - 1];
     let speed_per_turbine_rpm =
-        |g: usize| std::f64::consts::PI / 30.0 * r_w / (ratios[g] * spec.axle_ratio);
+        |g: usize| top_ratio / (LOCKUP_REFERENCE_NV_RATIO * ratios[g]) * MPS_PER_MPH;
     let min_gear = if gears >= 7 { 2 } else { 3 };
     // Lock-up speed per gear: from lockup_engage_rpm in min_gear down to lockup_engage_top_rpm in the top gear.
     let lock_rpm = |g: usize| {
@@ -783,9 +791,11 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
     });
     if spec.lockup {
         note("lockup", format!(
-            "generic schedule: applied from gear {min_gear} when the turbine turns {:.0} rpm ({:.0} rpm in the top gear, the gears between in proportion), released below 0.8 of that, above 80 % throttle and when braking;\ncapacity 2 x peak torque; 0.5 s apply ramp, 0.2 s release, 0.5 s after a shift",
+            "generic schedule, in road speed: applied from gear {min_gear} at the speed where a car of N/V {LOCKUP_REFERENCE_NV_RATIO} turns its turbine at {:.0} rpm ({:.0} rpm in the top gear, the gears between in proportion;\nthis car's turbine: {:.0} .. {:.0} rpm), released below 0.8 of that, above 80 % throttle and when braking;\ncapacity 2 x peak torque; 0.5 s apply ramp, 0.2 s release, 0.5 s after a shift",
             rules.lockup_engage_rpm,
-            rules.lockup_engage_top_rpm
+            rules.lockup_engage_top_rpm,
+            rules.lockup_engage_rpm * spec.nv_ratio / LOCKUP_REFERENCE_NV_RATIO,
+            rules.lockup_engage_top_rpm * spec.nv_ratio / LOCKUP_REFERENCE_NV_RATIO,
         ));
     }
     // The drag of everything behind the gearbox (propshaft, transfer case, axles, wheel bearings)
@@ -927,8 +937,15 @@ pub fn fmep_bar(n_rpm: f64) -> f64 {
     0.97 + 0.15 * k + 0.05 * k * k
 }
 
-/// Turbine speed at which the lock-up clutch applies in the top gear, rpm (fitted jointly).
+/// Turbine speed at which the lock-up clutch applies in the top gear, rpm, of a car with the
+/// reference N/V (fitted jointly).
 pub const LOCKUP_ENGAGE_TOP_RPM: f64 = 890.0;
+
+/// N/V ratio (rpm per mph in top gear) of the reference car of the lock-up schedule: the median
+/// of the training file (25.7; 18.7 .. 36.6). The schedule is in road speed, as a TCU's lock-up
+/// tables are (vehicle speed against throttle, per gear): a car geared shorter than the reference
+/// locks at the same road speed, at a higher turbine speed.
+pub const LOCKUP_REFERENCE_NV_RATIO: f64 = 25.7;
 /// Lowest fuel rate of a running engine, g/s (fitted jointly).
 pub const IDLE_FUEL_FLOOR_GPS: f64 = 0.21;
 /// Time constant of the engine's cooling while it is off, s (generic).
