@@ -27,7 +27,13 @@
 //!
 //! Why the speed fraction and not the mean piston speed: the stroke is not public for most cars
 //! (not in EPA's Test Car List), and the rated speed fixes where an engine's breathing falls off;
-//! fuel MEP at a given BMEP depends only weakly on either. The error this normalisation leaves on
+//! fuel MEP at a given BMEP depends only weakly on either. Measured: the mean piston speed
+//! `c_m = 2 L n / 60` as the axis instead, with the stroke estimated from the displacement and
+//! cylinder count by the sources' mean bore/stroke ratio (0.97; `L = (4 V_d / (z pi 0.97^2))^(1/3)`),
+//! is worse on the sources (fuel-weighted MAE 5.2 / 4.6 / 6.8 / 7.8 % against 5.4 / 2.7 / 7.5 /
+//! 7.4 %) and on the training fleet (quasi-static, bias removed: city MAE 5.60 % either way,
+//! highway 3.66 % against 3.47 %), and leaves the error's correlation with the N/V ratio as it was
+//! (r = +0.25 against +0.26), so it is not used (`docs/validation.md`). The error this normalisation leaves on
 //! the four source engines themselves is [`source_errors`] (fuel-weighted mean absolute and mean
 //! signed error of the generic map against each engine's measured points; quoted in
 //! `docs/validation.md`).
