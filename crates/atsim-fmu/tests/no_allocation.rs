@@ -1,7 +1,9 @@
 //! A communication step allocates nothing: `doStep` on the instance, counted by a global
-//! allocator (this test binary only).
+//! allocator (this test binary only). Only the test's own thread is counted: the harness's
+//! threads (its "running for over 60 seconds" notice on a loaded machine) allocate too.
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use atsim_fmu::description::vr;
@@ -11,9 +13,16 @@ struct Counting;
 
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Whether this thread's allocations are counted (set by the test on its own thread).
+    static COUNTED: Cell<bool> = const { Cell::new(false) };
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        if COUNTED.try_with(Cell::get).unwrap_or(false) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
         System.alloc(layout)
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
@@ -26,6 +35,7 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn steps_with_changing_inputs_allocate_nothing() {
+    COUNTED.with(|c| c.set(true));
     for preset in ["seed", "sldemo", "compact"] {
         let mut i = Instance::new(atsim::preset::by_name(preset).unwrap()).unwrap();
         i.enter_initialization(0.0).unwrap();
