@@ -261,7 +261,24 @@ impl Engine {
         hint: &mut Hint2d,
         fuel_hint: &mut Hint2d,
     ) -> (f64, f64, f64) {
-        let (thr, torque, cold_nm, enrich, fuel_factor) = self.parts(throttle_pct, w, temp_c, hint);
+        self.operate_closed(throttle_pct, w, temp_c, None, hint, fuel_hint)
+    }
+
+    /// [`operate_hinted`](Self::operate_hinted) with the map's closed-throttle torque at `w`,
+    /// `T(0, w)`, when the caller has it (`closed_nm`, the same value the map gives: it is then
+    /// not looked up again for the cold friction or the rev limiter).
+    #[inline]
+    pub fn operate_closed(
+        &self,
+        throttle_pct: f64,
+        w: f64,
+        temp_c: Option<f64>,
+        closed_nm: Option<f64>,
+        hint: &mut Hint2d,
+        fuel_hint: &mut Hint2d,
+    ) -> (f64, f64, f64) {
+        let (thr, torque, cold_nm, enrich, fuel_factor) =
+            self.parts(throttle_pct, w, temp_c, closed_nm, hint);
         let n = w * RPM_PER_RAD_S;
         let fuel = match &self.params.fuel {
             None => 0.0,
@@ -299,28 +316,39 @@ impl Engine {
         temp_c: Option<f64>,
         hint: &mut Hint2d,
     ) -> f64 {
-        let (_, torque, cold_nm, _, _) = self.parts(throttle_pct, w, temp_c, hint);
+        let (_, torque, cold_nm, _, _) = self.parts(throttle_pct, w, temp_c, None, hint);
         torque - cold_nm
     }
 
     /// `(throttle after the idle controller, torque after the rev limiter, cold friction,
-    /// enrichment factor, rev-limiter fuel factor)`.
+    /// enrichment factor, rev-limiter fuel factor)`; `closed_nm` is the map's `T(0, w)` when the
+    /// caller has it.
     #[inline]
     fn parts(
         &self,
         throttle_pct: f64,
         w: f64,
         temp_c: Option<f64>,
+        closed_nm: Option<f64>,
         hint: &mut Hint2d,
     ) -> (f64, f64, f64, f64, f64) {
         let thr = self.effective_throttle(throttle_pct, w);
         let mut torque = self.torque(thr, w, hint);
+        // The closed-throttle torque, when needed: the lookup just made if it was at throttle 0.
+        let closed = |hint: &Hint2d| {
+            if thr == 0.0 {
+                torque
+            } else if let Some(c) = closed_nm {
+                c
+            } else {
+                self.torque(0.0, w, &mut hint.clone())
+            }
+        };
         let (cold_nm, enrich) = match (&self.params.thermal, temp_c) {
             (Some(t), Some(temp)) => {
                 let c = t.coldness(temp);
                 if c > 0.0 {
-                    let mut h = *hint;
-                    let closed = self.torque(0.0, w, &mut h);
+                    let closed = closed(hint);
                     (t.friction_factor * c * closed.abs(), 1.0 + t.enrichment * c)
                 } else {
                     (0.0, 1.0)
@@ -332,8 +360,7 @@ impl Engine {
         if self.params.rev_limiter.is_some() {
             let s = self.rev_limit_share(w);
             if s > 0.0 {
-                let mut h = *hint;
-                let closed = self.torque(0.0, w, &mut h);
+                let closed = closed(hint);
                 torque = (1.0 - s) * torque + s * closed;
                 fuel_factor = 1.0 - s;
             }

@@ -122,6 +122,62 @@ const ROOT_ITERATIONS: usize = 40;
 /// the next step would be smaller; before the bracketed secant, 1e-6 on the last step).
 const ROOT_TOLERANCE: f64 = 1e-7;
 
+/// Newton steps of a warm start before it gives up for the cold solve.
+const WARM_STEPS: usize = 3;
+
+/// The root of `f`, rising on `[lo, hi]`, warm-started from the previous point's solution `x0`
+/// with the slope `k` there: Newton steps `x <- x - f(x) / k` (each overshooting by half the
+/// tolerance, `k` then the secant's slope through the last two points) until two points
+/// bracket the root, then [`crate::solver::bracketed_secant_from`] on that bracket with the
+/// same tolerance rule as the cold solve (it stops when the next estimate moves less than
+/// `tol`, so a first Newton step within `tol / 2` of the root ends the solve after two
+/// evaluations). Returns the root and the slope of the bracketing secant, or `None` (the
+/// caller solves cold) when a step leaves `(lo, hi)`, the slope is not positive or
+/// [`WARM_STEPS`] steps find no bracket.
+fn warm_root(
+    mut f: impl FnMut(f64) -> f64,
+    x0: f64,
+    k: f64,
+    (lo, hi): (f64, f64),
+    tol: f64,
+) -> Option<(f64, f64)> {
+    if !(x0 > lo && x0 < hi && k > 0.0) {
+        return None;
+    }
+    let (mut a, mut k) = ((x0, f(x0)), k);
+    if a.1 == 0.0 {
+        return Some((x0, k));
+    }
+    for _ in 0..WARM_STEPS {
+        let dx = -a.1 / k;
+        let x = a.0 + dx + 0.5 * tol * dx.signum();
+        if !(x > lo && x < hi) {
+            return None;
+        }
+        let b = (x, f(x));
+        k = (b.1 - a.1) / (b.0 - a.0);
+        if b.1 == 0.0 {
+            return Some((x, k));
+        }
+        if (b.1 > 0.0) != (a.1 > 0.0) {
+            let r = crate::solver::bracketed_secant_from(
+                &mut f,
+                a,
+                b,
+                Some([a, b]),
+                tol,
+                ROOT_ITERATIONS,
+            );
+            return (k > 0.0).then_some((r, k));
+        }
+        if !(k > 0.0) {
+            return None;
+        }
+        a = b;
+    }
+    None
+}
+
 /// The torque converter at steady state: the pump speed for a turbine-torque demand, or for
 /// an engine that drives the pump. One solver, one bracket rule.
 ///
@@ -135,6 +191,14 @@ const ROOT_TOLERANCE: f64 = 1e-7;
 /// ([`crate::solver::bracketed_secant`]) starts from there: the first secant is within about
 /// 1e-7 of the solution, the second within the tolerance (1e-7 of the pump speed, the error
 /// bounded by the step the solve would take next).
+///
+/// Most cells need no solve: in `u = 1 / SR = w_e / w_t` a cell `[u_a, u_b]` holds the
+/// quadratic through `psi` at its ends and its middle,
+/// `q(s) = psi_a + d s + c s (s - 1)`, `u = u_a + s (u_b - u_a)`, `d = psi_b - psi_a`,
+/// `c = 2 (psi_a + psi_b) - 4 psi(u_m)`; where it meets `psi` at the quarter points
+/// `s = 1/4, 3/4` to half the tolerance in `u` (`|psi - q| / |dpsi/du| <= 1e-7 u_b / 2`),
+/// `q(s) = T_t / w_t^2` is solved for `s` (Newton on `q` from the linear guess, no
+/// converter evaluation) and the converter is evaluated once, at the solution.
 #[derive(Debug, Clone)]
 pub struct ConverterSteady {
     converter: TorqueConverter,
@@ -144,6 +208,9 @@ pub struct ConverterSteady {
     sr_coast_max: f64,
     /// Grid of speed ratios, rising, and `psi` on it (falling), when `psi` falls strictly.
     grid: Option<(Vec<f64>, Vec<f64>)>,
+    /// `curve[j]`: the quadratic's `c` of the cell `[SR_j-1, SR_j]` where it meets `psi` to
+    /// the tolerance, else NaN.
+    curve: Vec<f64>,
     /// The pump torque's `chi(SR) = T_b(1 / SR, 1)` on the same grid (`T_b(w_e, w_t) = w_t^2
     /// chi(w_t / w_e)`), its strictly falling stretch: first guesses of balances on the pump.
     chi: Vec<f64>,
@@ -224,10 +291,29 @@ impl ConverterSteady {
         }
         chi.truncate(chi.len().min(falling));
         sr.truncate(falling);
+        let mut curve = vec![f64::NAN; psi.len()];
+        if grid {
+            let mut psi_at = |u: f64| converter.torques(u, 1.0, &mut h).turbine_nm;
+            for j in 1..psi.len() {
+                let (u_a, u_b) = (1.0 / sr[j], 1.0 / sr[j - 1]);
+                let du = u_b - u_a;
+                let (p_a, p_b) = (psi[j], psi[j - 1]);
+                let d = p_b - p_a;
+                let c = 2.0 * (p_a + p_b) - 4.0 * psi_at(u_a + 0.5 * du);
+                let q = |s: f64| p_a + d * s + c * s * (s - 1.0);
+                let miss = (psi_at(u_a + 0.25 * du) - q(0.25))
+                    .abs()
+                    .max((psi_at(u_a + 0.75 * du) - q(0.75)).abs());
+                if miss / (d / du) <= 0.5 * ROOT_TOLERANCE * u_b && c.abs() < 0.5 * d {
+                    curve[j] = c;
+                }
+            }
+        }
         ConverterSteady {
             converter,
             sr_coast_max,
             grid: grid.then_some((sr, psi)),
+            curve,
             chi,
         }
     }
@@ -427,6 +513,17 @@ impl ConverterSteady {
                     if f_lo >= 0.0 {
                         return self.at(w_lo, w_t, h);
                     }
+                    let c = self.curve[j];
+                    if !c.is_nan() {
+                        // q(s) = target on the cell's quadratic (struct docs).
+                        let (p_a, d) = (psi[j], psi[j - 1] - psi[j]);
+                        let mut s = (target - p_a) / d;
+                        for _ in 0..2 {
+                            s -= (p_a + d * s + c * s * (s - 1.0) - target)
+                                / (d + c * (2.0 * s - 1.0));
+                        }
+                        return self.at(w_lo + s.clamp(0.0, 1.0) * (w_hi - w_lo), w_t, h);
+                    }
                     return self.secant(w_t, (w_lo, f_lo), (w_hi, f_hi), None, h, |p| {
                         p.turbine_nm - turbine_nm
                     });
@@ -449,6 +546,9 @@ pub struct QuasiState {
     hints: PointHints,
     up_hint: usize,
     down_hint: usize,
+    /// The last cold idle speed at standstill and the idle residual's slope there, rad/s and
+    /// N m s/rad (the warm start of the next one).
+    idle: Option<(f64, f64)>,
 }
 
 /// What one operating point leaves for the next: the tables' segment hints.
@@ -667,30 +767,54 @@ impl QuasiCar {
         })
     }
 
-    /// Whether the engine is warm at `temp_c` (no cold friction or enrichment).
+    /// The cold engine's friction factor at `temp_c`, `k = f_c c(theta)` (the extra friction is
+    /// `k |T_e(0, w)|`, [`crate::powertrain::thermal`]); 0 when warm or without a thermal model.
     #[inline]
-    fn is_warm(&self, temp_c: Option<f64>) -> bool {
+    fn cold_factor(&self, temp_c: Option<f64>) -> f64 {
         match (&self.config.engine.thermal, temp_c) {
-            (Some(t), Some(temp)) => t.coldness(temp) <= 0.0,
-            _ => true,
+            (Some(t), Some(temp)) => {
+                let c = t.coldness(temp);
+                if c > 0.0 {
+                    t.friction_factor * c
+                } else {
+                    0.0
+                }
+            }
+            _ => 0.0,
+        }
+    }
+
+    /// Whether the engine is cold at `temp_c` (extra friction and enrichment).
+    #[inline]
+    fn is_cold(&self, temp_c: Option<f64>) -> bool {
+        match (&self.config.engine.thermal, temp_c) {
+            (Some(t), Some(temp)) => t.coldness(temp) > 0.0,
+            _ => false,
         }
     }
 
     /// The closed-throttle brake torque at `w` ([`Engine::torque_at`] at throttle 0 and
-    /// `temp_c`): warm and where neither the idle controller nor the rev limiter acts, the
-    /// map's closed-throttle row alone (the same arithmetic, one lookup in one dimension).
+    /// `temp_c`, whose cold friction factor is `cold`, [`cold_factor`](Self::cold_factor)):
+    /// where neither the idle controller nor the rev limiter acts, the map's closed-throttle
+    /// row alone less the cold friction `cold |T|` (the same arithmetic, one lookup in one
+    /// dimension).
     #[inline]
     fn closed_torque(
         &self,
         w: f64,
         temp_c: Option<f64>,
-        warm: bool,
+        cold: f64,
         row_hint: &mut usize,
         hint: &mut Hint2d,
     ) -> f64 {
         match &self.closed_row {
-            Some(t) if warm && w >= self.plain_closed_rad_s.0 && w <= self.plain_closed_rad_s.1 => {
-                t.eval_hint(rad_s_to_rpm(w), row_hint)
+            Some(t) if w >= self.plain_closed_rad_s.0 && w <= self.plain_closed_rad_s.1 => {
+                let m = t.eval_hint(rad_s_to_rpm(w), row_hint);
+                if cold > 0.0 {
+                    m - cold * m.abs()
+                } else {
+                    m
+                }
             }
             _ => self.engine.torque_at(0.0, w, temp_c, hint),
         }
@@ -705,22 +829,80 @@ impl QuasiCar {
         }
     }
 
+    /// The idle speed's bracket: from the engine's lowest speed to the idle controller's
+    /// target, or `None` without an idle controller.
+    fn idle_bracket(&self) -> Option<(f64, f64)> {
+        let e = &self.engine;
+        let target = rpm_to_rad_s(e.params.idle.as_ref()?.target_speed_rpm).clamp(e.w_min, e.w_max);
+        Some((e.w_min, target))
+    }
+
+    /// The idle balance at standstill at `w`: the stalled converter's pump torque less what
+    /// the engine at zero driver throttle (its idle controller acting) has left after the
+    /// losses; rises with the speed.
+    #[inline]
+    fn idle_residual(&self, p: &ConverterPoint, temp_c: Option<f64>, mh: &mut Hint2d) -> f64 {
+        let w = p.pump_speed_rad_s;
+        let (acc, pump) = self.engine_losses(w);
+        p.pump_nm - (self.engine.torque_at(0.0, w, temp_c, mh) - acc - pump)
+    }
+
     /// Idle speed at standstill at temperature `temp_c`: the engine at zero driver throttle
     /// (its idle controller acting) balances the stalled converter and the losses.
     fn idle_speed(&self, temp_c: Option<f64>, h: &mut ConverterHints) -> f64 {
         let e = &self.engine;
-        let target = match &e.params.idle {
-            Some(i) => rpm_to_rad_s(i.target_speed_rpm).clamp(e.w_min, e.w_max),
-            None => return rpm_to_rad_s(e.params.initial_speed_rpm).clamp(e.w_min, e.w_max),
+        let Some((lo, target)) = self.idle_bracket() else {
+            return rpm_to_rad_s(e.params.initial_speed_rpm).clamp(e.w_min, e.w_max);
         };
         let mut mh = Hint2d::default();
-        // Pump torque minus what the engine has left: rises with the speed.
-        let p = self.converter.solve(0.0, e.w_min, target, h, |p| {
-            let w = p.pump_speed_rad_s;
-            let (acc, pump) = self.engine_losses(w);
-            p.pump_nm - (e.torque_at(0.0, w, temp_c, &mut mh) - acc - pump)
+        let p = self.converter.solve(0.0, lo, target, h, |p| {
+            self.idle_residual(p, temp_c, &mut mh)
         });
         p.pump_speed_rad_s
+    }
+
+    /// [`idle_point`](Self::idle_point) in a run: a cold engine's idle speed warm-started
+    /// ([`warm_root`]) from the previous standstill's, whose temperature differs only by the
+    /// fuel burnt since.
+    fn idle_point_run(&self, temp_c: Option<f64>, s: &mut QuasiState) -> QuasiPoint {
+        let (h, mh) = (&mut s.hints.converter, &mut s.hints.map);
+        let warm = !self.is_cold(temp_c);
+        let (Some(bracket), Some((w0, k)), false) = (self.idle_bracket(), s.idle, warm) else {
+            let p = self.idle_point(temp_c, h, mh);
+            if !warm {
+                // The slope for the next warm start, from the converter and the map near `w`.
+                let w = p.engine_speed_rad_s;
+                let dw = 1e-4 * w;
+                let mut f = |w: f64| {
+                    let c = self.converter.at(w, 0.0, h);
+                    self.idle_residual(&c, temp_c, mh)
+                };
+                s.idle = Some((w, (f(w + dw) - f(w - dw)) / (2.0 * dw)));
+            }
+            return p;
+        };
+        let tol = ROOT_TOLERANCE * bracket.1;
+        let root = warm_root(
+            |w| {
+                let c = self.converter.at(w, 0.0, h);
+                self.idle_residual(&c, temp_c, mh)
+            },
+            w0,
+            k,
+            bracket,
+            tol,
+        );
+        let w = match root {
+            Some((w, k)) => {
+                s.idle = Some((w, k));
+                w
+            }
+            None => {
+                s.idle = None;
+                self.idle_speed(temp_c, h)
+            }
+        };
+        self.idle_at(w, temp_c, h, mh)
     }
 
     /// A fresh state in the car's initial gear, clutch open.
@@ -732,6 +914,7 @@ impl QuasiCar {
             hints: PointHints::default(),
             up_hint: 0,
             down_hint: 0,
+            idle: None,
         }
     }
 
@@ -832,8 +1015,8 @@ impl QuasiCar {
             (c.pump_speed_rad_s, c)
         };
         let (mut t_e, mut acc, mut pl) = demand(w_e, conv.pump_nm);
-        let warm = self.is_warm(temp);
-        let closed = self.closed_torque(w_e, temp, warm, &mut hs.closed_row, &mut hs.closed);
+        let cold = self.cold_factor(temp);
+        let closed = self.closed_torque(w_e, temp, cold, &mut hs.closed_row, &mut hs.closed);
         if t_e <= closed {
             // Closed throttle; the brakes take the rest. With the converter open the engine
             // runs where it balances the pump.
@@ -844,7 +1027,7 @@ impl QuasiCar {
                     .converter
                     .solve_from(w_t, e.w_min, e.w_max, known, h, |p| {
                         let (t, _, _) = demand(p.pump_speed_rad_s, p.pump_nm);
-                        t - self.closed_torque(p.pump_speed_rad_s, temp, warm, cr, ch)
+                        t - self.closed_torque(p.pump_speed_rad_s, temp, cold, cr, ch)
                     });
                 w_e = c.pump_speed_rad_s;
                 conv = c;
@@ -870,8 +1053,14 @@ impl QuasiCar {
                 None => e.torque(0.0, w_e, &mut hs.closed),
             };
             let u = throttle_for(e, w_e, t_e, temp, map_closed);
-            let (_, te, fuel) =
-                e.operate_hinted(u.min(100.0), w_e, temp, &mut hs.map, &mut hs.fuel);
+            let (_, te, fuel) = e.operate_closed(
+                u.min(100.0),
+                w_e,
+                temp,
+                Some(map_closed),
+                &mut hs.map,
+                &mut hs.fuel,
+            );
             pt.missed = te < t_e - 1e-6 * t_e.abs().max(1.0);
             pt.throttle_pct = u.min(100.0);
             pt.engine_torque_nm = if pt.missed { te } else { t_e };
@@ -901,19 +1090,11 @@ impl QuasiCar {
         h: &mut ConverterHints,
         mh: &mut Hint2d,
     ) -> QuasiPoint {
-        let temp = temp_c;
-        let cold = temp.is_some_and(|t| {
-            self.config
-                .engine
-                .thermal
-                .as_ref()
-                .is_some_and(|th| th.coldness(t) > 0.0)
-        });
-        if !cold {
+        if !self.is_cold(temp_c) {
             return self.warm_idle;
         }
-        let w = self.idle_speed(temp, h);
-        self.idle_at(w, temp, h, mh)
+        let w = self.idle_speed(temp_c, h);
+        self.idle_at(w, temp_c, h, mh)
     }
 
     /// The idle point at standstill at engine speed `w` and temperature `temp`.
@@ -982,7 +1163,7 @@ impl QuasiCar {
         let eval = |s: &mut QuasiState, g: usize, locked: bool| {
             let temp = self.temperature(s.fuel_g);
             if standstill {
-                self.idle_point(temp, &mut s.hints.converter, &mut s.hints.map)
+                self.idle_point_run(temp, s)
             } else {
                 self.point_hinted(g, v, a, grade_pct, locked, temp, &mut s.hints)
             }

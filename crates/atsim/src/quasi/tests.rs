@@ -250,3 +250,51 @@ fn gears_follow_the_shift_map_and_samples_are_the_cycle_points() {
     let bad = simulate_cycle_quasi_static(&car, &cy, Some(-1.0), &mut NullRecorder).unwrap_err();
     assert!(bad.to_string().contains("duration_s"), "{bad}");
 }
+
+/// The one-evaluation cells (`psi` quadratic within the tolerance) give the pump speed to
+/// 1e-7 of the tight solve's, and most cells of the compact converter qualify.
+#[test]
+fn the_quadratic_cells_meet_the_solve_tolerance() {
+    let c = preset::compact();
+    let car = QuasiCar::new(&c).unwrap();
+    let cs = car.converter();
+    let (sr, psi) = cs.grid.as_ref().unwrap();
+    let share = cs.curve.iter().filter(|c| !c.is_nan()).count() as f64 / psi.len() as f64;
+    assert!(share > 0.5, "{share}");
+    let mut h = ConverterHints::default();
+    let w_t = 150.0;
+    let mut n = 0;
+    for j in (1..psi.len()).filter(|&j| !cs.curve[j].is_nan()).step_by(7) {
+        for q in [0.1, 0.5, 0.9] {
+            let target = w_t * w_t * (psi[j] + q * (psi[j - 1] - psi[j]));
+            let p = cs.for_turbine_torque(w_t, target, 1.0, 1e4, &mut h);
+            let (lo, hi) = (w_t / sr[j], w_t / sr[j - 1]);
+            let f = |w: f64| cs.at(w, w_t, &mut ConverterHints::default()).turbine_nm - target;
+            let exact = crate::solver::bracketed_secant(f, (lo, f(lo)), (hi, f(hi)), 1e-13, 200);
+            assert!(
+                (p.pump_speed_rad_s - exact).abs() <= 1e-7 * hi,
+                "cell {j}: {} vs {exact}",
+                p.pump_speed_rad_s
+            );
+            n += 1;
+        }
+    }
+    assert!(n > 100, "{n}");
+}
+
+/// The warm start finds the root from a nearby start with a rough slope, to the tolerance,
+/// and gives up (for the cold solve) when a step leaves the bracket.
+#[test]
+fn the_warm_start_converges_or_gives_up() {
+    let f = |x: f64| x * x * x - 2.0;
+    let root = 2f64.cbrt();
+    for (x0, k) in [(1.2, 4.0), (1.3, 1.0), (1.26, 20.0), (1.0, 3.0)] {
+        let (r, slope) = warm_root(f, x0, k, (0.5, 3.0), 1e-9).unwrap();
+        assert!((r - root).abs() < 1e-9, "{x0} {k}: {r}");
+        // The bracketing secant's slope: near f'(root) = 4.76.
+        assert!(slope > 3.0 && slope < 6.5, "{x0} {k}: {slope}");
+    }
+    // A step out of the bracket, a falling slope.
+    assert!(warm_root(f, 1.0, 0.01, (0.5, 3.0), 1e-9).is_none());
+    assert!(warm_root(f, 1.0, -1.0, (0.5, 3.0), 1e-9).is_none());
+}
