@@ -35,7 +35,9 @@
 //! Newton step with the table's slope; [`ConverterSteady`]). Beyond full
 //! throttle the engine runs at full throttle and the step counts as missed (`trace`).
 //! At standstill (`v_k = v_k+1 = 0`) the engine idles against the stalled converter: the speed
-//! where the idle controller's torque less the losses equals the pump torque at `w_t = 0`.
+//! where the idle controller's torque less the losses equals the pump torque at `w_t = 0`
+//! (while the engine is cold, warm-started from the previous standstill's idle speed:
+//! `warm_root`, the same 1e-7 tolerance).
 //!
 //! The engine's temperature is the thermal model's function of the fuel burnt so far
 //! ([`crate::powertrain::thermal`]), as in the dynamic model.
@@ -170,7 +172,7 @@ fn warm_root(
             );
             return (k > 0.0).then_some((r, k));
         }
-        if !(k > 0.0) {
+        if k.is_nan() || k <= 0.0 {
             return None;
         }
         a = b;
