@@ -33,7 +33,7 @@ use std::time::Instant;
 use anyhow::{bail, Result};
 use atsim::preset;
 use atsim::scenario::MANEUVERS;
-use atsim::simulation::{FastModes, MemoryRecorder, NullRecorder, RunOptions};
+use atsim::simulation::{FastModes, NullRecorder, RunOptions};
 use clap::{Args, Parser, Subcommand};
 use select::{check_positive, load, Selection};
 
@@ -182,25 +182,34 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
     if a.fast_modes == FastModesArg::Reduced {
         l.model = l.model.clone().with_fast_modes(FastModes::Reduced);
     }
+    // The samples stay in memory only for the figures, the report's time plots and Parquet;
+    // `--plots none` with CSV streams them to the file and keeps none.
+    let keep_samples = a.plots.format().is_some() || a.format == output::Format::Parquet;
     l.check_work(
         sample_period,
-        std::mem::size_of::<atsim::simulation::Sample>(),
+        if keep_samples {
+            std::mem::size_of::<atsim::simulation::Sample>()
+        } else {
+            0
+        },
     )?;
+    if a.format == output::Format::Csv {
+        output::check_csv_size(l.duration_s(), sample_period)?;
+    }
     let opts = RunOptions {
         sample_period_s: sample_period,
         duration_s: None,
     };
-    let mut rec = progress::Progress::new(MemoryRecorder::default());
-    let start = Instant::now();
-    let result = l.simulate(&opts, &mut rec);
-    let wall = start.elapsed().as_secs_f64();
-    let rec = rec.finish();
-    let r = result?;
-    if let Some(n) = a.shift_detail {
-        plots::check_shift_detail(n, &rec)?;
-    }
     let reference = l.cycle.as_ref().map(reference::Reference::new);
     let staging = output::Staging::new(&a.out)?;
+    let tables =
+        output::RunTables::create(&staging, &a.out, a.format, reference.as_ref(), keep_samples)?;
+    let mut sink = progress::Progress::new(tables);
+    let start = Instant::now();
+    let result = l.simulate(&opts, &mut sink);
+    let wall = start.elapsed().as_secs_f64();
+    let tables = sink.finish();
+    let r = result?;
     let mut summary =
         output::Summary::new(&l.preset_name, &l.maneuver_name, sample_period, &r, wall);
     summary.model = l.cycle_model().name();
@@ -208,7 +217,10 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
         // One sample per point of the cycle: the mean step.
         summary.sample_period_s = r.duration_s / r.solver.steps as f64;
     }
-    output::write_tables(&staging, &rec, a.format, reference.as_ref(), &mut summary)?;
+    let rec = tables.finish(&staging, &mut summary)?;
+    if let Some(n) = a.shift_detail {
+        plots::check_shift_detail(n, &rec)?;
+    }
     let fig_opts = plots::FigureOptions {
         reference: reference.as_ref(),
         shift_detail: a.shift_detail,

@@ -6,7 +6,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use atsim::simulation::{MemoryRecorder, RunResult, Sample};
+use atsim::simulation::{Flow, MemoryRecorder, RunResult, Sample, ShiftEvent, Sink, SinkError};
 
 use crate::reference::Reference;
 
@@ -99,35 +99,177 @@ pub fn cycle_line(r: &RunResult) -> Option<String> {
 /// Name of the extra `signals` column of drive-cycle runs: the cycle's target speed.
 pub const TARGET_SPEED_COLUMN: &str = "target_speed_mps";
 
-fn write_signals(path: &Path, rec: &MemoryRecorder, reference: Option<&Reference>) -> Result<()> {
-    let f = fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-    let mut w = BufWriter::with_capacity(1 << 16, f);
+/// Writes one `signals.csv` row: the time tidied, integers as integers, every other value in
+/// Rust's shortest round-trip form, and with a drive cycle's `reference` its target speed.
+fn write_row<W: Write>(
+    w: &mut W,
+    s: &Sample,
+    reference: Option<&Reference>,
+) -> std::io::Result<()> {
+    let v = sample_values(s);
+    for (i, (x, c)) in v.iter().zip(SAMPLE_COLUMNS).enumerate() {
+        if i > 0 {
+            w.write_all(b",")?;
+        }
+        if i == 0 {
+            write!(w, "{}", tidy_time(*x))?;
+        } else if c.integer {
+            write!(w, "{}", *x as i64)?;
+        } else {
+            write!(w, "{x}")?;
+        }
+    }
+    if let Some(r) = reference {
+        write!(w, ",{}", r.target_mps(s.time_s))?;
+    }
+    w.write_all(b"\n")
+}
+
+/// Writes the `signals.csv` header (from the one signal table).
+fn write_header<W: Write>(w: &mut W, reference: Option<&Reference>) -> std::io::Result<()> {
     write!(w, "{}", SIGNAL_COLUMNS.join(","))?;
     if reference.is_some() {
         write!(w, ",{TARGET_SPEED_COLUMN}")?;
     }
-    w.write_all(b"\n")?;
-    for s in &rec.samples {
-        let v = sample_values(s);
-        for (i, (x, c)) in v.iter().zip(SAMPLE_COLUMNS).enumerate() {
-            if i > 0 {
-                w.write_all(b",")?;
-            }
-            if i == 0 {
-                write!(w, "{}", tidy_time(*x))?;
-            } else if c.integer {
-                write!(w, "{}", *x as i64)?;
-            } else {
-                write!(w, "{x}")?;
-            }
-        }
-        if let Some(r) = reference {
-            write!(w, ",{}", r.target_mps(s.time_s))?;
-        }
-        w.write_all(b"\n")?;
+    w.write_all(b"\n")
+}
+
+/// Estimated bytes of one `signals.csv` row: every column at its widest usual form (about 20
+/// characters with the comma; a full-precision `f64` takes up to 24).
+pub const CSV_BYTES_PER_ROW: usize = SAMPLE_COLUMN_COUNT * 20 + 21;
+
+/// Largest `signals.csv` a run may write, bytes (estimated with [`CSV_BYTES_PER_ROW`]).
+pub const MAX_CSV_BYTES: f64 = 8.0 * (1u64 << 30) as f64;
+
+/// Refuses a run whose `signals.csv` would exceed [`MAX_CSV_BYTES`]: one line naming
+/// `--sample-period`, the row count and the estimated size.
+pub fn check_csv_size(duration_s: f64, sample_period_s: f64) -> Result<()> {
+    let rows = duration_s / sample_period_s + 1.0;
+    let bytes = rows * CSV_BYTES_PER_ROW as f64;
+    if bytes > MAX_CSV_BYTES {
+        anyhow::bail!(
+            "--sample-period = {sample_period_s} over {duration_s} s: {rows:.3e} rows, about {:.1} GB of signals.csv, more than the limit of {:.1} GB",
+            bytes / 1e9,
+            MAX_CSV_BYTES / 1e9
+        );
     }
-    w.flush()?;
     Ok(())
+}
+
+/// The `--format csv` file name of the signals being streamed until the run is complete.
+const SIGNALS_PARTIAL: &str = "signals.csv.partial";
+
+/// The tables of `atsim run` as a [`Sink`]: `signals.csv` is written as the samples arrive
+/// (64 KiB buffered, into `signals.csv.partial` inside the staging folder, renamed by
+/// [`RunTables::finish`] only when the run is complete), the shift records are kept (a few per
+/// shift) and the samples are kept in memory only when `keep_samples` (the figures, the
+/// report's interactive plots and Parquet need them all).
+///
+/// A write error ends the run with one line naming the file (`cannot write
+/// out/signals.csv: ...`); the staging folder, partial file included, is then deleted when it is
+/// dropped, so no half-written `signals.csv` is ever left.
+pub struct RunTables<'a, W: Write> {
+    csv: Option<BufWriter<W>>,
+    /// The final path shown in errors.
+    shown: String,
+    reference: Option<&'a Reference>,
+    keep_samples: bool,
+    rec: MemoryRecorder,
+}
+
+impl<'a> RunTables<'a, fs::File> {
+    /// The tables of a run into `staging` in `format`; `dest` (the run's `--out`) names the
+    /// files in errors.
+    pub fn create(
+        staging: &Staging,
+        dest: &Path,
+        format: Format,
+        reference: Option<&'a Reference>,
+        keep_samples: bool,
+    ) -> Result<Self> {
+        let shown = dest.join("signals.csv").display().to_string();
+        match format {
+            Format::Csv => {
+                let path = staging.path(SIGNALS_PARTIAL);
+                let f =
+                    fs::File::create(&path).with_context(|| format!("cannot create {shown}"))?;
+                Ok(Self::new(Some(f), shown, reference, keep_samples)?)
+            }
+            Format::Parquet => Ok(Self::new(None, shown, reference, true)?),
+        }
+    }
+
+    /// Completes the tables: flushes and renames `signals.csv` into place (or writes the
+    /// Parquet files), writes `shifts.*`, records their names in `summary.outputs` and returns
+    /// what was kept (the shifts, and the samples when they were kept).
+    pub fn finish(self, staging: &Staging, summary: &mut Summary) -> Result<MemoryRecorder> {
+        let ext = match self.csv {
+            Some(w) => {
+                let shown = self.shown;
+                w.into_inner()
+                    .map_err(|e| e.into_error())
+                    .and_then(|f| f.sync_all())
+                    .with_context(|| format!("cannot write {shown}"))?;
+                fs::rename(staging.path(SIGNALS_PARTIAL), staging.path("signals.csv"))
+                    .with_context(|| format!("cannot write {shown}"))?;
+                write_shifts(&staging.path("shifts.csv"), &self.rec)?;
+                "csv"
+            }
+            None => {
+                write_parquet(staging, &self.rec, self.reference)?;
+                "parquet"
+            }
+        };
+        summary.outputs.push(format!("signals.{ext}"));
+        summary.outputs.push(format!("shifts.{ext}"));
+        Ok(self.rec)
+    }
+}
+
+impl<'a, W: Write> RunTables<'a, W> {
+    /// Tables streaming `signals.csv` into `csv` (none: nothing streamed), errors naming `shown`.
+    fn new(
+        csv: Option<W>,
+        shown: String,
+        reference: Option<&'a Reference>,
+        keep_samples: bool,
+    ) -> Result<Self> {
+        let mut csv = csv.map(|w| BufWriter::with_capacity(1 << 16, w));
+        if let Some(w) = &mut csv {
+            write_header(w, reference).with_context(|| format!("cannot write {shown}"))?;
+        }
+        Ok(RunTables {
+            csv,
+            shown,
+            reference,
+            keep_samples,
+            rec: MemoryRecorder::default(),
+        })
+    }
+}
+
+impl<W: Write> Sink for RunTables<'_, W> {
+    fn begin(&mut self, samples: usize) {
+        if self.keep_samples {
+            Sink::begin(&mut self.rec, samples);
+        }
+    }
+
+    fn sample(&mut self, s: &Sample) -> std::result::Result<Flow, SinkError> {
+        if let Some(w) = &mut self.csv {
+            write_row(w, s, self.reference)
+                .map_err(|e| SinkError(format!("cannot write {}: {e}", self.shown)))?;
+        }
+        if self.keep_samples {
+            self.rec.samples.push(*s);
+        }
+        Ok(Flow::Continue)
+    }
+
+    fn shift(&mut self, e: &ShiftEvent) -> std::result::Result<(), SinkError> {
+        self.rec.shifts.push(*e);
+        Ok(())
+    }
 }
 
 fn write_shifts(path: &Path, rec: &MemoryRecorder) -> Result<()> {
@@ -390,32 +532,6 @@ impl Drop for Staging {
     }
 }
 
-/// Writes the tables of a run (`signals`, `shifts` in `format`) into `staging` and records
-/// their names in the summary's `outputs`. With a drive cycle's `reference`, `signals` gets a
-/// last column [`TARGET_SPEED_COLUMN`].
-pub fn write_tables(
-    staging: &Staging,
-    rec: &MemoryRecorder,
-    format: Format,
-    reference: Option<&Reference>,
-    summary: &mut Summary,
-) -> Result<()> {
-    let ext = match format {
-        Format::Csv => {
-            write_signals(&staging.path("signals.csv"), rec, reference)?;
-            write_shifts(&staging.path("shifts.csv"), rec)?;
-            "csv"
-        }
-        Format::Parquet => {
-            write_parquet(staging, rec, reference)?;
-            "parquet"
-        }
-    };
-    summary.outputs.push(format!("signals.{ext}"));
-    summary.outputs.push(format!("shifts.{ext}"));
-    Ok(())
-}
-
 /// Writes `summary.json` (listing itself among the outputs).
 pub fn write_summary(staging: &Staging, summary: &mut Summary) -> Result<()> {
     summary.outputs.push("summary.json".into());
@@ -575,6 +691,191 @@ fn write_parquet(
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+    use atsim::simulation::{simulate, simulate_cycle, Model, RunOptions};
+
+    /// `signals.csv` as `atsim run` wrote it before it streamed: from the recorded samples,
+    /// after the run (kept verbatim as the reference of the streamed writer).
+    fn write_signals_after_the_run(rec: &MemoryRecorder, reference: Option<&Reference>) -> Vec<u8> {
+        let mut w = Vec::new();
+        write!(w, "{}", SIGNAL_COLUMNS.join(",")).unwrap();
+        if reference.is_some() {
+            write!(w, ",{TARGET_SPEED_COLUMN}").unwrap();
+        }
+        w.write_all(b"\n").unwrap();
+        for s in &rec.samples {
+            let v = sample_values(s);
+            for (i, (x, c)) in v.iter().zip(SAMPLE_COLUMNS).enumerate() {
+                if i > 0 {
+                    w.write_all(b",").unwrap();
+                }
+                if i == 0 {
+                    write!(w, "{}", tidy_time(*x)).unwrap();
+                } else if c.integer {
+                    write!(w, "{}", *x as i64).unwrap();
+                } else {
+                    write!(w, "{x}").unwrap();
+                }
+            }
+            if let Some(r) = reference {
+                write!(w, ",{}", r.target_mps(s.time_s)).unwrap();
+            }
+            w.write_all(b"\n").unwrap();
+        }
+        w
+    }
+
+    /// Streams a run into memory and returns the CSV bytes and what was kept.
+    fn streamed(
+        run: impl FnOnce(&mut RunTables<'_, &mut Vec<u8>>),
+        reference: Option<&Reference>,
+        keep_samples: bool,
+    ) -> (Vec<u8>, MemoryRecorder) {
+        let mut bytes = Vec::new();
+        let rec;
+        {
+            let mut t = RunTables::new(
+                Some(&mut bytes),
+                "x/signals.csv".into(),
+                reference,
+                keep_samples,
+            )
+            .unwrap();
+            run(&mut t);
+            t.csv.take().unwrap().flush().unwrap();
+            rec = t.rec;
+        }
+        (bytes, rec)
+    }
+
+    #[test]
+    fn the_streamed_csv_is_byte_identical_to_the_writer_after_the_run() {
+        // The default example (seed, passing) and a drive cycle with its target column.
+        let model = Model::new(atsim::preset::seed()).unwrap();
+        let sc = atsim::scenario::maneuver("passing").unwrap();
+        let opts = RunOptions::default();
+        let mut all = MemoryRecorder::default();
+        let r0 = simulate(&model, &sc, &opts, &mut all).unwrap();
+        let (bytes, kept) = streamed(
+            |t| {
+                let r = simulate(&model, &sc, &opts, t).unwrap();
+                assert_eq!(r.final_speed_mps, r0.final_speed_mps);
+            },
+            None,
+            false,
+        );
+        assert!(kept.samples.is_empty(), "--plots none keeps no samples");
+        assert_eq!(kept.shifts, all.shifts);
+        assert_eq!(all.samples.len(), 3001);
+        assert!(bytes == write_signals_after_the_run(&all, None));
+
+        let model = Model::new(atsim::preset::compact()).unwrap();
+        let cycle = atsim::scenario::cycle::Cycle::builtin("udds").unwrap();
+        let reference = Reference::new(&cycle);
+        let opts = RunOptions {
+            sample_period_s: CYCLE_SAMPLE_PERIOD_S,
+            duration_s: Some(300.0),
+        };
+        let mut all = MemoryRecorder::default();
+        simulate_cycle(&model, &cycle, &opts, &mut all).unwrap();
+        let (bytes, kept) = streamed(
+            |t| {
+                simulate_cycle(&model, &cycle, &opts, t).unwrap();
+            },
+            Some(&reference),
+            true,
+        );
+        assert_eq!(kept.samples, all.samples);
+        assert_eq!(kept.shifts, all.shifts);
+        assert!(!all.shifts.is_empty());
+        let want = write_signals_after_the_run(&all, Some(&reference));
+        assert!(bytes == want, "{} vs {} bytes", bytes.len(), want.len());
+        assert!(String::from_utf8(bytes)
+            .unwrap()
+            .lines()
+            .next()
+            .unwrap()
+            .ends_with(",target_speed_mps"));
+    }
+
+    /// A writer that fails once `limit` bytes have been written (a disk that fills up).
+    struct FullDisk {
+        file: fs::File,
+        written: usize,
+        limit: usize,
+    }
+
+    impl Write for FullDisk {
+        fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+            if self.written + b.len() > self.limit {
+                return Err(std::io::Error::from_raw_os_error(28));
+            }
+            self.written += b.len();
+            self.file.write(b)
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            self.file.flush()
+        }
+    }
+
+    #[test]
+    fn a_write_error_ends_the_run_and_leaves_no_signals_file() {
+        let d = std::env::temp_dir().join(format!("atsim-stream-{}", std::process::id()));
+        fs::create_dir_all(&d).unwrap();
+        let dest = d.join("out");
+        let staging = Staging::new(&dest).unwrap();
+        let file = fs::File::create(staging.path(SIGNALS_PARTIAL)).unwrap();
+        // The header and part of the run fit; the buffer's second flush fails.
+        let disk = FullDisk {
+            file,
+            written: 0,
+            limit: 100_000,
+        };
+        let shown = dest.join("signals.csv").display().to_string();
+        let t = RunTables::new(Some(disk), shown.clone(), None, false).unwrap();
+        let model = Model::new(atsim::preset::seed()).unwrap();
+        let sc = atsim::scenario::maneuver("passing").unwrap();
+        let mut samples = 0usize;
+        let mut counted = atsim::simulation::StopWhen::new(t, |_| {
+            samples += 1;
+            false
+        });
+        let e = simulate(&model, &sc, &RunOptions::default(), &mut counted).unwrap_err();
+        let t = counted.inner;
+        assert!(
+            samples > 100 && samples < 3001,
+            "stopped after {samples} samples"
+        );
+        let msg = e.to_string();
+        assert!(msg.starts_with(&format!("cannot write {shown}: ")), "{msg}");
+        assert!(msg.contains("os error 28") && !msg.contains('\n'), "{msg}");
+        assert!(
+            staging.path(SIGNALS_PARTIAL).exists(),
+            "the partial file is in staging"
+        );
+        assert!(!staging.path("signals.csv").exists());
+        drop(t);
+        drop(staging);
+        assert!(!dest.exists(), "no output folder");
+        let left: Vec<_> = fs::read_dir(&d)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name())
+            .collect();
+        assert!(left.is_empty(), "left behind: {left:?}");
+        fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn a_signals_file_too_big_is_refused_with_its_estimate() {
+        assert!(check_csv_size(1369.0, 0.1).is_ok());
+        let e = check_csv_size(30.0, 1e-6).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "--sample-period = 0.000001 over 30 s: 3.000e7 rows, about 16.2 GB of signals.csv, more than the limit of 8.6 GB"
+        );
+    }
+
     #[test]
     fn non_finite_results_are_refused() {
         use super::refuse_non_finite as r;

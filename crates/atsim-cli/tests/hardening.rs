@@ -381,8 +381,16 @@ fn work_and_memory_beyond_the_limits_are_refused_before_starting() {
     );
     for (args, want) in [
         (
-            &["run", "--sample-period", "1e-6", "--plots", "none"][..],
+            &["run", "--sample-period", "1e-6"][..],
+            "--sample-period = 0.000001 over 30 s: 3.000e7 samples, about",
+        ),
+        (
+            &["run", "--sample-period", "1e-6"][..],
             "GB in memory, more than the limit",
+        ),
+        (
+            &["run", "--sample-period", "1e-6", "--plots", "none"][..],
+            "--sample-period = 0.000001 over 30 s: 3.000e7 rows, about 16.2 GB of signals.csv, more than the limit of 8.6 GB",
         ),
         (
             &["run", "--duration", "1e9"],
