@@ -343,6 +343,7 @@ struct SingleJson<'a> {
     simulations: usize,
     simulations_run: usize,
     wall_time_s: f64,
+    simulated_s: f64,
     generations: usize,
     restarts: usize,
     input: InputJson,
@@ -363,6 +364,7 @@ struct CampaignJson<'a> {
     mean_robustness_failures: Option<f64>,
     simulations_run: usize,
     wall_time_s: f64,
+    simulated_s: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     per_trial: Option<Vec<TrialJson>>,
 }
@@ -442,6 +444,7 @@ impl Ctx<'_> {
             simulations: r.simulations,
             simulations_run: r.simulations_run,
             wall_time_s: r.wall_time_s,
+            simulated_s: r.simulated_s,
             generations: r.generations,
             restarts: r.restarts,
             input: input_json(self.space, &r.best_point),
@@ -501,6 +504,7 @@ impl Ctx<'_> {
             mean_robustness_failures: c.mean_robustness_failures,
             simulations_run: c.simulations_run,
             wall_time_s: c.wall_time_s,
+            simulated_s: c.per_trial.iter().map(|t| t.result.simulated_s).sum(),
             per_trial,
         };
         let per_trial: Vec<TrialJson> = c

@@ -23,12 +23,19 @@
 //!   [`TraceRecorder`] is a [`Recorder`] that keeps only `time_s` and the columns a formula
 //!   reads, and is itself the [`SignalSource`] the formula is evaluated on.
 //! * **Objective** ([`Problem`]): simulate the scenario of `u` on the shared [`Model`] at the
-//!   0.01 s sample grid and return the robustness at time 0. The simulation stops at
+//!   0.01 s sample grid and return the robustness at time 0. The simulation lasts at most
 //!   `min(30 s, ceil(horizon) + 1 s)` where `horizon` is the formula's look-ahead
 //!   ([`Formula::horizon_s`]): the samples up to the horizon are bit-identical to those of the
-//!   full 30 s run (the loop is causal and lands on the same steps), so the robustness is the
-//!   same as `atsim check` computes on the full run, at a fraction of the cost for `AT1`
-//!   (21 s) and `AT2` (11 s).
+//!   full 30 s run (the loop is causal and lands on the same steps, and a sink's stop cuts the
+//!   step back only after its sample), so the robustness is the same as `atsim check`
+//!   computes on the full run. Each run is monitored online through the
+//!   [`Sink`](crate::simulation::Sink) by the formula's [`Monitor`] (formulas without
+//!   `until`), which stops it
+//!   (a) at the first sample after which the value at time 0 is final, one sample past the
+//!   horizon ([`Problem::robustness`], exact), and (b) for the search ([`Problem::value`]) as
+//!   soon as the samples decide that the value is negative: the value is then the monitor's
+//!   upper bound, below 0, and [`falsify`] re-runs the one counterexample it reports with
+//!   [`Problem::robustness`], so its robustness is exact.
 //! * **Search** ([`falsify`]), one procedure for every requirement and instance:
 //!   1. *Free parameters*: only the control points that can change the requirement's value
 //!      vary ([`InputSpace::active_points`] of the formula's horizon: 11 of 16 per input for
@@ -66,12 +73,13 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::analysis::stl::{Formula, Robustness, SignalSource, StlError};
+use crate::analysis::stl::{Formula, Monitor, Robustness, SignalSource, StlError};
 use crate::error::ParamError;
 use crate::optim::{minimize, Cmaes, CmaesConfig, OptimError, Rng, StopReason};
 use crate::scenario::{Interpolation, Scenario, Signal};
 use crate::simulation::{
-    signal_info, simulate, Model, Recorder, RunOptions, Sample, SimError, DERIVED_SIGNALS, SIGNALS,
+    signal_info, simulate, Flow, Model, Recorder, RunOptions, Sample, SimError, SinkError,
+    DERIVED_SIGNALS, SIGNALS,
 };
 use crate::units::NM_PER_LBF_FT;
 
@@ -490,6 +498,8 @@ pub struct Problem<'a> {
     space: InputSpace,
     sim_duration_s: f64,
     active_points: usize,
+    /// The online monitor of the formula (`None` for a formula with `until`), cloned per run.
+    monitor: Option<Monitor>,
 }
 
 impl<'a> Problem<'a> {
@@ -511,12 +521,14 @@ impl<'a> Problem<'a> {
             space.horizon_s
         };
         let active_points = space.active_points(h);
+        let tol = Monitor::grid_tolerance(0.0, sim_duration_s, SAMPLE_PERIOD_S);
         Ok(Problem {
             model,
             formula,
             space,
             sim_duration_s,
             active_points,
+            monitor: Monitor::new(formula, tol),
         })
     }
 
@@ -541,26 +553,132 @@ impl<'a> Problem<'a> {
         self.active_points
     }
 
-    /// Robustness of the requirement on the run of the point `u`.
+    /// Robustness of the requirement on the run of the point `u`: exact, the value `atsim
+    /// check` computes on the full run. The run stops at the first sample after which the
+    /// value at time 0 is final (one sample past the formula's horizon).
     ///
     /// # Errors
     ///
     /// A failed simulation or evaluation.
     pub fn robustness(&self, u: &[f64]) -> Result<Robustness, FalsifyError> {
-        let scenario = self.space.scenario(u);
         let mut rec = TraceRecorder::for_formulas([self.formula])?;
+        self.monitored(u, &mut rec, false)?;
+        Ok(self.formula.robustness(&rec)?)
+    }
+
+    /// The robustness value of `u` as the search needs it, NaN when the run or the evaluation
+    /// fails (the optimiser ranks NaN worst): exact when it is not negative; when it is, the
+    /// run stopped at the sample that decided the violation and the value is an upper bound
+    /// below 0 (the search ends there and re-runs that input with [`Problem::robustness`]).
+    pub fn value(&self, u: &[f64]) -> f64 {
+        self.value_and_duration(u).0
+    }
+
+    /// [`Problem::value`] and how long the run was simulated, s.
+    fn value_and_duration(&self, u: &[f64]) -> (f64, f64) {
+        let run = match self.monitor {
+            Some(_) => self.monitored(u, &mut crate::simulation::NullRecorder, true),
+            None => {
+                let Ok(mut rec) = TraceRecorder::for_formulas([self.formula]) else {
+                    return (f64::NAN, 0.0);
+                };
+                self.monitored(u, &mut rec, true).map(|(_, d)| {
+                    let v = self.formula.robustness(&rec).map_or(f64::NAN, |r| r.value);
+                    (Verdict::Monitored(v), d)
+                })
+            }
+        };
+        match run {
+            Ok((Verdict::Monitored(v), d)) => (v, d),
+            _ => (f64::NAN, 0.0),
+        }
+    }
+
+    /// Runs `u` into `rec` under the online monitor: stopped once the value at time 0 is
+    /// final, and with `on_violation` once the samples decide it is negative. The verdict and
+    /// the simulated time, s.
+    fn monitored<R: Recorder>(
+        &self,
+        u: &[f64],
+        rec: &mut R,
+        on_violation: bool,
+    ) -> Result<(Verdict, f64), FalsifyError> {
+        let scenario = self.space.scenario(u);
         let opts = RunOptions {
             sample_period_s: SAMPLE_PERIOD_S,
             duration_s: Some(self.sim_duration_s),
         };
-        simulate(self.model, &scenario, &opts, &mut rec)?;
-        Ok(self.formula.robustness(&rec)?)
+        match &self.monitor {
+            Some(m) => {
+                let mut sink = Monitored::new(rec, m.clone(), on_violation);
+                let r = simulate(self.model, &scenario, &opts, &mut sink)?;
+                let v = match sink.monitor.value() {
+                    Some(v) => v,
+                    None if sink.monitor.violated() => sink.monitor.bounds().1,
+                    // Undecided after a non-finite sample: the offline evaluation says why.
+                    None => f64::NAN,
+                };
+                Ok((Verdict::Monitored(v), r.duration_s))
+            }
+            None => {
+                let r = simulate(self.model, &scenario, &opts, rec)?;
+                Ok((Verdict::Unmonitored, r.duration_s))
+            }
+        }
+    }
+}
+
+/// What a monitored run found.
+enum Verdict {
+    /// The monitor's value (exact, or an upper bound below 0; NaN when undecided).
+    Monitored(f64),
+    /// The formula has no online monitor: evaluate the recorded trace.
+    Unmonitored,
+}
+
+/// A sink that records into `rec` and feeds the formula's [`Monitor`], stopping the run when
+/// its answer is known (see [`Problem::value`]).
+struct Monitored<'r, R> {
+    rec: &'r mut R,
+    monitor: Monitor,
+    getters: Vec<Getter>,
+    values: Vec<f64>,
+    on_violation: bool,
+}
+
+impl<'r, R: Recorder> Monitored<'r, R> {
+    fn new(rec: &'r mut R, monitor: Monitor, on_violation: bool) -> Self {
+        // `check_signals` has resolved every name.
+        let getters: Vec<Getter> = monitor
+            .signals()
+            .iter()
+            .map(|n| getter(n).unwrap_or(|_| f64::NAN))
+            .collect();
+        let values = vec![0.0; getters.len()];
+        Monitored {
+            rec,
+            monitor,
+            getters,
+            values,
+            on_violation,
+        }
+    }
+}
+
+impl<R: Recorder> crate::simulation::Sink for Monitored<'_, R> {
+    fn begin(&mut self, samples: usize) {
+        Recorder::begin(self.rec, samples);
+        self.monitor.begin(samples);
     }
 
-    /// The robustness value of `u`, NaN when the run or the evaluation fails (the optimiser
-    /// ranks NaN worst).
-    pub fn value(&self, u: &[f64]) -> f64 {
-        self.robustness(u).map_or(f64::NAN, |r| r.value)
+    fn sample(&mut self, s: &Sample) -> Result<Flow, SinkError> {
+        Recorder::sample(self.rec, s);
+        for (v, g) in self.values.iter_mut().zip(&self.getters) {
+            *v = g(s);
+        }
+        self.monitor.push(s.time_s, &self.values);
+        let done = self.monitor.value().is_some() || (self.on_violation && self.monitor.violated());
+        Ok(if done { Flow::Stop } else { Flow::Continue })
     }
 }
 
@@ -692,6 +810,9 @@ pub struct Falsification {
     pub seed: u64,
     /// Wall time, s.
     pub wall_time_s: f64,
+    /// Simulated time of all the runs, s (runs stop once their answer is known).
+    #[serde(default)]
+    pub simulated_s: f64,
 }
 
 /// Searches for a point of `problem`'s input space with negative robustness.
@@ -717,23 +838,43 @@ pub fn falsify<M: ParallelMap>(
     let budget = settings.budget;
     let m = settings.bound_margin;
     let expand = |z: &[f64]| space.expand(z, active);
-    let eval = |xs: &[Vec<f64>]| map.map(xs.len(), |i| problem.value(&expand(&xs[i])));
+    let simulated_s = std::cell::Cell::new(0.0);
+    let eval = |xs: &[Vec<f64>]| {
+        let runs = map.map(xs.len(), |i| problem.value_and_duration(&expand(&xs[i])));
+        simulated_s.set(simulated_s.get() + runs.iter().map(|r| r.1).sum::<f64>());
+        runs.into_iter().map(|r| r.0).collect::<Vec<f64>>()
+    };
+    // A counterexample's run stopped where its violation was decided: its exact robustness
+    // comes from re-running it (to its horizon), as `atsim check` computes it.
     let finish = |falsified: bool,
                   robustness: f64,
                   simulations: usize,
                   simulations_run: usize,
                   best_point: Vec<f64>,
                   generations: usize,
-                  restarts: usize| Falsification {
-        falsified,
-        robustness,
-        simulations,
-        simulations_run,
-        best_point,
-        generations,
-        restarts,
-        seed: settings.seed,
-        wall_time_s: start.elapsed().as_secs_f64(),
+                  restarts: usize|
+     -> Result<Falsification, FalsifyError> {
+        let (falsified, robustness) = if falsified {
+            let mut rec = TraceRecorder::for_formulas([problem.formula])?;
+            let (_, d) = problem.monitored(&best_point, &mut rec, false)?;
+            simulated_s.set(simulated_s.get() + d);
+            let exact = problem.formula.robustness(&rec)?.value;
+            (exact < 0.0, exact)
+        } else {
+            (false, robustness)
+        };
+        Ok(Falsification {
+            falsified,
+            robustness,
+            simulations,
+            simulations_run,
+            best_point,
+            generations,
+            restarts,
+            seed: settings.seed,
+            wall_time_s: start.elapsed().as_secs_f64(),
+            simulated_s: simulated_s.get(),
+        })
     };
 
     // Initial design: the corners, then a Latin hypercube of the search box.
@@ -759,14 +900,14 @@ pub fn falsify<M: ParallelMap>(
             best = Some((i, v));
         }
         if v.is_finite() && v < 0.0 {
-            return Ok(finish(true, v, i + 1, k, expand(&xs[i]), 0, 0));
+            return finish(true, v, i + 1, k, expand(&xs[i]), 0, 0);
         }
     }
     if k == budget {
         let (bx, bf) = best.map_or((vec![0.5; space.dim()], f64::INFINITY), |(i, v)| {
             (expand(&xs[i]), v)
         });
-        return Ok(finish(false, bf, k, k, bx, 0, 0));
+        return finish(false, bf, k, k, bx, 0, 0);
     }
 
     let mut opt = Cmaes::new(CmaesConfig {
@@ -782,7 +923,7 @@ pub fn falsify<M: ParallelMap>(
         Some((i, v)) if v < r.best_f => (expand(&xs[i]), v),
         _ => (expand(&r.best_x), r.best_f),
     };
-    Ok(finish(
+    finish(
         falsified,
         bf,
         k + r.evaluations,
@@ -790,7 +931,7 @@ pub fn falsify<M: ParallelMap>(
         bx,
         r.generations,
         opt.restarts(),
-    ))
+    )
 }
 
 /// The corner inputs of a search space with `active` points per input: throttle at its upper
@@ -1212,7 +1353,75 @@ mod tests {
         assert!(a.simulations <= 40 && a.simulations_run <= 40);
         if a.falsified {
             assert!(a.robustness < 0.0);
-            assert_eq!(p.value(&a.best_point), a.robustness);
+            assert_eq!(p.robustness(&a.best_point).unwrap().value, a.robustness);
+            // The search's value stopped at the violation: an upper bound below 0.
+            let v = p.value(&a.best_point);
+            assert!(v < 0.0 && v >= a.robustness, "{v} {}", a.robustness);
+        }
+    }
+
+    /// The problem as it was before the online monitor: every run to `ceil(horizon) + 1 s`,
+    /// robustness by the offline evaluation.
+    fn offline<'a>(p: &Problem<'a>) -> Problem<'a> {
+        Problem {
+            monitor: None,
+            ..p.clone()
+        }
+    }
+
+    #[test]
+    fn monitored_values_are_exact_or_a_decided_violation() {
+        let m = model();
+        let mut rng = Rng::new(7);
+        for name in ["AT1", "AT2", "AT51", "AT53", "AT6a", "AT6abc"] {
+            let f = Formula::builtin(name).unwrap();
+            let p = Problem::new(&m, &f, InputSpace::arch(Instance::Two)).unwrap();
+            let q = offline(&p);
+            for k in 0..6 {
+                let u: Vec<f64> = (0..p.space().dim())
+                    .map(|i| {
+                        if k == 0 {
+                            f64::from(i < 6)
+                        } else {
+                            rng.uniform()
+                        }
+                    })
+                    .collect();
+                let exact = q.value(&u);
+                assert_eq!(p.robustness(&u).unwrap().value, exact, "{name} {k}");
+                let v = p.value(&u);
+                if exact >= 0.0 {
+                    assert_eq!(v.to_bits(), exact.to_bits(), "{name} {k}");
+                } else {
+                    assert!(v < 0.0 && v >= exact, "{name} {k}: {v} vs {exact}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn early_stops_find_the_same_counterexample_with_the_same_robustness() {
+        // The README's falsification set-up (sldemo, instance 2, seed 1) on requirements found
+        // at once (AT1), by the initial design or by CMA-ES.
+        let m = model();
+        // AT6a's violation needs its premise over all 30 s: no run stops before the end.
+        for (name, shorter) in [("AT1", true), ("AT53", true), ("AT6a", false)] {
+            let f = Formula::builtin(name).unwrap();
+            let p = Problem::new(&m, &f, InputSpace::arch(Instance::Two)).unwrap();
+            let s = SearchSettings::new(300, 1);
+            let now = falsify(&p, &s, &Serial).unwrap();
+            let before = falsify(&offline(&p), &s, &Serial).unwrap();
+            assert!(now.falsified, "{name}");
+            assert_eq!(now.falsified, before.falsified, "{name}");
+            assert_eq!(now.simulations, before.simulations, "{name}");
+            assert_eq!(now.best_point, before.best_point, "{name}");
+            assert_eq!(
+                now.robustness.to_bits(),
+                before.robustness.to_bits(),
+                "{name}"
+            );
+            let (a, b) = (now.simulated_s, before.simulated_s);
+            assert!(if shorter { a < b } else { a <= b }, "{name}: {a} vs {b}");
         }
     }
 }
@@ -1283,6 +1492,7 @@ mod benchmark_scenario_tests {
                 restarts: 0,
                 seed: trial as u64,
                 wall_time_s: 0.0,
+                simulated_s: 0.0,
             },
         };
         let c = Campaign::from_trials(

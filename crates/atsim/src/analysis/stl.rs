@@ -117,6 +117,9 @@
 use std::fmt;
 use std::str::FromStr;
 
+mod online;
+pub use online::Monitor;
+
 /// A sampled trace: a common time axis and named signals sampled on it.
 pub trait SignalSource {
     /// Sample times in seconds, strictly increasing, uniform grid in practice
