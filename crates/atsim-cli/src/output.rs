@@ -208,7 +208,6 @@ impl<'a> RunTables<'a, fs::File> {
                 let shown = self.shown;
                 w.into_inner()
                     .map_err(|e| e.into_error())
-                    .and_then(|f| f.sync_all())
                     .with_context(|| format!("cannot write {shown}"))?;
                 fs::rename(staging.path(SIGNALS_PARTIAL), staging.path("signals.csv"))
                     .with_context(|| format!("cannot write {shown}"))?;

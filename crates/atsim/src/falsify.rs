@@ -644,7 +644,15 @@ struct Monitored<'r, R> {
     getters: Vec<Getter>,
     values: Vec<f64>,
     on_violation: bool,
+    /// Samples recorded since the monitor's operators were last updated.
+    since_update: usize,
 }
+
+/// How many samples the online monitor takes between updates of its operators (and checks of
+/// the answer): 0.25 s of a 0.01 s grid. A run therefore stops up to 0.24 s after its answer
+/// is known, with the same samples and values; updating at every sample costs more than
+/// that on runs that never stop early.
+const MONITOR_BATCH: usize = 25;
 
 impl<'r, R: Recorder> Monitored<'r, R> {
     fn new(rec: &'r mut R, monitor: Monitor, on_violation: bool) -> Self {
@@ -661,6 +669,7 @@ impl<'r, R: Recorder> Monitored<'r, R> {
             getters,
             values,
             on_violation,
+            since_update: 0,
         }
     }
 }
@@ -669,6 +678,7 @@ impl<R: Recorder> crate::simulation::Sink for Monitored<'_, R> {
     fn begin(&mut self, samples: usize) {
         Recorder::begin(self.rec, samples);
         self.monitor.begin(samples);
+        self.since_update = 0;
     }
 
     fn sample(&mut self, s: &Sample) -> Result<Flow, SinkError> {
@@ -676,7 +686,12 @@ impl<R: Recorder> crate::simulation::Sink for Monitored<'_, R> {
         for (v, g) in self.values.iter_mut().zip(&self.getters) {
             *v = g(s);
         }
-        self.monitor.push(s.time_s, &self.values);
+        self.since_update += 1;
+        if !self.monitor.record(s.time_s, &self.values) && self.since_update < MONITOR_BATCH {
+            return Ok(Flow::Continue);
+        }
+        self.since_update = 0;
+        self.monitor.update();
         let done = self.monitor.value().is_some() || (self.on_violation && self.monitor.violated());
         Ok(if done { Flow::Stop } else { Flow::Continue })
     }

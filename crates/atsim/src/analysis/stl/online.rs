@@ -193,17 +193,39 @@ impl Monitor {
         }
     }
 
-    /// The next sample: its time (increasing) and the values of [`Monitor::signals`].
+    /// The next sample: its time (increasing) and the values of [`Monitor::signals`]; the
+    /// same as [`Monitor::record`] then [`Monitor::update`].
     pub fn push(&mut self, t: f64, values: &[f64]) {
+        self.record(t, values);
+        self.update();
+    }
+
+    /// Takes the next sample (its atoms' robustness) without updating the operators: a caller
+    /// that checks the answer only every few samples calls [`Monitor::update`] then, which
+    /// gives the same values at a fraction of the cost. Whether the trace is now complete.
+    pub fn record(&mut self, t: f64, values: &[f64]) -> bool {
         if !t.is_finite() || values.iter().any(|v| !v.is_finite()) {
             self.finite = false;
         }
         self.t.push(t);
+        let get = |s: &Side| match s {
+            Side::Signal(i) => values[*i],
+            Side::Const(c) => *c,
+        };
+        for slot in &mut self.nodes {
+            if let Kind::Atom(l, op, r) = &slot.kind {
+                slot.out.push(op.robustness(get(l), get(r)));
+            }
+        }
+        self.t.len() >= self.total
+    }
+
+    /// Emits every operator value that the samples recorded so far make final.
+    pub fn update(&mut self) {
         let complete = self.t.len() >= self.total;
         for k in 0..self.nodes.len() {
             let (done, rest) = self.nodes.split_at_mut(k);
-            let slot = &mut rest[0];
-            advance(slot, done, &self.t, values, complete, self.tol);
+            advance(&mut rest[0], done, &self.t, complete, self.tol);
         }
     }
 
@@ -359,16 +381,11 @@ fn combine(out: &mut Vec<f64>, cs: &[usize], done: &[Slot], op: fn(f64, f64) -> 
 }
 
 /// Emits every value of `slot` that has become final.
-fn advance(slot: &mut Slot, done: &[Slot], t: &[f64], values: &[f64], complete: bool, tol: f64) {
+fn advance(slot: &mut Slot, done: &[Slot], t: &[f64], complete: bool, tol: f64) {
     let out = &mut slot.out;
     match &mut slot.kind {
-        Kind::Atom(l, op, r) => {
-            let get = |s: &Side| match s {
-                Side::Signal(i) => values[*i],
-                Side::Const(c) => *c,
-            };
-            out.push(op.robustness(get(l), get(r)));
-        }
+        // Emitted by `Monitor::record`.
+        Kind::Atom(..) => {}
         Kind::Not(c) => {
             let c = &done[*c].out;
             while out.len() < c.len() {
@@ -493,6 +510,18 @@ mod tests {
     fn stream(f: &Formula, tr: &Trace) -> (f64, bool, Option<usize>) {
         let mut m = Monitor::new(f, tol_for(&tr.t)).unwrap();
         m.begin(tr.t.len());
+        // The same trace recorded and updated only every 7 samples gives the same value.
+        let mut batched = m.clone();
+        for k in 0..tr.t.len() {
+            let vals: Vec<f64> = m
+                .signals()
+                .iter()
+                .map(|s| tr.signal(s).unwrap()[k])
+                .collect();
+            if batched.record(tr.t[k], &vals) || k % 7 == 6 {
+                batched.update();
+            }
+        }
         let mut sound = true;
         let mut decided_at = None;
         let mut bounds = Vec::new();
@@ -509,6 +538,7 @@ mod tests {
             }
         }
         let v = m.value().expect("final at the end");
+        assert_eq!(batched.value().map(f64::to_bits), Some(v.to_bits()));
         for (l, h) in bounds {
             sound &= l <= v && v <= h;
         }
@@ -607,9 +637,9 @@ mod tests {
             let n = xs.len();
             let mut t = Vec::with_capacity(n);
             let mut acc = 0.0;
-            for k in 0..n {
+            for (k, j) in jitter.iter().take(n).enumerate() {
                 t.push(if uniform { k as f64 * 0.1 } else { acc });
-                acc += 0.01 + jitter[k];
+                acc += 0.01 + j;
             }
             let tr = Trace { t, x: xs, y: ys[..n].to_vec() };
             let offline = f.robustness(&tr).unwrap().value;
