@@ -259,7 +259,7 @@ fn panels(rec: &MemoryRecorder, reference: Option<&Reference>) -> Vec<Panel> {
 pub fn section(h: &mut String, rec: &MemoryRecorder, reference: Option<&Reference>) {
     h.push_str("<section id=\"interactive\">\n<h2>Time plots (interactive)</h2>\n");
     if rec.samples.is_empty() {
-        h.push_str("<p class=\"note\">The run recorded no samples.</p>\n</section>\n");
+        h.push_str("<p class=\"note\">No samples were kept for these plots: with <code>--plots none</code> they stream to <code>signals.csv</code> only.</p>\n</section>\n");
         return;
     }
     let panels = panels(rec, reference);
