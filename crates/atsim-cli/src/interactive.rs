@@ -470,6 +470,6 @@ mod tests {
         // No run, no plots.
         let mut h = String::new();
         section(&mut h, &MemoryRecorder::default(), None);
-        assert!(h.contains("no samples") && !h.contains("<script"));
+        assert!(h.contains("No samples were kept") && !h.contains("<script"));
     }
 }
