@@ -208,7 +208,8 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
         None
     }
 
-    /// Applies a tick's decision at the present time `t`.
+    /// Applies a tick's decision at the present time `t` (and restarts the step size: each
+    /// decision excites the driveline, see [`Stepper::restart`]).
     pub(super) fn apply(&mut self, t: f64, action: TickAction) {
         match action {
             TickAction::Hold(hold) => {
@@ -234,6 +235,7 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
                 self.stepper.invalidate();
             }
         }
+        self.stepper.restart();
     }
 
     /// Starts the gear change to `to` at `t`: a clutch-to-clutch shift, or an instant ratio
@@ -358,6 +360,7 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
         }
         if let Some((t_star, e)) = event {
             apply_event(&mut self.plant, &mut self.stepper, t_star, e);
+            self.stepper.restart();
         }
         let t = self.stepper.t();
         self.end_shift(t);
@@ -388,6 +391,7 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
             }
         }
         if let Some(c) = self.plant.completed.take() {
+            self.stepper.restart();
             self.plant.excited_at = c.t;
             self.out.close(c.record, c.t, c.energy_j);
             if self.model.lockup.is_some() {
@@ -639,11 +643,10 @@ pub(super) fn run<R: Sink + ?Sized>(
 ) -> Result<RunResult, SimError> {
     let (duration, n_samples) = run_length(scenario, opts)?;
     let adaptive = model.config().solver.is_adaptive();
-    let breakpoints: Vec<f64> = scenario
+    let breakpoints: Vec<(f64, bool)> = scenario
         .breakpoints()
         .into_iter()
         .filter(|&(t, jump)| (adaptive || jump) && t < duration)
-        .map(|(t, _)| t)
         .collect();
     let mut run = Run::new(model, scenario, trace, opts, rec, n_samples)?;
     let (ke0, se0) = model.stored_energy(run.stepper.y(), run.plant.gear);
@@ -652,7 +655,10 @@ pub(super) fn run<R: Sink + ?Sized>(
     // The loop ends early when the sink stops the run (or fails).
     while !run.out.halted() {
         // The segment's end is found anew at every step: an event or a tick may have moved it.
-        let t_bp = breakpoints.get(bp_i).copied().unwrap_or(f64::INFINITY);
+        let (t_bp, jump) = breakpoints
+            .get(bp_i)
+            .copied()
+            .unwrap_or((f64::INFINITY, false));
         let seg_end = run.segment_end(t_bp, duration);
         run.plant.left_at = seg_end;
         if !run.advance(seg_end)? {
@@ -662,6 +668,13 @@ pub(super) fn run<R: Sink + ?Sized>(
         if (seg_end - t_bp).abs() <= EPS {
             bp_i += 1;
             run.stepper.invalidate();
+            if jump {
+                // An input's step excites the driveline like a shift does.
+                run.stepper.restart();
+            }
+        } else if seg_end < duration - EPS {
+            // A shift clutch's capacity profile has a kink here.
+            run.stepper.restart();
         }
         run.samples_at(seg_end);
         if seg_end >= duration - EPS {

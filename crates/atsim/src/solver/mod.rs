@@ -495,12 +495,21 @@ pub struct Stepper<const N: usize> {
     last_on_grid: bool,
     /// Rosenbrock: the Jacobian, the iteration matrix and their bookkeeping.
     ros: RosState<N>,
+    /// Rosenbrock: accepted steps left whose growth is capped at [`ROS_RESTART_GROWTH`]
+    /// after a [`Stepper::restart`].
+    restart_steps: u32,
     stats: SolverStats,
 }
 
 /// Accepted steps a Rosenbrock Jacobian serves at least before a step that cannot grow forms it
 /// anew (events and rejections form it anew at once).
 const ROS_JACOBIAN_AGE: u32 = 4;
+
+/// Largest growth of a Rosenbrock step per accepted step during the [`ROS_RESTART_STEPS`]
+/// steps after a [`Stepper::restart`].
+const ROS_RESTART_GROWTH: f64 = 2.0;
+/// Accepted steps whose growth is capped after a [`Stepper::restart`].
+const ROS_RESTART_STEPS: u32 = 8;
 
 /// The Rosenbrock-W method's linear algebra and its bookkeeping: the Jacobian of the feedback
 /// block, the factorised iteration matrix, and when to form them anew.
@@ -647,6 +656,7 @@ impl<const N: usize> Stepper<N> {
             grid_k: 0,
             last_on_grid: false,
             ros: RosState::new(),
+            restart_steps: 0,
             stats: SolverStats::default(),
         })
     }
@@ -729,6 +739,27 @@ impl<const N: usize> Stepper<N> {
         self.fsal = false;
         self.at_end = false;
         self.ros.event();
+    }
+
+    /// Restarts the step size after a discontinuity that excites the system's fast modes (a
+    /// shift's start or end, a clutch locking or breaking loose): the Rosenbrock method's next
+    /// step is `initial_step_s` (or less) and its growth is capped at [`ROS_RESTART_GROWTH`]
+    /// per step for [`ROS_RESTART_STEPS`] steps. An L-stable method steps over a fast transient
+    /// with its error estimate blind to it, so its continuous extension (what the samples
+    /// read) would miss the transient; started small, the error control resolves it where it
+    /// is excited. The explicit methods cannot step over it (stability bounds their steps) and
+    /// are left as they are.
+    pub fn restart(&mut self) {
+        if let SolverConfig::Rosenbrock {
+            initial_step_s,
+            max_step_s,
+            ..
+        } = self.cfg
+        {
+            self.h = self.h.min(initial_step_s.min(max_step_s));
+            self.restart_steps = ROS_RESTART_STEPS;
+            self.invalidate();
+        }
     }
 
     /// Calls `f(y, dy)` with the present state `y` and a buffer for its derivative
@@ -1292,10 +1323,14 @@ impl<const N: usize> Stepper<N> {
                 self.k1_valid = false;
                 self.fsal = false;
                 self.k7_valid = false;
+                let mut next = (h.max(h_try) / fac).min(max_step_s);
+                if self.restart_steps > 0 {
+                    self.restart_steps -= 1;
+                    next = next.min(ROS_RESTART_GROWTH * h_try);
+                }
                 let ros = &mut self.ros;
                 ros.jac_fresh = false;
                 ros.jac_age += 1;
-                let next = (h.max(h_try) / fac).min(max_step_s);
                 if next < 1.2 * h_try && next < max_step_s && ros.jac_age >= ROS_JACOBIAN_AGE {
                     // The step cannot grow: an old Jacobian may be what holds it back (a
                     // W-method keeps its order with any J, not its stability), so form it

@@ -704,3 +704,78 @@ fn rosenbrock_agrees_with_dormand_prince_on_compact_udds() {
         dp.solver
     );
 }
+
+/// `seed` passing at 0.01 s samples: the Rosenbrock method's samples against the preset's
+/// Dormand-Prince at rtol 1e-7. Before the step size was restarted at every discontinuity the
+/// run knows (a shift's start and end, clutch events, input steps), the L-stable method stepped
+/// over the tyre's and driveline's transient at a shift's start and its cubic Hermite samples
+/// missed it (traction torque 12 against 1067 N m at 5.98 s, at rtol 1e-4; 86 of 3001 samples
+/// more than 50 N m off). Measured now at rtol 3e-5: at most 29 N m, 3.7 rpm, 0.004 m/s^2.
+#[test]
+fn rosenbrock_samples_follow_dormand_prince_on_seed_passing() {
+    use crate::preset;
+    use crate::scenario::maneuver;
+    use crate::simulation::{simulate, MemoryRecorder, Model, RunOptions};
+    let scenario = maneuver("passing").unwrap();
+    let opts = RunOptions {
+        sample_period_s: 0.01,
+        ..Default::default()
+    };
+    let drive = |solver: Option<SolverConfig>| {
+        let mut cfg = preset::by_name("seed").unwrap();
+        if let Some(s) = solver {
+            cfg.solver = s;
+        }
+        let model = Model::new(cfg).unwrap();
+        let mut rec = MemoryRecorder::default();
+        let r = simulate(&model, &scenario, &opts, &mut rec).unwrap();
+        (r, rec.samples)
+    };
+    let (dp, dp_s) = drive(Some(SolverConfig::AdaptiveDormandPrince {
+        rtol: 1e-7,
+        atol: 1e-7,
+        initial_step_s: 1e-3,
+        max_step_s: 0.02,
+        min_step_s: 1e-9,
+    }));
+    let (ros, ros_s) = drive(Some(SolverConfig::Rosenbrock {
+        rtol: 3e-5,
+        atol: 3e-5,
+        initial_step_s: 1e-3,
+        max_step_s: 1.0,
+        min_step_s: 1e-9,
+    }));
+    assert_eq!(ros_s.len(), 3001);
+    assert_eq!(ros_s.len(), dp_s.len());
+    assert_eq!(ros.shift_count, dp.shift_count);
+    let mut worst = [0.0f64; 3];
+    for (a, b) in ros_s.iter().zip(&dp_s) {
+        assert_eq!(a.time_s, b.time_s);
+        let d = [
+            (a.traction_torque_nm - b.traction_torque_nm).abs(),
+            (a.engine_speed_rpm - b.engine_speed_rpm).abs(),
+            (a.acceleration_mps2 - b.acceleration_mps2).abs(),
+        ];
+        for (w, e) in worst.iter_mut().zip(d) {
+            *w = w.max(e);
+        }
+        // The shift's start at 5.96 s: the transient the Hermite samples used to miss.
+        if (a.time_s - 5.98).abs() < 1e-9 {
+            assert!(
+                d[0] < 10.0,
+                "at 5.98 s: {} vs {} N m",
+                a.traction_torque_nm,
+                b.traction_torque_nm
+            );
+        }
+    }
+    assert!(
+        worst[0] < 50.0 && worst[1] < 10.0 && worst[2] < 0.02,
+        "worst traction torque {} N m, engine speed {} rpm, acceleration {} m/s^2",
+        worst[0],
+        worst[1],
+        worst[2]
+    );
+    // Not bound by the fast modes.
+    assert!(ros.solver.steps * 10 < dp.solver.steps, "{:?}", ros.solver);
+}
