@@ -360,7 +360,11 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
         }
         if let Some((t_star, e)) = event {
             apply_event(&mut self.plant, &mut self.stepper, t_star, e);
-            self.stepper.restart();
+            if e != ClutchEvent::Grip {
+                // (The reduced tyre's expansion starts its slip at the quasi-steady value:
+                // nothing is excited.)
+                self.stepper.restart();
+            }
         }
         let t = self.stepper.t();
         self.end_shift(t);
