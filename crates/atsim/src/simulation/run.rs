@@ -208,6 +208,16 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
         None
     }
 
+    /// Restarts the step size after a discontinuity ([`Stepper::restart`]) with the full fast
+    /// modes. With `--fast-modes reduced` the run is left as it was: there the restarts (also
+    /// only while the modes are expanded) took `compact` US06 at rtol 1e-3 from 25 053 to
+    /// 445 147 steps, for a reason not found yet.
+    pub(super) fn restart(&mut self) {
+        if !self.model.reducible() {
+            self.stepper.restart();
+        }
+    }
+
     /// Applies a tick's decision at the present time `t` (and restarts the step size: each
     /// decision excites the driveline, see [`Stepper::restart`]).
     pub(super) fn apply(&mut self, t: f64, action: TickAction) {
@@ -235,7 +245,7 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
                 self.stepper.invalidate();
             }
         }
-        self.stepper.restart();
+        self.restart();
     }
 
     /// Starts the gear change to `to` at `t`: a clutch-to-clutch shift, or an instant ratio
@@ -360,11 +370,7 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
         }
         if let Some((t_star, e)) = event {
             apply_event(&mut self.plant, &mut self.stepper, t_star, e);
-            if e != ClutchEvent::Grip {
-                // (The reduced tyre's expansion starts its slip at the quasi-steady value:
-                // nothing is excited.)
-                self.stepper.restart();
-            }
+            self.restart();
         }
         let t = self.stepper.t();
         self.end_shift(t);
@@ -395,7 +401,7 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
             }
         }
         if let Some(c) = self.plant.completed.take() {
-            self.stepper.restart();
+            self.restart();
             self.plant.excited_at = c.t;
             self.out.close(c.record, c.t, c.energy_j);
             if self.model.lockup.is_some() {
@@ -674,11 +680,11 @@ pub(super) fn run<R: Sink + ?Sized>(
             run.stepper.invalidate();
             if jump {
                 // An input's step excites the driveline like a shift does.
-                run.stepper.restart();
+                run.restart();
             }
         } else if seg_end < duration - EPS {
             // A shift clutch's capacity profile has a kink here.
-            run.stepper.restart();
+            run.restart();
         }
         run.samples_at(seg_end);
         if seg_end >= duration - EPS {
