@@ -743,8 +743,8 @@ impl<const N: usize> Stepper<N> {
 
     /// Restarts the step size after a discontinuity that excites the system's fast modes (a
     /// shift's start or end, a clutch locking or breaking loose): the Rosenbrock method's next
-    /// step is `initial_step_s` (or less) and its growth is capped at [`ROS_RESTART_GROWTH`]
-    /// per step for [`ROS_RESTART_STEPS`] steps. An L-stable method steps over a fast transient
+    /// step is `initial_step_s` (or less) and its growth is capped at `ROS_RESTART_GROWTH` (2)
+    /// per step for `ROS_RESTART_STEPS` (8) steps. An L-stable method steps over a fast transient
     /// with its error estimate blind to it, so its continuous extension (what the samples
     /// read) would miss the transient; started small, the error control resolves it where it
     /// is excited. The explicit methods cannot step over it (stability bounds their steps) and
