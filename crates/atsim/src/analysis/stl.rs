@@ -1093,8 +1093,28 @@ fn neg(a: Val) -> Val {
     Val { v: -a.v, at: a.at }
 }
 
+/// A value the wedge orders by its robustness: a bare `f64` (the online monitor) or a [`Val`]
+/// with the sample it comes from (the offline evaluation).
+trait Keyed: Copy {
+    fn key(&self) -> f64;
+}
+
+impl Keyed for f64 {
+    fn key(&self) -> f64 {
+        *self
+    }
+}
+
+impl Keyed for Val {
+    fn key(&self) -> f64 {
+        self.v
+    }
+}
+
 /// Lemire's monotone wedge: extremum of `vals[lo..hi]` for a sequence of
 /// windows whose `lo` and `hi` never decrease. Amortised O(1) per window.
+/// The one wedge of the offline evaluation and the online monitor (`stl::online`).
+#[derive(Debug, Clone)]
 struct Wedge {
     /// Candidate indices in `buf[head..]`, increasing; their values are
     /// non-decreasing (min) or non-increasing (max), so `buf[head]` is the
@@ -1116,9 +1136,16 @@ impl Wedge {
         }
     }
 
+    /// Forgets every value (a new trace).
+    fn clear(&mut self) {
+        self.buf.clear();
+        self.head = 0;
+        self.next = 0;
+    }
+
     /// Extremum over `vals[lo..hi]` (`None` if empty). `lo` and `hi` must
     /// not decrease between calls.
-    fn window(&mut self, vals: &[Val], lo: usize, hi: usize) -> Option<Val> {
+    fn window<T: Keyed>(&mut self, vals: &[T], lo: usize, hi: usize) -> Option<T> {
         let hi = hi.min(vals.len());
         if self.next < lo {
             // Everything pushed so far is left of the window.
@@ -1127,9 +1154,9 @@ impl Wedge {
             self.next = lo;
         }
         while self.next < hi {
-            let v = vals[self.next].v;
+            let v = vals[self.next].key();
             while self.buf.len() > self.head {
-                let back = vals[self.buf[self.buf.len() - 1]].v;
+                let back = vals[self.buf[self.buf.len() - 1]].key();
                 let dominated = if self.max { back < v } else { back > v };
                 if !dominated {
                     break;

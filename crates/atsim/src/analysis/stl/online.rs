@@ -31,60 +31,13 @@
 //! `until` is not monitored online ([`Monitor::new`] returns `None`); a non-finite sample makes
 //! the monitor give up bounds (the offline evaluation then reports it).
 
-use super::{CmpOp, Formula, Interval, Node, Operand};
+use super::{CmpOp, Formula, Interval, Node, Operand, Wedge};
 
 /// One side of an atom: a signal (its index in [`Monitor::signals`]) or a constant.
 #[derive(Debug, Clone, Copy)]
 enum Side {
     Signal(usize),
     Const(f64),
-}
-
-/// The monotone wedge over a growing vector of values (see the module docs).
-#[derive(Debug, Clone, Default)]
-struct Wedge {
-    buf: Vec<usize>,
-    head: usize,
-    next: usize,
-}
-
-impl Wedge {
-    fn clear(&mut self) {
-        self.buf.clear();
-        self.head = 0;
-        self.next = 0;
-    }
-
-    /// Extremum of `vals[lo..hi]` (`max`: the maximum), `None` when empty; `lo`, `hi` never
-    /// decrease between calls.
-    fn window(&mut self, vals: &[f64], lo: usize, hi: usize, max: bool) -> Option<f64> {
-        if self.next < lo {
-            self.buf.clear();
-            self.head = 0;
-            self.next = lo;
-        }
-        while self.next < hi {
-            let v = vals[self.next];
-            while self.buf.len() > self.head {
-                let back = vals[self.buf[self.buf.len() - 1]];
-                if !(if max { back < v } else { back > v }) {
-                    break;
-                }
-                self.buf.pop();
-            }
-            self.buf.push(self.next);
-            self.next += 1;
-        }
-        while self.head < self.buf.len() && self.buf[self.head] < lo {
-            self.head += 1;
-        }
-        if self.head == self.buf.len() {
-            self.buf.clear();
-            self.head = 0;
-            return None;
-        }
-        Some(vals[self.buf[self.head]])
-    }
 }
 
 /// A node of the compiled formula (children before parents).
@@ -328,7 +281,7 @@ fn compile(node: &Node, signals: &[String], nodes: &mut Vec<Slot>) -> Option<usi
                 iv: *iv,
                 child: compile(c, signals, nodes)?,
                 max,
-                wedge: Wedge::default(),
+                wedge: Wedge::new(max),
                 lo: 0,
                 hi: 0,
                 first: if max {
@@ -471,7 +424,7 @@ fn advance(slot: &mut Slot, done: &[Slot], t: &[f64], complete: bool, tol: f64) 
                 if c.len() < h {
                     break;
                 }
-                out.push(wedge.window(c, l, h, *max).unwrap_or(empty));
+                out.push(wedge.window(c, l, h).unwrap_or(empty));
             }
         }
     }
