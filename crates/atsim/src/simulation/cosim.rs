@@ -8,7 +8,8 @@
 //! the steps and the same controller ticks at `t = k T_c`, so the result depends on the
 //! communication step only through the sampling of the inputs. The integrator lands on every
 //! communication point (an input may jump there) and restarts its derivative there when the
-//! inputs changed. A controller tick that falls on a communication point is taken at the start
+//! inputs changed (and the Rosenbrock method's step size, as `simulate` does at an input's
+//! jump). A controller tick that falls on a communication point is taken at the start
 //! of the next step, with its inputs (a tick on an input jump sees the new value, as in
 //! [`simulate`]); so a co-simulation equals `simulate` of the inputs as the master samples them,
 //! and at 0.01 s steps the benchmark manoeuvres themselves (speeds within 0.1 %, the same
@@ -320,8 +321,13 @@ impl CoSim {
         }
         let sc = &mut self.scenario;
         if *u != self.state.inputs {
-            // The inputs jump at the communication point: no derivative carries over.
+            // The inputs jump at the communication point: no derivative carries over, and the
+            // step size restarts as at an input's jump in `simulate` (the same steps, so the
+            // same result with the Rosenbrock method too).
             self.state.stepper.invalidate();
+            if !self.model.reducible() {
+                self.state.stepper.restart();
+            }
             sc.throttle_pct.points[0][1] = u.throttle_pct;
             sc.brake_nm.points[0][1] = u.brake_nm;
             sc.grade_pct.points[0][1] = u.grade_pct;

@@ -37,6 +37,21 @@ fn run_full(config: VehicleConfig, sc: &Scenario) -> (RunResult, MemoryRecorder)
     (r, rec)
 }
 
+/// The seed car on the adaptive Dormand-Prince 5(4) at rtol 1e-7: the physics cross-checks below compare the model with itself
+/// (fixed against adaptive, reduced against full, the audit to 1e-6), which needs a solution
+/// far more accurate than a Rosenbrock run at rtol 3e-5.
+fn seed_dp() -> VehicleConfig {
+    let mut c = preset::seed();
+    c.solver = SolverConfig::AdaptiveDormandPrince {
+        rtol: 1e-7,
+        atol: 1e-7,
+        initial_step_s: 1e-3,
+        max_step_s: 0.02,
+        min_step_s: 1e-9,
+    };
+    c
+}
+
 fn shift_times(rec: &MemoryRecorder) -> Vec<(f64, usize, usize)> {
     rec.shifts
         .iter()
@@ -341,8 +356,8 @@ fn rolling_back_down_a_grade_matches_newton() {
 fn seed_fixed_and_adaptive_integrators_agree() {
     let sc = maneuver("passing").unwrap();
     // (A fixed step integrates the fast modes' states throughout; so does the adaptive run here.)
-    let (ra, reca) = run_full(preset::seed(), &sc);
-    let mut fixed = preset::seed();
+    let (ra, reca) = run_full(seed_dp(), &sc);
+    let mut fixed = seed_dp();
     // In a clutch shift's inertia phase the converter's speed ratio sweeps across several
     // breakpoints of its (piecewise-linear) tables within 0.3 s; a fixed step does not land on
     // those kinks, so it converges at low order there: 0.002 s puts the synchronisation of the
@@ -748,8 +763,13 @@ mod shift_clutches {
 mod tyre {
     use super::*;
 
+    /// `seed` on Dormand-Prince ([`seed_dp`]): the audit is checked to 1e-6.
     fn launch(name: &str, throttle: f64) -> (Model, RunResult, MemoryRecorder) {
-        let model = Model::new(preset::by_name(name).unwrap()).unwrap();
+        let config = match name {
+            "seed" => seed_dp(),
+            _ => preset::by_name(name).unwrap(),
+        };
+        let model = Model::new(config).unwrap();
         let mut rec = MemoryRecorder::default();
         let sc = scenario(6.0, throttle, 0.0, 0.0);
         let r = simulate(&model, &sc, &RunOptions::default(), &mut rec).unwrap();
@@ -911,7 +931,7 @@ mod fast_modes {
     #[test]
     fn passing_reduced_agrees_with_the_full_model() {
         let sc = maneuver("passing").unwrap();
-        for (name, config) in [("seed", preset::seed()), ("compact", preset::compact())] {
+        for (name, config) in [("seed", seed_dp()), ("compact", preset::compact())] {
             let (r, rec) = run_reduced(config.clone(), &sc);
             let (f, recf) = run_full(tight(config.clone()), &sc);
             let (p, _) = run_full(config, &sc);
@@ -983,8 +1003,9 @@ fn step_counts_are_pinned() {
     assert_eq!(run(preset::sldemo(), &sc).0.solver.steps, 3000);
     // 5536 -> 5585 when the reduced driveline ran ahead of the body by the tyre's slip (the
     // rim lead's renewals, the reductions only where they start on the full solution).
-    assert_eq!(run_reduced(preset::seed(), &sc).0.solver.steps, 5585);
-    assert_eq!(run(preset::seed(), &sc).0.solver.steps, 18037);
+    // The seed car on Dormand-Prince ([`seed_dp`]).
+    assert_eq!(run_reduced(seed_dp(), &sc).0.solver.steps, 5585);
+    assert_eq!(run(seed_dp(), &sc).0.solver.steps, 18037);
     let cycle = crate::scenario::cycle::Cycle::builtin("udds").unwrap();
     let model = Model::new(preset::compact()).unwrap();
     let r = simulate_cycle(&model, &cycle, &RunOptions::default(), &mut NullRecorder).unwrap();
