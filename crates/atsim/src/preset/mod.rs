@@ -322,11 +322,11 @@ pub fn seed() -> VehicleConfig {
             gravity_mps2: crate::units::STANDARD_GRAVITY,
         },
         shift: shift_map(0.04),                    // Fig. 9 = the benchmark's tables in m/s
-        solver: SolverConfig::AdaptiveDormandPrince {
-            rtol: 1e-7,
-            atol: 1e-7,
-            initial_step_s: 1e-3,
-            max_step_s: 0.02,
+        solver: SolverConfig::Rosenbrock {
+            rtol: 3e-5,
+            atol: 3e-5,
+            initial_step_s: 1e-2,
+            max_step_s: 1.0,
             min_step_s: 1e-9,
         },
         driver: Default::default(),
@@ -378,7 +378,7 @@ const SEED_NOTES: &[(&str, &str)] = &[
     ("shift", "Shift map = the paper's Fig. 9 = the benchmark's tables, mph converted to m/s (x 0.44704).\nRows: throttle breakpoints; columns: the current gear 1..4. The chart ticks every sample_period_s and confirms a crossing after confirm_ticks ticks (TWAIT)."),
     ("shift.upshift_speed_mps", "column g: the speed above which gear g shifts up; 447040 m/s (1e6 mph) = never"),
     ("shift.downshift_speed_mps", "column g: the speed below which gear g shifts down; 0 = never"),
-    ("solver", "adaptive Dormand-Prince 5(4); the alternative is method = \"fixed_dormand_prince\" with step_s"),
+    ("solver", "ROS34PW2, the L-stable Rosenbrock-W method (the tyre's and driveline's fast modes do not bound its steps):\nrtol 3e-5 keeps every 0.01 s sample within 50 N m traction torque, 10 rpm and 0.02 m/s^2 of Dormand-Prince at 1e-7;\nevery restart after a shift, clutch event or input jump starts at initial_step_s.\nThe alternatives: method = \"adaptive_dormand_prince\" (rtol 1e-7, max_step_s 0.02: 18 037 steps), \"fixed_dormand_prince\" with step_s"),
     ("tyre", "Driven axle's tyre (not in the paper; ours): F_x = mu(kappa) F_z, simplified Pacejka mu = D sin(C atan(B kappa - E (B kappa - atan(B kappa)))),\nkappa = (w r_w - v) / max(|v|, min_speed_mps), F_z = static_load_share m g - m a cg_height_over_wheelbase (front-wheel drive).\nDry asphalt: peak_mu = D = 1.0 near 10 % slip; a front-drive car of the size, 60 % on the front axle, h_cg 0.55 m over a 2.6 m wheelbase.\nRemove this table for wheels that never slip."),
     ("shift_clutches", "clutch-to-clutch shifts (not in the paper; typical values): the on-coming clutch takes the torque over in\ntorque_phase_s, then slows the turbine to the new gear in about inertia_phase_s; remove this table for instant ratio changes.\nThe lumped J_g is split into a turbine side J_in = turbine_inertia_kgm2 and an output side J_g - J_in r^2 per gear"),
 ];

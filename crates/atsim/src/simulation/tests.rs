@@ -37,9 +37,10 @@ fn run_full(config: VehicleConfig, sc: &Scenario) -> (RunResult, MemoryRecorder)
     (r, rec)
 }
 
-/// The seed car on the adaptive Dormand-Prince 5(4) at rtol 1e-7: the physics cross-checks below compare the model with itself
+/// The seed car on the adaptive Dormand-Prince 5(4) at rtol 1e-7 (its solver before the preset
+/// moved to the Rosenbrock method): the physics cross-checks below compare the model with itself
 /// (fixed against adaptive, reduced against full, the audit to 1e-6), which needs a solution
-/// far more accurate than a Rosenbrock run at rtol 3e-5.
+/// far more accurate than the preset's rtol 3e-5.
 fn seed_dp() -> VehicleConfig {
     let mut c = preset::seed();
     c.solver = SolverConfig::AdaptiveDormandPrince {
@@ -1003,9 +1004,13 @@ fn step_counts_are_pinned() {
     assert_eq!(run(preset::sldemo(), &sc).0.solver.steps, 3000);
     // 5536 -> 5585 when the reduced driveline ran ahead of the body by the tyre's slip (the
     // rim lead's renewals, the reductions only where they start on the full solution).
-    // The seed car on Dormand-Prince ([`seed_dp`]).
+    // The seed car on Dormand-Prince ([`seed_dp`], the preset's solver until it moved to the
+    // Rosenbrock method).
     assert_eq!(run_reduced(seed_dp(), &sc).0.solver.steps, 5585);
     assert_eq!(run(seed_dp(), &sc).0.solver.steps, 18037);
+    // The preset: Rosenbrock at rtol 3e-5, restarted at every discontinuity.
+    assert_eq!(run(preset::seed(), &sc).0.solver.steps, 537);
+    assert_eq!(run_reduced(preset::seed(), &sc).0.solver.steps, 523);
     let cycle = crate::scenario::cycle::Cycle::builtin("udds").unwrap();
     let model = Model::new(preset::compact()).unwrap();
     let r = simulate_cycle(&model, &cycle, &RunOptions::default(), &mut NullRecorder).unwrap();

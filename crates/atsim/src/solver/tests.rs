@@ -738,13 +738,14 @@ fn rosenbrock_samples_follow_dormand_prince_on_seed_passing() {
         max_step_s: 0.02,
         min_step_s: 1e-9,
     }));
-    let (ros, ros_s) = drive(Some(SolverConfig::Rosenbrock {
-        rtol: 3e-5,
-        atol: 3e-5,
-        initial_step_s: 1e-3,
-        max_step_s: 1.0,
-        min_step_s: 1e-9,
-    }));
+    // The preset itself: Rosenbrock at rtol 3e-5, `initial_step_s = 1e-2` (where every
+    // restart starts), `max_step_s = 1` (measured: worst 25.0 N m, 3.1 rpm, 0.0036 m/s^2,
+    // 0.12 N m at 5.98 s; 537 steps).
+    assert!(matches!(
+        preset::by_name("seed").unwrap().solver,
+        SolverConfig::Rosenbrock { .. }
+    ));
+    let (ros, ros_s) = drive(None);
     assert_eq!(ros_s.len(), 3001);
     assert_eq!(ros_s.len(), dp_s.len());
     assert_eq!(ros.shift_count, dp.shift_count);
