@@ -10,8 +10,9 @@
 //! difference from it, measured once with the default rules, is added to each car's error, so
 //! the objective, `MAE_city + MAE_highway` over the even rows, stands for the dynamic model's.
 //! The best candidate is then driven with the dynamic model on every car and its figures are
-//! printed for all, even and odd rows. The search starts from `Rules::default` or from the
-//! comma-separated values given, in the order of `PARAMS`.
+//! printed for all, even and odd rows (MAE, bias, worst car and the bias-free MAE). The search
+//! starts from `Rules::default` or from the comma-separated values given, in the order of
+//! `PARAMS`.
 
 use atsim::fleet::{error_pct, predict_with, read_test_car_list, FleetCar, Predicted};
 use atsim::optim::{Cmaes, CmaesConfig};
@@ -83,14 +84,19 @@ fn errors(cars: &[&FleetCar], rules: &Rules, model: CycleModel) -> Errors {
         .collect()
 }
 
-/// (MAE, bias, max |error|) of one test over the cars.
-fn stats(v: impl Iterator<Item = f64>) -> (f64, f64, f64) {
+/// (MAE, bias, max |error|, bias-free MAE) of one test over the cars; the bias-free MAE is the
+/// mean absolute error after the mean error is subtracted, what a refit of `f_tech` could at
+/// most leave (compare rules that move the bias by it: the quasi-static model's bias is not the
+/// dynamic one's).
+fn stats(v: impl Iterator<Item = f64>) -> (f64, f64, f64, f64) {
     let v: Vec<f64> = v.collect();
     let n = v.len().max(1) as f64;
+    let bias = v.iter().sum::<f64>() / n;
     (
         v.iter().map(|e| e.abs()).sum::<f64>() / n,
-        v.iter().sum::<f64>() / n,
+        bias,
         v.iter().fold(0.0, |m: f64, e| m.max(e.abs())),
+        v.iter().map(|e| (e - bias).abs()).sum::<f64>() / n,
     )
 }
 
@@ -98,8 +104,8 @@ fn report(label: &str, e: &Errors) {
     let c = stats(e.iter().filter_map(|p| p.0));
     let h = stats(e.iter().filter_map(|p| p.1));
     println!(
-        "{label}: city MAE {:.2} bias {:+.2} max {:.1} | highway MAE {:.2} bias {:+.2} max {:.1}",
-        c.0, c.1, c.2, h.0, h.1, h.2
+        "{label}: city MAE {:.2} bias {:+.2} max {:.1} bias-free {:.2} | highway MAE {:.2} bias {:+.2} max {:.1} bias-free {:.2}",
+        c.0, c.1, c.2, c.3, h.0, h.1, h.2, h.3
     );
 }
 
