@@ -26,8 +26,9 @@
 //!                 gearbox is in the coast-down road load)
 //! cold start      THERMAL (powertrain::thermal): 25 C at the start, the same heat capacity for every car
 //! fuel            map x TECHNOLOGY_FACTOR (2022 engines against the 2013-2015 source maps) x TURBO_FUEL_FACTOR if
-//!                 turbocharged (lower compression ratio); at least IDLE_FUEL_FLOOR_GPS
-//!                 while running; Tier 2 certification gasoline: 0.743 kg/L, 42.9 MJ/kg, 3.15 kg CO2/kg; overrun cut-off
+//!                 turbocharged (lower compression ratio); while running at least the idle fuel
+//!                 m_idle = IDLE_FUEL_GPS_PER_L V_d[L] (idle work = friction + pumping ~ FMEP V_d n_idle);
+//!                 Tier 2 certification gasoline: 0.743 kg/L, 42.9 MJ/kg, 3.15 kg CO2/kg; overrun cut-off
 //!                 above 1000 rpm
 //! ```
 //!
@@ -407,8 +408,9 @@ pub struct Rules {
     pub lockup_engage_top_rpm: f64,
     /// `tau_soak`: time constant of the engine's cooling while it is off, s.
     pub soak_time_constant_s: f64,
-    /// Lowest fuel rate of a running engine (idle in drive), g/s.
-    pub idle_fuel_floor_gps: f64,
+    /// Idle fuel per litre of displacement, g/s/L: the lowest fuel rate of a running engine is
+    /// this times the displacement.
+    pub idle_fuel_gps_per_l: f64,
     /// `f_turbo`: fuel of a turbocharged engine against a naturally aspirated one at the same
     /// normalised point (lower compression ratio).
     pub turbo_fuel_factor: f64,
@@ -424,7 +426,7 @@ impl Default for Rules {
             technology_factor: TECHNOLOGY_FACTOR,
             lockup_engage_top_rpm: LOCKUP_ENGAGE_TOP_RPM,
             soak_time_constant_s: SOAK_TIME_CONSTANT_S,
-            idle_fuel_floor_gps: IDLE_FUEL_FLOOR_GPS,
+            idle_fuel_gps_per_l: IDLE_FUEL_GPS_PER_L,
             turbo_fuel_factor: TURBO_FUEL_FACTOR,
         }
     }
@@ -545,7 +547,7 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
                 .collect()
         })
         .collect();
-    let idle_rate = (fuel_rows[1][0] * n_idle / speeds[1]).max(rules.idle_fuel_floor_gps);
+    let idle_rate = rules.idle_fuel_gps_per_l * vd_l;
     let fuel_map = Table2d::new(speeds.clone(), torque_cols, fuel_rows, Extrapolation::Clamp)
         .map_err(|e| ParamError::new("engine.fuel.rate_map_gps", "generated", e.to_string()))?;
     let rated = format!(
@@ -592,7 +594,7 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
     note("engine.fuel", "EPA Tier 2 certification gasoline: 0.743 kg/L, LHV 42.9 MJ/kg, 3.15 kg CO2/kg; overrun cut-off above 1000 rpm".into());
     note("engine.fuel.rate_map_gps", format!("m_f' = {:.4} FuMEP_gen(n / n_rated, BMEP) n V_d / (120 LHV): the mean of the four EPA ALPHA engines' fitted fuel MEP (atsim::spec::engine_map),\ntimes the technology factor of 2022 engines against the 2013-2015 maps ({}, fitted){}", fuel_factor, rules.technology_factor,
         if turbo { format!(" and the turbocharged engines' factor ({}, fitted: lower compression ratio)", rules.turbo_fuel_factor) } else { String::new() }));
-    note("engine.fuel.idle_rate_gps", format!("the fuel map at zero torque scaled to 700 rpm, at least {} g/s (generic idle floor, fitted)", rules.idle_fuel_floor_gps));
+    note("engine.fuel.idle_rate_gps", format!("{} g/s per litre x {vd_l} L (generic idle fuel, fitted: the work at idle is friction and pumping, FMEP V_d n_idle)", rules.idle_fuel_gps_per_l));
     let th = &rules.thermal;
     note("engine.thermal", format!(
         "cold start (atsim::powertrain::thermal): {} C at the start, warm at {} C; heat capacity {:.0} J/K, {:.0} % of the fuel heat warms the engine;\nextra friction {} x the closed-throttle torque and {:.0} % enrichment when fully cold (generic, fitted to the training file's bag 1 / bag 3)",
@@ -946,8 +948,14 @@ pub const LOCKUP_ENGAGE_TOP_RPM: f64 = 890.0;
 /// tables are (vehicle speed against throttle, per gear): a car geared shorter than the reference
 /// locks at the same road speed, at a higher turbine speed.
 pub const LOCKUP_REFERENCE_NV_RATIO: f64 = 25.7;
-/// Lowest fuel rate of a running engine, g/s (fitted jointly).
-pub const IDLE_FUEL_FLOOR_GPS: f64 = 0.21;
+/// Idle fuel per litre of displacement, g/s/L: the lowest fuel rate of a running engine is this
+/// times `V_d`. At idle the engine's indicated work only overcomes its friction and pumping, so
+/// the idle fuel is about `FMEP_idle V_d n_idle / (120 eta_i LHV)`, proportional to the
+/// displacement (Heywood 1988, ch. 13; Patton, Nitschke and Heywood, SAE 890836). The four EPA
+/// ALPHA source engines at their lowest tested speed and torque, scaled to 700 rpm: 0.035 ..
+/// 0.070 g/s/L; Argonne's no-load idle of a 2.0 L compact 0.063 g/s/L (DOE VTO Fact #861).
+/// Fitted on the training file's even rows (`docs/validation.md`).
+pub const IDLE_FUEL_GPS_PER_L: f64 = 0.07;
 /// Time constant of the engine's cooling while it is off, s (generic).
 pub const SOAK_TIME_CONSTANT_S: f64 = 1200.0;
 

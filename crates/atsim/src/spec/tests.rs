@@ -142,3 +142,25 @@ f2_n_per_mps2 = 0.4
     let e = from_toml_str("name = 1", "x.toml").unwrap_err();
     assert!(e.to_string().contains("x.toml"), "{e}");
 }
+
+#[test]
+fn idle_fuel_is_proportional_to_the_displacement() {
+    let rate = |vd_l: f64, hp: f64| {
+        let spec = CarSpec {
+            displacement_l: vd_l,
+            rated_power_hp: Some(hp),
+            ..mazda3()
+        };
+        let b = build(&spec).unwrap();
+        b.config.engine.fuel.as_ref().unwrap().idle_rate_gps
+    };
+    let small = rate(2.0, 160.0);
+    let large = rate(5.3, 355.0);
+    assert!((small - IDLE_FUEL_GPS_PER_L * 2.0).abs() < 1e-12, "{small}");
+    assert!(
+        (large / small - 5.3 / 2.0).abs() < 1e-9,
+        "{large} / {small}"
+    );
+    // Within the sources' and Argonne's range at 700 rpm (0.035 .. 0.070 g/s per litre).
+    assert!((0.035..=0.070).contains(&IDLE_FUEL_GPS_PER_L));
+}
