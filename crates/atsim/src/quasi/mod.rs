@@ -37,7 +37,7 @@
 //! At standstill (`v_k = v_k+1 = 0`) the engine idles against the stalled converter: the speed
 //! where the idle controller's torque less the losses equals the pump torque at `w_t = 0`
 //! (while the engine is cold, warm-started from the previous standstill's idle speed:
-//! `warm_root`, the same 1e-7 tolerance).
+//! `solver::warm_secant`, the same 1e-7 tolerance).
 //!
 //! The engine's temperature is the thermal model's function of the fuel burnt so far
 //! ([`crate::powertrain::thermal`]), as in the dynamic model.
@@ -126,59 +126,6 @@ const ROOT_TOLERANCE: f64 = 1e-7;
 
 /// Newton steps of a warm start before it gives up for the cold solve.
 const WARM_STEPS: usize = 3;
-
-/// The root of `f`, rising on `[lo, hi]`, warm-started from the previous point's solution `x0`
-/// with the slope `k` there: Newton steps `x <- x - f(x) / k` (each overshooting by half the
-/// tolerance, `k` then the secant's slope through the last two points) until two points
-/// bracket the root, then [`crate::solver::bracketed_secant_from`] on that bracket with the
-/// same tolerance rule as the cold solve (it stops when the next estimate moves less than
-/// `tol`, so a first Newton step within `tol / 2` of the root ends the solve after two
-/// evaluations). Returns the root and the slope of the bracketing secant, or `None` (the
-/// caller solves cold) when a step leaves `(lo, hi)`, the slope is not positive or
-/// [`WARM_STEPS`] steps find no bracket.
-fn warm_root(
-    mut f: impl FnMut(f64) -> f64,
-    x0: f64,
-    k: f64,
-    (lo, hi): (f64, f64),
-    tol: f64,
-) -> Option<(f64, f64)> {
-    if !(x0 > lo && x0 < hi && k > 0.0) {
-        return None;
-    }
-    let (mut a, mut k) = ((x0, f(x0)), k);
-    if a.1 == 0.0 {
-        return Some((x0, k));
-    }
-    for _ in 0..WARM_STEPS {
-        let dx = -a.1 / k;
-        let x = a.0 + dx + 0.5 * tol * dx.signum();
-        if !(x > lo && x < hi) {
-            return None;
-        }
-        let b = (x, f(x));
-        k = (b.1 - a.1) / (b.0 - a.0);
-        if b.1 == 0.0 {
-            return Some((x, k));
-        }
-        if (b.1 > 0.0) != (a.1 > 0.0) {
-            let r = crate::solver::bracketed_secant_from(
-                &mut f,
-                a,
-                b,
-                Some([a, b]),
-                tol,
-                ROOT_ITERATIONS,
-            );
-            return (k > 0.0).then_some((r, k));
-        }
-        if k.is_nan() || k <= 0.0 {
-            return None;
-        }
-        a = b;
-    }
-    None
-}
 
 /// The torque converter at steady state: the pump speed for a turbine-torque demand, or for
 /// an engine that drives the pump. One solver, one bracket rule.
@@ -864,8 +811,8 @@ impl QuasiCar {
     }
 
     /// [`idle_point`](Self::idle_point) in a run: a cold engine's idle speed warm-started
-    /// ([`warm_root`]) from the previous standstill's, whose temperature differs only by the
-    /// fuel burnt since.
+    /// ([`crate::solver::warm_secant`]) from the previous standstill's, whose temperature
+    /// differs only by the fuel burnt since.
     fn idle_point_run(&self, temp_c: Option<f64>, s: &mut QuasiState) -> QuasiPoint {
         let (h, mh) = (&mut s.hints.converter, &mut s.hints.map);
         let warm = !self.is_cold(temp_c);
@@ -884,7 +831,7 @@ impl QuasiCar {
             return p;
         };
         let tol = ROOT_TOLERANCE * bracket.1;
-        let root = warm_root(
+        let root = crate::solver::warm_secant(
             |w| {
                 let c = self.converter.at(w, 0.0, h);
                 self.idle_residual(&c, temp_c, mh)
@@ -893,6 +840,8 @@ impl QuasiCar {
             k,
             bracket,
             tol,
+            WARM_STEPS,
+            ROOT_ITERATIONS,
         );
         let w = match root {
             Some((w, k)) => {

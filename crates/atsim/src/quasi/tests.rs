@@ -281,20 +281,3 @@ fn the_quadratic_cells_meet_the_solve_tolerance() {
     }
     assert!(n > 100, "{n}");
 }
-
-/// The warm start finds the root from a nearby start with a rough slope, to the tolerance,
-/// and gives up (for the cold solve) when a step leaves the bracket.
-#[test]
-fn the_warm_start_converges_or_gives_up() {
-    let f = |x: f64| x * x * x - 2.0;
-    let root = 2f64.cbrt();
-    for (x0, k) in [(1.2, 4.0), (1.3, 1.0), (1.26, 20.0), (1.0, 3.0)] {
-        let (r, slope) = warm_root(f, x0, k, (0.5, 3.0), 1e-9).unwrap();
-        assert!((r - root).abs() < 1e-9, "{x0} {k}: {r}");
-        // The bracketing secant's slope: near f'(root) = 4.76.
-        assert!(slope > 3.0 && slope < 6.5, "{x0} {k}: {slope}");
-    }
-    // A step out of the bracket, a falling slope.
-    assert!(warm_root(f, 1.0, 0.01, (0.5, 3.0), 1e-9).is_none());
-    assert!(warm_root(f, 1.0, -1.0, (0.5, 3.0), 1e-9).is_none());
-}

@@ -711,31 +711,37 @@ impl Plant<'_> {
         left: bool,
         tc: &ConverterTorques,
     ) -> (f64, f64, f64) {
-        let h = &mut self.hints;
-        match self.trace {
-            None => (
-                self.sc.throttle_pct.eval(t, left, &mut h.throttle),
-                self.sc.brake_nm.eval(t, left, &mut h.brake),
-                0.0,
-            ),
-            Some(_) if self.hold => {
-                let c = driver::hold(&self.m.config.driver);
-                (c.throttle_pct, c.brake_nm, 0.0)
-            }
-            Some(speed) => {
-                let m = self.m;
-                let p = &m.config.driver;
-                let view = m.driver_view(p, speed, t, y, self.gear, tc, h);
-                let map = &m.config.engine.torque_map_nm;
-                let n_e = rad_s_to_rpm(y[idx::W_E]);
-                let mut mh = h.map;
-                let (cmd, di) = driver::law(p, &view, y[idx::DRIVER_I], |te| {
-                    invert_throttle_hint(map, n_e, te, &mut mh)
-                });
-                h.map = mh;
-                (cmd.throttle_pct, cmd.brake_nm, di)
-            }
+        let Some(speed) = self.trace else {
+            let (thr, brake) = self.scenario_inputs(t, left);
+            return (thr, brake, 0.0);
+        };
+        if self.hold {
+            let c = driver::hold(&self.m.config.driver);
+            return (c.throttle_pct, c.brake_nm, 0.0);
         }
+        let h = &mut self.hints;
+        let m = self.m;
+        let p = &m.config.driver;
+        let view = m.driver_view(p, speed, t, y, self.gear, tc, h);
+        let map = &m.config.engine.torque_map_nm;
+        let n_e = rad_s_to_rpm(y[idx::W_E]);
+        let mut mh = h.map;
+        let (cmd, di) = driver::law(p, &view, y[idx::DRIVER_I], |te| {
+            invert_throttle_hint(map, n_e, te, &mut mh)
+        });
+        h.map = mh;
+        (cmd.throttle_pct, cmd.brake_nm, di)
+    }
+
+    /// The scenario's throttle and brake at `t` (`left`: the left limits), which need no state:
+    /// the inputs of a run without a driver.
+    #[inline(always)]
+    pub(super) fn scenario_inputs(&mut self, t: f64, left: bool) -> (f64, f64) {
+        let (sc, h) = (self.sc, &mut self.hints);
+        (
+            sc.throttle_pct.eval(t, left, &mut h.throttle),
+            sc.brake_nm.eval(t, left, &mut h.brake),
+        )
     }
 
     /// Throttle and brake at `(t, y)`, the scenario's inputs as right limits (controller ticks).

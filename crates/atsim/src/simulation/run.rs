@@ -169,13 +169,8 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
         let mut commands = || {
             *inputs.get_or_insert_with(|| {
                 if plant.trace.is_none() && t >= stepper.t() {
-                    // What `Plant::commands` returns without a driver: the scenario's
-                    // inputs, which need no state.
-                    let (sc, h) = (plant.sc, &mut plant.hints);
-                    (
-                        sc.throttle_pct.eval(t, false, &mut h.throttle),
-                        sc.brake_nm.eval(t, false, &mut h.brake),
-                    )
+                    // What `Plant::commands` returns without a driver, with no state formed.
+                    plant.scenario_inputs(t, false)
                 } else {
                     let y = stepper.dense(plant, t);
                     plant.commands(t, &y)
@@ -213,14 +208,9 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
         None
     }
 
-    /// Restarts the step size after a discontinuity ([`Stepper::restart`]) with the full fast
-    /// modes. With `--fast-modes reduced` the run is left as it was: there the restarts (also
-    /// only while the modes are expanded) took `compact` US06 at rtol 1e-3 from 25 053 to
-    /// 445 147 steps, for a reason not found yet.
+    /// Restarts the step size after a discontinuity ([`restart_steps`]).
     pub(super) fn restart(&mut self) {
-        if !self.model.reducible() {
-            self.stepper.restart();
-        }
+        restart_steps(self.model, &mut self.stepper);
     }
 
     /// Applies a tick's decision at the present time `t` (and restarts the step size: each
@@ -662,6 +652,17 @@ impl<'a, 'r, R: Sink + ?Sized> Run<'a, 'r, R> {
         let s0 = self.plant.sample(0.0, self.stepper.y());
         self.out.push(&s0);
         self.next_sample = 1;
+    }
+}
+
+/// Restarts the step size after a discontinuity ([`Stepper::restart`]) with the full fast
+/// modes; the one rule of [`simulate`] and the co-simulation, so both take the same steps. With
+/// `--fast-modes reduced` the stepper is left as it was: there the restarts (also only while
+/// the modes are expanded) took `compact` US06 at rtol 1e-3 from 25 053 to 445 147 steps, for
+/// a reason not found yet.
+pub(super) fn restart_steps(model: &Model, stepper: &mut Stepper<NX>) {
+    if !model.reducible() {
+        stepper.restart();
     }
 }
 

@@ -1496,6 +1496,55 @@ pub fn bracketed_secant(
     bracketed_secant_from(f, a, b, None, tol, iterations)
 }
 
+/// The root of `f`, rising on `[lo, hi]`, warm-started from the previous point's solution `x0`
+/// with the slope `k` there: Newton steps `x <- x - f(x) / k` (each overshooting by half the
+/// tolerance, `k` then the secant's slope through the last two points) until two points
+/// bracket the root, then [`bracketed_secant_from`] on that bracket (at most `iterations`
+/// evaluations) with the same tolerance rule as a cold solve (it stops when the next estimate
+/// moves less than `tol`, so a first Newton step within `tol / 2` of the root ends the solve
+/// after two evaluations). Returns the root and the slope of the bracketing secant, or `None` (the
+/// caller solves cold) when a step leaves `(lo, hi)`, the slope is not positive or
+/// `warm_steps` steps find no bracket. (The quasi-static model's cold idle speed, from the
+/// previous standstill.)
+pub fn warm_secant(
+    mut f: impl FnMut(f64) -> f64,
+    x0: f64,
+    k: f64,
+    (lo, hi): (f64, f64),
+    tol: f64,
+    warm_steps: usize,
+    iterations: usize,
+) -> Option<(f64, f64)> {
+    if !(x0 > lo && x0 < hi && k > 0.0) {
+        return None;
+    }
+    let (mut a, mut k) = ((x0, f(x0)), k);
+    if a.1 == 0.0 {
+        return Some((x0, k));
+    }
+    for _ in 0..warm_steps {
+        let dx = -a.1 / k;
+        let x = a.0 + dx + 0.5 * tol * dx.signum();
+        if !(x > lo && x < hi) {
+            return None;
+        }
+        let b = (x, f(x));
+        k = (b.1 - a.1) / (b.0 - a.0);
+        if b.1 == 0.0 {
+            return Some((x, k));
+        }
+        if (b.1 > 0.0) != (a.1 > 0.0) {
+            let r = bracketed_secant_from(&mut f, a, b, Some([a, b]), tol, iterations);
+            return (k > 0.0).then_some((r, k));
+        }
+        if k.is_nan() || k <= 0.0 {
+            return None;
+        }
+        a = b;
+    }
+    None
+}
+
 /// [`bracketed_secant`] continuing from two points already evaluated inside the bracket,
 /// `latest = [(x0, f(x0)), (x1, f(x1))]` (`x1` the later): it may return `x1` itself.
 pub fn bracketed_secant_from(

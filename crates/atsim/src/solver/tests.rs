@@ -780,3 +780,20 @@ fn rosenbrock_samples_follow_dormand_prince_on_seed_passing() {
     // Not bound by the fast modes.
     assert!(ros.solver.steps * 10 < dp.solver.steps, "{:?}", ros.solver);
 }
+
+/// The warm start finds the root from a nearby start with a rough slope, to the tolerance,
+/// and gives up (for the cold solve) when a step leaves the bracket.
+#[test]
+fn the_warm_start_converges_or_gives_up() {
+    let f = |x: f64| x * x * x - 2.0;
+    let root = 2f64.cbrt();
+    for (x0, k) in [(1.2, 4.0), (1.3, 1.0), (1.26, 20.0), (1.0, 3.0)] {
+        let (r, slope) = warm_secant(f, x0, k, (0.5, 3.0), 1e-9, 3, 40).unwrap();
+        assert!((r - root).abs() < 1e-9, "{x0} {k}: {r}");
+        // The bracketing secant's slope: near f'(root) = 4.76.
+        assert!(slope > 3.0 && slope < 6.5, "{x0} {k}: {slope}");
+    }
+    // A step out of the bracket, a falling slope.
+    assert!(warm_secant(f, 1.0, 0.01, (0.5, 3.0), 1e-9, 3, 40).is_none());
+    assert!(warm_secant(f, 1.0, -1.0, (0.5, 3.0), 1e-9, 3, 40).is_none());
+}
