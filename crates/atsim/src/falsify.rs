@@ -35,7 +35,9 @@
 //!   horizon ([`Problem::robustness`], exact), and (b) for the search ([`Problem::value`]) as
 //!   soon as the samples decide that the value is negative: the value is then the monitor's
 //!   upper bound, below 0, and [`falsify`] re-runs the one counterexample it reports with
-//!   [`Problem::robustness`], so its robustness is exact.
+//!   [`Problem::robustness`], so its robustness is exact (a counterexample whose run was not
+//!   cut short, e.g. one whose premise needs the whole run, already has its exact value and
+//!   is not re-run).
 //! * **Search** ([`falsify`]), one procedure for every requirement and instance:
 //!   1. *Free parameters*: only the control points that can change the requirement's value
 //!      vary ([`InputSpace::active_points`] of the formula's horizon: 11 of 16 per input for
@@ -574,23 +576,26 @@ impl<'a> Problem<'a> {
         self.value_and_duration(u).0
     }
 
-    /// [`Problem::value`] and how long the run was simulated, s.
-    fn value_and_duration(&self, u: &[f64]) -> (f64, f64) {
+    /// [`Problem::value`], how long the run was simulated, s, and whether the value is exact
+    /// (the run was not cut short at a decided violation, so it equals
+    /// [`Problem::robustness`]).
+    fn value_and_duration(&self, u: &[f64]) -> (f64, f64, bool) {
         let run = match self.monitor {
             Some(_) => self.monitored(u, &mut crate::simulation::NullRecorder, true),
             None => {
                 let Ok(mut rec) = TraceRecorder::for_formulas([self.formula]) else {
-                    return (f64::NAN, 0.0);
+                    return (f64::NAN, 0.0, false);
                 };
                 self.monitored(u, &mut rec, true).map(|(_, d)| {
                     let v = self.formula.robustness(&rec).map_or(f64::NAN, |r| r.value);
-                    (Verdict::Monitored(v), d)
+                    (Verdict::Exact(v), d)
                 })
             }
         };
         match run {
-            Ok((Verdict::Monitored(v), d)) => (v, d),
-            _ => (f64::NAN, 0.0),
+            Ok((Verdict::Exact(v), d)) => (v, d, true),
+            Ok((Verdict::Bound(v), d)) => (v, d, false),
+            _ => (f64::NAN, 0.0, false),
         }
     }
 
@@ -613,12 +618,12 @@ impl<'a> Problem<'a> {
                 let mut sink = Monitored::new(rec, m.clone(), on_violation);
                 let r = simulate(self.model, &scenario, &opts, &mut sink)?;
                 let v = match sink.monitor.value() {
-                    Some(v) => v,
-                    None if sink.monitor.violated() => sink.monitor.bounds().1,
+                    Some(v) => Verdict::Exact(v),
+                    None if sink.monitor.violated() => Verdict::Bound(sink.monitor.bounds().1),
                     // Undecided after a non-finite sample: the offline evaluation says why.
-                    None => f64::NAN,
+                    None => Verdict::Exact(f64::NAN),
                 };
-                Ok((Verdict::Monitored(v), r.duration_s))
+                Ok((v, r.duration_s))
             }
             None => {
                 let r = simulate(self.model, &scenario, &opts, rec)?;
@@ -630,8 +635,10 @@ impl<'a> Problem<'a> {
 
 /// What a monitored run found.
 enum Verdict {
-    /// The monitor's value (exact, or an upper bound below 0; NaN when undecided).
-    Monitored(f64),
+    /// The value at time 0, final (NaN when undecided after a non-finite sample).
+    Exact(f64),
+    /// An upper bound below 0: the run stopped at the sample that decided the violation.
+    Bound(f64),
     /// The formula has no online monitor: evaluate the recorded trace.
     Unmonitored,
 }
@@ -854,13 +861,21 @@ pub fn falsify<M: ParallelMap>(
     let m = settings.bound_margin;
     let expand = |z: &[f64]| space.expand(z, active);
     let simulated_s = std::cell::Cell::new(0.0);
+    // The inputs whose value came out negative and exact (their run was not cut short).
+    let exact_negatives = std::cell::RefCell::new(Vec::<(Vec<f64>, f64)>::new());
     let eval = |xs: &[Vec<f64>]| {
         let runs = map.map(xs.len(), |i| problem.value_and_duration(&expand(&xs[i])));
         simulated_s.set(simulated_s.get() + runs.iter().map(|r| r.1).sum::<f64>());
+        for (i, r) in runs.iter().enumerate() {
+            if r.2 && r.0 < 0.0 {
+                exact_negatives.borrow_mut().push((expand(&xs[i]), r.0));
+            }
+        }
         runs.into_iter().map(|r| r.0).collect::<Vec<f64>>()
     };
-    // A counterexample's run stopped where its violation was decided: its exact robustness
-    // comes from re-running it (to its horizon), as `atsim check` computes it.
+    // A counterexample's run that stopped where its violation was decided gives only a bound:
+    // its exact robustness comes from re-running it (to its horizon), as `atsim check`
+    // computes it. A run that was not cut short already has it.
     let finish = |falsified: bool,
                   robustness: f64,
                   simulations: usize,
@@ -869,7 +884,14 @@ pub fn falsify<M: ParallelMap>(
                   generations: usize,
                   restarts: usize|
      -> Result<Falsification, FalsifyError> {
-        let (falsified, robustness) = if falsified {
+        let known = exact_negatives
+            .borrow()
+            .iter()
+            .find(|(u, _)| *u == best_point)
+            .map(|&(_, v)| v);
+        let (falsified, robustness) = if let (true, Some(v)) = (falsified, known) {
+            (true, v)
+        } else if falsified {
             let mut rec = TraceRecorder::for_formulas([problem.formula])?;
             let (_, d) = problem.monitored(&best_point, &mut rec, false)?;
             simulated_s.set(simulated_s.get() + d);
