@@ -746,6 +746,10 @@ impl Plant<'_> {
 
     /// Throttle and brake at `(t, y)`, the scenario's inputs as right limits (controller ticks).
     pub(super) fn commands(&mut self, t: f64, y: &[f64; NX]) -> (f64, f64) {
+        if self.trace.is_none() {
+            // What `inputs` returns without a driver, with no converter torques formed.
+            return self.scenario_inputs(t, false);
+        }
         let tc = self
             .m
             .converter
@@ -770,6 +774,23 @@ impl Plant<'_> {
         }
     }
 
+    /// The states an output sample reads (see [`Plant::sample`]): the feedback states, the
+    /// distance and the fuel; the samples between steps interpolate only these
+    /// ([`Stepper::dense_states`]).
+    pub(super) const SAMPLE_STATES: [usize; 10] = [
+        idx::W_E,
+        idx::W_G,
+        idx::W_V,
+        idx::PHI,
+        idx::W_T,
+        idx::DRIVER_I,
+        idx::V_B,
+        idx::KAPPA,
+        idx::X,
+        idx::FUEL,
+    ];
+
+    /// The output sample at `(t, y)`: the plant's full evaluation.
     pub(super) fn sample(&mut self, t: f64, y: &[f64; NX]) -> Sample {
         let mut dy = [0.0; NX];
         let mut s = Sample::default();
@@ -976,6 +997,30 @@ impl OdeSystem<NX> for Plant<'_> {
         } else {
             NX - 3
         }
+    }
+
+    /// Without a trace to follow the driver's integral is read by nothing.
+    fn reads(&self, j: usize) -> bool {
+        j != idx::DRIVER_I || self.trace.is_some()
+    }
+
+    /// Time enters the equations through the scenario's inputs, the driver's trace, the shift
+    /// clutches' capacity profiles and the lock-up clutch's ramp only: with no trace and no
+    /// shift in progress the equations are the same at `t + dt` when the inputs and the
+    /// lock-up capacity are (the rigid plant's own input pieces are not compared: false).
+    fn steady_at(&mut self, t: f64, dt: f64) -> bool {
+        if self.trace.is_some() || self.shift.is_some() || self.rigid() {
+            return false;
+        }
+        let t1 = t + dt;
+        if self.m.lockup.is_some() && self.lockup_ramp.at(t) != self.lockup_ramp.at(t1) {
+            return false;
+        }
+        let (l0, l1) = (t >= self.left_at, t1 >= self.left_at);
+        let grade = &self.sc.grade_pct;
+        let g0 = grade.eval(t, l0, &mut self.hints.grade);
+        let g1 = grade.eval(t1, l1, &mut self.hints.grade);
+        g0 == g1 && self.scenario_inputs(t, l0) == self.scenario_inputs(t1, l1)
     }
 
     #[inline]

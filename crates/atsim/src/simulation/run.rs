@@ -77,7 +77,9 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
     pub(super) fn samples_before(&mut self, t: f64) -> bool {
         while self.next_sample < self.n_samples && self.sample_time(self.next_sample) < t - EPS {
             let ts = self.sample_time(self.next_sample);
-            let y = self.stepper.dense(&mut self.plant, ts);
+            let y = self
+                .stepper
+                .dense_states(&mut self.plant, ts, &Plant::SAMPLE_STATES);
             let s = self.plant.sample(ts, &y);
             self.next_sample += 1;
             if !self.out.push(&s) {

@@ -1008,9 +1008,11 @@ fn step_counts_are_pinned() {
     // Rosenbrock method).
     assert_eq!(run_reduced(seed_dp(), &sc).0.solver.steps, 5585);
     assert_eq!(run(seed_dp(), &sc).0.solver.steps, 18037);
-    // The preset: Rosenbrock at rtol 3e-5, restarted at every discontinuity.
-    assert_eq!(run(preset::seed(), &sc).0.solver.steps, 537);
-    assert_eq!(run_reduced(preset::seed(), &sc).0.solver.steps, 523);
+    // The preset: Rosenbrock at rtol 3e-5, restarted at every discontinuity. 537 -> 538 and
+    // 523 -> 519 when the stages moved to the transformed variables (the same method, rounded
+    // differently: the step-size controller amplifies the round-off to the tolerance's size).
+    assert_eq!(run(preset::seed(), &sc).0.solver.steps, 538);
+    assert_eq!(run_reduced(preset::seed(), &sc).0.solver.steps, 519);
     let cycle = crate::scenario::cycle::Cycle::builtin("udds").unwrap();
     let model = Model::new(preset::compact()).unwrap();
     let r = simulate_cycle(&model, &cycle, &RunOptions::default(), &mut NullRecorder).unwrap();

@@ -15,7 +15,11 @@
 //!
 //! - [`SolverConfig::Rosenbrock`]: the Rosenbrock-W method ROS34PW2 of Rang and Angermann
 //!   ([`ROS34PW2`]), order 3 with an embedded order-2 error estimate, L-stable and stiffly
-//!   accurate. Each step solves four linear systems with `W = I - gamma h T`. `T` is a
+//!   accurate. Each step solves four linear systems with `W = I - gamma h T`, in Hairer and
+//!   Wanner's transformed stages `u_i = sum_{j<=i} gamma_ij k_j` (`RosenbrockU`):
+//!   `(I / (gamma h) - T) u_i = f(t + c_i h, y + sum_j a'_ij u_j) +
+//!   sum_j (c'_ij / h) u_j + h d_i df/dt`, `y1 = y + sum_i m_i u_i` (the same method, without
+//!   the products of `T` with the stages). `T` is a
 //!   forward-difference Jacobian of the first `m = `[`OdeSystem::feedback`] states with respect
 //!   to themselves, together with a forward-difference `df/dt` of those states; its rows and
 //!   columns for the quadratures are zero, so only the leading `m x m` block of `W` is
@@ -30,7 +34,11 @@
 //!   all states) with a PI controller for the order-2 estimate (`h err^(-0.7/3)
 //!   err_prev^(0.4/3)`, safety 0.9). Dense output is the cubic Hermite interpolant of the
 //!   step's end states and derivatives (third order, like the method). Four right-hand sides
-//!   per step (the end derivative is the next step's first stage) plus `m + 1` per Jacobian.
+//!   per step (the end derivative is the next step's first stage) plus at most `m + 1` per
+//!   Jacobian: a column is zero without an evaluation when the right-hand side does not read
+//!   its state ([`OdeSystem::reads`]) or the limit takes its perturbation back (a stuck
+//!   clutch's speed), and so is `df/dt` when the system is steady at `t`
+//!   ([`OdeSystem::steady_at`]).
 //!
 //! [`Stepper::step`] advances by one accepted step but never past the limit it is given, and says
 //! whether it landed on it ([`StepEnd`]): the caller lands exactly on input breakpoints by
@@ -85,6 +93,17 @@ pub trait OdeSystem<const N: usize> {
     }
     /// Writes `f(t, y)` into `dy`.
     fn rhs(&mut self, t: f64, y: &[f64; N], dy: &mut [f64; N]);
+    /// Whether the right-hand side reads feedback state `j` at present (default: yes). A
+    /// state it does not read has a zero Jacobian column, which the Rosenbrock method then
+    /// does not difference.
+    fn reads(&self, _j: usize) -> bool {
+        true
+    }
+    /// Whether `f(t + dt, y) == f(t, y)` exactly for every state `y` (default: not known,
+    /// false): the Rosenbrock method's `df/dt` at `t` is then zero without a difference.
+    fn steady_at(&mut self, _t: f64, _dt: f64) -> bool {
+        false
+    }
     /// Projects a state into its admissible set (default: nothing).
     fn limit(&self, _y: &mut [f64; N]) {}
     /// Called when a step is accepted, with the propagated state before and after
@@ -272,6 +291,98 @@ pub const ROS34PW2: RosenbrockTableau<4> = RosenbrockTableau {
         2.179_332_607_542_295e-1,
     ],
     order: 3,
+};
+
+/// A Rosenbrock method in the transformed stages `u_i = sum_{j<=i} gamma_ij k_j`
+/// (`gamma_ii = gamma`, so `u = Gamma k`; Hairer and Wanner, Solving Ordinary Differential
+/// Equations II, IV.7): dividing the stage equations by `h`,
+/// `(I / (gamma h) - J) u_i = f(t + c_i h, y + sum_j a'_ij u_j) +
+/// sum_j (c'_ij / h) u_j + h d_i df/dt` and `y1 = y + sum_i m_i u_i`, with `a' = A Gamma^-1`,
+/// `c' = diag(1 / gamma) - Gamma^-1`, `m = b Gamma^-1` (and `e = (b - b_hat) Gamma^-1` for the
+/// error estimate): the same method with no product of `J` and a stage.
+#[derive(Debug, Clone, Copy)]
+struct RosenbrockU<const S: usize> {
+    gamma: f64,
+    /// `a'`, strictly lower triangular.
+    a: [[f64; S]; S],
+    /// `c'`, strictly lower triangular.
+    c: [[f64; S]; S],
+    /// Nodes.
+    nodes: [f64; S],
+    /// Time-derivative coefficients `d_i`.
+    d: [f64; S],
+    /// Weights of the propagated solution in `u`.
+    m: [f64; S],
+    /// Weights of the error estimate in `u`.
+    e: [f64; S],
+}
+
+/// The transformed coefficients of a Rosenbrock tableau (see [`RosenbrockU`]).
+const fn transformed<const S: usize>(r: &RosenbrockTableau<S>) -> RosenbrockU<S> {
+    // Gamma^-1 by forward substitution: Gamma is lower triangular with `gamma` on its diagonal.
+    let mut inv = [[0.0; S]; S];
+    let mut i = 0;
+    while i < S {
+        inv[i][i] = 1.0 / r.gamma;
+        let mut j = 0;
+        while j < i {
+            let mut acc = 0.0;
+            let mut k = j;
+            while k < i {
+                acc += r.g[i][k] * inv[k][j];
+                k += 1;
+            }
+            inv[i][j] = -acc / r.gamma;
+            j += 1;
+        }
+        i += 1;
+    }
+    let mut a = [[0.0; S]; S];
+    let mut c = [[0.0; S]; S];
+    let mut m = [0.0; S];
+    let mut e = [0.0; S];
+    let mut i = 0;
+    while i < S {
+        let mut j = 0;
+        while j <= i {
+            let mut acc = 0.0;
+            let mut k = j;
+            while k < i {
+                acc += r.a[i][k] * inv[k][j];
+                k += 1;
+            }
+            a[i][j] = acc;
+            if j < i {
+                c[i][j] = -inv[i][j];
+            }
+            j += 1;
+        }
+        let mut k = i;
+        while k < S {
+            m[i] += r.b[k] * inv[k][i];
+            e[i] += (r.b[k] - r.b_hat[k]) * inv[k][i];
+            k += 1;
+        }
+        i += 1;
+    }
+    RosenbrockU {
+        gamma: r.gamma,
+        a,
+        c,
+        nodes: r.c,
+        d: r.d,
+        m,
+        e,
+    }
+}
+
+/// [`ROS34PW2`] in the transformed stages.
+const ROS34PW2_U: RosenbrockU<4> = transformed(&ROS34PW2);
+
+/// [`ROS34PW2`]'s error weights `b - b_hat` (of the untransformed stages: the quadratures').
+const ROS34PW2_ERR: [f64; 4] = {
+    let (b, bh) = (ROS34PW2.b, ROS34PW2.b_hat);
+    [b[0] - bh[0], b[1] - bh[1], b[2] - bh[2], b[3] - bh[3]]
 };
 
 /// Integration method and its settings.
@@ -561,7 +672,9 @@ impl<const N: usize> RosState<N> {
 }
 
 /// LU factorisation with partial pivoting of the leading `m` x `m` block of `a` (row-major),
-/// in place (the diagonal holds the reciprocals of `U`'s); false when it is singular.
+/// in place (the diagonal holds the reciprocals of `U`'s); false when it is singular. Only the
+/// block's entries are touched: a row swap exchanges the first `m` entries.
+#[inline(always)]
 fn lu_factor<const N: usize>(a: &mut [[f64; N]; N], piv: &mut [usize; N], m: usize) -> bool {
     for k in 0..m {
         let mut p = k;
@@ -575,17 +688,24 @@ fn lu_factor<const N: usize>(a: &mut [[f64; N]; N], piv: &mut [usize; N], m: usi
             return false;
         }
         if p != k {
-            a.swap(p, k);
+            for c in 0..m {
+                let v = a[p][c];
+                a[p][c] = a[k][c];
+                a[k][c] = v;
+            }
         }
         let inv = 1.0 / a[k][k];
         // The diagonal keeps the pivot's reciprocal: the solves multiply.
         a[k][k] = inv;
-        for r in k + 1..m {
-            let l = a[r][k] * inv;
-            a[r][k] = l;
+        // The pivot row apart from the rows it updates (no aliasing, no copy).
+        let (upper, lower) = a.split_at_mut(k + 1);
+        let pivot = &upper[k];
+        for row in lower.iter_mut().take(m - k - 1) {
+            let l = row[k] * inv;
+            row[k] = l;
             if l != 0.0 {
                 for c in k + 1..m {
-                    a[r][c] -= l * a[k][c];
+                    row[c] -= l * pivot[c];
                 }
             }
         }
@@ -595,6 +715,7 @@ fn lu_factor<const N: usize>(a: &mut [[f64; N]; N], piv: &mut [usize; N], m: usi
 
 /// Solves with the factors of [`lu_factor`]: `x` holds the right-hand side in its first `m`
 /// entries and receives the solution there.
+#[inline(always)]
 fn lu_solve<const N: usize>(a: &[[f64; N]; N], piv: &[usize; N], m: usize, x: &mut [f64; N]) {
     // The factorisation swapped whole rows (multipliers included): permute first.
     for k in 0..m {
@@ -1175,17 +1296,31 @@ impl<const N: usize> Stepper<N> {
     /// Forms the Jacobian's feedback columns and `df/dt` by forward differences at `(t, y)`
     /// (`k[0]` must hold `f(t, y)`); perturbed states are limited like stage states, so this is
     /// the Jacobian of the limited system. `dt_max` keeps the time difference inside the segment.
+    /// A column whose difference is zero without evaluating it is not evaluated: a state the
+    /// right-hand side does not read ([`OdeSystem::reads`]), a perturbation the limit takes
+    /// back (a stuck clutch's speed: the limited state is `y` itself, so `f` is `f(t, y)`), and
+    /// `df/dt` of a system steady at `t` ([`OdeSystem::steady_at`]).
     fn jacobian<S: OdeSystem<N>>(&mut self, sys: &mut S, dt_max: f64) {
         let m = sys.feedback().min(N);
         let f0 = self.k[0];
         let mut f = [0.0; N];
+        // `f0 = f(t, y)` is `f` of every state the limit maps to `y` only when `y` is limited.
+        let mut y_lim = self.y;
+        sys.limit(&mut y_lim);
+        let limited = y_lim == self.y;
+        let mut evals = 0;
         for j in 0..m {
             // Hairer and Wanner's RODAS increment.
             let delta = (f64::EPSILON * self.y[j].abs().max(1e-5)).sqrt();
             let mut yp = self.y;
             yp[j] += delta;
             sys.limit(&mut yp);
+            if !sys.reads(j) || (limited && yp == self.y) {
+                self.ros.jac[j] = [0.0; N];
+                continue;
+            }
             sys.rhs(self.t, &yp, &mut f);
+            evals += 1;
             for n in 0..m {
                 self.ros.jac[j][n] = (f[n] - f0[n]) / delta;
             }
@@ -1194,11 +1329,16 @@ impl<const N: usize> Stepper<N> {
         if dt_max > 0.0 {
             dt = dt.min(dt_max);
         }
-        sys.rhs(self.t + dt, &self.y, &mut f);
-        for n in 0..m {
-            self.ros.dfdt[n] = (f[n] - f0[n]) / dt;
+        if sys.steady_at(self.t, dt) {
+            self.ros.dfdt = [0.0; N];
+        } else {
+            sys.rhs(self.t + dt, &self.y, &mut f);
+            evals += 1;
+            for n in 0..m {
+                self.ros.dfdt[n] = (f[n] - f0[n]) / dt;
+            }
         }
-        self.stats.rhs_evals += m as u64 + 1;
+        self.stats.rhs_evals += evals;
         let ros = &mut self.ros;
         ros.jacobians += 1;
         ros.jac_valid = true;
@@ -1207,7 +1347,8 @@ impl<const N: usize> Stepper<N> {
         ros.lu_gh = 0.0;
     }
 
-    /// One attempt of ROS34PW2 with step `h` from `(t, y)`: the stages go to `k[1..=4]`, the
+    /// One attempt of ROS34PW2 with step `h` from `(t, y)`: the transformed stages
+    /// ([`RosenbrockU`]) go to `k[1..=4]` (for the quadratures `k_i = h f_i` itself), the
     /// propagated (limited) state to `y1`; returns the scaled RMS error, infinite when the
     /// iteration matrix is singular. `W` is factorised only when `gamma h` differs from that of
     /// the factors held.
@@ -1220,15 +1361,37 @@ impl<const N: usize> Stepper<N> {
         y1: &mut [f64; N],
     ) -> f64 {
         let m = sys.feedback().min(N);
-        let r = &ROS34PW2;
+        // The system's whole feedback block is a constant of its type: the loops over it unroll.
+        let full = S::FEEDBACK.min(N);
+        if m == full {
+            self.rosenbrock_stages(sys, h, rtol, atol, y1, full)
+        } else {
+            self.rosenbrock_stages(sys, h, rtol, atol, y1, m)
+        }
+    }
+
+    /// [`Stepper::rosenbrock_attempt`] over the feedback block `0..m`.
+    #[inline(always)]
+    fn rosenbrock_stages<S: OdeSystem<N>>(
+        &mut self,
+        sys: &mut S,
+        h: f64,
+        rtol: f64,
+        atol: f64,
+        y1: &mut [f64; N],
+        m: usize,
+    ) -> f64 {
+        let r = &ROS34PW2_U;
         let gh = r.gamma * h;
         let ros = &mut self.ros;
         if ros.lu_gh != gh {
+            // The iteration matrix `W / (gamma h) = I / (gamma h) - J` of the feedback block.
+            let diag = 1.0 / gh;
             for row in 0..m {
                 for col in 0..m {
-                    ros.lu[row][col] = -gh * ros.jac[col][row];
+                    ros.lu[row][col] = -ros.jac[col][row];
                 }
-                ros.lu[row][row] += 1.0;
+                ros.lu[row][row] += diag;
             }
             ros.factorisations += 1;
             if !lu_factor(&mut ros.lu, &mut ros.piv, m) {
@@ -1237,58 +1400,61 @@ impl<const N: usize> Stepper<N> {
             }
             ros.lu_gh = gh;
         }
+        let inv_h = 1.0 / h;
         let mut ys = self.y;
         for i in 0..4 {
-            // x = f(t + c_i h, y + sum_j a_ij k_j), then the stage's right-hand side.
-            let mut x = [0.0; N];
+            // f(t + c_i h, y + sum_j a'_ij u_j) into the stage's slot, then its right-hand side.
+            let (done, rest) = self.k.split_at_mut(1 + i);
+            let x = &mut rest[0];
             if i == 0 {
-                x = self.k[0];
+                *x = done[0];
             } else {
                 for n in 0..m {
                     let mut acc = 0.0;
                     for j in 0..i {
-                        acc += r.a[i][j] * self.k[1 + j][n];
+                        acc += r.a[i][j] * done[1 + j][n];
                     }
                     ys[n] = self.y[n] + acc;
                 }
                 sys.limit(&mut ys);
-                sys.rhs(self.t + r.c[i] * h, &ys, &mut x);
+                *x = [0.0; N];
+                sys.rhs(self.t + r.nodes[i] * h, &ys, x);
                 self.stats.rhs_evals += 1;
             }
-            // J sum_j gamma_ij k_j over the feedback block (by columns of J).
-            let mut jg = [0.0; N];
-            for j in 0..i {
-                let gij = r.g[i][j];
-                for c in 0..m {
-                    let gc = gij * self.k[1 + j][c];
-                    for n in 0..m {
-                        jg[n] += self.ros.jac[c][n] * gc;
-                    }
-                }
-            }
-            let hd = h * h * r.d[i];
+            let hd = h * r.d[i];
             for n in 0..m {
-                x[n] = h * (x[n] + jg[n]) + hd * self.ros.dfdt[n];
+                let mut acc = 0.0;
+                for j in 0..i {
+                    acc += r.c[i][j] * done[1 + j][n];
+                }
+                x[n] += acc * inv_h + hd * self.ros.dfdt[n];
             }
             // The quadratures' rows of the matrix are zero: explicit, `k_i = h f_i`.
             for xn in x.iter_mut().skip(m) {
                 *xn *= h;
             }
-            lu_solve(&self.ros.lu, &self.ros.piv, m, &mut x);
-            self.k[1 + i] = x;
+            lu_solve(&self.ros.lu, &self.ros.piv, m, x);
         }
+        // The propagated state and the scaled error: the feedback block from the transformed
+        // stages, the quadratures from `k_i`.
         let mut sum = 0.0;
-        for n in 0..N {
+        let mut add = |n: usize, w: &[f64; 4], we: &[f64; 4], k: &[[f64; N]; 7]| {
             let mut acc = 0.0;
             let mut e = 0.0;
             for i in 0..4 {
-                acc += r.b[i] * self.k[1 + i][n];
-                e += (r.b[i] - r.b_hat[i]) * self.k[1 + i][n];
+                acc += w[i] * k[1 + i][n];
+                e += we[i] * k[1 + i][n];
             }
             y1[n] = self.y[n] + acc;
             let sc = atol + rtol * self.y[n].abs().max(y1[n].abs());
             let q = e / sc;
             sum += q * q;
+        };
+        for n in 0..m {
+            add(n, &r.m, &r.e, &self.k);
+        }
+        for n in m..N {
+            add(n, &ROS34PW2.b, &ROS34PW2_ERR, &self.k);
         }
         self.y_raw = *y1;
         sys.limit(y1);
@@ -1386,25 +1552,60 @@ impl<const N: usize> Stepper<N> {
         if self.h_prev == 0.0 || t >= self.t {
             return self.y;
         }
-        let h = self.h_prev;
         if let SolverConfig::Rosenbrock { .. } = self.cfg {
             return self.dense_hermite(sys, t);
         }
         self.ensure_end_derivative(sys);
-        let th = ((t - self.t_prev) / h).clamp(0.0, 1.0);
-        let th1 = 1.0 - th;
         let mut out = [0.0; N];
         for n in 0..N {
-            let y0 = self.y_prev[n];
-            let r2 = self.end_state()[n] - y0;
-            let r3 = h * self.k[0][n] - r2;
-            let r4 = r2 - h * self.k[6][n] - r3;
-            let mut acc = 0.0;
-            for (j, dj) in DENSE.iter().enumerate() {
-                acc += dj * self.k[j][n];
+            out[n] = self.dopri_dense(t, n);
+        }
+        sys.limit(&mut out);
+        out
+    }
+
+    /// Component `n` of Hairer's Dormand-Prince extension at `t` (the end derivative must be
+    /// valid).
+    #[inline(always)]
+    fn dopri_dense(&self, t: f64, n: usize) -> f64 {
+        let h = self.h_prev;
+        let th = ((t - self.t_prev) / h).clamp(0.0, 1.0);
+        let th1 = 1.0 - th;
+        let y0 = self.y_prev[n];
+        let r2 = self.end_state()[n] - y0;
+        let r3 = h * self.k[0][n] - r2;
+        let r4 = r2 - h * self.k[6][n] - r3;
+        let mut acc = 0.0;
+        for (j, dj) in DENSE.iter().enumerate() {
+            acc += dj * self.k[j][n];
+        }
+        let r5 = h * acc;
+        y0 + th * (r2 + th1 * (r3 + th * (r4 + th1 * r5)))
+    }
+
+    /// [`Stepper::dense`] of the states `states` only, the others NaN (not formed): cheaper
+    /// when a few of many states are needed (each listed state is the value `dense` gives).
+    /// [`OdeSystem::limit`] is applied, so `states` must hold every state it reads.
+    pub fn dense_states<S: OdeSystem<N>>(
+        &mut self,
+        sys: &mut S,
+        t: f64,
+        states: &[usize],
+    ) -> [f64; N] {
+        if self.h_prev == 0.0 || t >= self.t {
+            return self.y;
+        }
+        self.ensure_end_derivative(sys);
+        let mut out = [f64::NAN; N];
+        if let SolverConfig::Rosenbrock { .. } = self.cfg {
+            let c = self.hermite_weights(t);
+            for &n in states {
+                out[n] = self.hermite_with(&c, n);
             }
-            let r5 = h * acc;
-            out[n] = y0 + th * (r2 + th1 * (r3 + th * (r4 + th1 * r5)));
+        } else {
+            for &n in states {
+                out[n] = self.dopri_dense(t, n);
+            }
         }
         sys.limit(&mut out);
         out
@@ -1415,9 +1616,10 @@ impl<const N: usize> Stepper<N> {
     /// the next step's first stage.
     fn dense_hermite<S: OdeSystem<N>>(&mut self, sys: &mut S, t: f64) -> [f64; N] {
         self.ensure_end_derivative(sys);
+        let c = self.hermite_weights(t);
         let mut out = [0.0; N];
         for n in 0..N {
-            out[n] = self.hermite(t, n);
+            out[n] = self.hermite_with(&c, n);
         }
         sys.limit(&mut out);
         out
@@ -1426,13 +1628,26 @@ impl<const N: usize> Stepper<N> {
     /// Component `n` of the Rosenbrock interpolant at `t` (the end derivative must be valid).
     #[inline]
     fn hermite(&self, t: f64, n: usize) -> f64 {
+        self.hermite_with(&self.hermite_weights(t), n)
+    }
+
+    /// The Hermite interpolant's weights at `t`: `(th, th (th - 1), 1 - 2 th, (th - 1) h, th h)`
+    /// with `th = (t - t0) / h`.
+    #[inline(always)]
+    fn hermite_weights(&self, t: f64) -> [f64; 5] {
         let h = self.h_prev;
         let th = ((t - self.t_prev) / h).clamp(0.0, 1.0);
+        [th, th * (th - 1.0), 1.0 - 2.0 * th, (th - 1.0) * h, th * h]
+    }
+
+    /// Component `n` of the Rosenbrock interpolant with the weights `c` of
+    /// [`Stepper::hermite_weights`]: `y0 + th dy + th (th - 1) ((1 - 2 th) dy +
+    /// (th - 1) h f0 + th h f1)`, `dy = y1 - y0`.
+    #[inline(always)]
+    fn hermite_with(&self, c: &[f64; 5], n: usize) -> f64 {
         let y0 = self.y_prev[n];
         let dy = self.end_state()[n] - y0;
-        y0 + th * dy
-            + th * (th - 1.0)
-                * ((1.0 - 2.0 * th) * dy + (th - 1.0) * h * self.k[0][n] + th * h * self.k[6][n])
+        y0 + c[0] * dy + c[1] * (c[2] * dy + c[3] * self.k[0][n] + c[4] * self.k[6][n])
     }
 
     /// One component of [`Stepper::dense`], without [`OdeSystem::limit`] (for a state the limit

@@ -739,8 +739,9 @@ fn rosenbrock_samples_follow_dormand_prince_on_seed_passing() {
         min_step_s: 1e-9,
     }));
     // The preset itself: Rosenbrock at rtol 3e-5, `initial_step_s = 1e-2` (where every
-    // restart starts), `max_step_s = 1` (measured: worst 25.0 N m, 3.1 rpm, 0.0036 m/s^2,
-    // 0.12 N m at 5.98 s; 537 steps).
+    // restart starts), `max_step_s = 1` (measured: worst 25.8 N m, 3.2 rpm, 0.0037 m/s^2,
+    // 0.12 N m at 5.98 s; 538 steps; 25.0 N m, 3.1 rpm, 0.0036 m/s^2 and 537 steps before the
+    // stages moved to the transformed variables).
     assert!(matches!(
         preset::by_name("seed").unwrap().solver,
         SolverConfig::Rosenbrock { .. }
