@@ -170,8 +170,9 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
         let mut inputs = None;
         let mut commands = || {
             *inputs.get_or_insert_with(|| {
-                if plant.trace.is_none() && t >= stepper.t() {
-                    // What `Plant::commands` returns without a driver, with no state formed.
+                if plant.trace.is_none() {
+                    // What `Plant::commands` returns without a driver (it reads no state), with
+                    // no state formed.
                     plant.scenario_inputs(t, false)
                 } else {
                     let y = stepper.dense(plant, t);
