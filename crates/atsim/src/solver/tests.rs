@@ -798,3 +798,68 @@ fn the_warm_start_converges_or_gives_up() {
     assert!(warm_secant(f, 1.0, 0.01, (0.5, 3.0), 1e-9, 3, 40).is_none());
     assert!(warm_secant(f, 1.0, -1.0, (0.5, 3.0), 1e-9, 3, 40).is_none());
 }
+
+/// Four states: two coupled speeds, a third the limit ties to the first (a stuck clutch's), a
+/// fourth the right-hand side does not read, and a quadrature; autonomous. `hooks` says so to
+/// the stepper ([`OdeSystem::reads`], [`OdeSystem::steady_at`]).
+struct Tied {
+    hooks: bool,
+}
+impl OdeSystem<5> for Tied {
+    const FEEDBACK: usize = 4;
+    fn rhs(&mut self, _t: f64, y: &[f64; 5], dy: &mut [f64; 5]) {
+        dy[0] = -50.0 * (y[0] - y[1]) - 0.1 * y[2];
+        dy[1] = 50.0 * (y[0] - y[1]) - y[1];
+        dy[2] = dy[0];
+        dy[3] = 0.0;
+        dy[4] = y[1] * y[1];
+    }
+    fn limit(&self, y: &mut [f64; 5]) {
+        y[2] = y[0];
+    }
+    fn reads(&self, j: usize) -> bool {
+        !self.hooks || j != 3
+    }
+    fn steady_at(&mut self, _t: f64, _dt: f64) -> bool {
+        self.hooks
+    }
+}
+
+/// The Jacobian's columns that are zero anyway (a state the right-hand side does not read, a
+/// perturbation the limit takes back) and `df/dt` of a steady system cost no evaluation, and
+/// the steps are bit for bit those with every column differenced.
+#[test]
+fn rosenbrock_differences_only_the_columns_that_can_be_nonzero() {
+    let y0 = [1.0, 0.0, 1.0, 0.3, 0.0];
+    let a = run(rosenbrock(1e-6, 1.0), &mut Tied { hooks: false }, y0, 2.0);
+    let b = run(rosenbrock(1e-6, 1.0), &mut Tied { hooks: true }, y0, 2.0);
+    assert_eq!(a.y(), b.y());
+    assert_eq!(a.stats().steps, b.stats().steps);
+    let (jac, _) = b.rosenbrock_work();
+    assert_eq!(a.rosenbrock_work().0, jac);
+    // Without the hooks the tied column is skipped all the same (the limit takes it back);
+    // with them the unread column and df/dt are too: two columns per Jacobian, not four.
+    assert_eq!(a.stats().rhs_evals - b.stats().rhs_evals, 2 * jac);
+    // f(t, y) per step, three stages per attempt, two columns per Jacobian.
+    let s = b.stats();
+    assert_eq!(s.rhs_evals, 4 * s.steps + 3 * s.rejected + 2 * jac);
+}
+
+/// [`Stepper::dense_states`] gives, for the states it is asked for, exactly what
+/// [`Stepper::dense`] gives (both methods), and NaN for the others.
+#[test]
+fn dense_states_are_those_of_dense() {
+    for cfg in [adaptive(1e-8), rosenbrock(1e-6, 1.0)] {
+        let mut sys = DecayWithEnergy;
+        let mut st = Stepper::new(cfg, 0.0, [1.0, 0.0]).unwrap();
+        st.step(&mut sys, 1.0).unwrap();
+        let (t0, t1) = (st.previous().0, st.t());
+        for th in [0.1, 0.5, 0.9] {
+            let t = t0 + th * (t1 - t0);
+            let all = st.dense(&mut sys, t);
+            let one = st.dense_states(&mut sys, t, &[0]);
+            assert_eq!(one[0], all[0]);
+            assert!(one[1].is_nan());
+        }
+    }
+}
