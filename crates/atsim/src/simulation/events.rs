@@ -139,21 +139,23 @@ impl Plant<'_> {
 }
 
 /// Switches the clutch mode at the event `(t_star, event)` the solver located
-/// ([`StepEnd::Root`]).
+/// ([`StepEnd::Root`]); true when the event excites the fast modes (the step size then
+/// restarts, see [`Stepper::restart`]).
 pub(super) fn apply_event(
     plant: &mut Plant,
     stepper: &mut Stepper<NX>,
     t_star: f64,
     event: ClutchEvent,
-) {
+) -> bool {
     let mut y = *stepper.y();
     match event {
         ClutchEvent::RimLead => {
-            // Not an excitation: the driveline moves to the new lead, the modes stay reduced.
+            // Not an excitation: the driveline moves to the new lead, the modes stay reduced
+            // (and the step size goes on).
             if plant.renew_rim_ahead(t_star, &mut y) {
                 stepper.set_state(y);
             }
-            return;
+            return false;
         }
         ClutchEvent::Grip => {}
         ClutchEvent::LockupSync => {
@@ -203,4 +205,5 @@ pub(super) fn apply_event(
     plant.expand(t_star, &mut y);
     plant.excited_at = t_star;
     stepper.set_state(y);
+    true
 }

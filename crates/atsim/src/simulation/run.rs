@@ -377,8 +377,9 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
             return Ok(false);
         }
         if let Some((t_star, e)) = event {
-            apply_event(&mut self.plant, &mut self.stepper, t_star, e);
-            self.restart();
+            if apply_event(&mut self.plant, &mut self.stepper, t_star, e) {
+                self.restart();
+            }
         }
         let t = self.stepper.t();
         self.end_shift(t);
@@ -655,15 +656,10 @@ impl<'a, 'r, R: Sink + ?Sized> Run<'a, 'r, R> {
     }
 }
 
-/// Restarts the step size after a discontinuity ([`Stepper::restart`]) with the full fast
-/// modes; the one rule of [`simulate`] and the co-simulation, so both take the same steps. With
-/// `--fast-modes reduced` the stepper is left as it was: there the restarts (also only while
-/// the modes are expanded) took `compact` US06 at rtol 1e-3 from 25 053 to 445 147 steps, for
-/// a reason not found yet.
-pub(super) fn restart_steps(model: &Model, stepper: &mut Stepper<NX>) {
-    if !model.reducible() {
-        stepper.restart();
-    }
+/// Restarts the step size after a discontinuity ([`Stepper::restart`]); the one rule of
+/// [`simulate`] and the co-simulation, so both take the same steps.
+pub(super) fn restart_steps(_model: &Model, stepper: &mut Stepper<NX>) {
+    stepper.restart();
 }
 
 pub(super) fn run<R: Sink + ?Sized>(

@@ -1010,7 +1010,9 @@ fn step_counts_are_pinned() {
     assert_eq!(run(seed_dp(), &sc).0.solver.steps, 18037);
     // The preset: Rosenbrock at rtol 3e-5, restarted at every discontinuity.
     assert_eq!(run(preset::seed(), &sc).0.solver.steps, 537);
-    assert_eq!(run_reduced(preset::seed(), &sc).0.solver.steps, 523);
+    // 523 -> 581 when the reduced fast modes restarted the step size at excitations too (the
+    // one rule; a renewal of the tyre's rim lead is no excitation and restarts nothing).
+    assert_eq!(run_reduced(preset::seed(), &sc).0.solver.steps, 581);
     let cycle = crate::scenario::cycle::Cycle::builtin("udds").unwrap();
     let model = Model::new(preset::compact()).unwrap();
     let r = simulate_cycle(&model, &cycle, &RunOptions::default(), &mut NullRecorder).unwrap();
