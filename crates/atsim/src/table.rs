@@ -471,6 +471,104 @@ impl Table2d {
     }
 }
 
+/// Where a [`RowInverse`] lookup found the value.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RowHit {
+    /// At or below the first row's value: `z <= z(r_0, c)`.
+    Below,
+    /// Above the last row's value.
+    Above,
+    /// Between two rows: the row coordinate `r` where `z(r, c) = z`.
+    Inside(f64),
+}
+
+/// A [`Table2d`] read backwards along its rows: at a column coordinate `c`, the row coordinate
+/// `r` where the table, interpolated along the columns, reaches a value `z`:
+///
+/// ```text
+/// lambda = (c - c_j) / (c_j+1 - c_j)                    column segment j holding c
+/// z_i    = z(i, j) + lambda (z(i, j+1) - z(i, j))       every row i at c
+/// i      = the first row with z <= z_i (scanning up from row 0)
+/// r      = r_i-1 + (z - z_i-1) / (z_i - z_i-1) (r_i - r_i-1)   (r_i when z_i = z_i-1)
+/// ```
+///
+/// The arithmetic of [`crate::simulation::invert_throttle`] (the same values to the last bit),
+/// with the values of each column segment stored row after row so that the scan reads one
+/// contiguous run, and the column segment kept in a hint.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RowInverse {
+    rows: Vec<f64>,
+    cols: Vec<f64>,
+    extrapolation: Extrapolation,
+    /// `pairs[j * rows + i] = (z(i, j), z(i, j+1))`.
+    pairs: Vec<[f64; 2]>,
+}
+
+impl RowInverse {
+    /// The inverse of `t` along its rows.
+    pub fn new(t: &Table2d) -> Self {
+        let (nr, nc) = (t.rows.len(), t.cols.len());
+        let pairs = (0..nc - 1)
+            .flat_map(|j| (0..nr).map(move |i| (i, j)))
+            .map(|(i, j)| [t.at(i, j), t.at(i, j + 1)])
+            .collect();
+        RowInverse {
+            rows: t.rows.clone(),
+            cols: t.cols.clone(),
+            extrapolation: t.extrapolation,
+            pairs,
+        }
+    }
+
+    /// The row coordinate at column `c` where the table reaches `z` (type docs); `col_hint`
+    /// remembers the column segment (any value is valid).
+    #[inline]
+    pub fn solve(&self, c: f64, z: f64, col_hint: &mut usize) -> RowHit {
+        let cols = &self.cols[..];
+        let last = cols.len() - 2;
+        let c = apply_policy(cols, c, self.extrapolation);
+        let mut j = (*col_hint).min(last);
+        if !(c >= cols[j] && c < cols[j + 1]) {
+            j = cols
+                .partition_point(|&b| b <= c)
+                .saturating_sub(1)
+                .min(last);
+            *col_hint = j;
+        }
+        let lam = (c - cols[j]) / (cols[j + 1] - cols[j]);
+        let nr = self.rows.len();
+        let column = &self.pairs[j * nr..(j + 1) * nr];
+        let at = |[a, b]: [f64; 2]| a + lam * (b - a);
+        let mut prev = (self.rows[0], at(column[0]));
+        if z <= prev.1 {
+            return RowHit::Below;
+        }
+        for (&u, &p) in self.rows[1..].iter().zip(&column[1..]) {
+            let tq = at(p);
+            if z <= tq {
+                let f = if tq > prev.1 {
+                    (z - prev.1) / (tq - prev.1)
+                } else {
+                    1.0
+                };
+                return RowHit::Inside(prev.0 + f * (u - prev.0));
+            }
+            prev = (u, tq);
+        }
+        RowHit::Above
+    }
+
+    /// First row breakpoint.
+    pub fn first_row(&self) -> f64 {
+        self.rows[0]
+    }
+
+    /// Last row breakpoint.
+    pub fn last_row(&self) -> f64 {
+        self.rows[self.rows.len() - 1]
+    }
+}
+
 /// Checks for tables that arrive with named axes (vehicle files): errors read
 /// `name[i] = value: rule`.
 pub mod named {

@@ -279,19 +279,35 @@ impl Engine {
     ) -> (f64, f64, f64) {
         let (thr, torque, cold_nm, enrich, fuel_factor) =
             self.parts(throttle_pct, w, temp_c, closed_nm, hint);
+        let fuel = self.fuel_rate_gps(thr, w, torque, enrich * fuel_factor, fuel_hint);
+        (thr, torque - cold_nm, fuel)
+    }
+
+    /// The fuel rate of [`operate_closed`](Self::operate_closed), g/s, at the throttle `thr`
+    /// after the idle controller, speed `w`, the warm torque after the rev limiter `torque_nm`
+    /// and the product `factor` of the cold enrichment and the rev limiter's fuel factor
+    /// (`FuelParams`' rule; 0 without a fuel model).
+    #[inline]
+    pub fn fuel_rate_gps(
+        &self,
+        thr: f64,
+        w: f64,
+        torque_nm: f64,
+        factor: f64,
+        fuel_hint: &mut Hint2d,
+    ) -> f64 {
         let n = w * RPM_PER_RAD_S;
-        let fuel = match &self.params.fuel {
+        match &self.params.fuel {
             None => 0.0,
             Some(f) => {
                 if f.overrun_cutoff && thr <= 0.0 && n > f.cutoff_min_speed_rpm {
                     0.0
                 } else {
-                    let mapped = f.rate_map_gps.eval_hint(n, torque.max(0.0), fuel_hint);
-                    enrich * fuel_factor * mapped.max(f.idle_rate_gps)
+                    let mapped = f.rate_map_gps.eval_hint(n, torque_nm.max(0.0), fuel_hint);
+                    factor * mapped.max(f.idle_rate_gps)
                 }
             }
-        };
-        (thr, torque - cold_nm, fuel)
+        }
     }
 
     /// The rev limiter's share of fuel cut at `w`, 0..1: `clamp((n - (n_cut - band)) / band, 0,

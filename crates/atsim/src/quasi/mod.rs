@@ -88,11 +88,10 @@ use crate::powertrain::losses::LossParams;
 use crate::powertrain::torque_converter::{ConverterHints, OverrunRule, TorqueConverter};
 use crate::scenario::cycle::Cycle;
 use crate::simulation::{
-    invert_throttle, Flow, FuelSummary, PhaseFuel, RunResult, Sample, ShiftEvent, SimError, Sink,
-    TraceMetrics,
+    Flow, FuelSummary, PhaseFuel, RunResult, Sample, ShiftEvent, SimError, Sink, TraceMetrics,
 };
 use crate::solver::SolverStats;
-use crate::table::{Hint2d, Table1d};
+use crate::table::{Hint2d, RowHit, RowInverse, Table1d};
 use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
 use crate::vehicle::Vehicle;
 
@@ -576,6 +575,8 @@ pub struct QuasiCar {
     closed_row: Option<Table1d>,
     /// Engine speeds where neither the idle controller nor the rev limiter acts, rad/s.
     plain_closed_rad_s: (f64, f64),
+    /// The torque map read backwards along the throttle ([`throttle_for`]).
+    torque_inverse: RowInverse,
 }
 
 /// The torque map's row at throttle 0 as a table of its own (the same breakpoints, values and
@@ -604,24 +605,32 @@ fn plain_closed(engine: &Engine) -> (f64, f64) {
     (lo, hi)
 }
 
-/// The throttle at which the engine delivers `torque_nm` at `w` and temperature `temp_c`
-/// ([`Engine::operate_at`] undone: the rev limiter's blend, then the cold friction), and the
-/// closed-throttle torque there.
-fn throttle_for(engine: &Engine, w: f64, torque_nm: f64, temp_c: Option<f64>, closed: f64) -> f64 {
-    let p = &engine.params;
-    let cold = match (&p.thermal, temp_c) {
-        (Some(t), Some(temp)) => t.friction_factor * t.coldness(temp) * closed.abs(),
-        _ => 0.0,
-    };
-    let mut map_torque = torque_nm + cold;
-    let s = engine.rev_limit_share(w);
+/// The throttle at which the engine delivers `torque_nm` at `w` ([`Engine::operate_at`]
+/// undone: the rev limiter's blend `s`, then the cold friction `cold_nm`; `closed` is the map's
+/// closed-throttle torque there), read off the torque map backwards ([`RowInverse`], the
+/// arithmetic of [`crate::simulation::invert_throttle`]): the throttle, and whether it lies
+/// strictly inside the map's rows (the map gives back `torque_nm` there).
+fn throttle_for(
+    inverse: &RowInverse,
+    w: f64,
+    torque_nm: f64,
+    cold_nm: f64,
+    s: f64,
+    closed: f64,
+    col_hint: &mut usize,
+) -> (f64, bool) {
+    let mut map_torque = torque_nm + cold_nm;
     if s >= 1.0 {
-        return 0.0;
+        return (0.0, false);
     }
     if s > 0.0 {
         map_torque = (map_torque - s * closed) / (1.0 - s);
     }
-    invert_throttle(&p.torque_map_nm, rad_s_to_rpm(w), map_torque)
+    match inverse.solve(rad_s_to_rpm(w), map_torque, col_hint) {
+        RowHit::Below => (inverse.first_row().max(0.0), false),
+        RowHit::Above => (inverse.last_row().min(100.0), false),
+        RowHit::Inside(u) => (u, true),
+    }
 }
 
 impl QuasiCar {
@@ -649,6 +658,7 @@ impl QuasiCar {
             warm_idle: QuasiPoint::default(),
             closed_row: closed_row(&engine),
             plain_closed_rad_s: plain_closed(&engine),
+            torque_inverse: RowInverse::new(&engine.params.torque_map_nm),
             engine,
             converter,
             vehicle,
@@ -733,6 +743,23 @@ impl QuasiCar {
         }
     }
 
+    /// The cold engine's fuel enrichment at `temp_c`, `1 + e c(theta)` (1 when warm;
+    /// [`Engine::operate_at`]).
+    #[inline]
+    fn enrichment(&self, temp_c: Option<f64>) -> f64 {
+        match (&self.config.engine.thermal, temp_c) {
+            (Some(t), Some(temp)) => {
+                let c = t.coldness(temp);
+                if c > 0.0 {
+                    1.0 + t.enrichment * c
+                } else {
+                    1.0
+                }
+            }
+            _ => 1.0,
+        }
+    }
+
     /// Whether the engine is cold at `temp_c` (extra friction and enrichment).
     #[inline]
     fn is_cold(&self, temp_c: Option<f64>) -> bool {
@@ -746,7 +773,7 @@ impl QuasiCar {
     /// `temp_c`, whose cold friction factor is `cold`, [`cold_factor`](Self::cold_factor)):
     /// where neither the idle controller nor the rev limiter acts, the map's closed-throttle
     /// row alone less the cold friction `cold |T|` (the same arithmetic, one lookup in one
-    /// dimension).
+    /// dimension). With it the map's own `T(0, w)` when that is what was looked up.
     #[inline]
     fn closed_torque(
         &self,
@@ -755,17 +782,14 @@ impl QuasiCar {
         cold: f64,
         row_hint: &mut usize,
         hint: &mut Hint2d,
-    ) -> f64 {
+    ) -> (f64, Option<f64>) {
         match &self.closed_row {
             Some(t) if w >= self.plain_closed_rad_s.0 && w <= self.plain_closed_rad_s.1 => {
                 let m = t.eval_hint(rad_s_to_rpm(w), row_hint);
-                if cold > 0.0 {
-                    m - cold * m.abs()
-                } else {
-                    m
-                }
+                let c = if cold > 0.0 { m - cold * m.abs() } else { m };
+                (c, Some(m))
             }
-            _ => self.engine.torque_at(0.0, w, temp_c, hint),
+            _ => (self.engine.torque_at(0.0, w, temp_c, hint), None),
         }
     }
 
@@ -967,7 +991,8 @@ impl QuasiCar {
         };
         let (mut t_e, mut acc, mut pl) = demand(w_e, conv.pump_nm);
         let cold = self.cold_factor(temp);
-        let closed = self.closed_torque(w_e, temp, cold, &mut hs.closed_row, &mut hs.closed);
+        let (closed, map_closed) =
+            self.closed_torque(w_e, temp, cold, &mut hs.closed_row, &mut hs.closed);
         if t_e <= closed {
             // Closed throttle; the brakes take the rest. With the converter open the engine
             // runs where it balances the pump.
@@ -978,7 +1003,7 @@ impl QuasiCar {
                     .converter
                     .solve_from(w_t, e.w_min, e.w_max, known, h, |p| {
                         let (t, _, _) = demand(p.pump_speed_rad_s, p.pump_nm);
-                        t - self.closed_torque(p.pump_speed_rad_s, temp, cold, cr, ch)
+                        t - self.closed_torque(p.pump_speed_rad_s, temp, cold, cr, ch).0
                     });
                 w_e = c.pump_speed_rad_s;
                 conv = c;
@@ -999,21 +1024,16 @@ impl QuasiCar {
                 conv.turbine_nm = conv.pump_nm;
             }
         } else {
-            let map_closed = match &self.closed_row {
-                Some(t) => t.eval_hint(rad_s_to_rpm(w_e), &mut hs.closed_row),
-                None => e.torque(0.0, w_e, &mut hs.closed),
+            let map_closed = match map_closed {
+                Some(m) => m,
+                None => match &self.closed_row {
+                    Some(t) => t.eval_hint(rad_s_to_rpm(w_e), &mut hs.closed_row),
+                    None => e.torque(0.0, w_e, &mut hs.closed),
+                },
             };
-            let u = throttle_for(e, w_e, t_e, temp, map_closed);
-            let (_, te, fuel) = e.operate_closed(
-                u.min(100.0),
-                w_e,
-                temp,
-                Some(map_closed),
-                &mut hs.map,
-                &mut hs.fuel,
-            );
+            let (u, te, fuel) = self.driven(w_e, t_e, temp, cold, map_closed, hs);
             pt.missed = te < t_e - 1e-6 * t_e.abs().max(1.0);
-            pt.throttle_pct = u.min(100.0);
+            pt.throttle_pct = u;
             pt.engine_torque_nm = if pt.missed { te } else { t_e };
             pt.engine_demand_nm = t_e;
             pt.fuel_rate_gps = fuel;
@@ -1032,6 +1052,45 @@ impl QuasiCar {
         pt.accessory_nm = acc;
         pt.pump_loss_nm = pl;
         pt
+    }
+
+    /// The engine driven at `w_e` to deliver `t_e` at `temp` (cold friction factor `cold`, the
+    /// map's closed-throttle torque there `map_closed`): `(throttle, torque, fuel rate)`.
+    /// Where the throttle lies strictly inside the map and the idle controller adds nothing,
+    /// the map gives back the demanded torque (to round-off) and only the fuel map is read;
+    /// else [`Engine::operate_closed`] at that throttle.
+    fn driven(
+        &self,
+        w_e: f64,
+        t_e: f64,
+        temp: Option<f64>,
+        cold: f64,
+        map_closed: f64,
+        hs: &mut PointHints,
+    ) -> (f64, f64, f64) {
+        let e = &self.engine;
+        let cold_nm = cold * map_closed.abs();
+        let s = e.rev_limit_share(w_e);
+        let (u, inside) = throttle_for(
+            &self.torque_inverse,
+            w_e,
+            t_e,
+            cold_nm,
+            s,
+            map_closed,
+            &mut hs.map.col,
+        );
+        if inside && u > 0.0 && u < 100.0 && e.effective_throttle(u, w_e) == u {
+            // T_e(u, w_e) = (T_e + dT_f - s T_0) / (1 - s): after the blend and the
+            // friction, the demand.
+            let factor = self.enrichment(temp) * if s > 0.0 { 1.0 - s } else { 1.0 };
+            let fuel = e.fuel_rate_gps(u, w_e, t_e + cold_nm, factor, &mut hs.fuel);
+            return (u, t_e, fuel);
+        }
+        let u = u.min(100.0);
+        let (_, te, fuel) =
+            e.operate_closed(u, w_e, temp, Some(map_closed), &mut hs.map, &mut hs.fuel);
+        (u, te, fuel)
     }
 
     /// Idle at standstill with the engine at `temp_c` (`None`: warm).
