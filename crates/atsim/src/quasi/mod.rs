@@ -577,6 +577,35 @@ pub struct QuasiCar {
     plain_closed_rad_s: (f64, f64),
     /// The torque map read backwards along the throttle ([`throttle_for`]).
     torque_inverse: RowInverse,
+    /// Per gear: below this speed no throttle reaches the upshift line, above the second no
+    /// throttle reaches the downshift line ([`line_bounds`]).
+    line_bounds: Vec<(f64, f64)>,
+}
+
+/// Per gear the lowest upshift speed and the highest downshift speed over throttles 0..100 %
+/// (the lines are linear between breakpoints, so their extremes lie at the breakpoints inside
+/// or at the ends), widened by 1e-9 (far above the lookup's round-off): a speed outside
+/// them needs no lookup of that line.
+fn line_bounds(map: &crate::control::shift::ShiftParams, gears: usize) -> Vec<(f64, f64)> {
+    let extreme = |line: Line, thr: &[f64], g: usize, pick: fn(f64, f64) -> f64| {
+        let mut h = 0;
+        thr.iter()
+            .copied()
+            .filter(|u| (0.0..=100.0).contains(u))
+            .chain([0.0, 100.0])
+            .map(|u| map.speed_mps(line, g, u, &mut h))
+            .reduce(pick)
+    };
+    let widen = |x: f64| 1e-9 * x.abs().max(1.0);
+    (1..=gears)
+        .map(|g| {
+            let up = extreme(Line::Up, &map.upshift_throttle_pct, g, f64::min)
+                .map_or(f64::NEG_INFINITY, |x| x - widen(x));
+            let down = extreme(Line::Down, &map.downshift_throttle_pct, g, f64::max)
+                .map_or(f64::INFINITY, |x| x + widen(x));
+            (up, down)
+        })
+        .collect()
 }
 
 /// The torque map's row at throttle 0 as a table of its own (the same breakpoints, values and
@@ -659,6 +688,7 @@ impl QuasiCar {
             closed_row: closed_row(&engine),
             plain_closed_rad_s: plain_closed(&engine),
             torque_inverse: RowInverse::new(&engine.params.torque_map_nm),
+            line_bounds: line_bounds(&config.shift, n),
             engine,
             converter,
             vehicle,
@@ -1142,10 +1172,11 @@ impl QuasiCar {
             return Some(gear + 1);
         }
         let u = p.throttle_pct;
-        if gear < n && v > map.speed_mps(Line::Up, gear, u, &mut s.up_hint) {
+        let (up_min, down_max) = self.line_bounds[gear - 1];
+        if gear < n && v >= up_min && v > map.speed_mps(Line::Up, gear, u, &mut s.up_hint) {
             return Some(gear + 1);
         }
-        if gear > 1 && v < map.speed_mps(Line::Down, gear, u, &mut s.down_hint) {
+        if gear > 1 && v <= down_max && v < map.speed_mps(Line::Down, gear, u, &mut s.down_hint) {
             let lower = rpm.max(rad_s_to_rpm(p.turbine_speed_rad_s)) * self.overall_ratio[gear - 2]
                 / self.overall_ratio[gear - 1];
             if lower < self.limit_speed_rpm {
