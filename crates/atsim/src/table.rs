@@ -471,6 +471,133 @@ impl Table2d {
     }
 }
 
+/// How a lookup finds its segment on one axis when the hinted one does not hold the point: on
+/// evenly spaced breakpoints (to 1e-9 of the spacing) by arithmetic, `i = floor((u - x_0) /
+/// h)` corrected by one segment where the rounding put it next door, else by [`segment`]'s
+/// search. Either way the segment of [`segment`], so the lookups are bit for bit those of
+/// `eval_hint`; the arithmetic takes no branch that depends on how far the point jumped.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Spacing {
+    x0: f64,
+    /// `1 / h`, or 0 when the breakpoints are not evenly spaced.
+    inv_h: f64,
+}
+
+impl Spacing {
+    fn of(x: &[f64]) -> Self {
+        let n = x.len();
+        let h = (x[n - 1] - x[0]) / (n - 1) as f64;
+        let even = x
+            .iter()
+            .enumerate()
+            .all(|(i, &b)| (b - (x[0] + i as f64 * h)).abs() <= 1e-9 * h);
+        Spacing {
+            x0: x[0],
+            inv_h: if even && h > 0.0 { 1.0 / h } else { 0.0 },
+        }
+    }
+
+    /// The hinted segment when it holds `u`, else the arithmetic (or [`segment`]).
+    #[inline(always)]
+    fn locate(&self, spans: &[Span], x: &[f64], u: f64, hint: &mut usize) -> usize {
+        let h = *hint;
+        if let Some(s) = spans.get(h) {
+            if u >= s.x0 && u < s.x1 {
+                return h;
+            }
+        }
+        if self.inv_h == 0.0 {
+            return segment(x, u, hint);
+        }
+        let last = x.len() - 2;
+        let t = (u - self.x0) * self.inv_h;
+        // `as` saturates (and takes NaN to 0, where `segment` puts it too).
+        let i = if t > 0.0 { (t as usize).min(last) } else { 0 };
+        let i = if i > 0 && u < x[i] {
+            i - 1
+        } else if i < last && u >= x[i + 1] {
+            i + 1
+        } else {
+            i
+        };
+        *hint = i;
+        i
+    }
+}
+
+/// A [`Table1d`] whose lookups find the segment by arithmetic where the breakpoints are
+/// evenly spaced ([`Spacing`]): the same values as [`Table1d::eval_hint`], bit for bit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Spaced1d {
+    table: Table1d,
+    x: Spacing,
+}
+
+impl Spaced1d {
+    /// `t` with its axis' spacing.
+    pub fn new(t: &Table1d) -> Self {
+        Spaced1d {
+            x: Spacing::of(&t.x),
+            table: t.clone(),
+        }
+    }
+
+    /// The table.
+    pub fn table(&self) -> &Table1d {
+        &self.table
+    }
+
+    /// [`Table1d::eval_hint`]; the hint serves an unevenly spaced axis only.
+    #[inline(always)]
+    pub fn eval_hint(&self, u: f64, hint: &mut usize) -> f64 {
+        let t = &self.table;
+        let u = apply_policy(&t.x, u, t.extrapolation);
+        let i = self.x.locate(&t.spans, &t.x, u, hint);
+        let (s, [y0, y1]) = (&t.spans[i], t.pairs[i]);
+        interp(s.x0, s.inv_dx, y0, y1, u)
+    }
+}
+
+/// A [`Table2d`] whose lookups find the segments by arithmetic where the breakpoints are
+/// evenly spaced ([`Spacing`]): the same values as [`Table2d::eval_hint`], bit for bit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Spaced2d {
+    table: Table2d,
+    rows: Spacing,
+    cols: Spacing,
+}
+
+impl Spaced2d {
+    /// `t` with its axes' spacings.
+    pub fn new(t: &Table2d) -> Self {
+        Spaced2d {
+            rows: Spacing::of(&t.rows),
+            cols: Spacing::of(&t.cols),
+            table: t.clone(),
+        }
+    }
+
+    /// The table.
+    pub fn table(&self) -> &Table2d {
+        &self.table
+    }
+
+    /// [`Table2d::eval_hint`]; the hints serve unevenly spaced axes only.
+    #[inline(always)]
+    pub fn eval_hint(&self, r: f64, c: f64, hint: &mut Hint2d) -> f64 {
+        let t = &self.table;
+        let r = apply_policy(&t.rows, r, t.extrapolation);
+        let c = apply_policy(&t.cols, c, t.extrapolation);
+        let i = self.rows.locate(&t.row_spans, &t.rows, r, &mut hint.row);
+        let j = self.cols.locate(&t.col_spans, &t.cols, c, &mut hint.col);
+        let (ri, cj) = (&t.row_spans[i], &t.col_spans[j]);
+        let z = &t.cells[i * t.col_spans.len() + j];
+        let lo = interp(cj.x0, cj.inv_dx, z[0], z[1], c);
+        let hi = interp(cj.x0, cj.inv_dx, z[2], z[3], c);
+        interp(ri.x0, ri.inv_dx, lo, hi, r)
+    }
+}
+
 /// Where a [`RowInverse`] lookup found the value.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum RowHit {
@@ -739,6 +866,62 @@ mod tests {
         .unwrap();
         let s: Table2dSpec = t.clone().into();
         assert_eq!(Table2d::try_from(s).unwrap(), t);
+    }
+
+    #[test]
+    fn spaced_lookups_are_the_hinted_ones_bit_for_bit() {
+        // Evenly spaced (with the rounding of 15.6 k), uneven, and both policies.
+        let even: Vec<f64> = (0..11).map(|k| 15.6 * k as f64).collect();
+        let uneven = vec![0.0, 0.01, 0.5, 0.9, 2.0, 7.5];
+        for policy in [Extrapolation::Linear, Extrapolation::Clamp] {
+            for x in [&even, &uneven] {
+                let y: Vec<f64> = x.iter().map(|v| (v * 0.37).sin() * 40.0).collect();
+                let t = Table1d::new(x.clone(), y, policy).unwrap();
+                let sp = Spaced1d::new(&t);
+                let rows = vec![0.0, 10.0, 20.0, 35.0, 100.0];
+                let z = rows
+                    .iter()
+                    .map(|r| x.iter().map(|c| r * 0.3 + c * c * 0.01).collect())
+                    .collect();
+                let t2 = Table2d::new(rows, x.clone(), z, policy).unwrap();
+                let sp2 = Spaced2d::new(&t2);
+                let (mut h, mut h2) = (0, Hint2d::default());
+                let top = x[x.len() - 1];
+                let mut us: Vec<f64> = x.clone();
+                us.extend((0..400).map(|k| -0.2 * top + 1.4 * top * k as f64 / 399.0));
+                us.extend([f64::NAN, -1e300, 1e300]);
+                for (k, &u) in us.iter().enumerate() {
+                    let a = sp.eval_hint(u, &mut h);
+                    let b = t.eval(u);
+                    assert!(a == b || (a.is_nan() && b.is_nan()), "{u}: {a} {b}");
+                    let r = -5.0 + 110.0 * (k as f64 * 0.618).fract();
+                    let a = sp2.eval_hint(r, u, &mut h2);
+                    let b = t2.eval(r, u);
+                    assert!(a == b || (a.is_nan() && b.is_nan()), "{r} {u}: {a} {b}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_row_inverse_gives_back_the_row() {
+        let rows = vec![0.0, 10.0, 50.0, 100.0];
+        let cols = vec![500.0, 1000.0, 2000.0];
+        let z = rows
+            .iter()
+            .map(|r| cols.iter().map(|c| r * 2.0 + c * 0.01 - 20.0).collect())
+            .collect();
+        let t = Table2d::new(rows, cols, z, Extrapolation::Clamp).unwrap();
+        let inv = RowInverse::new(&t);
+        let mut h = 0;
+        for &(r, c) in &[(3.0, 700.0), (42.0, 1999.0), (99.0, 1000.0), (10.0, 600.0)] {
+            match inv.solve(c, t.eval(r, c), &mut h) {
+                RowHit::Inside(x) => assert_relative_eq!(x, r, epsilon = 1e-9),
+                other => panic!("{r} {c}: {other:?}"),
+            }
+        }
+        assert_eq!(inv.solve(800.0, -100.0, &mut h), RowHit::Below);
+        assert_eq!(inv.solve(800.0, 1e4, &mut h), RowHit::Above);
     }
 
     fn table_strategy() -> impl Strategy<Value = Table1d> {

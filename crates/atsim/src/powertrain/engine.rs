@@ -279,14 +279,17 @@ impl Engine {
     ) -> (f64, f64, f64) {
         let (thr, torque, cold_nm, enrich, fuel_factor) =
             self.parts(throttle_pct, w, temp_c, closed_nm, hint);
-        let fuel = self.fuel_rate_gps(thr, w, torque, enrich * fuel_factor, fuel_hint);
+        let fuel = self.fuel_rate_gps(thr, w, torque, enrich * fuel_factor, |m, n, t| {
+            m.eval_hint(n, t, fuel_hint)
+        });
         (thr, torque - cold_nm, fuel)
     }
 
     /// The fuel rate of [`operate_closed`](Self::operate_closed), g/s, at the throttle `thr`
     /// after the idle controller, speed `w`, the warm torque after the rev limiter `torque_nm`
     /// and the product `factor` of the cold enrichment and the rev limiter's fuel factor
-    /// (`FuelParams`' rule; 0 without a fuel model).
+    /// (`FuelParams`' rule; 0 without a fuel model). `lookup(map, n, T)` reads the fuel map
+    /// (`map.eval_hint(n, T, hint)` or the same values another way).
     #[inline]
     pub fn fuel_rate_gps(
         &self,
@@ -294,7 +297,7 @@ impl Engine {
         w: f64,
         torque_nm: f64,
         factor: f64,
-        fuel_hint: &mut Hint2d,
+        lookup: impl FnOnce(&Table2d, f64, f64) -> f64,
     ) -> f64 {
         let n = w * RPM_PER_RAD_S;
         match &self.params.fuel {
@@ -303,7 +306,7 @@ impl Engine {
                 if f.overrun_cutoff && thr <= 0.0 && n > f.cutoff_min_speed_rpm {
                     0.0
                 } else {
-                    let mapped = f.rate_map_gps.eval_hint(n, torque_nm.max(0.0), fuel_hint);
+                    let mapped = lookup(&f.rate_map_gps, n, torque_nm.max(0.0));
                     factor * mapped.max(f.idle_rate_gps)
                 }
             }

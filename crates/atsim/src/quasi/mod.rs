@@ -91,7 +91,7 @@ use crate::simulation::{
     Flow, FuelSummary, PhaseFuel, RunResult, Sample, ShiftEvent, SimError, Sink, TraceMetrics,
 };
 use crate::solver::SolverStats;
-use crate::table::{Hint2d, RowHit, RowInverse, Table1d};
+use crate::table::{Hint2d, RowHit, RowInverse, Spaced1d, Spaced2d, Table1d};
 use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
 use crate::vehicle::Vehicle;
 
@@ -162,6 +162,46 @@ pub struct ConverterSteady {
     /// The pump torque's `chi(SR) = T_b(1 / SR, 1)` on the same grid (`T_b(w_e, w_t) = w_t^2
     /// chi(w_t / w_e)`), its strictly falling stretch: first guesses of balances on the pump.
     chi: Vec<f64>,
+    /// `cell_hints[j]`: the converter tables' segments inside the cell `[SR_j-1, SR_j]` (no
+    /// cell straddles a breakpoint), the hints a lookup there starts from.
+    cell_hints: Vec<ConverterHints>,
+    /// The searches of the `psi` and `chi` grids.
+    psi_index: Falling,
+    chi_index: Falling,
+}
+
+/// Block length of a [`Falling`] search.
+const FALLING_BLOCK: usize = 32;
+
+/// The partition point of a strictly falling array `v` (the first index with `v[j] <= x`,
+/// `v.partition_point(|&p| p > x)`) in two counts: of the blocks of [`FALLING_BLOCK`] whose
+/// first value exceeds `x`, then of the values of the last such block that do. The counts
+/// compare independent values (vectorised), where a binary search over the 1000 points of a
+/// grid waits on ten loads one after the other.
+#[derive(Debug, Clone, Default)]
+struct Falling {
+    /// Every block's first value.
+    keys: Vec<f64>,
+}
+
+impl Falling {
+    fn new(v: &[f64]) -> Self {
+        Falling {
+            keys: v.iter().step_by(FALLING_BLOCK).copied().collect(),
+        }
+    }
+
+    /// `v.partition_point(|&p| p > x)` for the `v` it was built from.
+    #[inline]
+    fn partition(&self, v: &[f64], x: f64) -> usize {
+        let above = |s: &[f64]| s.iter().map(|&p| usize::from(p > x)).sum::<usize>();
+        let b = above(&self.keys);
+        if b == 0 {
+            return 0;
+        }
+        let start = (b - 1) * FALLING_BLOCK;
+        start + above(&v[start..(start + FALLING_BLOCK).min(v.len())])
+    }
 }
 
 /// Points of the `psi` grid (uniform in SR; the tables' breakpoints come on top).
@@ -257,12 +297,24 @@ impl ConverterSteady {
                 }
             }
         }
+        let cell_hints = (0..sr.len())
+            .map(|j| {
+                let mut h = ConverterHints::default();
+                if j > 0 {
+                    converter.torques(2.0 / (sr[j - 1] + sr[j]), 1.0, &mut h);
+                }
+                h
+            })
+            .collect();
         ConverterSteady {
             converter,
             sr_coast_max,
+            psi_index: Falling::new(&psi),
+            chi_index: Falling::new(&chi),
             grid: grid.then_some((sr, psi)),
             curve,
             chi,
+            cell_hints,
         }
     }
 
@@ -372,7 +424,9 @@ impl ConverterSteady {
         let guess = known.and_then(|(_, f, pump)| self.pump_guess(w_t, pump - f));
         // Below SR = 1 only: where the idle controller acts, E varies too fast for the guess.
         let below = hi.min(w_t);
-        if let Some((g, slope)) = guess.filter(|&(g, k)| g > lower.0 && g < below && k > 0.0) {
+        if let Some((g, slope, j)) = guess.filter(|&(g, k, _)| g > lower.0 && g < below && k > 0.0)
+        {
+            *h = self.cell_hints[j];
             let p = self.at(g, w_t, h);
             let f = residual(&p);
             if f >= 0.0 {
@@ -419,22 +473,22 @@ impl ConverterSteady {
 
     /// A first guess of the pump speed at which the pump torque is `pump_nm` at `w_t`, from the
     /// `chi` grid alone (linear in the cell, no evaluation), and `dT_b/dw_e` there:
-    /// `T_b = w_t^2 chi(SR)`, `dT_b/dw_e = -w_t^2 chi'(SR) SR / w_e`.
-    fn pump_guess(&self, w_t: f64, pump_nm: f64) -> Option<(f64, f64)> {
+    /// `T_b = w_t^2 chi(SR)`, `dT_b/dw_e = -w_t^2 chi'(SR) SR / w_e`; and the cell.
+    fn pump_guess(&self, w_t: f64, pump_nm: f64) -> Option<(f64, f64, usize)> {
         let (sr, _) = self.grid.as_ref()?;
         let chi = &self.chi;
         if w_t <= 0.0 {
             return None;
         }
         let target = pump_nm / (w_t * w_t);
-        let j = chi.partition_point(|&c| c > target);
+        let j = self.chi_index.partition(chi, target);
         if j == 0 || j >= chi.len() {
             return None;
         }
         let slope = (chi[j] - chi[j - 1]) / (sr[j] - sr[j - 1]);
         let s = sr[j - 1] + (target - chi[j - 1]) / slope;
         let w = w_t / s;
-        Some((w, -w_t * w_t * slope * s / w))
+        Some((w, -w_t * w_t * slope * s / w, j))
     }
 
     /// The pump speed at which the turbine torque is `turbine_nm` at `w_t` (the turbine torque
@@ -451,10 +505,11 @@ impl ConverterSteady {
         if let (Some((sr, psi)), true) = (&self.grid, w_t > 0.0) {
             let target = turbine_nm / (w_t * w_t);
             // psi falls: the first grid point at or below the target ends the cell.
-            let j = psi.partition_point(|&p| p > target);
+            let j = self.psi_index.partition(psi, target);
             if j > 0 && j < psi.len() {
                 let (w_hi, w_lo) = (w_t / sr[j - 1], w_t / sr[j]);
                 if w_lo >= w_min && w_hi <= w_max {
+                    *h = self.cell_hints[j];
                     let w2 = w_t * w_t;
                     let f_lo = w2 * psi[j] - turbine_nm;
                     let f_hi = w2 * psi[j - 1] - turbine_nm;
@@ -572,7 +627,11 @@ pub struct QuasiCar {
     /// The warm engine's idle point at standstill.
     warm_idle: QuasiPoint,
     /// The torque map's closed-throttle row, when the map has one (throttle 0 %).
-    closed_row: Option<Table1d>,
+    closed_row: Option<Spaced1d>,
+    /// The torque map, for the idle controller's throttle ([`closed_torque`](Self::closed_torque)).
+    torque_map: Spaced2d,
+    /// The fuel map, when the engine has a fuel model.
+    fuel_map: Option<Spaced2d>,
     /// Engine speeds where neither the idle controller nor the rev limiter acts, rad/s.
     plain_closed_rad_s: (f64, f64),
     /// The torque map read backwards along the throttle ([`throttle_for`]).
@@ -685,7 +744,13 @@ impl QuasiCar {
             limit_speed_rpm: overspeed_limit_rpm(&config.engine),
             warm_idle_rad_s: 0.0,
             warm_idle: QuasiPoint::default(),
-            closed_row: closed_row(&engine),
+            closed_row: closed_row(&engine).map(|t| Spaced1d::new(&t)),
+            torque_map: Spaced2d::new(&engine.params.torque_map_nm),
+            fuel_map: engine
+                .params
+                .fuel
+                .as_ref()
+                .map(|f| Spaced2d::new(&f.rate_map_gps)),
             plain_closed_rad_s: plain_closed(&engine),
             torque_inverse: RowInverse::new(&engine.params.torque_map_nm),
             line_bounds: line_bounds(&config.shift, n),
@@ -803,7 +868,9 @@ impl QuasiCar {
     /// `temp_c`, whose cold friction factor is `cold`, [`cold_factor`](Self::cold_factor)):
     /// where neither the idle controller nor the rev limiter acts, the map's closed-throttle
     /// row alone less the cold friction `cold |T|` (the same arithmetic, one lookup in one
-    /// dimension). With it the map's own `T(0, w)` when that is what was looked up.
+    /// dimension). Below the idle controller's target (and below the rev limiter) the map at
+    /// the controller's throttle `u_i(w)` less `cold |T(0, w)|`, `T(0, w)` from the row (again
+    /// the same arithmetic). With it the map's own `T(0, w)` when that was looked up.
     #[inline]
     fn closed_torque(
         &self,
@@ -814,9 +881,21 @@ impl QuasiCar {
         hint: &mut Hint2d,
     ) -> (f64, Option<f64>) {
         match &self.closed_row {
-            Some(t) if w >= self.plain_closed_rad_s.0 && w <= self.plain_closed_rad_s.1 => {
-                let m = t.eval_hint(rad_s_to_rpm(w), row_hint);
-                let c = if cold > 0.0 { m - cold * m.abs() } else { m };
+            Some(t) if w <= self.plain_closed_rad_s.1 => {
+                let n = rad_s_to_rpm(w);
+                let m = t.eval_hint(n, row_hint);
+                let mut torque = m;
+                if w < self.plain_closed_rad_s.0 {
+                    let u = self.engine.effective_throttle(0.0, w);
+                    if u != 0.0 {
+                        torque = self.torque_map.eval_hint(u, n, hint);
+                    }
+                }
+                let c = if cold > 0.0 {
+                    torque - cold * m.abs()
+                } else {
+                    torque
+                };
                 (c, Some(m))
             }
             _ => (self.engine.torque_at(0.0, w, temp_c, hint), None),
@@ -844,10 +923,19 @@ impl QuasiCar {
     /// the engine at zero driver throttle (its idle controller acting) has left after the
     /// losses; rises with the speed.
     #[inline]
-    fn idle_residual(&self, p: &ConverterPoint, temp_c: Option<f64>, mh: &mut Hint2d) -> f64 {
+    fn idle_residual(
+        &self,
+        p: &ConverterPoint,
+        temp_c: Option<f64>,
+        rh: &mut usize,
+        mh: &mut Hint2d,
+    ) -> f64 {
         let w = p.pump_speed_rad_s;
         let (acc, pump) = self.engine_losses(w);
-        p.pump_nm - (self.engine.torque_at(0.0, w, temp_c, mh) - acc - pump)
+        let closed = self
+            .closed_torque(w, temp_c, self.cold_factor(temp_c), rh, mh)
+            .0;
+        p.pump_nm - (closed - acc - pump)
     }
 
     /// Idle speed at standstill at temperature `temp_c`: the engine at zero driver throttle
@@ -857,9 +945,9 @@ impl QuasiCar {
         let Some((lo, target)) = self.idle_bracket() else {
             return rpm_to_rad_s(e.params.initial_speed_rpm).clamp(e.w_min, e.w_max);
         };
-        let mut mh = Hint2d::default();
+        let (mut rh, mut mh) = (0, Hint2d::default());
         let p = self.converter.solve(0.0, lo, target, h, |p| {
-            self.idle_residual(p, temp_c, &mut mh)
+            self.idle_residual(p, temp_c, &mut rh, &mut mh)
         });
         p.pump_speed_rad_s
     }
@@ -868,7 +956,11 @@ impl QuasiCar {
     /// ([`crate::solver::warm_secant`]) from the previous standstill's, whose temperature
     /// differs only by the fuel burnt since.
     fn idle_point_run(&self, temp_c: Option<f64>, s: &mut QuasiState) -> QuasiPoint {
-        let (h, mh) = (&mut s.hints.converter, &mut s.hints.map);
+        let (h, mh, rh) = (
+            &mut s.hints.converter,
+            &mut s.hints.map,
+            &mut s.hints.closed_row,
+        );
         let warm = !self.is_cold(temp_c);
         let (Some(bracket), Some((w0, k)), false) = (self.idle_bracket(), s.idle, warm) else {
             let p = self.idle_point(temp_c, h, mh);
@@ -878,7 +970,7 @@ impl QuasiCar {
                 let dw = 1e-4 * w;
                 let mut f = |w: f64| {
                     let c = self.converter.at(w, 0.0, h);
-                    self.idle_residual(&c, temp_c, mh)
+                    self.idle_residual(&c, temp_c, rh, mh)
                 };
                 s.idle = Some((w, (f(w + dw) - f(w - dw)) / (2.0 * dw)));
             }
@@ -888,7 +980,7 @@ impl QuasiCar {
         let root = crate::solver::warm_secant(
             |w| {
                 let c = self.converter.at(w, 0.0, h);
-                self.idle_residual(&c, temp_c, mh)
+                self.idle_residual(&c, temp_c, rh, mh)
             },
             w0,
             k,
@@ -1039,7 +1131,11 @@ impl QuasiCar {
                 conv = c;
                 (t_e, acc, pl) = demand(w_e, conv.pump_nm);
             }
-            let (_, te, fuel) = e.operate_hinted(0.0, w_e, temp, &mut hs.closed, &mut hs.fuel);
+            let m0 = self
+                .closed_row
+                .as_ref()
+                .map(|t| t.eval_hint(rad_s_to_rpm(w_e), &mut hs.closed_row));
+            let (_, te, fuel) = e.operate_closed(0.0, w_e, temp, m0, &mut hs.closed, &mut hs.fuel);
             if pt.locked {
                 // Whatever the engine gives beyond the demand goes into the brakes.
                 pt.brake_nm = ((te - t_e) * i_s).max(0.0);
@@ -1114,7 +1210,12 @@ impl QuasiCar {
             // T_e(u, w_e) = (T_e + dT_f - s T_0) / (1 - s): after the blend and the
             // friction, the demand.
             let factor = self.enrichment(temp) * if s > 0.0 { 1.0 - s } else { 1.0 };
-            let fuel = e.fuel_rate_gps(u, w_e, t_e + cold_nm, factor, &mut hs.fuel);
+            let fuel = e.fuel_rate_gps(u, w_e, t_e + cold_nm, factor, |m, n, t| {
+                match &self.fuel_map {
+                    Some(f) => f.eval_hint(n, t, &mut hs.fuel),
+                    None => m.eval_hint(n, t, &mut hs.fuel),
+                }
+            });
             return (u, t_e, fuel);
         }
         let u = u.min(100.0);

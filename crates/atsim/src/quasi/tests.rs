@@ -281,3 +281,17 @@ fn the_quadratic_cells_meet_the_solve_tolerance() {
     }
     assert!(n > 100, "{n}");
 }
+
+#[test]
+fn the_blocked_search_is_the_partition_point() {
+    for n in [1, 5, 31, 32, 33, 64, 65, 1030] {
+        let v: Vec<f64> = (0..n).map(|i| 3.0 - (i as f64).powf(1.3) * 0.01).collect();
+        let f = super::Falling::new(&v);
+        let mut xs: Vec<f64> = v.clone();
+        xs.extend(v.windows(2).map(|w| 0.5 * (w[0] + w[1])));
+        xs.extend([f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 4.0, -1e9]);
+        for x in xs {
+            assert_eq!(f.partition(&v, x), v.partition_point(|&p| p > x), "{n} {x}");
+        }
+    }
+}
