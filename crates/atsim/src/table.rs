@@ -526,7 +526,7 @@ impl Spacing {
 }
 
 /// A [`Table1d`] whose lookups find the segment by arithmetic where the breakpoints are
-/// evenly spaced ([`Spacing`]): the same values as [`Table1d::eval_hint`], bit for bit.
+/// evenly spaced (the rule of `Spacing`): the same values as [`Table1d::eval_hint`], bit for bit.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Spaced1d {
     table: Table1d,
@@ -559,7 +559,7 @@ impl Spaced1d {
 }
 
 /// A [`Table2d`] whose lookups find the segments by arithmetic where the breakpoints are
-/// evenly spaced ([`Spacing`]): the same values as [`Table2d::eval_hint`], bit for bit.
+/// evenly spaced (the rule of `Spacing`): the same values as [`Table2d::eval_hint`], bit for bit.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Spaced2d {
     table: Table2d,

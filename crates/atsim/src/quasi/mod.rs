@@ -27,8 +27,11 @@
 //! The engine then works at `(w_e, T_e)`: the throttle is the torque map inverted there, after
 //! the cold engine's extra friction and the rev limiter's blend ([`Engine::operate_at`] undone),
 //! and the fuel is [`Engine::operate_at`] at that throttle (fuel map, idle fuel, overrun
-//! cut-off, rev limiter, cold-start enrichment). When `T_e` is below the closed-throttle torque
-//! the engine runs at closed throttle and the brakes take the rest; with the converter open the
+//! cut-off, rev limiter, cold-start enrichment); where the throttle lies strictly inside the
+//! map and the idle controller adds none, the map at that throttle gives back `T_e + dT_f`
+//! (to round-off), so only the fuel map is read, at that torque. When `T_e` is below the
+//! closed-throttle torque the engine runs at closed throttle and the brakes take the rest;
+//! with the converter open the
 //! engine speed is then where the closed-throttle engine balances the pump,
 //! `T_e(0, w_e) - T_acc - T_pump - J_e dw_e = T_b(w_e, w_t)` (the same solver, started where
 //! the pump torque on the tabulated `chi(SR)` equals the left side at the drive point, then a
