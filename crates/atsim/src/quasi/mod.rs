@@ -27,8 +27,11 @@
 //! The engine then works at `(w_e, T_e)`: the throttle is the torque map inverted there, after
 //! the cold engine's extra friction and the rev limiter's blend ([`Engine::operate_at`] undone),
 //! and the fuel is [`Engine::operate_at`] at that throttle (fuel map, idle fuel, overrun
-//! cut-off, rev limiter, cold-start enrichment). When `T_e` is below the closed-throttle torque
-//! the engine runs at closed throttle and the brakes take the rest; with the converter open the
+//! cut-off, rev limiter, cold-start enrichment); where the throttle lies strictly inside the
+//! map and the idle controller adds none, the map at that throttle gives back `T_e + dT_f`
+//! (to round-off), so only the fuel map is read, at that torque. When `T_e` is below the
+//! closed-throttle torque the engine runs at closed throttle and the brakes take the rest;
+//! with the converter open the
 //! engine speed is then where the closed-throttle engine balances the pump,
 //! `T_e(0, w_e) - T_acc - T_pump - J_e dw_e = T_b(w_e, w_t)` (the same solver, started where
 //! the pump torque on the tabulated `chi(SR)` equals the left side at the drive point, then a
@@ -88,11 +91,10 @@ use crate::powertrain::losses::LossParams;
 use crate::powertrain::torque_converter::{ConverterHints, OverrunRule, TorqueConverter};
 use crate::scenario::cycle::Cycle;
 use crate::simulation::{
-    invert_throttle, Flow, FuelSummary, PhaseFuel, RunResult, Sample, ShiftEvent, SimError, Sink,
-    TraceMetrics,
+    Flow, FuelSummary, PhaseFuel, RunResult, Sample, ShiftEvent, SimError, Sink, TraceMetrics,
 };
 use crate::solver::SolverStats;
-use crate::table::{Hint2d, Table1d};
+use crate::table::{Hint2d, RowHit, RowInverse, Spaced1d, Spaced2d, Table1d};
 use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
 use crate::vehicle::Vehicle;
 
@@ -163,6 +165,46 @@ pub struct ConverterSteady {
     /// The pump torque's `chi(SR) = T_b(1 / SR, 1)` on the same grid (`T_b(w_e, w_t) = w_t^2
     /// chi(w_t / w_e)`), its strictly falling stretch: first guesses of balances on the pump.
     chi: Vec<f64>,
+    /// `cell_hints[j]`: the converter tables' segments inside the cell `[SR_j-1, SR_j]` (no
+    /// cell straddles a breakpoint), the hints a lookup there starts from.
+    cell_hints: Vec<ConverterHints>,
+    /// The searches of the `psi` and `chi` grids.
+    psi_index: Falling,
+    chi_index: Falling,
+}
+
+/// Block length of a [`Falling`] search.
+const FALLING_BLOCK: usize = 32;
+
+/// The partition point of a strictly falling array `v` (the first index with `v[j] <= x`,
+/// `v.partition_point(|&p| p > x)`) in two counts: of the blocks of [`FALLING_BLOCK`] whose
+/// first value exceeds `x`, then of the values of the last such block that do. The counts
+/// compare independent values (vectorised), where a binary search over the 1000 points of a
+/// grid waits on ten loads one after the other.
+#[derive(Debug, Clone, Default)]
+struct Falling {
+    /// Every block's first value.
+    keys: Vec<f64>,
+}
+
+impl Falling {
+    fn new(v: &[f64]) -> Self {
+        Falling {
+            keys: v.iter().step_by(FALLING_BLOCK).copied().collect(),
+        }
+    }
+
+    /// `v.partition_point(|&p| p > x)` for the `v` it was built from.
+    #[inline]
+    fn partition(&self, v: &[f64], x: f64) -> usize {
+        let above = |s: &[f64]| s.iter().map(|&p| usize::from(p > x)).sum::<usize>();
+        let b = above(&self.keys);
+        if b == 0 {
+            return 0;
+        }
+        let start = (b - 1) * FALLING_BLOCK;
+        start + above(&v[start..(start + FALLING_BLOCK).min(v.len())])
+    }
 }
 
 /// Points of the `psi` grid (uniform in SR; the tables' breakpoints come on top).
@@ -258,12 +300,24 @@ impl ConverterSteady {
                 }
             }
         }
+        let cell_hints = (0..sr.len())
+            .map(|j| {
+                let mut h = ConverterHints::default();
+                if j > 0 {
+                    converter.torques(2.0 / (sr[j - 1] + sr[j]), 1.0, &mut h);
+                }
+                h
+            })
+            .collect();
         ConverterSteady {
             converter,
             sr_coast_max,
+            psi_index: Falling::new(&psi),
+            chi_index: Falling::new(&chi),
             grid: grid.then_some((sr, psi)),
             curve,
             chi,
+            cell_hints,
         }
     }
 
@@ -373,7 +427,9 @@ impl ConverterSteady {
         let guess = known.and_then(|(_, f, pump)| self.pump_guess(w_t, pump - f));
         // Below SR = 1 only: where the idle controller acts, E varies too fast for the guess.
         let below = hi.min(w_t);
-        if let Some((g, slope)) = guess.filter(|&(g, k)| g > lower.0 && g < below && k > 0.0) {
+        if let Some((g, slope, j)) = guess.filter(|&(g, k, _)| g > lower.0 && g < below && k > 0.0)
+        {
+            *h = self.cell_hints[j];
             let p = self.at(g, w_t, h);
             let f = residual(&p);
             if f >= 0.0 {
@@ -420,22 +476,22 @@ impl ConverterSteady {
 
     /// A first guess of the pump speed at which the pump torque is `pump_nm` at `w_t`, from the
     /// `chi` grid alone (linear in the cell, no evaluation), and `dT_b/dw_e` there:
-    /// `T_b = w_t^2 chi(SR)`, `dT_b/dw_e = -w_t^2 chi'(SR) SR / w_e`.
-    fn pump_guess(&self, w_t: f64, pump_nm: f64) -> Option<(f64, f64)> {
+    /// `T_b = w_t^2 chi(SR)`, `dT_b/dw_e = -w_t^2 chi'(SR) SR / w_e`; and the cell.
+    fn pump_guess(&self, w_t: f64, pump_nm: f64) -> Option<(f64, f64, usize)> {
         let (sr, _) = self.grid.as_ref()?;
         let chi = &self.chi;
         if w_t <= 0.0 {
             return None;
         }
         let target = pump_nm / (w_t * w_t);
-        let j = chi.partition_point(|&c| c > target);
+        let j = self.chi_index.partition(chi, target);
         if j == 0 || j >= chi.len() {
             return None;
         }
         let slope = (chi[j] - chi[j - 1]) / (sr[j] - sr[j - 1]);
         let s = sr[j - 1] + (target - chi[j - 1]) / slope;
         let w = w_t / s;
-        Some((w, -w_t * w_t * slope * s / w))
+        Some((w, -w_t * w_t * slope * s / w, j))
     }
 
     /// The pump speed at which the turbine torque is `turbine_nm` at `w_t` (the turbine torque
@@ -452,10 +508,11 @@ impl ConverterSteady {
         if let (Some((sr, psi)), true) = (&self.grid, w_t > 0.0) {
             let target = turbine_nm / (w_t * w_t);
             // psi falls: the first grid point at or below the target ends the cell.
-            let j = psi.partition_point(|&p| p > target);
+            let j = self.psi_index.partition(psi, target);
             if j > 0 && j < psi.len() {
                 let (w_hi, w_lo) = (w_t / sr[j - 1], w_t / sr[j]);
                 if w_lo >= w_min && w_hi <= w_max {
+                    *h = self.cell_hints[j];
                     let w2 = w_t * w_t;
                     let f_lo = w2 * psi[j] - turbine_nm;
                     let f_hi = w2 * psi[j - 1] - turbine_nm;
@@ -573,9 +630,44 @@ pub struct QuasiCar {
     /// The warm engine's idle point at standstill.
     warm_idle: QuasiPoint,
     /// The torque map's closed-throttle row, when the map has one (throttle 0 %).
-    closed_row: Option<Table1d>,
+    closed_row: Option<Spaced1d>,
+    /// The torque map, for the idle controller's throttle ([`closed_torque`](Self::closed_torque)).
+    torque_map: Spaced2d,
+    /// The fuel map, when the engine has a fuel model.
+    fuel_map: Option<Spaced2d>,
     /// Engine speeds where neither the idle controller nor the rev limiter acts, rad/s.
     plain_closed_rad_s: (f64, f64),
+    /// The torque map read backwards along the throttle ([`throttle_for`]).
+    torque_inverse: RowInverse,
+    /// Per gear: below this speed no throttle reaches the upshift line, above the second no
+    /// throttle reaches the downshift line ([`line_bounds`]).
+    line_bounds: Vec<(f64, f64)>,
+}
+
+/// Per gear the lowest upshift speed and the highest downshift speed over throttles 0..100 %
+/// (the lines are linear between breakpoints, so their extremes lie at the breakpoints inside
+/// or at the ends), widened by 1e-9 (far above the lookup's round-off): a speed outside
+/// them needs no lookup of that line.
+fn line_bounds(map: &crate::control::shift::ShiftParams, gears: usize) -> Vec<(f64, f64)> {
+    let extreme = |line: Line, thr: &[f64], g: usize, pick: fn(f64, f64) -> f64| {
+        let mut h = 0;
+        thr.iter()
+            .copied()
+            .filter(|u| (0.0..=100.0).contains(u))
+            .chain([0.0, 100.0])
+            .map(|u| map.speed_mps(line, g, u, &mut h))
+            .reduce(pick)
+    };
+    let widen = |x: f64| 1e-9 * x.abs().max(1.0);
+    (1..=gears)
+        .map(|g| {
+            let up = extreme(Line::Up, &map.upshift_throttle_pct, g, f64::min)
+                .map_or(f64::NEG_INFINITY, |x| x - widen(x));
+            let down = extreme(Line::Down, &map.downshift_throttle_pct, g, f64::max)
+                .map_or(f64::INFINITY, |x| x + widen(x));
+            (up, down)
+        })
+        .collect()
 }
 
 /// The torque map's row at throttle 0 as a table of its own (the same breakpoints, values and
@@ -604,24 +696,32 @@ fn plain_closed(engine: &Engine) -> (f64, f64) {
     (lo, hi)
 }
 
-/// The throttle at which the engine delivers `torque_nm` at `w` and temperature `temp_c`
-/// ([`Engine::operate_at`] undone: the rev limiter's blend, then the cold friction), and the
-/// closed-throttle torque there.
-fn throttle_for(engine: &Engine, w: f64, torque_nm: f64, temp_c: Option<f64>, closed: f64) -> f64 {
-    let p = &engine.params;
-    let cold = match (&p.thermal, temp_c) {
-        (Some(t), Some(temp)) => t.friction_factor * t.coldness(temp) * closed.abs(),
-        _ => 0.0,
-    };
-    let mut map_torque = torque_nm + cold;
-    let s = engine.rev_limit_share(w);
+/// The throttle at which the engine delivers `torque_nm` at `w` ([`Engine::operate_at`]
+/// undone: the rev limiter's blend `s`, then the cold friction `cold_nm`; `closed` is the map's
+/// closed-throttle torque there), read off the torque map backwards ([`RowInverse`], the
+/// arithmetic of [`crate::simulation::invert_throttle`]): the throttle, and whether it lies
+/// strictly inside the map's rows (the map gives back `torque_nm` there).
+fn throttle_for(
+    inverse: &RowInverse,
+    w: f64,
+    torque_nm: f64,
+    cold_nm: f64,
+    s: f64,
+    closed: f64,
+    col_hint: &mut usize,
+) -> (f64, bool) {
+    let mut map_torque = torque_nm + cold_nm;
     if s >= 1.0 {
-        return 0.0;
+        return (0.0, false);
     }
     if s > 0.0 {
         map_torque = (map_torque - s * closed) / (1.0 - s);
     }
-    invert_throttle(&p.torque_map_nm, rad_s_to_rpm(w), map_torque)
+    match inverse.solve(rad_s_to_rpm(w), map_torque, col_hint) {
+        RowHit::Below => (inverse.first_row().max(0.0), false),
+        RowHit::Above => (inverse.last_row().min(100.0), false),
+        RowHit::Inside(u) => (u, true),
+    }
 }
 
 impl QuasiCar {
@@ -647,8 +747,16 @@ impl QuasiCar {
             limit_speed_rpm: overspeed_limit_rpm(&config.engine),
             warm_idle_rad_s: 0.0,
             warm_idle: QuasiPoint::default(),
-            closed_row: closed_row(&engine),
+            closed_row: closed_row(&engine).map(|t| Spaced1d::new(&t)),
+            torque_map: Spaced2d::new(&engine.params.torque_map_nm),
+            fuel_map: engine
+                .params
+                .fuel
+                .as_ref()
+                .map(|f| Spaced2d::new(&f.rate_map_gps)),
             plain_closed_rad_s: plain_closed(&engine),
+            torque_inverse: RowInverse::new(&engine.params.torque_map_nm),
+            line_bounds: line_bounds(&config.shift, n),
             engine,
             converter,
             vehicle,
@@ -733,6 +841,23 @@ impl QuasiCar {
         }
     }
 
+    /// The cold engine's fuel enrichment at `temp_c`, `1 + e c(theta)` (1 when warm;
+    /// [`Engine::operate_at`]).
+    #[inline]
+    fn enrichment(&self, temp_c: Option<f64>) -> f64 {
+        match (&self.config.engine.thermal, temp_c) {
+            (Some(t), Some(temp)) => {
+                let c = t.coldness(temp);
+                if c > 0.0 {
+                    1.0 + t.enrichment * c
+                } else {
+                    1.0
+                }
+            }
+            _ => 1.0,
+        }
+    }
+
     /// Whether the engine is cold at `temp_c` (extra friction and enrichment).
     #[inline]
     fn is_cold(&self, temp_c: Option<f64>) -> bool {
@@ -746,7 +871,9 @@ impl QuasiCar {
     /// `temp_c`, whose cold friction factor is `cold`, [`cold_factor`](Self::cold_factor)):
     /// where neither the idle controller nor the rev limiter acts, the map's closed-throttle
     /// row alone less the cold friction `cold |T|` (the same arithmetic, one lookup in one
-    /// dimension).
+    /// dimension). Below the idle controller's target (and below the rev limiter) the map at
+    /// the controller's throttle `u_i(w)` less `cold |T(0, w)|`, `T(0, w)` from the row (again
+    /// the same arithmetic). With it the map's own `T(0, w)` when that was looked up.
     #[inline]
     fn closed_torque(
         &self,
@@ -755,17 +882,26 @@ impl QuasiCar {
         cold: f64,
         row_hint: &mut usize,
         hint: &mut Hint2d,
-    ) -> f64 {
+    ) -> (f64, Option<f64>) {
         match &self.closed_row {
-            Some(t) if w >= self.plain_closed_rad_s.0 && w <= self.plain_closed_rad_s.1 => {
-                let m = t.eval_hint(rad_s_to_rpm(w), row_hint);
-                if cold > 0.0 {
-                    m - cold * m.abs()
-                } else {
-                    m
+            Some(t) if w <= self.plain_closed_rad_s.1 => {
+                let n = rad_s_to_rpm(w);
+                let m = t.eval_hint(n, row_hint);
+                let mut torque = m;
+                if w < self.plain_closed_rad_s.0 {
+                    let u = self.engine.effective_throttle(0.0, w);
+                    if u != 0.0 {
+                        torque = self.torque_map.eval_hint(u, n, hint);
+                    }
                 }
+                let c = if cold > 0.0 {
+                    torque - cold * m.abs()
+                } else {
+                    torque
+                };
+                (c, Some(m))
             }
-            _ => self.engine.torque_at(0.0, w, temp_c, hint),
+            _ => (self.engine.torque_at(0.0, w, temp_c, hint), None),
         }
     }
 
@@ -790,10 +926,19 @@ impl QuasiCar {
     /// the engine at zero driver throttle (its idle controller acting) has left after the
     /// losses; rises with the speed.
     #[inline]
-    fn idle_residual(&self, p: &ConverterPoint, temp_c: Option<f64>, mh: &mut Hint2d) -> f64 {
+    fn idle_residual(
+        &self,
+        p: &ConverterPoint,
+        temp_c: Option<f64>,
+        rh: &mut usize,
+        mh: &mut Hint2d,
+    ) -> f64 {
         let w = p.pump_speed_rad_s;
         let (acc, pump) = self.engine_losses(w);
-        p.pump_nm - (self.engine.torque_at(0.0, w, temp_c, mh) - acc - pump)
+        let closed = self
+            .closed_torque(w, temp_c, self.cold_factor(temp_c), rh, mh)
+            .0;
+        p.pump_nm - (closed - acc - pump)
     }
 
     /// Idle speed at standstill at temperature `temp_c`: the engine at zero driver throttle
@@ -803,9 +948,9 @@ impl QuasiCar {
         let Some((lo, target)) = self.idle_bracket() else {
             return rpm_to_rad_s(e.params.initial_speed_rpm).clamp(e.w_min, e.w_max);
         };
-        let mut mh = Hint2d::default();
+        let (mut rh, mut mh) = (0, Hint2d::default());
         let p = self.converter.solve(0.0, lo, target, h, |p| {
-            self.idle_residual(p, temp_c, &mut mh)
+            self.idle_residual(p, temp_c, &mut rh, &mut mh)
         });
         p.pump_speed_rad_s
     }
@@ -814,7 +959,11 @@ impl QuasiCar {
     /// ([`crate::solver::warm_secant`]) from the previous standstill's, whose temperature
     /// differs only by the fuel burnt since.
     fn idle_point_run(&self, temp_c: Option<f64>, s: &mut QuasiState) -> QuasiPoint {
-        let (h, mh) = (&mut s.hints.converter, &mut s.hints.map);
+        let (h, mh, rh) = (
+            &mut s.hints.converter,
+            &mut s.hints.map,
+            &mut s.hints.closed_row,
+        );
         let warm = !self.is_cold(temp_c);
         let (Some(bracket), Some((w0, k)), false) = (self.idle_bracket(), s.idle, warm) else {
             let p = self.idle_point(temp_c, h, mh);
@@ -824,7 +973,7 @@ impl QuasiCar {
                 let dw = 1e-4 * w;
                 let mut f = |w: f64| {
                     let c = self.converter.at(w, 0.0, h);
-                    self.idle_residual(&c, temp_c, mh)
+                    self.idle_residual(&c, temp_c, rh, mh)
                 };
                 s.idle = Some((w, (f(w + dw) - f(w - dw)) / (2.0 * dw)));
             }
@@ -834,7 +983,7 @@ impl QuasiCar {
         let root = crate::solver::warm_secant(
             |w| {
                 let c = self.converter.at(w, 0.0, h);
-                self.idle_residual(&c, temp_c, mh)
+                self.idle_residual(&c, temp_c, rh, mh)
             },
             w0,
             k,
@@ -967,7 +1116,8 @@ impl QuasiCar {
         };
         let (mut t_e, mut acc, mut pl) = demand(w_e, conv.pump_nm);
         let cold = self.cold_factor(temp);
-        let closed = self.closed_torque(w_e, temp, cold, &mut hs.closed_row, &mut hs.closed);
+        let (closed, map_closed) =
+            self.closed_torque(w_e, temp, cold, &mut hs.closed_row, &mut hs.closed);
         if t_e <= closed {
             // Closed throttle; the brakes take the rest. With the converter open the engine
             // runs where it balances the pump.
@@ -978,13 +1128,17 @@ impl QuasiCar {
                     .converter
                     .solve_from(w_t, e.w_min, e.w_max, known, h, |p| {
                         let (t, _, _) = demand(p.pump_speed_rad_s, p.pump_nm);
-                        t - self.closed_torque(p.pump_speed_rad_s, temp, cold, cr, ch)
+                        t - self.closed_torque(p.pump_speed_rad_s, temp, cold, cr, ch).0
                     });
                 w_e = c.pump_speed_rad_s;
                 conv = c;
                 (t_e, acc, pl) = demand(w_e, conv.pump_nm);
             }
-            let (_, te, fuel) = e.operate_hinted(0.0, w_e, temp, &mut hs.closed, &mut hs.fuel);
+            let m0 = self
+                .closed_row
+                .as_ref()
+                .map(|t| t.eval_hint(rad_s_to_rpm(w_e), &mut hs.closed_row));
+            let (_, te, fuel) = e.operate_closed(0.0, w_e, temp, m0, &mut hs.closed, &mut hs.fuel);
             if pt.locked {
                 // Whatever the engine gives beyond the demand goes into the brakes.
                 pt.brake_nm = ((te - t_e) * i_s).max(0.0);
@@ -999,21 +1153,16 @@ impl QuasiCar {
                 conv.turbine_nm = conv.pump_nm;
             }
         } else {
-            let map_closed = match &self.closed_row {
-                Some(t) => t.eval_hint(rad_s_to_rpm(w_e), &mut hs.closed_row),
-                None => e.torque(0.0, w_e, &mut hs.closed),
+            let map_closed = match map_closed {
+                Some(m) => m,
+                None => match &self.closed_row {
+                    Some(t) => t.eval_hint(rad_s_to_rpm(w_e), &mut hs.closed_row),
+                    None => e.torque(0.0, w_e, &mut hs.closed),
+                },
             };
-            let u = throttle_for(e, w_e, t_e, temp, map_closed);
-            let (_, te, fuel) = e.operate_closed(
-                u.min(100.0),
-                w_e,
-                temp,
-                Some(map_closed),
-                &mut hs.map,
-                &mut hs.fuel,
-            );
+            let (u, te, fuel) = self.driven(w_e, t_e, temp, cold, map_closed, hs);
             pt.missed = te < t_e - 1e-6 * t_e.abs().max(1.0);
-            pt.throttle_pct = u.min(100.0);
+            pt.throttle_pct = u;
             pt.engine_torque_nm = if pt.missed { te } else { t_e };
             pt.engine_demand_nm = t_e;
             pt.fuel_rate_gps = fuel;
@@ -1032,6 +1181,50 @@ impl QuasiCar {
         pt.accessory_nm = acc;
         pt.pump_loss_nm = pl;
         pt
+    }
+
+    /// The engine driven at `w_e` to deliver `t_e` at `temp` (cold friction factor `cold`, the
+    /// map's closed-throttle torque there `map_closed`): `(throttle, torque, fuel rate)`.
+    /// Where the throttle lies strictly inside the map and the idle controller adds nothing,
+    /// the map gives back the demanded torque (to round-off) and only the fuel map is read;
+    /// else [`Engine::operate_closed`] at that throttle.
+    fn driven(
+        &self,
+        w_e: f64,
+        t_e: f64,
+        temp: Option<f64>,
+        cold: f64,
+        map_closed: f64,
+        hs: &mut PointHints,
+    ) -> (f64, f64, f64) {
+        let e = &self.engine;
+        let cold_nm = cold * map_closed.abs();
+        let s = e.rev_limit_share(w_e);
+        let (u, inside) = throttle_for(
+            &self.torque_inverse,
+            w_e,
+            t_e,
+            cold_nm,
+            s,
+            map_closed,
+            &mut hs.map.col,
+        );
+        if inside && u > 0.0 && u < 100.0 && e.effective_throttle(u, w_e) == u {
+            // T_e(u, w_e) = (T_e + dT_f - s T_0) / (1 - s): after the blend and the
+            // friction, the demand.
+            let factor = self.enrichment(temp) * if s > 0.0 { 1.0 - s } else { 1.0 };
+            let fuel = e.fuel_rate_gps(u, w_e, t_e + cold_nm, factor, |m, n, t| {
+                match &self.fuel_map {
+                    Some(f) => f.eval_hint(n, t, &mut hs.fuel),
+                    None => m.eval_hint(n, t, &mut hs.fuel),
+                }
+            });
+            return (u, t_e, fuel);
+        }
+        let u = u.min(100.0);
+        let (_, te, fuel) =
+            e.operate_closed(u, w_e, temp, Some(map_closed), &mut hs.map, &mut hs.fuel);
+        (u, te, fuel)
     }
 
     /// Idle at standstill with the engine at `temp_c` (`None`: warm).
@@ -1083,10 +1276,11 @@ impl QuasiCar {
             return Some(gear + 1);
         }
         let u = p.throttle_pct;
-        if gear < n && v > map.speed_mps(Line::Up, gear, u, &mut s.up_hint) {
+        let (up_min, down_max) = self.line_bounds[gear - 1];
+        if gear < n && v >= up_min && v > map.speed_mps(Line::Up, gear, u, &mut s.up_hint) {
             return Some(gear + 1);
         }
-        if gear > 1 && v < map.speed_mps(Line::Down, gear, u, &mut s.down_hint) {
+        if gear > 1 && v <= down_max && v < map.speed_mps(Line::Down, gear, u, &mut s.down_hint) {
             let lower = rpm.max(rad_s_to_rpm(p.turbine_speed_rad_s)) * self.overall_ratio[gear - 2]
                 / self.overall_ratio[gear - 1];
             if lower < self.limit_speed_rpm {
