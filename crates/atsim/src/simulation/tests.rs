@@ -1014,8 +1014,10 @@ fn step_counts_are_pinned() {
     assert_eq!(run(preset::seed(), &sc).0.solver.steps, 538);
     // 523 -> 581 when the reduced fast modes restarted the step size at excitations too (the
     // one rule; a renewal of the tyre's rim lead is no excitation and restarts nothing), then
-    // 583 with the transformed stages.
-    assert_eq!(run_reduced(preset::seed(), &sc).0.solver.steps, 583);
+    // 583 with the transformed stages, 579 when events were located by the Illinois method
+    // instead of bisection (the same bracket to the last bit, or a few ulp from it where the
+    // root function is flat to round-off; the restarted step sizes amplify that).
+    assert_eq!(run_reduced(preset::seed(), &sc).0.solver.steps, 579);
     let cycle = crate::scenario::cycle::Cycle::builtin("udds").unwrap();
     let model = Model::new(preset::compact()).unwrap();
     let r = simulate_cycle(&model, &cycle, &RunOptions::default(), &mut NullRecorder).unwrap();

@@ -131,10 +131,11 @@ pub trait OdeSystem<const N: usize> {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RootKind {
     /// A zero crossing (a slip): `g(t0, y0) != 0` and `g(t1, y1)` is zero or of the other
-    /// sign. An exact zero at `t1` is the event's time; otherwise it is located by bisection.
+    /// sign. An exact zero at `t1` is the event's time; otherwise it is located on the
+    /// continuous extension to the last bit (Illinois, finished by bisection).
     Crossing,
     /// A margin that must stay non-negative (a capacity less the torque it carries):
-    /// `g(t1, y1) < 0`, located by bisection from `t0`.
+    /// `g(t1, y1) < 0`, located the same way from `t0`.
     Negative,
 }
 
@@ -1255,23 +1256,50 @@ impl<const N: usize> Stepper<N> {
         Some((t_star, index))
     }
 
-    /// Bisection on the continuous extension for the first sign change of root `index` in
-    /// `(t0, t1]` (at most 60 halvings; the interval's right end).
+    /// The first sign change of root `index` in `(t0, t1]` on the continuous extension, to
+    /// the last bit: the Illinois method (regula falsi on the bracket's ends, the end that stays
+    /// twice running has its value halved, so both ends close in superlinearly), with a
+    /// bracket narrower than 64 ulp or a secant outside it finished by bisection. Returns the
+    /// bracket's right end (where the root has changed sign), as bisection to adjacent floats
+    /// would, in about 8-14 evaluations of the root where bisection takes about 50. At most 100
+    /// evaluations.
     fn locate_root<S: OdeSystem<N>>(&mut self, sys: &mut S, index: usize, t0: f64, t1: f64) -> f64 {
         let (mut a, mut b) = (t0, t1);
         let ya = self.dense(sys, a);
-        let ga = sys.root(index, a, &ya);
-        for _ in 0..60 {
+        let mut ga = sys.root(index, a, &ya);
+        let yb = self.dense(sys, b);
+        let mut gb = sys.root(index, b, &yb);
+        let a_side = ga > 0.0;
+        // Which end moved last: +1 the left, -1 the right, 0 none yet.
+        let mut last = 0i8;
+        for _ in 0..100 {
             let mid = 0.5 * (a + b);
             if mid <= a || mid >= b {
                 break;
             }
-            let ym = self.dense(sys, mid);
-            let gm = sys.root(index, mid, &ym);
-            if (gm > 0.0) == (ga > 0.0) && gm != 0.0 {
-                a = mid;
+            let narrow = b - a <= 64.0 * f64::EPSILON * a.abs().max(b.abs());
+            let secant = b - gb * (b - a) / (gb - ga);
+            let x = if !narrow && secant > a && secant < b {
+                secant
             } else {
-                b = mid;
+                mid
+            };
+            let yx = self.dense(sys, x);
+            let gx = sys.root(index, x, &yx);
+            if (gx > 0.0) == a_side && gx != 0.0 {
+                a = x;
+                ga = gx;
+                if last == 1 {
+                    gb *= 0.5;
+                }
+                last = 1;
+            } else {
+                b = x;
+                gb = gx;
+                if last == -1 {
+                    ga *= 0.5;
+                }
+                last = -1;
             }
         }
         b
