@@ -19,7 +19,11 @@
 //! lock-up         from 2nd (7+ gears; else 3rd) at a road speed per gear, v_g = n_g i_top / (NV_ref i_g) (mph), the speed
 //!                 at which a car of the reference N/V (LOCKUP_REFERENCE_NV_RATIO) turns its turbine at n_g: n_g falls
 //!                 linearly from LOCKUP_ENGAGE_RPM in the lowest lock-up gear to LOCKUP_ENGAGE_TOP_RPM in top gear;
-//!                 released at 0.8 of that, above 80 % throttle and when braking
+//!                 released at 0.8 of that, above 80 % throttle and when braking; a car with less power reserve
+//!                 R = P_rated / (F(50 mph) 50 mph) than R_ref = LOCKUP_REFERENCE_RESERVE (the file's median) locks up
+//!                 later in town: v_g' = max(v_g, min(s v_g, v_top)), s = max(1, R_ref / R)^LOCKUP_RESERVE_EXPONENT
+//!                 (exponent 1: the locked engine's power grows in proportion to its speed), never above the top
+//!                 gear's generic v_top (above it the demand is the cruise's road load, not the reserve's)
 //! shift map       design::shiftmap economy, never below SHIFT_MIN_RPM after an upshift (never above 85 % of the limit);
 //!                 overspeed protection in control::shift
 //! losses          LOSSES: accessories, transmission pump, spin, gear mesh (the same with 4WD/AWD: the drag behind the
@@ -414,6 +418,12 @@ pub struct Rules {
     /// `f_turbo`: fuel of a turbocharged engine against a naturally aspirated one at the same
     /// normalised point (lower compression ratio).
     pub turbo_fuel_factor: f64,
+    /// `e_R`: exponent of the rise of the lock-up speeds for a car with less power reserve than
+    /// the reference, `v_g' = max(v_g, min(s v_g, v_top))`, `s = max(1, R_ref / R)^e_R`, with
+    /// `R = P_rated / (F(v_R) v_R)` at `v_R` = 50 mph, `R_ref` = [`LOCKUP_REFERENCE_RESERVE`] and
+    /// `v_top` the generic top-gear lock-up speed: 1 from the locked engine's power growing in
+    /// proportion to its speed (0 turns the rule off).
+    pub lockup_reserve_exponent: f64,
 }
 
 impl Default for Rules {
@@ -428,6 +438,7 @@ impl Default for Rules {
             soak_time_constant_s: SOAK_TIME_CONSTANT_S,
             idle_fuel_gps_per_l: IDLE_FUEL_GPS_PER_L,
             turbo_fuel_factor: TURBO_FUEL_FACTOR,
+            lockup_reserve_exponent: LOCKUP_RESERVE_EXPONENT,
         }
     }
 }
@@ -449,6 +460,12 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
     let vd = vd_l * 1e-3;
     let specific_kw_per_l = p_rated / 1e3 / vd_l;
     let turbo = spec.turbo.unwrap_or(specific_kw_per_l > 67.0);
+    // Power reserve: rated power over the road-load power at 50 mph (lock-up rule, module docs).
+    let v_reserve = LOCKUP_RESERVE_SPEED_MPH * MPS_PER_MPH;
+    let reserve = p_rated / ((f0 + f1 * v_reserve + f2 * v_reserve * v_reserve) * v_reserve);
+    let lock_scale = (LOCKUP_REFERENCE_RESERVE / reserve)
+        .max(1.0)
+        .powf(rules.lockup_reserve_exponent);
     let n_rated = match spec.rated_speed_rpm {
         Some(n) => n,
         None if turbo => 5500.0,
@@ -750,27 +767,33 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
         },
     };
     // Lock-up at a road speed per gear: the speed at which a car of the reference N/V turns
-    // its turbine at lock_rpm(g) in gear g (module docs).
+    // its turbine at the schedule's rpm in gear g (module docs).
     let top_ratio = ratios[gears - 1];
     let speed_per_turbine_rpm =
         |g: usize| top_ratio / (LOCKUP_REFERENCE_NV_RATIO * ratios[g]) * MPS_PER_MPH;
     let min_gear = if gears >= 7 { 2 } else { 3 };
     // Lock-up speed per gear: from lockup_engage_rpm in min_gear down to lockup_engage_top_rpm in the top gear.
-    let lock_rpm = |g: usize| {
+    let lock_speed_gen = |g: usize| {
         let x = if gears > min_gear {
             (g + 1 - min_gear) as f64 / (gears - min_gear) as f64
         } else {
             1.0
         };
-        rules.lockup_engage_rpm + x * (rules.lockup_engage_top_rpm - rules.lockup_engage_rpm)
+        (rules.lockup_engage_rpm + x * (rules.lockup_engage_top_rpm - rules.lockup_engage_rpm))
+            * speed_per_turbine_rpm(g)
     };
+    // A car short of power reserve locks up later, but never later than the generic schedule
+    // locks the top gear (above it the demand is the cruise's road load; module docs).
+    let v_cruise = lock_speed_gen(gears - 1);
+    let lock_speed =
+        |g: usize| lock_speed_gen(g).max((lock_scale * lock_speed_gen(g)).min(v_cruise));
     let lockup = spec.lockup.then(|| LockupParams {
         capacity_nm: 2.0 * t_max,
         min_gear,
         engage_speed_mps: (0..gears)
             .map(|g| {
                 if g + 1 >= min_gear {
-                    lock_rpm(g) * speed_per_turbine_rpm(g)
+                    lock_speed(g)
                 } else {
                     1e3
                 }
@@ -779,7 +802,7 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
         release_speed_mps: (0..gears)
             .map(|g| {
                 if g + 1 >= min_gear {
-                    0.8 * lock_rpm(g) * speed_per_turbine_rpm(g)
+                    0.8 * lock_speed(g)
                 } else {
                     0.0
                 }
@@ -793,9 +816,13 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
     });
     if spec.lockup {
         note("lockup", format!(
-            "generic schedule, in road speed: applied from gear {min_gear} at the speed where a car of N/V {LOCKUP_REFERENCE_NV_RATIO} turns its turbine at {:.0} rpm ({:.0} rpm in the top gear, the gears between in proportion;\nthis car's turbine: {:.0} .. {:.0} rpm), released below 0.8 of that, above 80 % throttle and when braking;\ncapacity 2 x peak torque; 0.5 s apply ramp, 0.2 s release, 0.5 s after a shift",
+            "generic schedule, in road speed: applied from gear {min_gear} at the speed where a car of N/V {LOCKUP_REFERENCE_NV_RATIO} turns its turbine at {:.0} rpm ({:.0} rpm in the top gear, the gears between in proportion),\neach speed times max(1, R_ref / R)^{} = {lock_scale:.3} for the power reserve R = P_rated / (F(50 mph) 50 mph) = {reserve:.1} against R_ref = {LOCKUP_REFERENCE_RESERVE},\nbut never above the top gear's generic {:.1} mph (a weaker car locks up later in town): gear {min_gear} at {:.1} mph (generic {:.1});\nthis car's turbine (generic schedule): {:.0} .. {:.0} rpm; released below 0.8 of that, above 80 % throttle and when braking;\ncapacity 2 x peak torque; 0.5 s apply ramp, 0.2 s release, 0.5 s after a shift",
             rules.lockup_engage_rpm,
             rules.lockup_engage_top_rpm,
+            rules.lockup_reserve_exponent,
+            v_cruise / MPS_PER_MPH,
+            lock_speed(min_gear - 1) / MPS_PER_MPH,
+            lock_speed_gen(min_gear - 1) / MPS_PER_MPH,
             rules.lockup_engage_rpm * spec.nv_ratio / LOCKUP_REFERENCE_NV_RATIO,
             rules.lockup_engage_top_rpm * spec.nv_ratio / LOCKUP_REFERENCE_NV_RATIO,
         ));
@@ -948,6 +975,29 @@ pub const LOCKUP_ENGAGE_TOP_RPM: f64 = 890.0;
 /// tables are (vehicle speed against throttle, per gear): a car geared shorter than the reference
 /// locks at the same road speed, at a higher turbine speed.
 pub const LOCKUP_REFERENCE_NV_RATIO: f64 = 25.7;
+/// Reference power reserve of the lock-up schedule, `R_ref`: the training file's median of
+/// `R = P_rated / (F(v_R) v_R)` at `v_R` = [`LOCKUP_RESERVE_SPEED_MPH`] (19.1; 8.3 .. 32), the
+/// rated power against the road-load power of a 50 mph cruise. Judged (the median, as
+/// [`LOCKUP_REFERENCE_NV_RATIO`]), not fitted.
+pub const LOCKUP_REFERENCE_RESERVE: f64 = 19.1;
+/// Speed of the road-load power in the power reserve `R`, mph.
+pub const LOCKUP_RESERVE_SPEED_MPH: f64 = 50.0;
+/// Exponent `e_R` of the rise of the lock-up speeds for a car with less power reserve than the
+/// reference: `v_g' = max(v_g, min(s v_g, v_top))`, `s = max(1, R_ref / R)^e_R`, `v_g` the
+/// generic road-speed schedule and `v_top` its top-gear speed. A TCU locks the converter once
+/// the engine, locked, has the reserve to carry the demand without lugging. In town the demand
+/// is the trace's acceleration, a share of the rated power that grows as `1 / R`; on the
+/// torque plateau the locked engine's power grows in proportion to its speed, so the same
+/// reserve needs a speed higher in proportion: `e_R` = 1, derived, not fitted (on the even
+/// rows, uncapped, 0.7 / 1.0 / 1.3 give city + highway MAE 8.90 / 8.87 / 8.87). Above the
+/// generic top-gear lock-up speed the car cruises: the demand is the road load itself, and the
+/// locked engine's reserve `P_avail(n) / (F v)` does not grow with the speed, so no lock-up is
+/// raised above it (uncapped, the weakest pick-ups would not lock up in top below 76-80 mph and
+/// lose 7 % on HWFET). A car with more reserve than the reference keeps the generic schedule:
+/// its lowest lock-up speeds are set by driveline noise and vibration, not by the reserve
+/// (measured: the rule on both sides takes the Ghibli S Q4 from 20.8 to 21.7 % and gains less;
+/// `docs/validation.md`, section fleetA).
+pub const LOCKUP_RESERVE_EXPONENT: f64 = 1.0;
 /// Idle fuel per litre of displacement, g/s/L: the lowest fuel rate of a running engine is this
 /// times `V_d`. At idle the engine's indicated work only overcomes its friction and pumping, so
 /// the idle fuel is about `FMEP_idle V_d n_idle / (120 eta_i LHV)`, proportional to the

@@ -164,3 +164,54 @@ fn idle_fuel_is_proportional_to_the_displacement() {
     // Within the sources' and Argonne's range at 700 rpm (0.035 .. 0.070 g/s per litre).
     assert!((0.035..=0.070).contains(&IDLE_FUEL_GPS_PER_L));
 }
+
+#[test]
+fn a_car_short_of_power_reserve_locks_up_later_in_town_and_a_strong_one_keeps_the_schedule() {
+    let engage = |hp: f64, rules: &Rules| {
+        let spec = CarSpec {
+            rated_power_hp: Some(hp),
+            ..mazda3()
+        };
+        let l = build_with(&spec, rules).unwrap().config.lockup.unwrap();
+        (l.min_gear, l.engage_speed_mps, l.release_speed_mps)
+    };
+    let off = Rules {
+        lockup_reserve_exponent: 0.0,
+        ..Rules::default()
+    };
+    // R = P_rated / (F(50 mph) 50 mph) of the mazda3 spec: F = 27.5 + 50 x 0.12 + 2500 x 0.0175 lbf.
+    let reserve = |hp: f64| {
+        let v = 50.0 * MPS_PER_MPH;
+        hp * W_PER_HP / ((27.5 + 50.0 * 0.12 + 2500.0 * 0.0175) * N_PER_LBF * v)
+    };
+    for hp in [80.0, 120.0, 186.0] {
+        let r = reserve(hp);
+        assert!(r < LOCKUP_REFERENCE_RESERVE, "{hp} hp: R {r}");
+        let s = LOCKUP_REFERENCE_RESERVE / r;
+        let (min_gear, on, on_rel) = engage(hp, &Rules::default());
+        let (_, gen, _) = engage(hp, &off);
+        let top = on.len() - 1;
+        let mut raised = false;
+        for g in min_gear - 1..=top {
+            // v' = max(v, min(s v, v_top)): later, never above the generic top-gear speed.
+            let want = gen[g].max((s * gen[g]).min(gen[top]));
+            assert!(
+                (on[g] - want).abs() < 1e-9,
+                "{hp} hp gear {g}: {} vs {want}",
+                on[g]
+            );
+            assert!((on_rel[g] - 0.8 * on[g]).abs() < 1e-9);
+            raised |= on[g] > gen[g] + 1e-6;
+        }
+        assert!(raised, "{hp} hp");
+        assert!(
+            (on[top] - gen[top]).abs() < 1e-12,
+            "{} / {}",
+            on[top],
+            gen[top]
+        );
+    }
+    // More reserve than the reference: the generic schedule.
+    assert!(reserve(300.0) > LOCKUP_REFERENCE_RESERVE);
+    assert_eq!(engage(300.0, &Rules::default()), engage(300.0, &off));
+}
