@@ -31,7 +31,7 @@
 
 use super::plant::{ActiveShift, Hints, Plant};
 use super::records::{ShiftRecord, Tracker, OPEN_RECORDS};
-use super::run::{restart_steps, Clock, Run, EPS};
+use super::run::{Clock, Run, EPS};
 use super::*;
 use crate::scenario::MAX_DURATION_S;
 
@@ -325,7 +325,7 @@ impl CoSim {
             // step size restarts as at an input's jump in `simulate` (the same steps, so the
             // same result with the Rosenbrock method too).
             self.state.stepper.invalidate();
-            restart_steps(&self.model, &mut self.state.stepper);
+            self.state.stepper.restart();
             sc.throttle_pct.points[0][1] = u.throttle_pct;
             sc.brake_nm.points[0][1] = u.brake_nm;
             sc.grade_pct.points[0][1] = u.grade_pct;

@@ -211,9 +211,10 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
         None
     }
 
-    /// Restarts the step size after a discontinuity ([`restart_steps`]).
+    /// Restarts the step size after a discontinuity that excites the fast modes
+    /// ([`Stepper::restart`]; the co-simulation restarts at the same events and input changes).
     pub(super) fn restart(&mut self) {
-        restart_steps(self.model, &mut self.stepper);
+        self.stepper.restart();
     }
 
     /// Applies a tick's decision at the present time `t` (and restarts the step size: each
@@ -657,12 +658,6 @@ impl<'a, 'r, R: Sink + ?Sized> Run<'a, 'r, R> {
         self.out.push(&s0);
         self.next_sample = 1;
     }
-}
-
-/// Restarts the step size after a discontinuity ([`Stepper::restart`]); the one rule of
-/// [`simulate`] and the co-simulation, so both take the same steps.
-pub(super) fn restart_steps(_model: &Model, stepper: &mut Stepper<NX>) {
-    stepper.restart();
 }
 
 pub(super) fn run<R: Sink + ?Sized>(

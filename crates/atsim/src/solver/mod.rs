@@ -1688,18 +1688,7 @@ impl<const N: usize> Stepper<N> {
         if let SolverConfig::Rosenbrock { .. } = self.cfg {
             return self.hermite(t, n);
         }
-        let h = self.h_prev;
-        let th = ((t - self.t_prev) / h).clamp(0.0, 1.0);
-        let th1 = 1.0 - th;
-        let y0 = self.y_prev[n];
-        let r2 = self.end_state()[n] - y0;
-        let r3 = h * self.k[0][n] - r2;
-        let r4 = r2 - h * self.k[6][n] - r3;
-        let mut acc = 0.0;
-        for (j, dj) in DENSE.iter().enumerate() {
-            acc += dj * self.k[j][n];
-        }
-        y0 + th * (r2 + th1 * (r3 + th * (r4 + h * th1 * acc)))
+        self.dopri_dense(t, n)
     }
 }
 
