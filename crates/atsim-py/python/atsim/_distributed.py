@@ -166,7 +166,10 @@ def map_calls(
             from distributed import as_completed
 
             c = session.client
-            value = c.scatter(shared[1], broadcast=True) if shared else None
+            # A random key (hash=False): a content-hashed key is shared with every other client
+            # of the cluster that scatters the same car, and one client's release of it can
+            # race another's use ("lost data", FutureCancelledError).
+            value = c.scatter(shared[1], broadcast=True, hash=False) if shared else None
             futures = [c.submit(fn, *full(a, value), pure=False) for a in args]
             index = {f.key: i for i, f in enumerate(futures)}
             for f in as_completed(futures):
