@@ -619,9 +619,9 @@ pub enum RowHit {
 /// r      = r_i-1 + (z - z_i-1) / (z_i - z_i-1) (r_i - r_i-1)   (r_i when z_i = z_i-1)
 /// ```
 ///
-/// The arithmetic of [`crate::simulation::invert_throttle`] (the same values to the last bit),
-/// with the values of each column segment stored row after row so that the scan reads one
-/// contiguous run, and the column segment kept in a hint.
+/// The values of each column segment are stored row after row so that the scan reads one
+/// contiguous run, and the column segment is kept in a hint. (The engine's throttle for a
+/// torque: [`crate::simulation::invert_throttle`], the driver, the quasi-static model.)
 #[derive(Debug, Clone, PartialEq)]
 pub struct RowInverse {
     rows: Vec<f64>,
@@ -649,7 +649,7 @@ impl RowInverse {
 
     /// The row coordinate at column `c` where the table reaches `z` (type docs); `col_hint`
     /// remembers the column segment (any value is valid).
-    #[inline]
+    #[inline(always)]
     pub fn solve(&self, c: f64, z: f64, col_hint: &mut usize) -> RowHit {
         let cols = &self.cols[..];
         let last = cols.len() - 2;

@@ -363,17 +363,13 @@ impl Engine {
                 self.torque(0.0, w, &mut hint.clone())
             }
         };
-        let (cold_nm, enrich) = match (&self.params.thermal, temp_c) {
-            (Some(t), Some(temp)) => {
-                let c = t.coldness(temp);
-                if c > 0.0 {
-                    let closed = closed(hint);
-                    (t.friction_factor * c * closed.abs(), 1.0 + t.enrichment * c)
-                } else {
-                    (0.0, 1.0)
-                }
-            }
-            _ => (0.0, 1.0),
+        let cold = match (&self.params.thermal, temp_c) {
+            (Some(t), Some(temp)) => t.cold_terms(temp),
+            _ => None,
+        };
+        let (cold_nm, enrich) = match cold {
+            Some((friction, enrich)) => (friction * closed(hint).abs(), enrich),
+            None => (0.0, 1.0),
         };
         let mut fuel_factor = 1.0;
         if self.params.rev_limiter.is_some() {

@@ -86,6 +86,15 @@ impl ThermalParams {
         ((self.warm_temp_c - temp_c) / (self.warm_temp_c - self.reference_temp_c)).clamp(0.0, 1.0)
     }
 
+    /// The cold engine's terms at `temp_c`, when it is cold (`c(theta) > 0`): the friction
+    /// factor `f c(theta)` (the extra friction is that times `|T(0, w)|`) and the fuel
+    /// enrichment `1 + e c(theta)`.
+    #[inline(always)]
+    pub fn cold_terms(&self, temp_c: f64) -> Option<(f64, f64)> {
+        let c = self.coldness(temp_c);
+        (c > 0.0).then_some((self.friction_factor * c, 1.0 + self.enrichment * c))
+    }
+
     /// The temperature after `fuel_g` grams of fuel with lower heating value `lhv_mj_per_kg`
     /// have burnt, starting from `temp_c`.
     #[inline]

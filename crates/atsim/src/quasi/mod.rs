@@ -698,9 +698,9 @@ fn plain_closed(engine: &Engine) -> (f64, f64) {
 
 /// The throttle at which the engine delivers `torque_nm` at `w` ([`Engine::operate_at`]
 /// undone: the rev limiter's blend `s`, then the cold friction `cold_nm`; `closed` is the map's
-/// closed-throttle torque there), read off the torque map backwards ([`RowInverse`], the
-/// arithmetic of [`crate::simulation::invert_throttle`]): the throttle, and whether it lies
-/// strictly inside the map's rows (the map gives back `torque_nm` there).
+/// closed-throttle torque there), read off the torque map backwards ([`RowInverse`], as
+/// [`crate::simulation::invert_throttle`] does): the throttle, and whether it lies strictly
+/// inside the map's rows (the map gives back `torque_nm` there).
 fn throttle_for(
     inverse: &RowInverse,
     w: f64,
@@ -826,35 +826,26 @@ impl QuasiCar {
 
     /// The cold engine's friction factor at `temp_c`, `k = f_c c(theta)` (the extra friction is
     /// `k |T_e(0, w)|`, [`crate::powertrain::thermal`]); 0 when warm or without a thermal model.
-    #[inline]
+    #[inline(always)]
     fn cold_factor(&self, temp_c: Option<f64>) -> f64 {
-        match (&self.config.engine.thermal, temp_c) {
-            (Some(t), Some(temp)) => {
-                let c = t.coldness(temp);
-                if c > 0.0 {
-                    t.friction_factor * c
-                } else {
-                    0.0
-                }
-            }
-            _ => 0.0,
-        }
+        self.cold_terms(temp_c)
+            .map_or(0.0, |(friction, _)| friction)
     }
 
     /// The cold engine's fuel enrichment at `temp_c`, `1 + e c(theta)` (1 when warm;
     /// [`Engine::operate_at`]).
-    #[inline]
+    #[inline(always)]
     fn enrichment(&self, temp_c: Option<f64>) -> f64 {
+        self.cold_terms(temp_c).map_or(1.0, |(_, enrich)| enrich)
+    }
+
+    /// [`ThermalParams::cold_terms`](crate::powertrain::thermal::ThermalParams::cold_terms) at
+    /// `temp_c` (`None` or no thermal model: warm).
+    #[inline(always)]
+    fn cold_terms(&self, temp_c: Option<f64>) -> Option<(f64, f64)> {
         match (&self.config.engine.thermal, temp_c) {
-            (Some(t), Some(temp)) => {
-                let c = t.coldness(temp);
-                if c > 0.0 {
-                    1.0 + t.enrichment * c
-                } else {
-                    1.0
-                }
-            }
-            _ => 1.0,
+            (Some(t), Some(temp)) => t.cold_terms(temp),
+            _ => None,
         }
     }
 

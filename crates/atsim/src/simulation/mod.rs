@@ -97,7 +97,7 @@ use crate::powertrain::tyre::TyreParams;
 use crate::scenario::cycle::Cycle;
 use crate::scenario::{Interpolation, Scenario, Signal};
 use crate::solver::{OdeSystem, RootKind, SolverError, SolverStats, StepEnd, Stepper};
-use crate::table::Hint2d;
+use crate::table::{Hint2d, RowHit, RowInverse};
 use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
 use crate::vehicle::Vehicle;
 
@@ -168,6 +168,9 @@ pub struct Model {
     inv_engine_inertia: f64,
     /// Lock-up clutch and schedule.
     lockup: Option<LockupParams>,
+    /// The engine's torque map read backwards along the throttle (the driver's throttle for a
+    /// torque).
+    torque_inverse: RowInverse,
     /// Turbine-side inertia `J_in`.
     j_in: f64,
     /// Output-side inertia `J_out` per gear (wheel side).
@@ -240,6 +243,7 @@ impl Model {
             })
             .collect();
         Ok(Model {
+            torque_inverse: RowInverse::new(&config.engine.torque_map_nm),
             rigid_plant: Model::has_rigid_plant(&config),
             in_gear_inertia,
             in_gear_inertia_rigid,
@@ -359,54 +363,18 @@ impl Model {
 /// The throttle at which the engine map gives `torque` at `n_rpm` (the map rises with
 /// throttle at every speed); 0 or 100 % when out of reach.
 pub fn invert_throttle(map: &crate::table::Table2d, n_rpm: f64, torque: f64) -> f64 {
-    invert_throttle_hint(map, n_rpm, torque, &mut Hint2d::default())
+    throttle_from(&RowInverse::new(map), n_rpm, torque, &mut 0)
 }
 
-/// [`invert_throttle`] with a lookup hint: the map is interpolated along its speed axis once,
-/// then its rows are searched for the torque.
-fn invert_throttle_hint(
-    map: &crate::table::Table2d,
-    n_rpm: f64,
-    torque: f64,
-    hint: &mut Hint2d,
-) -> f64 {
-    let rows = map.rows();
-    let cols = map.cols();
-    let last = cols.len() - 2;
-    let c = match map.extrapolation() {
-        crate::table::Extrapolation::Linear => n_rpm,
-        crate::table::Extrapolation::Clamp => n_rpm.clamp(cols[0], cols[last + 1]),
-    };
-    let mut j = hint.col.min(last);
-    if !(c >= cols[j] && c < cols[j + 1]) {
-        j = cols
-            .partition_point(|&b| b <= c)
-            .saturating_sub(1)
-            .min(last);
-        hint.col = j;
+/// [`invert_throttle`] on the map read backwards ([`RowInverse`], built once), with the
+/// column segment in `col_hint`.
+#[inline]
+fn throttle_from(inverse: &RowInverse, n_rpm: f64, torque: f64, col_hint: &mut usize) -> f64 {
+    match inverse.solve(n_rpm, torque, col_hint) {
+        RowHit::Below => inverse.first_row().max(0.0),
+        RowHit::Above => inverse.last_row().min(100.0),
+        RowHit::Inside(u) => u,
     }
-    let lam = (c - cols[j]) / (cols[j + 1] - cols[j]);
-    let at = |i: usize| {
-        let (a, b) = (map.at(i, j), map.at(i, j + 1));
-        a + lam * (b - a)
-    };
-    let mut prev = (rows[0], at(0));
-    if torque <= prev.1 {
-        return rows[0].max(0.0);
-    }
-    for (i, &u) in rows.iter().enumerate().skip(1) {
-        let tq = at(i);
-        if torque <= tq {
-            let f = if tq > prev.1 {
-                (torque - prev.1) / (tq - prev.1)
-            } else {
-                1.0
-            };
-            return prev.0 + f * (u - prev.0);
-        }
-        prev = (u, tq);
-    }
-    rows[rows.len() - 1].min(100.0)
 }
 
 mod cosim;

@@ -723,13 +723,12 @@ impl Plant<'_> {
         let m = self.m;
         let p = &m.config.driver;
         let view = m.driver_view(p, speed, t, y, self.gear, tc, h);
-        let map = &m.config.engine.torque_map_nm;
         let n_e = rad_s_to_rpm(y[idx::W_E]);
-        let mut mh = h.map;
+        let mut col = h.map.col;
         let (cmd, di) = driver::law(p, &view, y[idx::DRIVER_I], |te| {
-            invert_throttle_hint(map, n_e, te, &mut mh)
+            throttle_from(&m.torque_inverse, n_e, te, &mut col)
         });
-        h.map = mh;
+        h.map.col = col;
         (cmd.throttle_pct, cmd.brake_nm, di)
     }
 

@@ -1577,19 +1577,7 @@ impl<const N: usize> Stepper<N> {
 
     /// The state at `t` inside the last step (`t_prev <= t <= t`), by the continuous extension.
     pub fn dense<S: OdeSystem<N>>(&mut self, sys: &mut S, t: f64) -> [f64; N] {
-        if self.h_prev == 0.0 || t >= self.t {
-            return self.y;
-        }
-        if let SolverConfig::Rosenbrock { .. } = self.cfg {
-            return self.dense_hermite(sys, t);
-        }
-        self.ensure_end_derivative(sys);
-        let mut out = [0.0; N];
-        for n in 0..N {
-            out[n] = self.dopri_dense(t, n);
-        }
-        sys.limit(&mut out);
-        out
+        self.dense_of(sys, t, 0..N, 0.0)
     }
 
     /// Component `n` of Hairer's Dormand-Prince extension at `t` (the end derivative must be
@@ -1620,34 +1608,34 @@ impl<const N: usize> Stepper<N> {
         t: f64,
         states: &[usize],
     ) -> [f64; N] {
+        self.dense_of(sys, t, states.iter().copied(), f64::NAN)
+    }
+
+    /// The continuous extension at `t` of the states `states`, the others `fill`, limited: the
+    /// Rosenbrock method's cubic Hermite interpolant of `(y0, f0)` and `(y1, f1)`, whose end
+    /// derivative is the next step's first stage, or Dormand-Prince's own extension.
+    #[inline]
+    fn dense_of<S: OdeSystem<N>>(
+        &mut self,
+        sys: &mut S,
+        t: f64,
+        states: impl Iterator<Item = usize>,
+        fill: f64,
+    ) -> [f64; N] {
         if self.h_prev == 0.0 || t >= self.t {
             return self.y;
         }
         self.ensure_end_derivative(sys);
-        let mut out = [f64::NAN; N];
+        let mut out = [fill; N];
         if let SolverConfig::Rosenbrock { .. } = self.cfg {
             let c = self.hermite_weights(t);
-            for &n in states {
+            for n in states {
                 out[n] = self.hermite_with(&c, n);
             }
         } else {
-            for &n in states {
+            for n in states {
                 out[n] = self.dopri_dense(t, n);
             }
-        }
-        sys.limit(&mut out);
-        out
-    }
-
-    /// Rosenbrock dense output: the cubic Hermite interpolant of `(y0, f0)` and `(y1, f1)`
-    /// (third order, like the method); `f1 = f(t, y)` is evaluated on first use and serves as
-    /// the next step's first stage.
-    fn dense_hermite<S: OdeSystem<N>>(&mut self, sys: &mut S, t: f64) -> [f64; N] {
-        self.ensure_end_derivative(sys);
-        let c = self.hermite_weights(t);
-        let mut out = [0.0; N];
-        for n in 0..N {
-            out[n] = self.hermite_with(&c, n);
         }
         sys.limit(&mut out);
         out
