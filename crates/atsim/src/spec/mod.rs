@@ -30,7 +30,9 @@
 //!                 gearbox is in the coast-down road load)
 //! cold start      THERMAL (powertrain::thermal): 25 C at the start, the same heat capacity for every car
 //! fuel            map x TECHNOLOGY_FACTOR (2022 engines against the 2013-2015 source maps) x TURBO_FUEL_FACTOR if
-//!                 turbocharged (lower compression ratio); while running at least the idle fuel
+//!                 turbocharged (lower compression ratio) x the engine's duty 1 + LOAD_FUEL_COEFFICIENT
+//!                 max(0, (F(50 mph) / V_d) / LOAD_REFERENCE_N_PER_L - 1) (an engine small for its car's road
+//!                 load burns more than the generic map); while running at least the idle fuel
 //!                 m_idle = IDLE_FUEL_GPS_PER_L V_d[L] (idle work = friction + pumping ~ FMEP V_d n_idle);
 //!                 Tier 2 certification gasoline: 0.743 kg/L, 42.9 MJ/kg, 3.15 kg CO2/kg; overrun cut-off
 //!                 above 1000 rpm
@@ -424,6 +426,10 @@ pub struct Rules {
     /// `v_top` the generic top-gear lock-up speed: 1 from the locked engine's power growing in
     /// proportion to its speed (0 turns the rule off).
     pub lockup_reserve_exponent: f64,
+    /// `a_L`: rise of the fuel map of an engine small for its car's road load, fuel times
+    /// `1 + a_L max(0, L / L_ref - 1)` with the road-load force per litre `L = F(50 mph) / V_d` and
+    /// `L_ref` = [`LOAD_REFERENCE_N_PER_L`] (0 turns the rule off; see [`LOAD_FUEL_COEFFICIENT`]).
+    pub load_fuel_coefficient: f64,
 }
 
 impl Default for Rules {
@@ -439,6 +445,7 @@ impl Default for Rules {
             idle_fuel_gps_per_l: IDLE_FUEL_GPS_PER_L,
             turbo_fuel_factor: TURBO_FUEL_FACTOR,
             lockup_reserve_exponent: LOCKUP_RESERVE_EXPONENT,
+            load_fuel_coefficient: LOAD_FUEL_COEFFICIENT,
         }
     }
 }
@@ -462,7 +469,12 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
     let turbo = spec.turbo.unwrap_or(specific_kw_per_l > 67.0);
     // Power reserve: rated power over the road-load power at 50 mph (lock-up rule, module docs).
     let v_reserve = LOCKUP_RESERVE_SPEED_MPH * MPS_PER_MPH;
-    let reserve = p_rated / ((f0 + f1 * v_reserve + f2 * v_reserve * v_reserve) * v_reserve);
+    let f_50 = f0 + f1 * v_reserve + f2 * v_reserve * v_reserve;
+    let reserve = p_rated / (f_50 * v_reserve);
+    // The engine's duty: the road-load force per litre against the file's median (module docs).
+    let load_per_l = f_50 / vd_l;
+    let load_factor =
+        1.0 + rules.load_fuel_coefficient * (load_per_l / LOAD_REFERENCE_N_PER_L - 1.0).max(0.0);
     let lock_scale = (LOCKUP_REFERENCE_RESERVE / reserve)
         .max(1.0)
         .powf(rules.lockup_reserve_exponent);
@@ -551,7 +563,8 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
     .map_err(|e| ParamError::new("engine.torque_map_nm", "generated", e.to_string()))?;
     let torque_cols: Vec<f64> = (0..=16).map(|i| t_max * 1.05 * i as f64 / 16.0).collect();
     let lhv = engine_map::LHV_MJ_PER_KG;
-    let fuel_factor = rules.technology_factor * if turbo { rules.turbo_fuel_factor } else { 1.0 };
+    let fuel_factor =
+        rules.technology_factor * load_factor * if turbo { rules.turbo_fuel_factor } else { 1.0 };
     let fuel_rows: Vec<Vec<f64>> = speeds
         .iter()
         .map(|&n| {
@@ -609,8 +622,11 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
         ),
     );
     note("engine.fuel", "EPA Tier 2 certification gasoline: 0.743 kg/L, LHV 42.9 MJ/kg, 3.15 kg CO2/kg; overrun cut-off above 1000 rpm".into());
-    note("engine.fuel.rate_map_gps", format!("m_f' = {:.4} FuMEP_gen(n / n_rated, BMEP) n V_d / (120 LHV): the mean of the four EPA ALPHA engines' fitted fuel MEP (atsim::spec::engine_map),\ntimes the technology factor of 2022 engines against the 2013-2015 maps ({}, fitted){}", fuel_factor, rules.technology_factor,
+    note("engine.fuel.rate_map_gps", format!("m_f' = {:.4} FuMEP_gen(n / n_rated, BMEP) n V_d / (120 LHV): the mean of the four EPA ALPHA engines' fitted fuel MEP (atsim::spec::engine_map),\ntimes the technology factor of 2022 engines against the 2013-2015 maps ({}, fitted){} and the engine's duty (below)", fuel_factor, rules.technology_factor,
         if turbo { format!(" and the turbocharged engines' factor ({}, fitted: lower compression ratio)", rules.turbo_fuel_factor) } else { String::new() }));
+    note("engine.fuel.rate_map_gps", format!(
+        "the engine's duty: 1 + {} max(0, L / {LOAD_REFERENCE_N_PER_L} - 1) = {load_factor:.4} with the road-load force per litre L = F(50 mph) / V_d = {load_per_l:.0} N/L\n(an engine small for its car's load burns more than the generic map; coefficient fitted, reference the training file's median)",
+        rules.load_fuel_coefficient));
     note("engine.fuel.idle_rate_gps", format!("{} g/s per litre x {vd_l} L (generic idle fuel, fitted: the work at idle is friction and pumping, FMEP V_d n_idle)", rules.idle_fuel_gps_per_l));
     let th = &rules.thermal;
     note("engine.thermal", format!(
@@ -998,6 +1014,24 @@ pub const LOCKUP_RESERVE_SPEED_MPH: f64 = 50.0;
 /// (measured: the rule on both sides takes the Ghibli S Q4 from 20.8 to 21.7 % and gains less;
 /// `docs/validation.md`, section fleetA).
 pub const LOCKUP_RESERVE_EXPONENT: f64 = 1.0;
+/// Reference road-load force per litre of displacement, `L_ref`, N/L: the training file's median
+/// of `L = F(50 mph) / V_d` (185 N/L = 41.5 lbf/L; 88 .. 392 N/L). Judged (the median, as
+/// [`LOCKUP_REFERENCE_RESERVE`]), not fitted.
+pub const LOAD_REFERENCE_N_PER_L: f64 = 185.0;
+/// `a_L`: rise of the fuel map of an engine small for its car's road load: fuel times
+/// `1 + a_L max(0, L / L_ref - 1)`, `L = F(50 mph) / V_d` the road-load force of a 50 mph cruise
+/// per litre of displacement and `L_ref` = [`LOAD_REFERENCE_N_PER_L`]. `L` is how hard the engine
+/// works for its car (at one engine speed the BMEP of every steady demand grows with it). An
+/// engine that spends its life near its torque limit is calibrated for that duty (knock margin,
+/// spark retard and component-protection enrichment at the loads it sees most, a lower
+/// compression ratio), and it passes more of its work through the transients a steady map lacks;
+/// the generic map, the same normalised map for every car, cannot know either. On the training
+/// file the residual error followed `L` (r +0.27 city, +0.34 bag 2 after the lock-up by power
+/// reserve, +0.38 within makers), not the operating BMEP of the model (partial r -0.27 at one
+/// `L`), so the rule is on the car's engine sizing. One-sided: a large engine for its car is not
+/// given a better map. Fitted on the even rows with `f_tech` held (0.03 / 0.04 / 0.05 / 0.06:
+/// city + highway MAE 8.77 / 8.74 / 8.73 / 8.73; `docs/validation.md`, section fleetD).
+pub const LOAD_FUEL_COEFFICIENT: f64 = 0.05;
 /// Idle fuel per litre of displacement, g/s/L: the lowest fuel rate of a running engine is this
 /// times `V_d`. At idle the engine's indicated work only overcomes its friction and pumping, so
 /// the idle fuel is about `FMEP_idle V_d n_idle / (120 eta_i LHV)`, proportional to the

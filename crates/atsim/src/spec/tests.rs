@@ -215,3 +215,41 @@ fn a_car_short_of_power_reserve_locks_up_later_in_town_and_a_strong_one_keeps_th
     assert!(reserve(300.0) > LOCKUP_REFERENCE_RESERVE);
     assert_eq!(engage(300.0, &Rules::default()), engage(300.0, &off));
 }
+
+#[test]
+fn an_engine_small_for_its_road_load_gets_the_duty_factor_and_a_large_one_keeps_the_map() {
+    let fuel = |vd: f64, rules: &Rules| {
+        let spec = CarSpec {
+            displacement_l: vd,
+            turbo: Some(true),
+            ..mazda3()
+        };
+        let built = build_with(&spec, rules).unwrap().config;
+        built.engine.fuel.unwrap().rate_map_gps
+    };
+    let off = Rules {
+        load_fuel_coefficient: 0.0,
+        ..Rules::default()
+    };
+    // L = F(50 mph) / V_d of the mazda3 spec: F = 27.5 + 50 x 0.12 + 2500 x 0.0175 lbf.
+    let f_50 = (27.5 + 50.0 * 0.12 + 2500.0 * 0.0175) * N_PER_LBF;
+    for vd in [1.0, 1.5] {
+        let l = f_50 / vd;
+        assert!(l > LOAD_REFERENCE_N_PER_L, "{vd} L: L {l}");
+        let want = 1.0 + LOAD_FUEL_COEFFICIENT * (l / LOAD_REFERENCE_N_PER_L - 1.0);
+        let (on, gen) = (fuel(vd, &Rules::default()), fuel(vd, &off));
+        for i in 0..on.rows().len() {
+            for j in 0..on.cols().len() {
+                let (a, b) = (on.at(i, j), gen.at(i, j));
+                assert!(
+                    (a - want * b).abs() <= 1e-12 * b.abs().max(1.0),
+                    "{vd} L ({i}, {j}): {a} vs {want} x {b}"
+                );
+            }
+        }
+    }
+    // A larger engine for the same car (L below the reference): the generic map.
+    assert!(f_50 / 2.5 < LOAD_REFERENCE_N_PER_L);
+    let (on, gen) = (fuel(2.5, &Rules::default()), fuel(2.5, &off));
+    assert_eq!(on, gen);
+}
