@@ -1015,7 +1015,7 @@ pub const LOCKUP_RESERVE_SPEED_MPH: f64 = 50.0;
 /// `docs/validation.md`, section fleetA).
 pub const LOCKUP_RESERVE_EXPONENT: f64 = 1.0;
 /// Reference road-load force per litre of displacement, `L_ref`, N/L: the training file's median
-/// of `L = F(50 mph) / V_d` (185 N/L = 41.5 lbf/L; 88 .. 392 N/L). Judged (the median, as
+/// of `L = F(50 mph) / V_d` (185 N/L = 41.5 lbf/L; 87 .. 393 N/L). Judged (the median, as
 /// [`LOCKUP_REFERENCE_RESERVE`]), not fitted.
 pub const LOAD_REFERENCE_N_PER_L: f64 = 185.0;
 /// `a_L`: rise of the fuel map of an engine small for its car's road load: fuel times
@@ -1027,7 +1027,7 @@ pub const LOAD_REFERENCE_N_PER_L: f64 = 185.0;
 /// compression ratio), and it passes more of its work through the transients a steady map lacks;
 /// the generic map, the same normalised map for every car, cannot know either. On the training
 /// file the residual error followed `L` (r +0.27 city, +0.34 bag 2 after the lock-up by power
-/// reserve, +0.38 within makers), not the operating BMEP of the model (partial r -0.27 at one
+/// reserve, +0.31 within makers), not the operating BMEP of the model (partial r -0.27 at one
 /// `L`), so the rule is on the car's engine sizing. One-sided: a large engine for its car is not
 /// given a better map. Fitted on the even rows with `f_tech` held (0.03 / 0.04 / 0.05 / 0.06:
 /// city + highway MAE 8.77 / 8.74 / 8.73 / 8.73; `docs/validation.md`, section fleetD).
