@@ -98,6 +98,9 @@ use crate::table::{Hint2d, RowHit, RowInverse, Spaced1d, Spaced2d, Table1d};
 use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
 use crate::vehicle::Vehicle;
 
+mod falling;
+use falling::Falling;
+
 /// Which model runs a drive cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
@@ -171,40 +174,6 @@ pub struct ConverterSteady {
     /// The searches of the `psi` and `chi` grids.
     psi_index: Falling,
     chi_index: Falling,
-}
-
-/// Block length of a [`Falling`] search.
-const FALLING_BLOCK: usize = 32;
-
-/// The partition point of a strictly falling array `v` (the first index with `v[j] <= x`,
-/// `v.partition_point(|&p| p > x)`) in two counts: of the blocks of [`FALLING_BLOCK`] whose
-/// first value exceeds `x`, then of the values of the last such block that do. The counts
-/// compare independent values (vectorised), where a binary search over the 1000 points of a
-/// grid waits on ten loads one after the other.
-#[derive(Debug, Clone, Default)]
-struct Falling {
-    /// Every block's first value.
-    keys: Vec<f64>,
-}
-
-impl Falling {
-    fn new(v: &[f64]) -> Self {
-        Falling {
-            keys: v.iter().step_by(FALLING_BLOCK).copied().collect(),
-        }
-    }
-
-    /// `v.partition_point(|&p| p > x)` for the `v` it was built from.
-    #[inline]
-    fn partition(&self, v: &[f64], x: f64) -> usize {
-        let above = |s: &[f64]| s.iter().map(|&p| usize::from(p > x)).sum::<usize>();
-        let b = above(&self.keys);
-        if b == 0 {
-            return 0;
-        }
-        let start = (b - 1) * FALLING_BLOCK;
-        start + above(&v[start..(start + FALLING_BLOCK).min(v.len())])
-    }
 }
 
 /// Points of the `psi` grid (uniform in SR; the tables' breakpoints come on top).

@@ -282,16 +282,58 @@ fn the_quadratic_cells_meet_the_solve_tolerance() {
     assert!(n > 100, "{n}");
 }
 
+/// The search of a falling array by the bits of the target (and the blocked search where
+/// the buckets would hold too many values) is the partition point: on falling arrays through
+/// zero, without zero, with repeated magnitudes, and on the `psi` and `chi` grids of the
+/// presets' converters, at every value, between values, next to them and outside.
 #[test]
-fn the_blocked_search_is_the_partition_point() {
+fn the_falling_search_is_the_partition_point() {
+    let check = |v: &[f64], name: &str| {
+        let f = super::Falling::new(v);
+        let mut xs: Vec<f64> = v.to_vec();
+        xs.extend(v.windows(2).map(|w| 0.5 * (w[0] + w[1])));
+        xs.extend(
+            v.iter()
+                .flat_map(|&p| [p.next_up(), p.next_down(), -p, 2.0 * p, 0.5 * p]),
+        );
+        xs.extend([
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            4.0,
+            -1e9,
+            0.0,
+            -0.0,
+        ]);
+        xs.extend([1e-300, -1e-300, f64::MIN_POSITIVE, 1e300, -1e300]);
+        for x in xs {
+            assert_eq!(
+                f.partition(v, x),
+                v.partition_point(|&p| p > x),
+                "{name} {x}"
+            );
+        }
+        f.bucketed()
+    };
+    let mut bucketed = 0;
     for n in [1, 5, 31, 32, 33, 64, 65, 1030] {
         let v: Vec<f64> = (0..n).map(|i| 3.0 - (i as f64).powf(1.3) * 0.01).collect();
-        let f = super::Falling::new(&v);
-        let mut xs: Vec<f64> = v.clone();
-        xs.extend(v.windows(2).map(|w| 0.5 * (w[0] + w[1])));
-        xs.extend([f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 4.0, -1e9]);
-        for x in xs {
-            assert_eq!(f.partition(&v, x), v.partition_point(|&p| p > x), "{n} {x}");
+        bucketed += usize::from(check(&v, &format!("through zero {n}")));
+        let w: Vec<f64> = (0..n).map(|i| 5.0 * (-0.01 * i as f64).exp()).collect();
+        bucketed += usize::from(check(&w, &format!("positive {n}")));
+        let z: Vec<f64> = (0..n).map(|i| 1.0 - i as f64 / 8.0).collect();
+        bucketed += usize::from(check(&z, &format!("with zero {n}")));
+    }
+    // Dense in one bucket: the blocked search.
+    let dense: Vec<f64> = (0..100).map(|i| 1.0 - 1e-12 * i as f64).collect();
+    assert!(!check(&dense, "dense"));
+    assert!(bucketed > 20, "{bucketed}");
+    for c in [preset::compact(), preset::seed(), preset::sldemo()] {
+        let car = QuasiCar::new(&c).unwrap();
+        let cs = car.converter();
+        if let Some((_, psi)) = cs.grid.as_ref() {
+            assert!(check(psi, "psi"));
+            assert!(check(&cs.chi, "chi") || cs.chi.is_empty());
         }
     }
 }
