@@ -99,7 +99,10 @@ use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
 use crate::vehicle::Vehicle;
 
 mod falling;
+mod replica;
 use falling::Falling;
+use replica::Replica;
+pub use replica::{SteadyEval, SteadyHints};
 
 /// Which model runs a drive cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
@@ -151,8 +154,11 @@ const WARM_STEPS: usize = 3;
 /// `q(s) = psi_a + d s + c s (s - 1)`, `u = u_a + s (u_b - u_a)`, `d = psi_b - psi_a`,
 /// `c = 2 (psi_a + psi_b) - 4 psi(u_m)`; where it meets `psi` at the quarter points
 /// `s = 1/4, 3/4` to half the tolerance in `u` (`|psi - q| / |dpsi/du| <= 1e-7 u_b / 2`),
-/// `q(s) = T_t / w_t^2` is solved for `s` (Newton on `q` from the linear guess, no
-/// converter evaluation) and the converter is evaluated once, at the solution.
+/// `q(s) = T_t / w_t^2` is solved for `s` (no converter evaluation: with `E = T_t / w_t^2 -
+/// psi_a`, `b = d - c > 0`, `s = 2 E / (b + sqrt(b^2 + 4 c E))`, the root of `c s^2 + b s = E`
+/// without cancellation; two Newton steps from the linear guess gave the same root to 2e-12
+/// in `s` on the presets' cells, whose `|c| / d` is at most 0.047) and the converter is
+/// evaluated once, at the solution.
 #[derive(Debug, Clone)]
 pub struct ConverterSteady {
     converter: TorqueConverter,
@@ -171,6 +177,9 @@ pub struct ConverterSteady {
     /// `cell_hints[j]`: the converter tables' segments inside the cell `[SR_j-1, SR_j]` (no
     /// cell straddles a breakpoint), the hints a lookup there starts from.
     cell_hints: Vec<ConverterHints>,
+    /// The converter's arithmetic specialised for the solves, and its hints per cell.
+    replica: Replica,
+    replica_hints: Vec<SteadyHints>,
     /// The searches of the `psi` and `chi` grids.
     psi_index: Falling,
     chi_index: Falling,
@@ -278,8 +287,20 @@ impl ConverterSteady {
                 h
             })
             .collect();
+        let replica = Replica::new(&converter);
+        let replica_hints = (0..sr.len())
+            .map(|j| {
+                let mut h = SteadyHints::default();
+                if j > 0 {
+                    replica.torques(2.0 / (sr[j - 1] + sr[j]), 1.0, &mut h);
+                }
+                h
+            })
+            .collect();
         ConverterSteady {
             converter,
+            replica,
+            replica_hints,
             sr_coast_max,
             psi_index: Falling::new(&psi),
             chi_index: Falling::new(&chi),
@@ -292,8 +313,8 @@ impl ConverterSteady {
 
     /// The torques at pump speed `w_e` and turbine speed `w_t`.
     #[inline]
-    pub fn at(&self, w_e: f64, w_t: f64, h: &mut ConverterHints) -> ConverterPoint {
-        let t = self.converter.torques(w_e, w_t, h);
+    pub fn at<H: SteadyEval>(&self, w_e: f64, w_t: f64, h: &mut H) -> ConverterPoint {
+        let t = h.torques(self, w_e, w_t);
         ConverterPoint {
             pump_speed_rad_s: w_e,
             pump_nm: t.pump_nm,
@@ -312,12 +333,12 @@ impl ConverterSteady {
     /// The pump speed in the bracket where `residual(point)` (rising with the pump speed)
     /// crosses zero, saturated at the bracket's ends.
     #[inline]
-    pub fn solve(
+    pub fn solve<H: SteadyEval>(
         &self,
         w_t: f64,
         w_min: f64,
         w_max: f64,
-        h: &mut ConverterHints,
+        h: &mut H,
         residual: impl FnMut(&ConverterPoint) -> f64,
     ) -> ConverterPoint {
         self.solve_from(w_t, w_min, w_max, None, h, residual)
@@ -327,13 +348,13 @@ impl ConverterSteady {
     /// opposite signs), continuing from `latest` (two points evaluated inside, the later one's
     /// converter point with them); the point at the solution is the last one evaluated.
     #[inline]
-    fn secant(
+    fn secant<H: SteadyEval>(
         &self,
         w_t: f64,
         a: (f64, f64),
         b: (f64, f64),
         latest: Option<([(f64, f64); 2], ConverterPoint)>,
-        h: &mut ConverterHints,
+        h: &mut H,
         mut residual: impl FnMut(&ConverterPoint) -> f64,
     ) -> ConverterPoint {
         let mut last = match latest {
@@ -370,13 +391,13 @@ impl ConverterSteady {
     /// `chi` grid ([`pump_guess`](Self::pump_guess)), then a Newton step from there with the
     /// grid's `dT_b/dw_e`; the secant goes on from these two. Without a bracket from them,
     /// `w_t` (SR = 1) is tried as the upper end, then the bracket's end.
-    fn solve_from(
+    fn solve_from<H: SteadyEval>(
         &self,
         w_t: f64,
         w_min: f64,
         w_max: f64,
         known: Option<(f64, f64, f64)>,
-        h: &mut ConverterHints,
+        h: &mut H,
         mut residual: impl FnMut(&ConverterPoint) -> f64,
     ) -> ConverterPoint {
         let (lo, hi) = self.bracket(w_t, w_min, w_max);
@@ -398,7 +419,7 @@ impl ConverterSteady {
         let below = hi.min(w_t);
         if let Some((g, slope, j)) = guess.filter(|&(g, k, _)| g > lower.0 && g < below && k > 0.0)
         {
-            *h = self.cell_hints[j];
+            *h = H::cell(self, j);
             let p = self.at(g, w_t, h);
             let f = residual(&p);
             if f >= 0.0 {
@@ -466,13 +487,13 @@ impl ConverterSteady {
     /// The pump speed at which the turbine torque is `turbine_nm` at `w_t` (the turbine torque
     /// rises with the pump speed at a given turbine speed, on drive and on coast).
     #[inline]
-    pub fn for_turbine_torque(
+    pub fn for_turbine_torque<H: SteadyEval>(
         &self,
         w_t: f64,
         turbine_nm: f64,
         w_min: f64,
         w_max: f64,
-        h: &mut ConverterHints,
+        h: &mut H,
     ) -> ConverterPoint {
         if let (Some((sr, psi)), true) = (&self.grid, w_t > 0.0) {
             let target = turbine_nm / (w_t * w_t);
@@ -481,7 +502,7 @@ impl ConverterSteady {
             if j > 0 && j < psi.len() {
                 let (w_hi, w_lo) = (w_t / sr[j - 1], w_t / sr[j]);
                 if w_lo >= w_min && w_hi <= w_max {
-                    *h = self.cell_hints[j];
+                    *h = H::cell(self, j);
                     let w2 = w_t * w_t;
                     let f_lo = w2 * psi[j] - turbine_nm;
                     let f_hi = w2 * psi[j - 1] - turbine_nm;
@@ -491,12 +512,11 @@ impl ConverterSteady {
                     let c = self.curve[j];
                     if !c.is_nan() {
                         // q(s) = target on the cell's quadratic (struct docs).
-                        let (p_a, d) = (psi[j], psi[j - 1] - psi[j]);
-                        let mut s = (target - p_a) / d;
-                        for _ in 0..2 {
-                            s -= (p_a + d * s + c * s * (s - 1.0) - target)
-                                / (d + c * (2.0 * s - 1.0));
-                        }
+                        // c s^2 + (d - c) s = E, E = target - psi_a, in the form without
+                        // cancellation (d - c > d / 2 > 0, the root in [0, 1]).
+                        let (e, d) = (target - psi[j], psi[j - 1] - psi[j]);
+                        let b = d - c;
+                        let s = 2.0 * e / (b + (b * b + 4.0 * c * e).max(0.0).sqrt());
                         return self.at(w_lo + s.clamp(0.0, 1.0) * (w_hi - w_lo), w_t, h);
                     }
                     return self.secant(w_t, (w_lo, f_lo), (w_hi, f_hi), None, h, |p| {
@@ -518,7 +538,7 @@ pub struct QuasiState {
     pub lockup: Lockup,
     /// Fuel burnt so far, g.
     pub fuel_g: f64,
-    hints: PointHints,
+    hints: PointHints<SteadyHints>,
     up_hint: usize,
     down_hint: usize,
     /// The last cold idle speed at standstill and the idle residual's slope there, rad/s and
@@ -528,8 +548,8 @@ pub struct QuasiState {
 
 /// What one operating point leaves for the next: the tables' segment hints.
 #[derive(Debug, Clone, Copy, Default)]
-struct PointHints {
-    converter: ConverterHints,
+struct PointHints<H> {
+    converter: H,
     /// Torque map at the driver's throttle.
     map: Hint2d,
     /// Torque map at closed throttle.
@@ -731,11 +751,11 @@ impl QuasiCar {
             vehicle,
             config: config.clone(),
         };
-        car.warm_idle_rad_s = car.idle_speed(None, &mut ConverterHints::default());
+        car.warm_idle_rad_s = car.idle_speed(None, &mut SteadyHints::default());
         car.warm_idle = car.idle_at(
             car.warm_idle_rad_s,
             None,
-            &mut ConverterHints::default(),
+            &mut SteadyHints::default(),
             &mut Hint2d::default(),
         );
         Ok(car)
@@ -903,7 +923,7 @@ impl QuasiCar {
 
     /// Idle speed at standstill at temperature `temp_c`: the engine at zero driver throttle
     /// (its idle controller acting) balances the stalled converter and the losses.
-    fn idle_speed(&self, temp_c: Option<f64>, h: &mut ConverterHints) -> f64 {
+    fn idle_speed<H: SteadyEval>(&self, temp_c: Option<f64>, h: &mut H) -> f64 {
         let e = &self.engine;
         let Some((lo, target)) = self.idle_bracket() else {
             return rpm_to_rad_s(e.params.initial_speed_rpm).clamp(e.w_min, e.w_max);
@@ -981,7 +1001,7 @@ impl QuasiCar {
     /// The operating point in `gear` at mean speed `v`, acceleration `a`, grade `grade_pct`,
     /// with the lock-up clutch `locked` and the engine at `temp_c` (`None`: warm; module docs).
     #[allow(clippy::too_many_arguments)]
-    pub fn point(
+    pub fn point<H: SteadyEval>(
         &self,
         gear: usize,
         v: f64,
@@ -989,7 +1009,7 @@ impl QuasiCar {
         grade_pct: f64,
         locked: bool,
         temp_c: Option<f64>,
-        h: &mut ConverterHints,
+        h: &mut H,
         mh: &mut Hint2d,
     ) -> QuasiPoint {
         let mut ph = PointHints {
@@ -1004,7 +1024,7 @@ impl QuasiCar {
 
     /// [`point`](Self::point) with all the hints a run carries from step to step.
     #[allow(clippy::too_many_arguments)]
-    fn point_hinted(
+    fn point_hinted<H: SteadyEval>(
         &self,
         gear: usize,
         v: f64,
@@ -1012,7 +1032,7 @@ impl QuasiCar {
         grade_pct: f64,
         locked: bool,
         temp_c: Option<f64>,
-        hs: &mut PointHints,
+        hs: &mut PointHints<H>,
     ) -> QuasiPoint {
         let h = &mut hs.converter;
         let e = &self.engine;
@@ -1148,14 +1168,14 @@ impl QuasiCar {
     /// Where the throttle lies strictly inside the map and the idle controller adds nothing,
     /// the map gives back the demanded torque (to round-off) and only the fuel map is read;
     /// else [`Engine::operate_closed`] at that throttle.
-    fn driven(
+    fn driven<H>(
         &self,
         w_e: f64,
         t_e: f64,
         temp: Option<f64>,
         cold: f64,
         map_closed: f64,
-        hs: &mut PointHints,
+        hs: &mut PointHints<H>,
     ) -> (f64, f64, f64) {
         let e = &self.engine;
         let cold_nm = cold * map_closed.abs();
@@ -1188,10 +1208,10 @@ impl QuasiCar {
     }
 
     /// Idle at standstill with the engine at `temp_c` (`None`: warm).
-    pub fn idle_point(
+    pub fn idle_point<H: SteadyEval>(
         &self,
         temp_c: Option<f64>,
-        h: &mut ConverterHints,
+        h: &mut H,
         mh: &mut Hint2d,
     ) -> QuasiPoint {
         if !self.is_cold(temp_c) {
@@ -1202,11 +1222,11 @@ impl QuasiCar {
     }
 
     /// The idle point at standstill at engine speed `w` and temperature `temp`.
-    fn idle_at(
+    fn idle_at<H: SteadyEval>(
         &self,
         w: f64,
         temp: Option<f64>,
-        h: &mut ConverterHints,
+        h: &mut H,
         mh: &mut Hint2d,
     ) -> QuasiPoint {
         let (_, te, fuel) = self.engine.operate_at(0.0, w, temp, mh);

@@ -337,3 +337,54 @@ fn the_falling_search_is_the_partition_point() {
         }
     }
 }
+
+/// The solver's replica of the converter gives its torques bit for bit, under every overrun
+/// rule, on drive and coast, in the taper and beyond the tables, with hints carried along
+/// and fresh.
+#[test]
+fn the_replica_is_the_converters_arithmetic() {
+    use crate::powertrain::torque_converter::{OverrunRule, TorqueConverter};
+    let mut configs = vec![preset::compact(), preset::seed(), preset::sldemo()];
+    let mut mirrored = preset::compact();
+    mirrored.converter.overrun = OverrunRule::MirroredCoupling;
+    configs.push(mirrored);
+    let mut one = preset::compact();
+    if let OverrunRule::CoastTable {
+        speed_ratio,
+        capacity_factor_rpm_per_sqrt_nm,
+        ..
+    } = &mut one.converter.overrun
+    {
+        speed_ratio.truncate(1);
+        capacity_factor_rpm_per_sqrt_nm.truncate(1);
+    }
+    configs.push(one);
+    let mut rules = std::collections::BTreeSet::new();
+    for c in configs {
+        rules.insert(format!(
+            "{:?}",
+            std::mem::discriminant(&c.converter.overrun)
+        ));
+        let tc = TorqueConverter::new(c.converter.clone()).unwrap();
+        let r = super::replica::Replica::new(&tc);
+        let (mut hg, mut hr) = (ConverterHints::default(), SteadyHints::default());
+        for i in 0..400 {
+            let sr = 0.001 + i as f64 * 0.006;
+            for w_e in [30.0, 104.7, 377.0] {
+                let w_t = sr * w_e;
+                let g = tc.torques(w_e, w_t, &mut hg);
+                let fresh = r.torques(w_e, w_t, &mut SteadyHints::default());
+                let carried = r.torques(w_e, w_t, &mut hr);
+                for x in [fresh, carried] {
+                    assert_eq!(
+                        (g.pump_nm.to_bits(), g.turbine_nm.to_bits()),
+                        (x.pump_nm.to_bits(), x.turbine_nm.to_bits()),
+                        "SR {sr} w_e {w_e}: {g:?} vs {x:?}"
+                    );
+                    assert_eq!(g.speed_ratio.to_bits(), x.speed_ratio.to_bits());
+                }
+            }
+        }
+    }
+    assert_eq!(rules.len(), 3, "{rules:?}");
+}
