@@ -1272,6 +1272,7 @@ impl QuasiCar {
 
     /// One step of `h_s` seconds at `t_s` from speed `v0` to `v1` on `grade_pct`: chooses the
     /// gear and the lock-up state, returns the point and the gear change, if any.
+    #[inline(always)]
     pub fn step(
         &self,
         s: &mut QuasiState,
