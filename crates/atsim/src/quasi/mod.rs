@@ -690,6 +690,7 @@ fn plain_closed(engine: &Engine) -> (f64, f64) {
 /// closed-throttle torque there), read off the torque map backwards ([`RowInverse`], as
 /// [`crate::simulation::invert_throttle`] does): the throttle, and whether it lies strictly
 /// inside the map's rows (the map gives back `torque_nm` there).
+#[inline(always)]
 fn throttle_for(
     inverse: &RowInverse,
     w: f64,
@@ -854,7 +855,7 @@ impl QuasiCar {
     /// dimension). Below the idle controller's target (and below the rev limiter) the map at
     /// the controller's throttle `u_i(w)` less `cold |T(0, w)|`, `T(0, w)` from the row (again
     /// the same arithmetic). With it the map's own `T(0, w)` when that was looked up.
-    #[inline]
+    #[inline(always)]
     fn closed_torque(
         &self,
         w: f64,
