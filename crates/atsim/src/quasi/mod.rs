@@ -486,7 +486,7 @@ impl ConverterSteady {
 
     /// The pump speed at which the turbine torque is `turbine_nm` at `w_t` (the turbine torque
     /// rises with the pump speed at a given turbine speed, on drive and on coast).
-    #[inline]
+    #[inline(always)]
     pub fn for_turbine_torque<H: SteadyEval>(
         &self,
         w_t: f64,
@@ -1249,6 +1249,7 @@ impl QuasiCar {
 
     /// The gear the shift map and the overspeed protection give after `gear` at speed `v`
     /// with the point `p` in `gear`, or `None` to stay.
+    #[inline(always)]
     fn next_gear(&self, s: &mut QuasiState, gear: usize, v: f64, p: &QuasiPoint) -> Option<usize> {
         let map = &self.config.shift;
         let n = self.gears();
