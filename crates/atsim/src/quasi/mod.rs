@@ -347,7 +347,7 @@ impl ConverterSteady {
     /// The bracketed secant on the pump speed between `a` and `b` (speed and residual each, of
     /// opposite signs), continuing from `latest` (two points evaluated inside, the later one's
     /// converter point with them); the point at the solution is the last one evaluated.
-    #[inline]
+    #[inline(always)]
     fn secant<H: SteadyEval>(
         &self,
         w_t: f64,
@@ -391,6 +391,7 @@ impl ConverterSteady {
     /// `chi` grid ([`pump_guess`](Self::pump_guess)), then a Newton step from there with the
     /// grid's `dT_b/dw_e`; the secant goes on from these two. Without a bracket from them,
     /// `w_t` (SR = 1) is tried as the upper end, then the bracket's end.
+    #[inline(always)]
     fn solve_from<H: SteadyEval>(
         &self,
         w_t: f64,
