@@ -823,13 +823,6 @@ impl QuasiCar {
             .map_or(0.0, |(friction, _)| friction)
     }
 
-    /// The cold engine's fuel enrichment at `temp_c`, `1 + e c(theta)` (1 when warm;
-    /// [`Engine::operate_at`]).
-    #[inline(always)]
-    fn enrichment(&self, temp_c: Option<f64>) -> f64 {
-        self.cold_terms(temp_c).map_or(1.0, |(_, enrich)| enrich)
-    }
-
     /// [`ThermalParams::cold_terms`](crate::powertrain::thermal::ThermalParams::cold_terms) at
     /// `temp_c` (`None` or no thermal model: warm).
     #[inline(always)]
@@ -1097,7 +1090,8 @@ impl QuasiCar {
             (c.pump_speed_rad_s, c)
         };
         let (mut t_e, mut acc, mut pl) = demand(w_e, conv.pump_nm);
-        let cold = self.cold_factor(temp);
+        // The cold engine's friction factor and enrichment, once for the point.
+        let (cold, enrich) = self.cold_terms(temp).unwrap_or((0.0, 1.0));
         let (closed, map_closed) =
             self.closed_torque(w_e, temp, cold, &mut hs.closed_row, &mut hs.closed);
         if t_e <= closed {
@@ -1142,7 +1136,7 @@ impl QuasiCar {
                     None => e.torque(0.0, w_e, &mut hs.closed),
                 },
             };
-            let (u, te, fuel) = self.driven(w_e, t_e, temp, cold, map_closed, hs);
+            let (u, te, fuel) = self.driven(w_e, t_e, temp, (cold, enrich), map_closed, hs);
             pt.missed = te < t_e - 1e-6 * t_e.abs().max(1.0);
             pt.throttle_pct = u;
             pt.engine_torque_nm = if pt.missed { te } else { t_e };
@@ -1166,7 +1160,8 @@ impl QuasiCar {
     }
 
     /// The engine driven at `w_e` to deliver `t_e` at `temp` (cold friction factor `cold`, the
-    /// map's closed-throttle torque there `map_closed`): `(throttle, torque, fuel rate)`.
+    /// map's closed-throttle torque there `map_closed`; `(cold, enrich)`: the friction factor and
+    /// the enrichment, [`cold_terms`](Self::cold_terms)): `(throttle, torque, fuel rate)`.
     /// Where the throttle lies strictly inside the map and the idle controller adds nothing,
     /// the map gives back the demanded torque (to round-off) and only the fuel map is read;
     /// else [`Engine::operate_closed`] at that throttle.
@@ -1175,7 +1170,7 @@ impl QuasiCar {
         w_e: f64,
         t_e: f64,
         temp: Option<f64>,
-        cold: f64,
+        (cold, enrich): (f64, f64),
         map_closed: f64,
         hs: &mut PointHints<H>,
     ) -> (f64, f64, f64) {
@@ -1194,7 +1189,7 @@ impl QuasiCar {
         if inside && u > 0.0 && u < 100.0 && e.effective_throttle(u, w_e) == u {
             // T_e(u, w_e) = (T_e + dT_f - s T_0) / (1 - s): after the blend and the
             // friction, the demand.
-            let factor = self.enrichment(temp) * if s > 0.0 { 1.0 - s } else { 1.0 };
+            let factor = enrich * if s > 0.0 { 1.0 - s } else { 1.0 };
             let fuel = e.fuel_rate_gps(u, w_e, t_e + cold_nm, factor, |m, n, t| {
                 match &self.fuel_map {
                     Some(f) => f.eval_hint(n, t, &mut hs.fuel),
