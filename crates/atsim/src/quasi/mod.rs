@@ -98,6 +98,12 @@ use crate::table::{Hint2d, RowHit, RowInverse, Spaced1d, Spaced2d, Table1d};
 use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
 use crate::vehicle::Vehicle;
 
+mod falling;
+mod replica;
+use falling::Falling;
+use replica::Replica;
+pub use replica::{SteadyEval, SteadyHints};
+
 /// Which model runs a drive cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
@@ -148,8 +154,11 @@ const WARM_STEPS: usize = 3;
 /// `q(s) = psi_a + d s + c s (s - 1)`, `u = u_a + s (u_b - u_a)`, `d = psi_b - psi_a`,
 /// `c = 2 (psi_a + psi_b) - 4 psi(u_m)`; where it meets `psi` at the quarter points
 /// `s = 1/4, 3/4` to half the tolerance in `u` (`|psi - q| / |dpsi/du| <= 1e-7 u_b / 2`),
-/// `q(s) = T_t / w_t^2` is solved for `s` (Newton on `q` from the linear guess, no
-/// converter evaluation) and the converter is evaluated once, at the solution.
+/// `q(s) = T_t / w_t^2` is solved for `s` (no converter evaluation: with `E = T_t / w_t^2 -
+/// psi_a`, `b = d - c > 0`, `s = 2 E / (b + sqrt(b^2 + 4 c E))`, the root of `c s^2 + b s = E`
+/// without cancellation; two Newton steps from the linear guess gave the same root to 2e-12
+/// in `s` on the presets' cells, whose `|c| / d` is at most 0.047) and the converter is
+/// evaluated once, at the solution.
 #[derive(Debug, Clone)]
 pub struct ConverterSteady {
     converter: TorqueConverter,
@@ -168,43 +177,12 @@ pub struct ConverterSteady {
     /// `cell_hints[j]`: the converter tables' segments inside the cell `[SR_j-1, SR_j]` (no
     /// cell straddles a breakpoint), the hints a lookup there starts from.
     cell_hints: Vec<ConverterHints>,
+    /// The converter's arithmetic specialised for the solves, and its hints per cell.
+    replica: Replica,
+    replica_hints: Vec<SteadyHints>,
     /// The searches of the `psi` and `chi` grids.
     psi_index: Falling,
     chi_index: Falling,
-}
-
-/// Block length of a [`Falling`] search.
-const FALLING_BLOCK: usize = 32;
-
-/// The partition point of a strictly falling array `v` (the first index with `v[j] <= x`,
-/// `v.partition_point(|&p| p > x)`) in two counts: of the blocks of [`FALLING_BLOCK`] whose
-/// first value exceeds `x`, then of the values of the last such block that do. The counts
-/// compare independent values (vectorised), where a binary search over the 1000 points of a
-/// grid waits on ten loads one after the other.
-#[derive(Debug, Clone, Default)]
-struct Falling {
-    /// Every block's first value.
-    keys: Vec<f64>,
-}
-
-impl Falling {
-    fn new(v: &[f64]) -> Self {
-        Falling {
-            keys: v.iter().step_by(FALLING_BLOCK).copied().collect(),
-        }
-    }
-
-    /// `v.partition_point(|&p| p > x)` for the `v` it was built from.
-    #[inline]
-    fn partition(&self, v: &[f64], x: f64) -> usize {
-        let above = |s: &[f64]| s.iter().map(|&p| usize::from(p > x)).sum::<usize>();
-        let b = above(&self.keys);
-        if b == 0 {
-            return 0;
-        }
-        let start = (b - 1) * FALLING_BLOCK;
-        start + above(&v[start..(start + FALLING_BLOCK).min(v.len())])
-    }
 }
 
 /// Points of the `psi` grid (uniform in SR; the tables' breakpoints come on top).
@@ -309,8 +287,20 @@ impl ConverterSteady {
                 h
             })
             .collect();
+        let replica = Replica::new(&converter);
+        let replica_hints = (0..sr.len())
+            .map(|j| {
+                let mut h = SteadyHints::default();
+                if j > 0 {
+                    replica.torques(2.0 / (sr[j - 1] + sr[j]), 1.0, &mut h);
+                }
+                h
+            })
+            .collect();
         ConverterSteady {
             converter,
+            replica,
+            replica_hints,
             sr_coast_max,
             psi_index: Falling::new(&psi),
             chi_index: Falling::new(&chi),
@@ -323,8 +313,8 @@ impl ConverterSteady {
 
     /// The torques at pump speed `w_e` and turbine speed `w_t`.
     #[inline]
-    pub fn at(&self, w_e: f64, w_t: f64, h: &mut ConverterHints) -> ConverterPoint {
-        let t = self.converter.torques(w_e, w_t, h);
+    pub fn at<H: SteadyEval>(&self, w_e: f64, w_t: f64, h: &mut H) -> ConverterPoint {
+        let t = h.torques(self, w_e, w_t);
         ConverterPoint {
             pump_speed_rad_s: w_e,
             pump_nm: t.pump_nm,
@@ -343,12 +333,12 @@ impl ConverterSteady {
     /// The pump speed in the bracket where `residual(point)` (rising with the pump speed)
     /// crosses zero, saturated at the bracket's ends.
     #[inline]
-    pub fn solve(
+    pub fn solve<H: SteadyEval>(
         &self,
         w_t: f64,
         w_min: f64,
         w_max: f64,
-        h: &mut ConverterHints,
+        h: &mut H,
         residual: impl FnMut(&ConverterPoint) -> f64,
     ) -> ConverterPoint {
         self.solve_from(w_t, w_min, w_max, None, h, residual)
@@ -357,14 +347,14 @@ impl ConverterSteady {
     /// The bracketed secant on the pump speed between `a` and `b` (speed and residual each, of
     /// opposite signs), continuing from `latest` (two points evaluated inside, the later one's
     /// converter point with them); the point at the solution is the last one evaluated.
-    #[inline]
-    fn secant(
+    #[inline(always)]
+    fn secant<H: SteadyEval>(
         &self,
         w_t: f64,
         a: (f64, f64),
         b: (f64, f64),
         latest: Option<([(f64, f64); 2], ConverterPoint)>,
-        h: &mut ConverterHints,
+        h: &mut H,
         mut residual: impl FnMut(&ConverterPoint) -> f64,
     ) -> ConverterPoint {
         let mut last = match latest {
@@ -401,13 +391,14 @@ impl ConverterSteady {
     /// `chi` grid ([`pump_guess`](Self::pump_guess)), then a Newton step from there with the
     /// grid's `dT_b/dw_e`; the secant goes on from these two. Without a bracket from them,
     /// `w_t` (SR = 1) is tried as the upper end, then the bracket's end.
-    fn solve_from(
+    #[inline(always)]
+    fn solve_from<H: SteadyEval>(
         &self,
         w_t: f64,
         w_min: f64,
         w_max: f64,
         known: Option<(f64, f64, f64)>,
-        h: &mut ConverterHints,
+        h: &mut H,
         mut residual: impl FnMut(&ConverterPoint) -> f64,
     ) -> ConverterPoint {
         let (lo, hi) = self.bracket(w_t, w_min, w_max);
@@ -429,7 +420,7 @@ impl ConverterSteady {
         let below = hi.min(w_t);
         if let Some((g, slope, j)) = guess.filter(|&(g, k, _)| g > lower.0 && g < below && k > 0.0)
         {
-            *h = self.cell_hints[j];
+            *h = H::cell(self, j);
             let p = self.at(g, w_t, h);
             let f = residual(&p);
             if f >= 0.0 {
@@ -496,14 +487,14 @@ impl ConverterSteady {
 
     /// The pump speed at which the turbine torque is `turbine_nm` at `w_t` (the turbine torque
     /// rises with the pump speed at a given turbine speed, on drive and on coast).
-    #[inline]
-    pub fn for_turbine_torque(
+    #[inline(always)]
+    pub fn for_turbine_torque<H: SteadyEval>(
         &self,
         w_t: f64,
         turbine_nm: f64,
         w_min: f64,
         w_max: f64,
-        h: &mut ConverterHints,
+        h: &mut H,
     ) -> ConverterPoint {
         if let (Some((sr, psi)), true) = (&self.grid, w_t > 0.0) {
             let target = turbine_nm / (w_t * w_t);
@@ -512,7 +503,7 @@ impl ConverterSteady {
             if j > 0 && j < psi.len() {
                 let (w_hi, w_lo) = (w_t / sr[j - 1], w_t / sr[j]);
                 if w_lo >= w_min && w_hi <= w_max {
-                    *h = self.cell_hints[j];
+                    *h = H::cell(self, j);
                     let w2 = w_t * w_t;
                     let f_lo = w2 * psi[j] - turbine_nm;
                     let f_hi = w2 * psi[j - 1] - turbine_nm;
@@ -522,12 +513,11 @@ impl ConverterSteady {
                     let c = self.curve[j];
                     if !c.is_nan() {
                         // q(s) = target on the cell's quadratic (struct docs).
-                        let (p_a, d) = (psi[j], psi[j - 1] - psi[j]);
-                        let mut s = (target - p_a) / d;
-                        for _ in 0..2 {
-                            s -= (p_a + d * s + c * s * (s - 1.0) - target)
-                                / (d + c * (2.0 * s - 1.0));
-                        }
+                        // c s^2 + (d - c) s = E, E = target - psi_a, in the form without
+                        // cancellation (d - c > d / 2 > 0, the root in [0, 1]).
+                        let (e, d) = (target - psi[j], psi[j - 1] - psi[j]);
+                        let b = d - c;
+                        let s = 2.0 * e / (b + (b * b + 4.0 * c * e).max(0.0).sqrt());
                         return self.at(w_lo + s.clamp(0.0, 1.0) * (w_hi - w_lo), w_t, h);
                     }
                     return self.secant(w_t, (w_lo, f_lo), (w_hi, f_hi), None, h, |p| {
@@ -549,7 +539,7 @@ pub struct QuasiState {
     pub lockup: Lockup,
     /// Fuel burnt so far, g.
     pub fuel_g: f64,
-    hints: PointHints,
+    hints: PointHints<SteadyHints>,
     up_hint: usize,
     down_hint: usize,
     /// The last cold idle speed at standstill and the idle residual's slope there, rad/s and
@@ -559,8 +549,8 @@ pub struct QuasiState {
 
 /// What one operating point leaves for the next: the tables' segment hints.
 #[derive(Debug, Clone, Copy, Default)]
-struct PointHints {
-    converter: ConverterHints,
+struct PointHints<H> {
+    converter: H,
     /// Torque map at the driver's throttle.
     map: Hint2d,
     /// Torque map at closed throttle.
@@ -701,6 +691,7 @@ fn plain_closed(engine: &Engine) -> (f64, f64) {
 /// closed-throttle torque there), read off the torque map backwards ([`RowInverse`], as
 /// [`crate::simulation::invert_throttle`] does): the throttle, and whether it lies strictly
 /// inside the map's rows (the map gives back `torque_nm` there).
+#[inline(always)]
 fn throttle_for(
     inverse: &RowInverse,
     w: f64,
@@ -762,11 +753,11 @@ impl QuasiCar {
             vehicle,
             config: config.clone(),
         };
-        car.warm_idle_rad_s = car.idle_speed(None, &mut ConverterHints::default());
+        car.warm_idle_rad_s = car.idle_speed(None, &mut SteadyHints::default());
         car.warm_idle = car.idle_at(
             car.warm_idle_rad_s,
             None,
-            &mut ConverterHints::default(),
+            &mut SteadyHints::default(),
             &mut Hint2d::default(),
         );
         Ok(car)
@@ -832,13 +823,6 @@ impl QuasiCar {
             .map_or(0.0, |(friction, _)| friction)
     }
 
-    /// The cold engine's fuel enrichment at `temp_c`, `1 + e c(theta)` (1 when warm;
-    /// [`Engine::operate_at`]).
-    #[inline(always)]
-    fn enrichment(&self, temp_c: Option<f64>) -> f64 {
-        self.cold_terms(temp_c).map_or(1.0, |(_, enrich)| enrich)
-    }
-
     /// [`ThermalParams::cold_terms`](crate::powertrain::thermal::ThermalParams::cold_terms) at
     /// `temp_c` (`None` or no thermal model: warm).
     #[inline(always)]
@@ -865,7 +849,7 @@ impl QuasiCar {
     /// dimension). Below the idle controller's target (and below the rev limiter) the map at
     /// the controller's throttle `u_i(w)` less `cold |T(0, w)|`, `T(0, w)` from the row (again
     /// the same arithmetic). With it the map's own `T(0, w)` when that was looked up.
-    #[inline]
+    #[inline(always)]
     fn closed_torque(
         &self,
         w: f64,
@@ -934,7 +918,7 @@ impl QuasiCar {
 
     /// Idle speed at standstill at temperature `temp_c`: the engine at zero driver throttle
     /// (its idle controller acting) balances the stalled converter and the losses.
-    fn idle_speed(&self, temp_c: Option<f64>, h: &mut ConverterHints) -> f64 {
+    fn idle_speed<H: SteadyEval>(&self, temp_c: Option<f64>, h: &mut H) -> f64 {
         let e = &self.engine;
         let Some((lo, target)) = self.idle_bracket() else {
             return rpm_to_rad_s(e.params.initial_speed_rpm).clamp(e.w_min, e.w_max);
@@ -1012,7 +996,7 @@ impl QuasiCar {
     /// The operating point in `gear` at mean speed `v`, acceleration `a`, grade `grade_pct`,
     /// with the lock-up clutch `locked` and the engine at `temp_c` (`None`: warm; module docs).
     #[allow(clippy::too_many_arguments)]
-    pub fn point(
+    pub fn point<H: SteadyEval>(
         &self,
         gear: usize,
         v: f64,
@@ -1020,7 +1004,7 @@ impl QuasiCar {
         grade_pct: f64,
         locked: bool,
         temp_c: Option<f64>,
-        h: &mut ConverterHints,
+        h: &mut H,
         mh: &mut Hint2d,
     ) -> QuasiPoint {
         let mut ph = PointHints {
@@ -1035,7 +1019,7 @@ impl QuasiCar {
 
     /// [`point`](Self::point) with all the hints a run carries from step to step.
     #[allow(clippy::too_many_arguments)]
-    fn point_hinted(
+    fn point_hinted<H: SteadyEval>(
         &self,
         gear: usize,
         v: f64,
@@ -1043,7 +1027,7 @@ impl QuasiCar {
         grade_pct: f64,
         locked: bool,
         temp_c: Option<f64>,
-        hs: &mut PointHints,
+        hs: &mut PointHints<H>,
     ) -> QuasiPoint {
         let h = &mut hs.converter;
         let e = &self.engine;
@@ -1106,7 +1090,8 @@ impl QuasiCar {
             (c.pump_speed_rad_s, c)
         };
         let (mut t_e, mut acc, mut pl) = demand(w_e, conv.pump_nm);
-        let cold = self.cold_factor(temp);
+        // The cold engine's friction factor and enrichment, once for the point.
+        let (cold, enrich) = self.cold_terms(temp).unwrap_or((0.0, 1.0));
         let (closed, map_closed) =
             self.closed_torque(w_e, temp, cold, &mut hs.closed_row, &mut hs.closed);
         if t_e <= closed {
@@ -1151,7 +1136,7 @@ impl QuasiCar {
                     None => e.torque(0.0, w_e, &mut hs.closed),
                 },
             };
-            let (u, te, fuel) = self.driven(w_e, t_e, temp, cold, map_closed, hs);
+            let (u, te, fuel) = self.driven(w_e, t_e, temp, (cold, enrich), map_closed, hs);
             pt.missed = te < t_e - 1e-6 * t_e.abs().max(1.0);
             pt.throttle_pct = u;
             pt.engine_torque_nm = if pt.missed { te } else { t_e };
@@ -1175,18 +1160,19 @@ impl QuasiCar {
     }
 
     /// The engine driven at `w_e` to deliver `t_e` at `temp` (cold friction factor `cold`, the
-    /// map's closed-throttle torque there `map_closed`): `(throttle, torque, fuel rate)`.
+    /// map's closed-throttle torque there `map_closed`; `(cold, enrich)`: the friction factor and
+    /// the enrichment, [`cold_terms`](Self::cold_terms)): `(throttle, torque, fuel rate)`.
     /// Where the throttle lies strictly inside the map and the idle controller adds nothing,
     /// the map gives back the demanded torque (to round-off) and only the fuel map is read;
     /// else [`Engine::operate_closed`] at that throttle.
-    fn driven(
+    fn driven<H>(
         &self,
         w_e: f64,
         t_e: f64,
         temp: Option<f64>,
-        cold: f64,
+        (cold, enrich): (f64, f64),
         map_closed: f64,
-        hs: &mut PointHints,
+        hs: &mut PointHints<H>,
     ) -> (f64, f64, f64) {
         let e = &self.engine;
         let cold_nm = cold * map_closed.abs();
@@ -1203,7 +1189,7 @@ impl QuasiCar {
         if inside && u > 0.0 && u < 100.0 && e.effective_throttle(u, w_e) == u {
             // T_e(u, w_e) = (T_e + dT_f - s T_0) / (1 - s): after the blend and the
             // friction, the demand.
-            let factor = self.enrichment(temp) * if s > 0.0 { 1.0 - s } else { 1.0 };
+            let factor = enrich * if s > 0.0 { 1.0 - s } else { 1.0 };
             let fuel = e.fuel_rate_gps(u, w_e, t_e + cold_nm, factor, |m, n, t| {
                 match &self.fuel_map {
                     Some(f) => f.eval_hint(n, t, &mut hs.fuel),
@@ -1219,10 +1205,10 @@ impl QuasiCar {
     }
 
     /// Idle at standstill with the engine at `temp_c` (`None`: warm).
-    pub fn idle_point(
+    pub fn idle_point<H: SteadyEval>(
         &self,
         temp_c: Option<f64>,
-        h: &mut ConverterHints,
+        h: &mut H,
         mh: &mut Hint2d,
     ) -> QuasiPoint {
         if !self.is_cold(temp_c) {
@@ -1233,11 +1219,11 @@ impl QuasiCar {
     }
 
     /// The idle point at standstill at engine speed `w` and temperature `temp`.
-    fn idle_at(
+    fn idle_at<H: SteadyEval>(
         &self,
         w: f64,
         temp: Option<f64>,
-        h: &mut ConverterHints,
+        h: &mut H,
         mh: &mut Hint2d,
     ) -> QuasiPoint {
         let (_, te, fuel) = self.engine.operate_at(0.0, w, temp, mh);
@@ -1259,6 +1245,7 @@ impl QuasiCar {
 
     /// The gear the shift map and the overspeed protection give after `gear` at speed `v`
     /// with the point `p` in `gear`, or `None` to stay.
+    #[inline(always)]
     fn next_gear(&self, s: &mut QuasiState, gear: usize, v: f64, p: &QuasiPoint) -> Option<usize> {
         let map = &self.config.shift;
         let n = self.gears();
@@ -1283,6 +1270,7 @@ impl QuasiCar {
 
     /// One step of `h_s` seconds at `t_s` from speed `v0` to `v1` on `grade_pct`: chooses the
     /// gear and the lock-up state, returns the point and the gear change, if any.
+    #[inline(always)]
     pub fn step(
         &self,
         s: &mut QuasiState,
