@@ -81,7 +81,6 @@
 //! and driveline dynamics, tyre slip, the driver's deviations from the trace and the engine's
 //! own acceleration while the converter slips.
 
-use crate::analysis::EnergyAudit;
 use crate::config::VehicleConfig;
 use crate::control::lockup::{Lockup, LockupParams};
 use crate::control::shift::{overspeed_limit_rpm, Line};
@@ -89,20 +88,17 @@ use crate::error::ParamError;
 use crate::powertrain::engine::Engine;
 use crate::powertrain::losses::LossParams;
 use crate::powertrain::torque_converter::{ConverterHints, OverrunRule, TorqueConverter};
-use crate::scenario::cycle::Cycle;
-use crate::simulation::{
-    Flow, FuelSummary, PhaseFuel, RunResult, Sample, ShiftEvent, SimError, Sink, TraceMetrics,
-};
-use crate::solver::SolverStats;
 use crate::table::{Hint2d, RowHit, RowInverse, Spaced1d, Spaced2d, Table1d};
 use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
 use crate::vehicle::Vehicle;
 
 mod falling;
 mod replica;
+mod run;
 use falling::Falling;
 use replica::Replica;
 pub use replica::{SteadyEval, SteadyHints};
+pub use run::simulate_cycle_quasi_static;
 
 /// Which model runs a drive cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
@@ -1503,188 +1499,6 @@ impl QuasiCar {
         // The upper end of the last interval (at least the force).
         Some(u + 100.0 * 2f64.powi(-31))
     }
-}
-
-/// Runs `cycle` on `car` with the quasi-static model (module docs): one step per interval of
-/// the cycle's points, one sample per point to `rec`. `duration_s` shortens the cycle.
-pub fn simulate_cycle_quasi_static<R: Sink + ?Sized>(
-    car: &QuasiCar,
-    cycle: &Cycle,
-    duration_s: Option<f64>,
-    rec: &mut R,
-) -> Result<RunResult, SimError> {
-    let t = &cycle.time_s;
-    let v = &cycle.speed_mps;
-    let t_end = match duration_s {
-        Some(d) => {
-            crate::error::positive("duration_s", d)?;
-            (t[0] + d).min(t[t.len() - 1])
-        }
-        None => t[t.len() - 1],
-    };
-    let n = t.partition_point(|&x| x < t_end).min(t.len() - 1);
-    let grade = |k: usize| cycle.grade_pct.as_ref().map_or(0.0, |g| g[k]);
-    let mut s = car.initial_state();
-    rec.begin(n + 1);
-    let r = car.vehicle.params.wheel_radius_m;
-    let mut audit = EnergyAudit::default();
-    let (mut shifts, mut distance, mut max_v, mut max_rpm) = (0usize, 0.0, 0.0f64, 0.0f64);
-    let mut missed_s = 0.0;
-    let mut outside: Vec<[f64; 3]> = Vec::new();
-    let fuel_params = car.config.engine.fuel.as_ref();
-    let mut phase_marks: Vec<(f64, f64, f64)> = Vec::new();
-    let mut last = Sample::default();
-    // Where the sink stopped the run, if it did.
-    let mut stop_s: Option<f64> = None;
-    for k in 0..n {
-        let (t0, t1) = (t[k], t[k + 1].min(t_end));
-        let h = t1 - t0;
-        if h <= 0.0 {
-            continue;
-        }
-        // The step's end speed, interpolated when the duration cuts it.
-        let v1 = v[k] + (v[k + 1] - v[k]) * h / (t[k + 1] - t[k]);
-        let gr = 0.5 * (grade(k) + grade(k + 1));
-        for ph in &cycle.phases {
-            if (ph.start_s - t0).abs() < 1e-6 || (ph.end_s - t0).abs() < 1e-6 {
-                phase_marks.push((t0, s.fuel_g, distance));
-            }
-        }
-        let (p, shifted) = car.step(&mut s, t0, h, v[k], v1, gr);
-        let vm = 0.5 * (v[k] + v1);
-        if let Some((from, to)) = shifted {
-            shifts += 1;
-            rec.shift(&ShiftEvent {
-                time_s: t0,
-                from_gear: from,
-                to_gear: to,
-                vehicle_speed_mps: vm,
-                throttle_pct: p.throttle_pct,
-                ..ShiftEvent::default()
-            })?;
-        }
-        if p.missed {
-            missed_s += h;
-            match outside.last_mut() {
-                Some(o) if (o[1] - t0).abs() < 1e-9 => o[1] = t1,
-                _ => outside.push([t0, t1, 1.0]),
-            }
-        }
-        let w_e = p.engine_speed_rad_s;
-        audit.engine_work_j += p.engine_torque_nm * w_e * h;
-        audit.converter_loss_j += (p.pump_nm * w_e - p.turbine_nm * p.turbine_speed_rad_s) * h;
-        audit.road_load_j += p.road_w * h;
-        audit.brake_j += p.brake_nm / r * vm * h;
-        audit.accessory_j += p.accessory_nm * w_e * h;
-        audit.transmission_j +=
-            (p.pump_loss_nm * w_e + p.turbine_loss_nm * p.turbine_speed_rad_s) * h;
-        audit.kinetic_j += p.inertia_w * h;
-        distance += vm * h;
-        max_v = max_v.max(v1).max(v[k]);
-        max_rpm = max_rpm.max(rad_s_to_rpm(w_e));
-        last = Sample {
-            time_s: t0,
-            throttle_pct: p.throttle_pct,
-            brake_nm: p.brake_nm,
-            grade_pct: gr,
-            gear: s.gear,
-            engine_speed_rpm: rad_s_to_rpm(w_e),
-            engine_torque_nm: p.engine_torque_nm,
-            impeller_torque_nm: p.pump_nm,
-            turbine_speed_rpm: rad_s_to_rpm(p.turbine_speed_rad_s),
-            turbine_torque_nm: p.turbine_nm,
-            speed_ratio: p.speed_ratio,
-            traction_torque_nm: p.wheel_nm + p.brake_nm,
-            vehicle_speed_mps: v[k],
-            vehicle_speed_kmh: v[k] * 3.6,
-            acceleration_mps2: (v1 - v[k]) / h,
-            distance_m: distance - vm * h,
-            fuel_rate_gps: p.fuel_rate_gps,
-            fuel_g: s.fuel_g - p.fuel_rate_gps * h,
-            lockup_torque_nm: if p.locked { p.pump_nm } else { 0.0 },
-            lockup_locked: p.locked,
-            ..Sample::default()
-        };
-        if matches!(rec.sample(&last)?, Flow::Stop) {
-            stop_s = Some(t0);
-            break;
-        }
-    }
-    for ph in &cycle.phases {
-        if (ph.start_s - t_end).abs() < 1e-6 || (ph.end_s - t_end).abs() < 1e-6 {
-            phase_marks.push((t_end, s.fuel_g, distance));
-        }
-    }
-    let v_end = v[n.min(v.len() - 1)];
-    last.time_s = t_end;
-    last.vehicle_speed_mps = v_end;
-    last.vehicle_speed_kmh = v_end * 3.6;
-    last.distance_m = distance;
-    last.fuel_g = s.fuel_g;
-    if stop_s.is_none() {
-        rec.sample(&last)?;
-    }
-    if let Some(f) = fuel_params {
-        audit.fuel_energy_j = s.fuel_g / 1000.0 * f.lower_heating_value_mj_per_kg * 1e6;
-        audit.engine_loss_j = audit.fuel_energy_j - audit.engine_work_j;
-    }
-    audit.residual_j = audit.engine_work_j
-        - (audit.kinetic_j
-            + audit.converter_loss_j
-            + audit.road_load_j
-            + audit.brake_j
-            + audit.accessory_j
-            + audit.transmission_j);
-    audit.residual_rel = if audit.engine_work_j != 0.0 {
-        (audit.residual_j / audit.engine_work_j).abs()
-    } else {
-        0.0
-    };
-    let fuel = fuel_params.map(|f| {
-        let mut fs = FuelSummary::new(f, s.fuel_g, distance, audit.engine_work_j);
-        let mark = |t: f64| phase_marks.iter().find(|m| (m.0 - t).abs() < 1e-6).copied();
-        for ph in &cycle.phases {
-            if let (Some(a), Some(b)) = (mark(ph.start_s), mark(ph.end_s)) {
-                fs.phases
-                    .push(PhaseFuel::new(f, ph.name.to_string(), b.1 - a.1, b.2 - a.2));
-            }
-        }
-        fs.weigh_ftp75(f);
-        fs
-    });
-    let trace_distance = cycle.stats().distance_m;
-    Ok(RunResult {
-        duration_s: stop_s.unwrap_or(t_end) - t[0].min(0.0),
-        stopped: stop_s.is_some(),
-        final_speed_mps: v_end,
-        max_speed_mps: max_v,
-        max_engine_speed_rpm: max_rpm,
-        distance_m: distance,
-        shift_count: shifts,
-        final_gear: s.gear,
-        samples: n + 1,
-        solver: SolverStats {
-            steps: n as u64,
-            rejected: 0,
-            rhs_evals: 0,
-        },
-        energy: audit,
-        trace: Some(TraceMetrics {
-            speed_rmse_kmh: 0.0,
-            max_deviation_kmh: 0.0,
-            max_deviation_time_s: 0.0,
-            distance_error_m: if duration_s.is_some() {
-                0.0
-            } else {
-                distance - trace_distance
-            },
-            distance_error_rel: 0.0,
-            time_outside_band_s: missed_s,
-            time_outside_band_full_throttle_s: missed_s,
-            outside_band: outside,
-        }),
-        fuel,
-    })
 }
 
 #[cfg(test)]

@@ -1,7 +1,10 @@
 use super::*;
 use crate::powertrain::thermal::ThermalParams;
 use crate::preset;
-use crate::simulation::{simulate_cycle, MemoryRecorder, Model, NullRecorder, RunOptions};
+use crate::scenario::cycle::Cycle;
+use crate::simulation::{
+    simulate_cycle, MemoryRecorder, Model, NullRecorder, RunOptions, RunResult,
+};
 
 /// Quasi-static and dynamic results of `config` over `cycle`.
 fn both(config: &VehicleConfig, cycle: &str) -> (RunResult, RunResult) {
