@@ -278,6 +278,29 @@ impl Table1d {
         )
     }
 
+    /// Whether `other`'s breakpoints begin with all of `self`'s (or are the same) and the two
+    /// have the same policy: below `self`'s last breakpoint both find the same segment
+    /// ([`Table1d::eval_prefix_pair_hint`]).
+    pub fn axis_prefix_of(&self, other: &Table1d) -> bool {
+        other.x.starts_with(&self.x) && self.extrapolation == other.extrapolation
+    }
+
+    /// `(self(u), other(u))` with one segment lookup for both, bit for bit the two
+    /// [`Table1d::eval_hint`]s, for `u` below `self`'s last breakpoint and an `other` whose
+    /// axis `self`'s begins ([`Table1d::axis_prefix_of`]): the policy of either maps such a `u`
+    /// to the same value, and the segment found in `self` is the same segment of `other`.
+    #[inline(always)]
+    pub fn eval_prefix_pair_hint(&self, other: &Table1d, u: f64, hint: &mut usize) -> (f64, f64) {
+        debug_assert!(self.axis_prefix_of(other) && u < self.x[self.x.len() - 1]);
+        let u = apply_policy(&self.x, u, self.extrapolation);
+        let i = locate(&self.spans, &self.x, u, hint);
+        let (s, [a0, a1], [b0, b1]) = (&self.spans[i], self.pairs[i], other.pairs[i]);
+        (
+            interp(s.x0, s.inv_dx, a0, a1, u),
+            interp(s.x0, s.inv_dx, b0, b1, u),
+        )
+    }
+
     /// Lookup without a hint.
     pub fn eval(&self, u: f64) -> f64 {
         let mut h = 0;

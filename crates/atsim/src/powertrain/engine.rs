@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{non_negative, positive, ParamError};
 use crate::powertrain::thermal::ThermalParams;
-use crate::table::{Hint2d, Table2d};
+use crate::table::{Hint2d, Table1d, Table2d};
 use crate::units::{rpm_to_rad_s, RPM_PER_RAD_S};
 
 /// Engine parameters.
@@ -195,13 +195,25 @@ pub struct Engine {
     pub w_min: f64,
     /// Upper speed limit in rad/s.
     pub w_max: f64,
+    /// The torque map's row at throttle 0 as a table of its own (the same breakpoints, values
+    /// and extrapolation), when the map's first row is at 0 %: the map's closed-throttle
+    /// torque `T(0, w)` is then a lookup in it (the same arithmetic, one axis searched).
+    closed_row: Option<Table1d>,
 }
 
 impl Engine {
     /// Validates and builds.
     pub fn new(params: EngineParams) -> Result<Self, ParamError> {
         params.validate()?;
+        let m = &params.torque_map_nm;
+        let closed_row = (m.rows()[0] == 0.0)
+            .then(|| {
+                let z = (0..m.cols().len()).map(|j| m.at(0, j)).collect();
+                Table1d::new(m.cols().to_vec(), z, m.extrapolation()).ok()
+            })
+            .flatten();
         Ok(Engine {
+            closed_row,
             inertia: params.inertia_kgm2,
             w_min: rpm_to_rad_s(params.speed_min_rpm),
             w_max: rpm_to_rad_s(params.speed_max_rpm),
@@ -215,6 +227,16 @@ impl Engine {
         self.params
             .torque_map_nm
             .eval_hint(throttle_pct, w * RPM_PER_RAD_S, hint)
+    }
+
+    /// The map's closed-throttle torque `T(0, w)`, N m (the segments of `hint`, a lookup at
+    /// the same speed, are tried first; it is left as it is).
+    #[inline]
+    pub fn closed_map_torque(&self, w: f64, hint: &Hint2d) -> f64 {
+        match &self.closed_row {
+            Some(row) => row.eval_hint(w * RPM_PER_RAD_S, &mut hint.col.clone()),
+            None => self.torque(0.0, w, &mut hint.clone()),
+        }
     }
 
     /// Throttle after the idle controller, %.
@@ -360,7 +382,7 @@ impl Engine {
             } else if let Some(c) = closed_nm {
                 c
             } else {
-                self.torque(0.0, w, &mut hint.clone())
+                self.closed_map_torque(w, hint)
             }
         };
         let cold = match (&self.params.thermal, temp_c) {

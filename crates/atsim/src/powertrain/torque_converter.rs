@@ -218,6 +218,10 @@ pub struct TorqueConverter {
     pub params: TorqueConverterParams,
     /// Last capacity-factor breakpoint, start of the taper (mirrored rule).
     sr_taper: f64,
+    /// The torque ratio's breakpoints begin with all of the capacity factor's (the same
+    /// extrapolation): below the last of them one segment lookup serves both
+    /// ([`Table1d::eval_prefix_pair_hint`]).
+    shared_axis: bool,
     /// Coast rule: `K_c(SR)`, the first breakpoint `s_1`, `1 / K_c(s_1)^2` and `torque_ratio`.
     coast: Option<Coast>,
 }
@@ -254,6 +258,9 @@ impl TorqueConverter {
         };
         Ok(TorqueConverter {
             sr_taper: x[x.len() - 1],
+            shared_axis: params
+                .capacity_factor_rpm_per_sqrt_nm
+                .axis_prefix_of(&params.torque_ratio),
             coast,
             params,
         })
@@ -272,31 +279,47 @@ impl TorqueConverter {
         }
     }
 
+    /// `(T_b, T_t)` of the drive tables at speed ratio `sr` and pump speed `n_rpm`: `T_b =
+    /// (n / K(sr))^2` (tapered beyond K's last breakpoint when `tapered`), `T_t = TR(sr) T_b`.
+    #[inline(always)]
+    fn drive(&self, sr: f64, n_rpm: f64, tapered: bool, hints: &mut ConverterHints) -> (f64, f64) {
+        let p = &self.params;
+        let k = &p.capacity_factor_rpm_per_sqrt_nm;
+        if self.shared_axis && sr < self.sr_taper {
+            let (k, tr) = k.eval_prefix_pair_hint(&p.torque_ratio, sr, &mut hints.k);
+            let r = n_rpm / k;
+            let pump = r * r;
+            return (pump, tr * pump);
+        }
+        let pump = if tapered {
+            self.tapered(sr, n_rpm, &mut hints.k)
+        } else {
+            let r = n_rpm / k.eval_hint(sr, &mut hints.k);
+            r * r
+        };
+        (pump, p.torque_ratio.eval_hint(sr, &mut hints.tr) * pump)
+    }
+
     /// Torques at pump speed `w_e` and turbine speed `w_t`, rad/s (`w_e > 0`).
     #[inline]
     pub fn torques(&self, w_e: f64, w_t: f64, hints: &mut ConverterHints) -> ConverterTorques {
         let sr = w_t / w_e;
         match self.params.overrun {
             OverrunRule::Benchmark => {
-                let r = w_e * RPM_PER_RAD_S
-                    / self
-                        .params
-                        .capacity_factor_rpm_per_sqrt_nm
-                        .eval_hint(sr, &mut hints.k);
-                let pump = r * r;
+                let (pump, turbine) = self.drive(sr, w_e * RPM_PER_RAD_S, false, hints);
                 ConverterTorques {
                     speed_ratio: sr,
                     pump_nm: pump,
-                    turbine_nm: self.params.torque_ratio.eval_hint(sr, &mut hints.tr) * pump,
+                    turbine_nm: turbine,
                 }
             }
             OverrunRule::MirroredCoupling => {
                 if sr <= 1.0 {
-                    let pump = self.tapered(sr, w_e * RPM_PER_RAD_S, &mut hints.k);
+                    let (pump, turbine) = self.drive(sr, w_e * RPM_PER_RAD_S, true, hints);
                     ConverterTorques {
                         speed_ratio: sr,
                         pump_nm: pump,
-                        turbine_nm: self.params.torque_ratio.eval_hint(sr, &mut hints.tr) * pump,
+                        turbine_nm: turbine,
                     }
                 } else {
                     let pump = -self.tapered(1.0 / sr, w_t * RPM_PER_RAD_S, &mut hints.k);
@@ -325,12 +348,11 @@ impl TorqueConverter {
                         }
                     }
                     _ => {
-                        let pump = self.tapered(sr, n_e, &mut hints.k);
+                        let (pump, turbine) = self.drive(sr, n_e, true, hints);
                         ConverterTorques {
                             speed_ratio: sr,
                             pump_nm: pump,
-                            turbine_nm: self.params.torque_ratio.eval_hint(sr, &mut hints.tr)
-                                * pump,
+                            turbine_nm: turbine,
                         }
                     }
                 }

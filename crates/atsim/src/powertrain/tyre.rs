@@ -185,7 +185,12 @@ impl TyreParams {
     /// the module docs; the load is not allowed below zero).
     #[inline]
     pub fn force(&self, kappa: f64, normal_n: f64, drag_n: f64) -> (f64, f64) {
-        let mu = self.mu(kappa);
+        self.force_at_mu(self.mu(kappa), normal_n, drag_n)
+    }
+
+    /// [`TyreParams::force`] at the friction coefficient `mu = mu(kappa)`.
+    #[inline]
+    pub fn force_at_mu(&self, mu: f64, normal_n: f64, drag_n: f64) -> (f64, f64) {
         let s = self.transfer();
         let static_n = self.static_load_share * normal_n;
         let f_x = mu * (static_n + s * drag_n) / (1.0 + s * mu);

@@ -437,6 +437,7 @@ impl CoSim {
                 // The inputs may change between calls: their pieces are looked up anew.
                 hints: Hints {
                     rigid: Default::default(),
+                    inputs: Default::default(),
                     ..st.hints
                 },
                 clamp_j: st.clamp_j,

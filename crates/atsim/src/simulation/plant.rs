@@ -2,6 +2,7 @@
 //! documentation of [`crate::simulation`]).
 
 use super::events::ClutchEvent;
+use super::reduced::Piece;
 use super::*;
 use crate::vehicle::RoadForces;
 
@@ -16,8 +17,93 @@ pub(super) struct Hints {
     pub(super) ahead: usize,
     pub(super) coast: Hint2d,
     pub(super) map: Hint2d,
+    /// The fuel map's segments.
+    pub(super) fuel: Hint2d,
+    /// The present pieces of the scenario's throttle, brake and grade (to be looked up anew
+    /// when the scenario changes).
+    pub(super) inputs: [Piece; 3],
+    /// The last evaluations of the engine, the converter and the tyre's friction.
+    pub(super) memo: Memo,
     /// The rigid plant's inputs and converter tables.
     pub(super) rigid: super::reduced::RigidHints,
+}
+
+/// One-entry memos of the components' pure functions: the bits of the last arguments and the
+/// values found for them. A Jacobian column perturbs one state at a time, so most of its
+/// evaluations meet the engine, the converter and the tyre at the arguments of the one before
+/// (the speeds a column does not move); the values are those the functions give, bit for bit.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct Memo {
+    /// `(throttle %, w_e, temperature)` -> `(T_e, fuel rate)`.
+    engine: Option<([u64; 3], (f64, f64))>,
+    /// `(w_e, w_t)` -> the converter's torques.
+    converter: Option<([u64; 2], ConverterTorques)>,
+    /// `kappa` -> `mu(kappa)`.
+    mu: Option<(u64, f64)>,
+}
+
+impl Memo {
+    /// The converter's torques at `(w_e, w_t)`.
+    #[inline(always)]
+    pub(super) fn converter(
+        &mut self,
+        m: &Model,
+        w_e: f64,
+        w_t: f64,
+        hints: &mut ConverterHints,
+    ) -> ConverterTorques {
+        let key = [w_e.to_bits(), w_t.to_bits()];
+        match self.converter {
+            Some((k, tc)) if k == key => tc,
+            _ => {
+                let tc = m.converter.torques(w_e, w_t, hints);
+                self.converter = Some((key, tc));
+                tc
+            }
+        }
+    }
+
+    /// The engine's torque and fuel rate at `throttle` % (before the idle controller), speed
+    /// `w_e` and temperature `temp_c` ([`Engine::operate_hinted`]).
+    #[inline(always)]
+    fn engine(
+        &mut self,
+        m: &Model,
+        (throttle, w_e, temp_c): (f64, f64, Option<f64>),
+        hint: &mut Hint2d,
+        fuel_hint: &mut Hint2d,
+    ) -> (f64, f64) {
+        // No temperature is a NaN (whose bits no finite temperature has).
+        let key = [
+            throttle.to_bits(),
+            w_e.to_bits(),
+            temp_c.unwrap_or(f64::NAN).to_bits(),
+        ];
+        match self.engine {
+            Some((k, v)) if k == key => v,
+            _ => {
+                let (_, t_e, fuel) = m
+                    .engine
+                    .operate_hinted(throttle, w_e, temp_c, hint, fuel_hint);
+                self.engine = Some((key, (t_e, fuel)));
+                (t_e, fuel)
+            }
+        }
+    }
+
+    /// The tyre's friction coefficient at slip `kappa`.
+    #[inline(always)]
+    fn mu(&mut self, ty: &TyreParams, kappa: f64) -> f64 {
+        let key = kappa.to_bits();
+        match self.mu {
+            Some((k, mu)) if k == key => mu,
+            _ => {
+                let mu = ty.mu(kappa);
+                self.mu = Some((key, mu));
+                mu
+            }
+        }
+    }
 }
 
 /// A clutch-to-clutch shift in progress.
@@ -202,6 +288,14 @@ impl Plant<'_> {
         }
     }
 
+    /// The converter's torques at the speeds of `y`.
+    #[inline(always)]
+    fn converter_torques(&mut self, y: &[f64; NX]) -> ConverterTorques {
+        let h = &mut self.hints;
+        h.memo
+            .converter(self.m, y[idx::W_E], y[idx::W_T], &mut h.converter)
+    }
+
     /// Output speed `w_g` (the wheel speed when rigid).
     #[inline(always)]
     pub(super) fn w_out(&self, y: &[f64; NX]) -> f64 {
@@ -236,12 +330,12 @@ impl Plant<'_> {
         out: Option<&mut Sample>,
     ) {
         let left = t >= self.left_at;
-        let tc = self
-            .m
-            .converter
-            .torques(y[idx::W_E], y[idx::W_T], &mut self.hints.converter);
+        let tc = self.converter_torques(y);
         let (throttle, brake, d_integral) = self.inputs(t, y, left, &tc);
-        let grade = self.sc.grade_pct.eval(t, left, &mut self.hints.grade);
+        let grade = {
+            let h = &mut self.hints;
+            h.inputs[2].eval(&self.sc.grade_pct, t, left, &mut h.grade)
+        };
         let at = self.frame(y);
         let loads = self.loads(y, &at, throttle, brake, grade);
         let cl = self.clutch_torques(t, &tc);
@@ -307,9 +401,10 @@ impl Plant<'_> {
                 ),
                 None => th.initial_temp_c,
             });
-        let (_, t_e, fuel_rate) =
-            m.engine
-                .operate_at(throttle, at.w_e, temp_c, &mut self.hints.engine);
+        let h = &mut self.hints;
+        let (t_e, fuel_rate) =
+            h.memo
+                .engine(m, (throttle, at.w_e, temp_c), &mut h.engine, &mut h.fuel);
         // Engine-side parasitic losses (accessories, transmission pump).
         let (t_acc, t_pump) = match &m.config.losses {
             Some(l) => l.engine_side_nm(at.w_e),
@@ -326,7 +421,8 @@ impl Plant<'_> {
         let (t_road, tyre) = match &m.tyre {
             Some(ty) if at.tyre_on => {
                 let kappa = y[idx::KAPPA];
-                let (f_x, _) = ty.force(kappa, self.normal_n(rf.grade_n), rf.drag_n);
+                let mu = self.hints.memo.mu(ty, kappa);
+                let (f_x, _) = ty.force_at_mu(mu, self.normal_n(rf.grade_n), rf.drag_n);
                 let resist = rf.drag_n + rf.grade_n;
                 (
                     f_x * r,
@@ -738,8 +834,8 @@ impl Plant<'_> {
     pub(super) fn scenario_inputs(&mut self, t: f64, left: bool) -> (f64, f64) {
         let (sc, h) = (self.sc, &mut self.hints);
         (
-            sc.throttle_pct.eval(t, left, &mut h.throttle),
-            sc.brake_nm.eval(t, left, &mut h.brake),
+            h.inputs[0].eval(&sc.throttle_pct, t, left, &mut h.throttle),
+            h.inputs[1].eval(&sc.brake_nm, t, left, &mut h.brake),
         )
     }
 
@@ -749,10 +845,7 @@ impl Plant<'_> {
             // What `inputs` returns without a driver, with no converter torques formed.
             return self.scenario_inputs(t, false);
         }
-        let tc = self
-            .m
-            .converter
-            .torques(y[idx::W_E], y[idx::W_T], &mut self.hints.converter);
+        let tc = self.converter_torques(y);
         let (thr, brake, _) = self.inputs(t, y, false, &tc);
         (thr, brake)
     }

@@ -94,8 +94,9 @@ pub(super) struct Piece {
 }
 
 impl Piece {
+    /// The signal `s` at `t` (`left`: the left limit), bit for bit [`Signal::eval`].
     #[inline(always)]
-    fn eval(&mut self, s: &Signal, t: f64, left: bool, hint: &mut usize) -> f64 {
+    pub(super) fn eval(&mut self, s: &Signal, t: f64, left: bool, hint: &mut usize) -> f64 {
         if t > self.lo && t < self.hi {
             return if self.linear {
                 self.v0 + (t - self.lo) / self.dt * self.dv
