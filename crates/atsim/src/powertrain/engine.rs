@@ -289,7 +289,7 @@ impl Engine {
     /// [`operate_hinted`](Self::operate_hinted) with the map's closed-throttle torque at `w`,
     /// `T(0, w)`, when the caller has it (`closed_nm`, the same value the map gives: it is then
     /// not looked up again for the cold friction or the rev limiter).
-    #[inline]
+    #[inline(always)]
     pub fn operate_closed(
         &self,
         throttle_pct: f64,
@@ -312,7 +312,7 @@ impl Engine {
     /// and the product `factor` of the cold enrichment and the rev limiter's fuel factor
     /// (`FuelParams`' rule; 0 without a fuel model). `lookup(map, n, T)` reads the fuel map
     /// (`map.eval_hint(n, T, hint)` or the same values another way).
-    #[inline]
+    #[inline(always)]
     pub fn fuel_rate_gps(
         &self,
         thr: f64,
@@ -364,7 +364,7 @@ impl Engine {
     /// `(throttle after the idle controller, torque after the rev limiter, cold friction,
     /// enrichment factor, rev-limiter fuel factor)`; `closed_nm` is the map's `T(0, w)` when the
     /// caller has it.
-    #[inline]
+    #[inline(always)]
     fn parts(
         &self,
         throttle_pct: f64,

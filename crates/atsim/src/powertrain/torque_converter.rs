@@ -267,7 +267,7 @@ impl TorqueConverter {
     }
 
     /// `(n / K)^2` with the taper of the mirrored rule, for `0 <= ... ` any `s`.
-    #[inline]
+    #[inline(always)]
     fn tapered(&self, s: f64, n_rpm: f64, h: &mut usize) -> f64 {
         let k = &self.params.capacity_factor_rpm_per_sqrt_nm;
         if s <= self.sr_taper {
@@ -301,7 +301,7 @@ impl TorqueConverter {
     }
 
     /// Torques at pump speed `w_e` and turbine speed `w_t`, rad/s (`w_e > 0`).
-    #[inline]
+    #[inline(always)]
     pub fn torques(&self, w_e: f64, w_t: f64, hints: &mut ConverterHints) -> ConverterTorques {
         let sr = w_t / w_e;
         match self.params.overrun {
