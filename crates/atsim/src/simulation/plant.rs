@@ -40,6 +40,9 @@ pub(super) struct Memo {
     converter: Option<([u64; 2], ConverterTorques)>,
     /// `kappa` -> `mu(kappa)`.
     mu: Option<(u64, f64)>,
+    /// Neither read nor written (the output samples between steps, whose states the
+    /// integrator's evaluations seldom meet).
+    off: bool,
 }
 
 impl Memo {
@@ -54,6 +57,7 @@ impl Memo {
     ) -> ConverterTorques {
         let key = [w_e.to_bits(), w_t.to_bits()];
         match self.converter {
+            _ if self.off => m.converter.torques(w_e, w_t, hints),
             Some((k, tc)) if k == key => tc,
             _ => {
                 let tc = m.converter.torques(w_e, w_t, hints);
@@ -80,6 +84,12 @@ impl Memo {
             temp_c.unwrap_or(f64::NAN).to_bits(),
         ];
         match self.engine {
+            _ if self.off => {
+                let (_, t_e, fuel) = m
+                    .engine
+                    .operate_hinted(throttle, w_e, temp_c, hint, fuel_hint);
+                (t_e, fuel)
+            }
             Some((k, v)) if k == key => v,
             _ => {
                 let (_, t_e, fuel) = m
@@ -96,6 +106,7 @@ impl Memo {
     fn mu(&mut self, ty: &TyreParams, kappa: f64) -> f64 {
         let key = kappa.to_bits();
         match self.mu {
+            _ if self.off => ty.mu(kappa),
             Some((k, mu)) if k == key => mu,
             _ => {
                 let mu = ty.mu(kappa);
@@ -889,7 +900,9 @@ impl Plant<'_> {
         if self.rigid() {
             self.eval_rigid(t, y, &mut dy, Some(&mut s));
         } else {
+            self.hints.memo.off = true;
             self.eval(t, y, &mut dy, Some(&mut s));
+            self.hints.memo.off = false;
         }
         s
     }
