@@ -21,7 +21,7 @@ use crate::powertrain::torque_converter::{
 use crate::table::{Extrapolation, Table1d};
 use crate::units::RPM_PER_RAD_S;
 
-/// Segment hints of a [`Replica`] evaluation.
+/// Segment hints of the quasi-static run's inlined copy of the converter's torques (`Replica`).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct SteadyHints {
     k: usize,
