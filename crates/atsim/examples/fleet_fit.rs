@@ -3,7 +3,7 @@
 //! it finds are written into `Rules::default` by hand, with the figures in `docs/validation.md`.
 //!
 //! ```text
-//! cargo run --release -p atsim --example fleet_fit -- FILE.csv [GENERATIONS [X0,X0,...]]
+//! cargo run --release -p atsim --example fleet_fit -- FILE.csv [GENERATIONS [X0,X0,... [SIGMA0]]]
 //! ```
 //!
 //! Each candidate is driven with the quasi-static model (fast); the dynamic model's per-car
@@ -12,7 +12,9 @@
 //! The best candidate is then driven with the dynamic model on every car and its figures are
 //! printed for all, even and odd rows (MAE, bias, worst car and the bias-free MAE). The search
 //! starts from `Rules::default` or from the comma-separated values given, in the order of
-//! `PARAMS`.
+//! `PARAMS`, with the initial step SIGMA0 (a fraction of each bound's range, 0.15 unless given;
+//! smaller near an optimum). With 0 generations the start values are driven (to check rounded
+//! values).
 
 use atsim::fleet::{error_pct, predict_with, read_test_car_list, FleetCar, Predicted};
 use atsim::optim::{Cmaes, CmaesConfig};
@@ -21,7 +23,7 @@ use atsim::spec::Rules;
 use rayon::prelude::*;
 
 /// The fitted constants, their names and bounds.
-const PARAMS: [(&str, f64, f64); 9] = [
+const PARAMS: [(&str, f64, f64); 10] = [
     ("technology_factor", 0.85, 1.02),
     ("turbo_fuel_factor", 0.98, 1.12),
     ("accessory_power_w", 200.0, 1000.0),
@@ -31,6 +33,7 @@ const PARAMS: [(&str, f64, f64); 9] = [
     ("lockup_engage_rpm", 1300.0, 2200.0),
     ("lockup_engage_top_rpm", 800.0, 1300.0),
     ("shift_min_rpm", 1150.0, 1500.0),
+    ("load_fuel_coefficient", 0.0, 0.15),
 ];
 
 fn rules_of(x: &[f64]) -> Rules {
@@ -47,6 +50,7 @@ fn rules_of(x: &[f64]) -> Rules {
         lockup_engage_rpm: x[6],
         lockup_engage_top_rpm: x[7],
         shift_min_rpm: x[8],
+        load_fuel_coefficient: x[9],
         ..base
     }
 }
@@ -62,6 +66,7 @@ fn x_of(r: &Rules) -> Vec<f64> {
         r.lockup_engage_rpm,
         r.lockup_engage_top_rpm,
         r.shift_min_rpm,
+        r.load_fuel_coefficient,
     ]
 }
 
@@ -112,10 +117,11 @@ fn report(label: &str, e: &Errors) {
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let Some(path) = args.get(1) else {
-        eprintln!("usage: fleet_fit FILE.csv [GENERATIONS [X0,X0,...]]");
+        eprintln!("usage: fleet_fit FILE.csv [GENERATIONS [X0,X0,... [SIGMA0]]]");
         std::process::exit(2);
     };
     let generations: usize = args.get(2).and_then(|g| g.parse().ok()).unwrap_or(12);
+    let sigma0: f64 = args.get(4).and_then(|g| g.parse().ok()).unwrap_or(0.15);
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| {
         eprintln!("cannot read {path}: {e}");
         std::process::exit(1);
@@ -170,9 +176,10 @@ fn main() {
         None => x_of(&base),
     };
     println!("start objective {:.3}", objective(&x0));
+    let x0_copy = x0.clone();
     let mut cma = Cmaes::new(CmaesConfig {
         x0: Some(x0),
-        sigma0: 0.15,
+        sigma0,
         restarts: false,
         ..CmaesConfig::new(lower, upper)
     })
@@ -192,9 +199,7 @@ fn main() {
             println!("generation {g}: best {v:.3} at [{}]", shown.join(", "));
         }
     }
-    let Some((x, _)) = cma.best() else {
-        return;
-    };
+    let x = cma.best().map_or(x0_copy.as_slice(), |b| b.0);
     for (p, v) in PARAMS.iter().zip(x) {
         println!("{} = {v:.4}", p.0);
     }
