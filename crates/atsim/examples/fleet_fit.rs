@@ -120,8 +120,32 @@ fn main() {
         eprintln!("usage: fleet_fit FILE.csv [GENERATIONS [X0,X0,... [SIGMA0]]]");
         std::process::exit(2);
     };
-    let generations: usize = args.get(2).and_then(|g| g.parse().ok()).unwrap_or(12);
-    let sigma0: f64 = args.get(4).and_then(|g| g.parse().ok()).unwrap_or(0.15);
+    // Every argument is checked before the first (dynamic, slow) drive of the fleet.
+    let number = |i: usize, name: &str, default: f64| -> f64 {
+        args.get(i).map_or(default, |a| {
+            a.parse().unwrap_or_else(|_| {
+                eprintln!("{name} = {a}: not a number");
+                std::process::exit(2);
+            })
+        })
+    };
+    let generations = number(2, "GENERATIONS", 12.0) as usize;
+    let sigma0 = number(4, "SIGMA0", 0.15);
+    let base = Rules::default();
+    let x0 = match args.get(3) {
+        Some(list) => {
+            let x: Vec<f64> = list
+                .split(',')
+                .filter_map(|v| v.trim().parse().ok())
+                .collect();
+            if x.len() != PARAMS.len() {
+                eprintln!("X0 = {list}: needs {} numbers", PARAMS.len());
+                std::process::exit(2);
+            }
+            x
+        }
+        None => x_of(&base),
+    };
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| {
         eprintln!("cannot read {path}: {e}");
         std::process::exit(1);
@@ -132,7 +156,6 @@ fn main() {
     });
     let even: Vec<&FleetCar> = cars.iter().step_by(2).collect();
     let all: Vec<&FleetCar> = cars.iter().collect();
-    let base = Rules::default();
     let dyn0 = errors(&even, &base, CycleModel::Dynamic);
     let qs0 = errors(&even, &base, CycleModel::QuasiStatic);
     let offset: Vec<(f64, f64)> = dyn0
@@ -161,20 +184,6 @@ fn main() {
         c.0 + h.0
     };
     let (lower, upper): (Vec<f64>, Vec<f64>) = PARAMS.iter().map(|p| (p.1, p.2)).unzip();
-    let x0 = match args.get(3) {
-        Some(list) => {
-            let x: Vec<f64> = list
-                .split(',')
-                .filter_map(|v| v.trim().parse().ok())
-                .collect();
-            if x.len() != PARAMS.len() {
-                eprintln!("X0 = {list}: needs {} numbers", PARAMS.len());
-                std::process::exit(2);
-            }
-            x
-        }
-        None => x_of(&base),
-    };
     println!("start objective {:.3}", objective(&x0));
     let x0_copy = x0.clone();
     let mut cma = Cmaes::new(CmaesConfig {
