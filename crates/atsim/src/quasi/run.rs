@@ -38,6 +38,9 @@ pub fn simulate_cycle_quasi_static<R: Sink + ?Sized>(
     let grade = |k: usize| cycle.grade_pct.as_ref().map_or(0.0, |g| g[k]);
     let mut s = car.initial_state();
     let mut books = Books::default();
+    // The last sample, apart from the books: the sink sees it, and a reference into the
+    // books would make them escape (every field stored and reloaded around each call).
+    let mut last = Sample::default();
     rec.begin(n + 1);
     // Where the sink stopped the run, if it did.
     let mut stop_s: Option<f64> = None;
@@ -66,32 +69,22 @@ pub fn simulate_cycle_quasi_static<R: Sink + ?Sized>(
         }
         books.account(car, &p, t0, t1, vm);
         books.max_v = books.max_v.max(v1).max(v[k]);
-        books.last = Sample {
-            time_s: t0,
-            grade_pct: gr,
-            gear: s.gear,
-            vehicle_speed_mps: v[k],
-            vehicle_speed_kmh: v[k] * 3.6,
-            acceleration_mps2: (v1 - v[k]) / h,
-            distance_m: books.distance - vm * h,
-            fuel_g: s.fuel_g - p.fuel_rate_gps * h,
-            ..point_sample(&p)
-        };
-        if matches!(rec.sample(&books.last)?, Flow::Stop) {
+        let at = (t0, h, gr, s.gear);
+        write_sample(&mut last, &p, at, (v[k], v1, vm), books.distance, s.fuel_g);
+        if matches!(rec.sample(&last)?, Flow::Stop) {
             stop_s = Some(t0);
             break;
         }
     }
     books.mark_phases(cycle, t_end, s.fuel_g);
     let v_end = v[n.min(v.len() - 1)];
-    let last = &mut books.last;
     last.time_s = t_end;
     last.vehicle_speed_mps = v_end;
     last.vehicle_speed_kmh = v_end * 3.6;
     last.distance_m = books.distance;
     last.fuel_g = s.fuel_g;
     if stop_s.is_none() {
-        rec.sample(last)?;
+        rec.sample(&last)?;
     }
     let trace_distance = (duration_s.is_none()).then(|| cycle.stats().distance_m);
     let (energy, fuel, trace) = books.close(car, cycle, s.fuel_g, trace_distance);
@@ -116,24 +109,40 @@ pub fn simulate_cycle_quasi_static<R: Sink + ?Sized>(
     })
 }
 
-/// The signals of a step's operating point (the caller fills in time, speed, distance and
-/// fuel, which belong to the interval).
-fn point_sample(p: &QuasiPoint) -> Sample {
-    Sample {
-        throttle_pct: p.throttle_pct,
-        brake_nm: p.brake_nm,
-        engine_speed_rpm: rad_s_to_rpm(p.engine_speed_rad_s),
-        engine_torque_nm: p.engine_torque_nm,
-        impeller_torque_nm: p.pump_nm,
-        turbine_speed_rpm: rad_s_to_rpm(p.turbine_speed_rad_s),
-        turbine_torque_nm: p.turbine_nm,
-        speed_ratio: p.speed_ratio,
-        traction_torque_nm: p.wheel_nm + p.brake_nm,
-        fuel_rate_gps: p.fuel_rate_gps,
-        lockup_torque_nm: if p.locked { p.pump_nm } else { 0.0 },
-        lockup_locked: p.locked,
-        ..Sample::default()
-    }
+/// Writes the sample of the interval that starts at `t0` (length `h`, grade `gr`, the speeds
+/// at its ends and its mean `(v0, v1, vm)`) at the point `p` into `l`, in place: every field
+/// a quasi-static sample has (the others stay at their defaults). `distance_m` and `fuel_g`
+/// are the totals at the interval's end (after [`Books::account`]); the sample has those at
+/// `t0`.
+#[inline(always)]
+fn write_sample(
+    l: &mut Sample,
+    p: &QuasiPoint,
+    (t0, h, gr, gear): (f64, f64, f64, usize),
+    (v0, v1, vm): (f64, f64, f64),
+    distance_m: f64,
+    fuel_g: f64,
+) {
+    l.time_s = t0;
+    l.throttle_pct = p.throttle_pct;
+    l.brake_nm = p.brake_nm;
+    l.grade_pct = gr;
+    l.gear = gear;
+    l.engine_speed_rpm = rad_s_to_rpm(p.engine_speed_rad_s);
+    l.engine_torque_nm = p.engine_torque_nm;
+    l.impeller_torque_nm = p.pump_nm;
+    l.turbine_speed_rpm = rad_s_to_rpm(p.turbine_speed_rad_s);
+    l.turbine_torque_nm = p.turbine_nm;
+    l.speed_ratio = p.speed_ratio;
+    l.traction_torque_nm = p.wheel_nm + p.brake_nm;
+    l.vehicle_speed_mps = v0;
+    l.vehicle_speed_kmh = v0 * 3.6;
+    l.acceleration_mps2 = (v1 - v0) / h;
+    l.distance_m = distance_m - vm * h;
+    l.fuel_rate_gps = p.fuel_rate_gps;
+    l.fuel_g = fuel_g - p.fuel_rate_gps * h;
+    l.lockup_torque_nm = if p.locked { p.pump_nm } else { 0.0 };
+    l.lockup_locked = p.locked;
 }
 
 /// What a quasi-static run accumulates besides the car's state.
@@ -149,11 +158,11 @@ struct Books {
     outside: Vec<[f64; 3]>,
     /// `(time, fuel g, distance m)` at the cycle's phase boundaries.
     phase_marks: Vec<(f64, f64, f64)>,
-    last: Sample,
 }
 
 impl Books {
     /// Marks the fuel and distance at `t` if a phase of the cycle starts or ends there.
+    #[inline(always)]
     fn mark_phases(&mut self, cycle: &Cycle, t: f64, fuel_g: f64) {
         for ph in &cycle.phases {
             if (ph.start_s - t).abs() < 1e-6 || (ph.end_s - t).abs() < 1e-6 {
@@ -163,6 +172,7 @@ impl Books {
     }
 
     /// Books the interval `[t0, t1]` at the point `p` and the mean speed `vm` (module docs).
+    #[inline(always)]
     fn account(&mut self, car: &QuasiCar, p: &QuasiPoint, t0: f64, t1: f64, vm: f64) {
         let h = t1 - t0;
         if p.missed {
