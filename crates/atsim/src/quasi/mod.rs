@@ -93,11 +93,8 @@ use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
 use crate::vehicle::Vehicle;
 
 mod falling;
-mod replica;
 mod run;
 use falling::Falling;
-use replica::Replica;
-pub use replica::{SteadyEval, SteadyHints};
 pub use run::simulate_cycle_quasi_static;
 
 /// Which model runs a drive cycle.
@@ -173,9 +170,6 @@ pub struct ConverterSteady {
     /// `cell_hints[j]`: the converter tables' segments inside the cell `[SR_j-1, SR_j]` (no
     /// cell straddles a breakpoint), the hints a lookup there starts from.
     cell_hints: Vec<ConverterHints>,
-    /// The converter's arithmetic specialised for the solves, and its hints per cell.
-    replica: Replica,
-    replica_hints: Vec<SteadyHints>,
     /// The searches of the `psi` and `chi` grids.
     psi_index: Falling,
     chi_index: Falling,
@@ -283,20 +277,8 @@ impl ConverterSteady {
                 h
             })
             .collect();
-        let replica = Replica::new(&converter);
-        let replica_hints = (0..sr.len())
-            .map(|j| {
-                let mut h = SteadyHints::default();
-                if j > 0 {
-                    replica.torques(2.0 / (sr[j - 1] + sr[j]), 1.0, &mut h);
-                }
-                h
-            })
-            .collect();
         ConverterSteady {
             converter,
-            replica,
-            replica_hints,
             sr_coast_max,
             psi_index: Falling::new(&psi),
             chi_index: Falling::new(&chi),
@@ -309,8 +291,8 @@ impl ConverterSteady {
 
     /// The torques at pump speed `w_e` and turbine speed `w_t`.
     #[inline]
-    pub fn at<H: SteadyEval>(&self, w_e: f64, w_t: f64, h: &mut H) -> ConverterPoint {
-        let t = h.torques(self, w_e, w_t);
+    pub fn at(&self, w_e: f64, w_t: f64, h: &mut ConverterHints) -> ConverterPoint {
+        let t = self.converter.torques(w_e, w_t, h);
         ConverterPoint {
             pump_speed_rad_s: w_e,
             pump_nm: t.pump_nm,
@@ -329,12 +311,12 @@ impl ConverterSteady {
     /// The pump speed in the bracket where `residual(point)` (rising with the pump speed)
     /// crosses zero, saturated at the bracket's ends.
     #[inline]
-    pub fn solve<H: SteadyEval>(
+    pub fn solve(
         &self,
         w_t: f64,
         w_min: f64,
         w_max: f64,
-        h: &mut H,
+        h: &mut ConverterHints,
         residual: impl FnMut(&ConverterPoint) -> f64,
     ) -> ConverterPoint {
         self.solve_from(w_t, w_min, w_max, None, h, residual)
@@ -344,13 +326,13 @@ impl ConverterSteady {
     /// opposite signs), continuing from `latest` (two points evaluated inside, the later one's
     /// converter point with them); the point at the solution is the last one evaluated.
     #[inline(always)]
-    fn secant<H: SteadyEval>(
+    fn secant(
         &self,
         w_t: f64,
         a: (f64, f64),
         b: (f64, f64),
         latest: Option<([(f64, f64); 2], ConverterPoint)>,
-        h: &mut H,
+        h: &mut ConverterHints,
         mut residual: impl FnMut(&ConverterPoint) -> f64,
     ) -> ConverterPoint {
         let mut last = match latest {
@@ -388,13 +370,13 @@ impl ConverterSteady {
     /// grid's `dT_b/dw_e`; the secant goes on from these two. Without a bracket from them,
     /// `w_t` (SR = 1) is tried as the upper end, then the bracket's end.
     #[inline(always)]
-    fn solve_from<H: SteadyEval>(
+    fn solve_from(
         &self,
         w_t: f64,
         w_min: f64,
         w_max: f64,
         known: Option<(f64, f64, f64)>,
-        h: &mut H,
+        h: &mut ConverterHints,
         mut residual: impl FnMut(&ConverterPoint) -> f64,
     ) -> ConverterPoint {
         let (lo, hi) = self.bracket(w_t, w_min, w_max);
@@ -416,7 +398,7 @@ impl ConverterSteady {
         let below = hi.min(w_t);
         if let Some((g, slope, j)) = guess.filter(|&(g, k, _)| g > lower.0 && g < below && k > 0.0)
         {
-            *h = H::cell(self, j);
+            *h = self.cell_hints[j];
             let p = self.at(g, w_t, h);
             let f = residual(&p);
             if f >= 0.0 {
@@ -484,13 +466,13 @@ impl ConverterSteady {
     /// The pump speed at which the turbine torque is `turbine_nm` at `w_t` (the turbine torque
     /// rises with the pump speed at a given turbine speed, on drive and on coast).
     #[inline(always)]
-    pub fn for_turbine_torque<H: SteadyEval>(
+    pub fn for_turbine_torque(
         &self,
         w_t: f64,
         turbine_nm: f64,
         w_min: f64,
         w_max: f64,
-        h: &mut H,
+        h: &mut ConverterHints,
     ) -> ConverterPoint {
         if let (Some((sr, psi)), true) = (&self.grid, w_t > 0.0) {
             let target = turbine_nm / (w_t * w_t);
@@ -499,7 +481,7 @@ impl ConverterSteady {
             if j > 0 && j < psi.len() {
                 let (w_hi, w_lo) = (w_t / sr[j - 1], w_t / sr[j]);
                 if w_lo >= w_min && w_hi <= w_max {
-                    *h = H::cell(self, j);
+                    *h = self.cell_hints[j];
                     let w2 = w_t * w_t;
                     let f_lo = w2 * psi[j] - turbine_nm;
                     let f_hi = w2 * psi[j - 1] - turbine_nm;
@@ -535,7 +517,7 @@ pub struct QuasiState {
     pub lockup: Lockup,
     /// Fuel burnt so far, g.
     pub fuel_g: f64,
-    hints: PointHints<SteadyHints>,
+    hints: PointHints,
     up_hint: usize,
     down_hint: usize,
     /// The last cold idle speed at standstill and the idle residual's slope there, rad/s and
@@ -545,8 +527,8 @@ pub struct QuasiState {
 
 /// What one operating point leaves for the next: the tables' segment hints.
 #[derive(Debug, Clone, Copy, Default)]
-struct PointHints<H> {
-    converter: H,
+struct PointHints {
+    converter: ConverterHints,
     /// Torque map at the driver's throttle.
     map: Hint2d,
     /// Torque map at closed throttle.
@@ -749,11 +731,11 @@ impl QuasiCar {
             vehicle,
             config: config.clone(),
         };
-        car.warm_idle_rad_s = car.idle_speed(None, &mut SteadyHints::default());
+        car.warm_idle_rad_s = car.idle_speed(None, &mut ConverterHints::default());
         car.warm_idle = car.idle_at(
             car.warm_idle_rad_s,
             None,
-            &mut SteadyHints::default(),
+            &mut ConverterHints::default(),
             &mut Hint2d::default(),
         );
         Ok(car)
@@ -914,7 +896,7 @@ impl QuasiCar {
 
     /// Idle speed at standstill at temperature `temp_c`: the engine at zero driver throttle
     /// (its idle controller acting) balances the stalled converter and the losses.
-    fn idle_speed<H: SteadyEval>(&self, temp_c: Option<f64>, h: &mut H) -> f64 {
+    fn idle_speed(&self, temp_c: Option<f64>, h: &mut ConverterHints) -> f64 {
         let e = &self.engine;
         let Some((lo, target)) = self.idle_bracket() else {
             return rpm_to_rad_s(e.params.initial_speed_rpm).clamp(e.w_min, e.w_max);
@@ -992,7 +974,7 @@ impl QuasiCar {
     /// The operating point in `gear` at mean speed `v`, acceleration `a`, grade `grade_pct`,
     /// with the lock-up clutch `locked` and the engine at `temp_c` (`None`: warm; module docs).
     #[allow(clippy::too_many_arguments)]
-    pub fn point<H: SteadyEval>(
+    pub fn point(
         &self,
         gear: usize,
         v: f64,
@@ -1000,7 +982,7 @@ impl QuasiCar {
         grade_pct: f64,
         locked: bool,
         temp_c: Option<f64>,
-        h: &mut H,
+        h: &mut ConverterHints,
         mh: &mut Hint2d,
     ) -> QuasiPoint {
         let mut ph = PointHints {
@@ -1015,7 +997,7 @@ impl QuasiCar {
 
     /// [`point`](Self::point) with all the hints a run carries from step to step.
     #[allow(clippy::too_many_arguments)]
-    fn point_hinted<H: SteadyEval>(
+    fn point_hinted(
         &self,
         gear: usize,
         v: f64,
@@ -1023,7 +1005,7 @@ impl QuasiCar {
         grade_pct: f64,
         locked: bool,
         temp_c: Option<f64>,
-        hs: &mut PointHints<H>,
+        hs: &mut PointHints,
     ) -> QuasiPoint {
         let h = &mut hs.converter;
         let e = &self.engine;
@@ -1161,14 +1143,14 @@ impl QuasiCar {
     /// Where the throttle lies strictly inside the map and the idle controller adds nothing,
     /// the map gives back the demanded torque (to round-off) and only the fuel map is read;
     /// else [`Engine::operate_closed`] at that throttle.
-    fn driven<H>(
+    fn driven(
         &self,
         w_e: f64,
         t_e: f64,
         temp: Option<f64>,
         (cold, enrich): (f64, f64),
         map_closed: f64,
-        hs: &mut PointHints<H>,
+        hs: &mut PointHints,
     ) -> (f64, f64, f64) {
         let e = &self.engine;
         let cold_nm = cold * map_closed.abs();
@@ -1201,10 +1183,10 @@ impl QuasiCar {
     }
 
     /// Idle at standstill with the engine at `temp_c` (`None`: warm).
-    pub fn idle_point<H: SteadyEval>(
+    pub fn idle_point(
         &self,
         temp_c: Option<f64>,
-        h: &mut H,
+        h: &mut ConverterHints,
         mh: &mut Hint2d,
     ) -> QuasiPoint {
         if !self.is_cold(temp_c) {
@@ -1215,11 +1197,11 @@ impl QuasiCar {
     }
 
     /// The idle point at standstill at engine speed `w` and temperature `temp`.
-    fn idle_at<H: SteadyEval>(
+    fn idle_at(
         &self,
         w: f64,
         temp: Option<f64>,
-        h: &mut H,
+        h: &mut ConverterHints,
         mh: &mut Hint2d,
     ) -> QuasiPoint {
         let (_, te, fuel) = self.engine.operate_at(0.0, w, temp, mh);
