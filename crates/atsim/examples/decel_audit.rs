@@ -22,11 +22,13 @@ use atsim::fleet::read_test_car_list;
 use atsim::quasi::{simulate_cycle_quasi_static, QuasiCar};
 use atsim::scenario::cycle::Cycle;
 use atsim::simulation::{simulate_cycle, Model, Recorder, RunOptions, Sample};
+use atsim::units::rpm_to_rad_s;
 
 type Error = Box<dyn std::error::Error>;
 
+const USAGE: &str = "usage: decel_audit FILE.csv [--quasi] [--cutoff RPM] [MODEL]";
+
 const BAG2_START_S: f64 = 505.0;
-const RPM_TO_RAD_S: f64 = std::f64::consts::PI / 30.0;
 
 /// Bag-2 time shares and the energy split of the closed-throttle decelerations.
 #[derive(Default)]
@@ -81,8 +83,8 @@ impl Recorder for Audit {
             self.cut_s += dt;
         }
         if s.acceleration_mps2 < 0.0 {
-            let w_e = s.engine_speed_rpm * RPM_TO_RAD_S;
-            let w_t = s.turbine_speed_rpm * RPM_TO_RAD_S;
+            let w_e = rpm_to_rad_s(s.engine_speed_rpm);
+            let w_t = rpm_to_rad_s(s.turbine_speed_rpm);
             self.kinetic_j += -s.acceleration_mps2 * v * dt; // per kg; scaled by the mass below
             self.brake_j += s.brake_nm * v / self.r_w * dt;
             self.engine_j += (-s.engine_torque_nm * w_e).max(0.0) * dt;
@@ -98,17 +100,14 @@ impl Recorder for Audit {
 
 fn main() -> Result<(), Error> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let path = args
-        .first()
-        .ok_or("usage: decel_audit FILE.csv [--quasi] [--cutoff RPM] [MODEL]")?;
-    let usage = "usage: decel_audit FILE.csv [--quasi] [--cutoff RPM] [MODEL]";
+    let path = args.first().ok_or(USAGE)?;
     let (mut quasi, mut cutoff, mut pick) = (false, None, "CX-30".to_string());
     let mut rest = args.iter().skip(1);
     while let Some(a) = rest.next() {
         match a.as_str() {
             "--quasi" => quasi = true,
             "--cutoff" => {
-                let v: f64 = rest.next().ok_or(usage)?.parse()?;
+                let v: f64 = rest.next().ok_or(USAGE)?.parse()?;
                 cutoff = Some(v);
             }
             _ => pick = a.clone(),

@@ -229,6 +229,12 @@ impl Engine {
             .eval_hint(throttle_pct, w * RPM_PER_RAD_S, hint)
     }
 
+    /// The torque map's row at throttle 0 as a table of its own, when the map's first row is at
+    /// 0 % (a lookup in it is the same arithmetic as the map's at throttle 0).
+    pub fn closed_row(&self) -> Option<&Table1d> {
+        self.closed_row.as_ref()
+    }
+
     /// The map's closed-throttle torque `T(0, w)`, N m (the segments of `hint`, a lookup at
     /// the same speed, are tried first; it is left as it is).
     #[inline]

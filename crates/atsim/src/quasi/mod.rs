@@ -88,7 +88,7 @@ use crate::error::ParamError;
 use crate::powertrain::engine::Engine;
 use crate::powertrain::losses::LossParams;
 use crate::powertrain::torque_converter::{ConverterHints, OverrunRule, TorqueConverter};
-use crate::table::{Hint2d, RowHit, RowInverse, Spaced1d, Spaced2d, Table1d};
+use crate::table::{Hint2d, RowHit, RowInverse, Spaced1d, Spaced2d};
 use crate::units::{rad_s_to_rpm, rpm_to_rad_s};
 use crate::vehicle::Vehicle;
 
@@ -638,18 +638,6 @@ fn line_bounds(map: &crate::control::shift::ShiftParams, gears: usize) -> Vec<(f
         .collect()
 }
 
-/// The torque map's row at throttle 0 as a table of its own (the same breakpoints, values and
-/// extrapolation, so a lookup in it is the same arithmetic as the map's at throttle 0).
-fn closed_row(engine: &Engine) -> Option<Table1d> {
-    let m = &engine.params.torque_map_nm;
-    (m.rows()[0] == 0.0)
-        .then(|| {
-            let z = (0..m.cols().len()).map(|j| m.at(0, j)).collect();
-            Table1d::new(m.cols().to_vec(), z, m.extrapolation()).ok()
-        })
-        .flatten()
-}
-
 /// The engine speeds between which the closed-throttle torque is the map's alone: above the
 /// idle controller's target (it adds no throttle there), below the rev limiter's band.
 fn plain_closed(engine: &Engine) -> (f64, f64) {
@@ -716,7 +704,7 @@ impl QuasiCar {
             limit_speed_rpm: overspeed_limit_rpm(&config.engine),
             warm_idle_rad_s: 0.0,
             warm_idle: QuasiPoint::default(),
-            closed_row: closed_row(&engine).map(|t| Spaced1d::new(&t)),
+            closed_row: engine.closed_row().map(Spaced1d::new),
             torque_map: Spaced2d::new(&engine.params.torque_map_nm),
             fuel_map: engine
                 .params
