@@ -1084,7 +1084,14 @@ impl Plant<'_> {
 
 impl OdeSystem<NX> for Plant<'_> {
     // Distance and the energy integrals are quadratures: the equations read w_e, w_g, w_v, phi,
-    // w_t, the driver's integral, the body speed and the tyre slip.
+    // w_t, the driver's integral, the body speed and the tyre slip. One exception, by design:
+    // with a thermal model the engine's temperature is a function of the fuel burnt so far
+    // (`ThermalParams::warmed`), read from the fuel quadrature, whose stage values the methods
+    // do not form, so within a step the temperature is the step start's. The lag is at most
+    // `dT/dm_fuel * m_fuel_rate * h`: 0.16 K/g (`compact`: 30 % of 43 kJ/g into 80 kJ/K) times
+    // about 0.5 g/s in town and 5 g/s at full load, i.e. 0.002-0.04 K over a 0.026-0.05 s
+    // Dormand-Prince step and under 0.1 K over a 1 s Rosenbrock step in cruise, against a 65 K
+    // warm-up: the friction and enrichment it sets move by less than 1e-3 of themselves.
     const FEEDBACK: usize = 8;
 
     /// Without a tyre model the body speed and the slip are unused (see the module docs).
