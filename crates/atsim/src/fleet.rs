@@ -7,8 +7,10 @@
 //! Category` HWY) give the measured figures, the mean of `RND_ADJ_FE` (unadjusted mpg) and of
 //! `FE Bag 1..3` where a car has several; rows of other tests (US06, SC03, cold CO, ...) are
 //! ignored. A car is modelled only with a torque-converter automatic (transmission codes `A`,
-//! `SA`) on gasoline; any other car, a malformed row or a missing or nonsensical field is
-//! skipped with the field and the rule. Repeats of one cycle that disagree by more than
+//! `SA`) on gasoline and tested as a conventional car: a car whose FTP has a fourth bag (`FE Bag
+//! 4`, the four-bag FTP of a hybrid-electric vehicle: [`is_hybrid_test`]) is a hybrid, which the
+//! model is not. Any other car, a malformed row or a missing or nonsensical field is skipped
+//! with the field and the rule. Repeats of one cycle that disagree by more than
 //! [`MAX_REPEAT_SPREAD`] (15 %) are no reference: that figure is left empty, with a note.
 //!
 //! ```text
@@ -148,6 +150,18 @@ pub struct Measured {
 /// the car's `note` says why.
 pub const MAX_REPEAT_SPREAD: f64 = 0.15;
 
+/// Whether an FTP test's `FE Bag 4` marks a hybrid-electric vehicle: a positive fourth bag. EPA
+/// tests a charge-sustaining hybrid by the four-bag FTP of SAE J1711 (the hot-stabilised phase is
+/// driven a second time so that the battery's charge balance can be checked and the bags
+/// corrected); a conventional car's FTP has three bags. In the 2022 training file the 33 cars
+/// with a fourth bag are all electrified: the 48 V mild hybrids (BMW B58 M440i and X6 40i,
+/// Mercedes M256 EQ Boost, Jaguar MHEV, Audi 3.0 TFSI, Volvo B5/B6) and the Toyota Tundra
+/// i-FORCE MAX; the model, without an electric machine, is 8.8 % too thirsty in town for them,
+/// every one of the same sign. A zero or empty `FE Bag 4` (the file has both) is no fourth bag.
+pub fn is_hybrid_test(fe_bag_4: Option<f64>) -> bool {
+    fe_bag_4.is_some_and(|v| v.is_finite() && v > 0.0)
+}
+
 /// The mean of `v` unless its spread exceeds [`MAX_REPEAT_SPREAD`]: then `None` and a note.
 fn consistent_mean(v: &[f64], test: &str, notes: &mut Vec<String>) -> Option<f64> {
     let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
@@ -236,6 +250,7 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
         "FE Bag 1",
         "FE Bag 2",
         "FE Bag 3",
+        "FE Bag 4",
     ];
     let opt_idx: Vec<Option<usize>> = optional.iter().map(|n| col(n)).collect();
     // Group the rows by car, keeping the file's order.
@@ -320,6 +335,16 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
         if !fuel.to_ascii_lowercase().contains("gasoline") {
             skipped.push(skip(format!(
                 "Test Fuel Type Description = {fuel}: only gasoline cars are modelled"
+            )));
+            continue;
+        }
+        if let Some(b4) = ftp
+            .iter()
+            .filter_map(|r| fe(r, opt_idx[4]))
+            .find(|&v| is_hybrid_test(Some(v)))
+        {
+            skipped.push(skip(format!(
+                "FE Bag 4 = {b4}: a four-bag FTP, EPA's test of a hybrid-electric vehicle (SAE J1711); hybrids are not modelled"
             )));
             continue;
         }
@@ -858,7 +883,16 @@ mod tests {
     fn reads_the_training_file() {
         let (cars, skipped) = read_test_car_list(FILE).unwrap();
         assert_eq!(cars.len() + skipped.len(), 295, "{skipped:?}");
-        assert!(skipped.len() <= 3, "{skipped:?}");
+        // The 33 cars whose FTP has a fourth bag are hybrids (mild and full); nothing else is
+        // skipped.
+        assert_eq!(skipped.len(), 33, "{skipped:?}");
+        assert!(
+            skipped.iter().all(|s| s.reason.contains("FE Bag 4")),
+            "{skipped:?}"
+        );
+        assert!(skipped.iter().any(|s| s.test_vehicle_id == "22-VK5H"));
+        // The Charger's FTP has FE Bag 4 = 0: no fourth bag, modelled.
+        assert!(cars.iter().any(|c| c.test_vehicle_id == "L2LDD7713"));
         let bmw = cars
             .iter()
             .find(|c| c.test_vehicle_id == "8B66909")
@@ -921,6 +955,47 @@ mod tests {
                 && apart.measured.note.contains("20 %"),
             "{}",
             apart.measured.note
+        );
+    }
+
+    #[test]
+    fn a_four_bag_ftp_is_a_hybrid_and_skipped() {
+        assert!(is_hybrid_test(Some(28.2)));
+        assert!(!is_hybrid_test(Some(0.0)));
+        assert!(!is_hybrid_test(None));
+        assert!(!is_hybrid_test(Some(f64::NAN)));
+        let mut lines = FILE.lines();
+        let header = lines.next().unwrap();
+        let cols: Vec<String> = split_csv(header)[0].1.clone().unwrap();
+        let col = |n: &str| cols.iter().position(|c| c == n).unwrap();
+        let ftp = lines
+            .map(|l| split_csv(l)[0].1.clone().unwrap())
+            .find(|f| f[col("Test Category")] == "FTP" && f[col("FE Bag 4")].is_empty())
+            .unwrap();
+        let with = |id: &str, bag4: &str| {
+            let mut f = ftp.clone();
+            f[col("Test Vehicle ID")] = id.into();
+            f[col("FE Bag 4")] = bag4.into();
+            f.iter()
+                .map(|x| format!("\"{}\"", x.replace('"', "\"\"")))
+                .collect::<Vec<_>>()
+                .join(",")
+        };
+        let text = format!(
+            "{header}\n{}\n{}\n{}\n",
+            with("HYBRID", "30.5"),
+            with("ZERO", "0"),
+            with("EMPTY", "")
+        );
+        let (cars, skipped) = read_test_car_list(&text).unwrap();
+        let ids: Vec<&str> = cars.iter().map(|c| c.test_vehicle_id.as_str()).collect();
+        assert_eq!(ids, ["ZERO", "EMPTY"]);
+        assert_eq!(skipped.len(), 1, "{skipped:?}");
+        assert_eq!(skipped[0].test_vehicle_id, "HYBRID");
+        assert!(
+            skipped[0].reason.contains("FE Bag 4 = 30.5") && skipped[0].reason.contains("hybrid"),
+            "{}",
+            skipped[0].reason
         );
     }
 
