@@ -1,3 +1,4 @@
+use super::linalg::{lu_factor, lu_solve};
 use super::*;
 
 /// y' = -y, y(0) = 1.
@@ -569,10 +570,14 @@ fn rosenbrock_keeps_its_order_with_an_approximate_jacobian() {
         for k in 1..=n {
             if k > 1 {
                 // The step was accepted at the largest step: the matrix is kept, and replaced here.
-                assert!(st.ros.jac_valid);
-                st.ros.jac = [[0.0, -4.25 / 3.0], [1.0 / 3.0, -1.0 / 3.0]];
-                st.ros.dfdt = [0.0; 2];
-                st.ros.lu_gh = 0.0;
+                let Methods::Rosenbrock(method) = &mut st.method else {
+                    unreachable!("a Rosenbrock stepper")
+                };
+                let ros = &mut method.ros;
+                assert!(ros.jac_valid);
+                ros.jac = [[0.0, -4.25 / 3.0], [1.0 / 3.0, -1.0 / 3.0]];
+                ros.dfdt = [0.0; 2];
+                ros.lu_gh = 0.0;
             }
             assert_eq!(
                 st.step(&mut ForcedOscillator, k as f64 * h).unwrap(),
@@ -862,4 +867,56 @@ fn dense_states_are_those_of_dense() {
             assert!(one[1].is_nan());
         }
     }
+}
+
+/// The work of each method on one short run of the simulation, pinned: accepted steps,
+/// rejections and right-hand sides (and the Rosenbrock method's Jacobians and factorisations).
+/// A change here is a change of a method, its step control or the loop's stops, to be
+/// explained (the refactor into one type per method kept every count).
+#[test]
+fn work_per_method_is_pinned() {
+    use crate::preset;
+    use crate::scenario::{cycle::Cycle, maneuver};
+    use crate::simulation::{simulate, simulate_cycle, MemoryRecorder, Model, RunOptions};
+    let work = |r: &crate::simulation::RunResult| {
+        let s = r.solver;
+        (s.steps, s.rejected, s.rhs_evals)
+    };
+    let passing = maneuver("passing").unwrap();
+    let opts = RunOptions::default();
+    let run = |name: &str| {
+        let model = Model::new(preset::by_name(name).unwrap()).unwrap();
+        simulate(&model, &passing, &opts, &mut MemoryRecorder::default()).unwrap()
+    };
+    // `sldemo`: fixed-step Dormand-Prince (ode5) at 0.01 s, six stages a step.
+    let sldemo = run("sldemo");
+    assert!(matches!(
+        preset::sldemo().solver,
+        SolverConfig::FixedDormandPrince { .. }
+    ));
+    assert_eq!(work(&sldemo), (3000, 0, 18000), "sldemo passing: ode5");
+    // `seed`: the Rosenbrock method, restarted at every discontinuity.
+    let seed = run("seed");
+    assert!(matches!(
+        preset::seed().solver,
+        SolverConfig::Rosenbrock { .. }
+    ));
+    assert_eq!(work(&seed), (538, 29, 3299), "seed passing: Rosenbrock");
+    // `compact`: adaptive Dormand-Prince over UDDS's first 120 s.
+    let cycle = Cycle::builtin("udds").unwrap();
+    let model = Model::new(preset::compact()).unwrap();
+    assert!(matches!(
+        preset::compact().solver,
+        SolverConfig::AdaptiveDormandPrince { .. }
+    ));
+    let opts = RunOptions {
+        duration_s: Some(120.0),
+        ..Default::default()
+    };
+    let compact = simulate_cycle(&model, &cycle, &opts, &mut MemoryRecorder::default()).unwrap();
+    assert_eq!(
+        work(&compact),
+        (4911, 753, 34020),
+        "compact UDDS 0-120 s: Dormand-Prince 5(4)"
+    );
 }
