@@ -221,6 +221,20 @@ impl RigidHints {
     }
 }
 
+/// The inputs and road loads of one evaluation of the rigid plant.
+#[derive(Debug, Clone, Copy)]
+struct RigidLoads {
+    brake: f64,
+    grade: f64,
+    /// `F_roll r_w + T_b`, N m.
+    capacity: f64,
+    /// `(F_drag + F_grade) r_w`, N m.
+    t_road: f64,
+    /// The rolling resistance's share of the friction, and `1 -` it (the brake's).
+    rolling_share: f64,
+    brake_share: f64,
+}
+
 /// What one evaluation of the rigid plant gives: its derivatives and the sample's quantities.
 #[derive(Debug, Clone, Copy)]
 struct Rates {
@@ -246,15 +260,14 @@ impl Plant<'_> {
         self.m.rigid_plant && self.trace.is_none() && self.shift.is_none() && !self.reduced
     }
 
-    /// The rigid plant at time `t` with engine, turbine and wheel speeds `w_e`, `w_t`, `w_v`:
-    /// the general plant's expressions in its order, for such a car.
+    /// The converter's torques at `w_e`, `w_t`: [`TorqueConverter::torques`], for the
+    /// benchmark's rule with the run's hints here.
     #[inline(always)]
-    fn rates(&mut self, t: f64, w_e: f64, w_t: f64, w_v: f64) -> Rates {
+    fn rigid_converter(&mut self, w_e: f64, w_t: f64) -> ConverterTorques {
         let m = self.m;
-        let left = t >= self.left_at;
         let h = &mut self.hints;
         let cp = &m.converter.params;
-        let tc = if h.rigid.benchmark_rule {
+        if h.rigid.benchmark_rule {
             // [`TorqueConverter::torques`] for the benchmark's rule, with the hints here.
             let sr = w_t / w_e;
             let (k, ratio) = if h.rigid.shared_axis {
@@ -279,28 +292,45 @@ impl Plant<'_> {
             }
         } else {
             m.converter.torques(w_e, w_t, &mut h.converter)
-        };
-        let sc = self.sc;
-        let pieces = &mut h.rigid.pieces;
-        let throttle = pieces[0].eval(&sc.throttle_pct, t, left, &mut h.throttle);
+        }
+    }
 
-        let r = m.vehicle.params.wheel_radius_m;
-        let (t_e, fuel_rate) = if h.rigid.torque_map_only {
+    /// The engine's torque and fuel rate at `throttle` and `w_e`.
+    #[inline(always)]
+    fn rigid_engine(&mut self, throttle: f64, w_e: f64) -> (f64, f64) {
+        let m = self.m;
+        let h = &mut self.hints;
+        if h.rigid.torque_map_only {
             // [`Engine::operate_at`] of an engine with only its torque map: no idle control,
             // rev limiter, fuel map or thermal model.
             (m.engine.torque(throttle, w_e, &mut h.engine), 0.0)
         } else {
             let (_, t_e, fuel_rate) = m.engine.operate_at(throttle, w_e, None, &mut h.engine);
             (t_e, fuel_rate)
-        };
-        let v = w_v * r;
-        let (brake, grade, capacity, t_road, rolling_share, brake_share) = match h.rigid.steady {
+        }
+    }
+
+    /// The brake, the grade and the road's loads at time `t` (`left`: the inputs' left limits)
+    /// and speed `v`.
+    #[inline(always)]
+    fn rigid_loads(&mut self, t: f64, left: bool, v: f64) -> RigidLoads {
+        let m = self.m;
+        let sc = self.sc;
+        let h = &mut self.hints;
+        let pieces = &mut h.rigid.pieces;
+        let r = m.vehicle.params.wheel_radius_m;
+        match h.rigid.steady {
             Some(l) => {
                 // The drag does not depend on the grade.
                 let drag_n = m.vehicle.road_forces(v, 0.0).drag_n;
-                let t_road = (drag_n + l.grade_n) * r;
-                let (b, g, c) = (l.brake, l.grade, l.capacity);
-                (b, g, c, t_road, l.rolling_share, l.brake_share)
+                RigidLoads {
+                    brake: l.brake,
+                    grade: l.grade,
+                    capacity: l.capacity,
+                    t_road: (drag_n + l.grade_n) * r,
+                    rolling_share: l.rolling_share,
+                    brake_share: l.brake_share,
+                }
             }
             None => {
                 let brake = pieces[1].eval(&sc.brake_nm, t, left, &mut h.brake);
@@ -313,16 +343,40 @@ impl Plant<'_> {
                 } else {
                     0.0
                 };
-                (
+                RigidLoads {
                     brake,
                     grade,
                     capacity,
                     t_road,
                     rolling_share,
-                    1.0 - rolling_share,
-                )
+                    brake_share: 1.0 - rolling_share,
+                }
             }
-        };
+        }
+    }
+
+    /// The rigid plant at time `t` with engine, turbine and wheel speeds `w_e`, `w_t`, `w_v`:
+    /// the general plant's expressions in its order, for such a car.
+    #[inline(always)]
+    fn rates(&mut self, t: f64, w_e: f64, w_t: f64, w_v: f64) -> Rates {
+        let m = self.m;
+        let left = t >= self.left_at;
+        let tc = self.rigid_converter(w_e, w_t);
+        let sc = self.sc;
+        let h = &mut self.hints;
+        let throttle = h.rigid.pieces[0].eval(&sc.throttle_pct, t, left, &mut h.throttle);
+
+        let r = m.vehicle.params.wheel_radius_m;
+        let (t_e, fuel_rate) = self.rigid_engine(throttle, w_e);
+        let v = w_v * r;
+        let RigidLoads {
+            brake,
+            grade,
+            capacity,
+            t_road,
+            rolling_share,
+            brake_share,
+        } = self.rigid_loads(t, left, v);
         let gear = self.gear - 1;
         let i_s = m.overall_ratio[gear];
         let j_e = m.engine.inertia;
