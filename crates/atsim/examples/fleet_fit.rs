@@ -4,19 +4,34 @@
 //!
 //! ```text
 //! cargo run --release -p atsim --example fleet_fit -- FILE.csv [GENERATIONS [X0,X0,... [SIGMA0]]]
+//!     [--bound PCT] [--weight W] [--bound-rows even|all] [--hold NAME,...] [--hold-product A*B]
 //! ```
 //!
 //! Each candidate is driven with the quasi-static model (fast); the dynamic model's per-car
 //! difference from it, measured once with the default rules, is added to each car's error, so
-//! the objective, `MAE_city + MAE_highway` over the even rows, stands for the dynamic model's.
-//! The best candidate is then driven with the dynamic model on every car and its figures are
-//! printed for all, even and odd rows (MAE, bias, worst car and the bias-free MAE). The search
-//! starts from `Rules::default` or from the comma-separated values given, in the order of
-//! `PARAMS`, with the initial step SIGMA0 (a fraction of each bound's range, 0.15 unless given;
-//! smaller near an optimum). With 0 generations the start values are driven (to check rounded
-//! values).
+//! the objective stands for the dynamic model's:
+//!
+//! ```text
+//! J = MAE_city + MAE_highway                                     (even rows)
+//!   + W sum_cars [ max(0, |e_city| - PCT)^2 + max(0, |e_highway| - PCT)^2 ]   (--bound-rows)
+//! ```
+//!
+//! The second term, on only with `--bound` (`W` 1 unless given), penalises any car beyond the
+//! bound, so the fit cannot trade the worst car for the mean. It sees the even rows unless
+//! `--bound-rows all`: the worst-car target is measured on the whole file, so a bound on every
+//! row is a constraint on the held-out rows' tail too (they then are held out for the MAE only;
+//! say which was used when quoting the odd rows; of the odd rows only those whose start error is
+//! within `TAIL_MARGIN` of the bound are driven in the search). `--hold` keeps the named constants at their
+//! start values; `--hold-product A*B` keeps the product of two constants at its start value and
+//! derives B from A (e.g. `technology_factor*turbo_fuel_factor`: the turbocharged engines' fuel
+//! factor held while the NA engines' level is refitted). The best candidate is then driven with
+//! the dynamic model on every car and its figures are printed for all, even and odd rows (MAE,
+//! bias, worst car and the bias-free MAE, bags). The search starts from `Rules::default` or from
+//! the comma-separated values given, in the order of `PARAMS`, with the initial step SIGMA0 (a
+//! fraction of each bound's range, 0.15 unless given; smaller near an optimum). With 0
+//! generations the start values are driven (to check rounded values).
 
-use atsim::fleet::{error_pct, predict_with, read_test_car_list, FleetCar, Predicted};
+use atsim::fleet::{error_pct, predict_with, read_test_car_list, summarize, FleetCar, Predicted};
 use atsim::optim::{Cmaes, CmaesConfig};
 use atsim::quasi::CycleModel;
 use atsim::spec::Rules;
@@ -73,20 +88,27 @@ fn x_of(r: &Rules) -> Vec<f64> {
 /// Per car: (city error, highway error), `None` where not measured or the run failed.
 type Errors = Vec<(Option<f64>, Option<f64>)>;
 
-fn errors(cars: &[&FleetCar], rules: &Rules, model: CycleModel) -> Errors {
+fn drive(cars: &[&FleetCar], rules: &Rules, model: CycleModel) -> Vec<Option<Predicted>> {
     cars.par_iter()
-        .map(|c| match predict_with(&c.spec, rules, model) {
-            Ok(Predicted {
-                city_mpg,
-                highway_mpg,
-                ..
-            }) => (
-                error_pct(city_mpg, c.measured.city_mpg),
-                error_pct(highway_mpg, c.measured.highway_mpg),
+        .map(|c| predict_with(&c.spec, rules, model).ok())
+        .collect()
+}
+
+fn errors_of(cars: &[&FleetCar], p: &[Option<Predicted>]) -> Errors {
+    cars.iter()
+        .zip(p)
+        .map(|(c, p)| match p {
+            Some(p) => (
+                error_pct(p.city_mpg, c.measured.city_mpg),
+                error_pct(p.highway_mpg, c.measured.highway_mpg),
             ),
-            Err(_) => (Some(100.0), Some(100.0)),
+            None => (Some(100.0), Some(100.0)),
         })
         .collect()
+}
+
+fn errors(cars: &[&FleetCar], rules: &Rules, model: CycleModel) -> Errors {
+    errors_of(cars, &drive(cars, rules, model))
 }
 
 /// (MAE, bias, max |error|, bias-free MAE) of one test over the cars; the bias-free MAE is the
@@ -114,10 +136,162 @@ fn report(label: &str, e: &Errors) {
     );
 }
 
+/// Bags of a dynamic run of every car: MAE against the measured bags, the bag ratios, and the
+/// three worst cars.
+fn report_bags(cars: &[&FleetCar], p: &[Option<Predicted>]) {
+    let mut bag_mae = [(0.0, 0usize); 3];
+    for (c, p) in cars.iter().zip(p) {
+        for (k, m) in bag_mae.iter_mut().enumerate() {
+            if let Some(e) = p
+                .as_ref()
+                .and_then(|p| error_pct(p.bag_mpg[k], c.measured.bag_mpg[k]))
+            {
+                m.0 += e.abs();
+                m.1 += 1;
+            }
+        }
+    }
+    let rows: Vec<(&FleetCar, Predicted)> = cars
+        .iter()
+        .zip(p)
+        .filter_map(|(c, p)| p.map(|p| (*c, p)))
+        .collect();
+    let s = summarize(&rows);
+    let r = |b: atsim::fleet::BagRatio| {
+        format!(
+            "{:.3} (measured {:.3})",
+            b.model_mean.unwrap_or(f64::NAN),
+            b.measured_mean.unwrap_or(f64::NAN)
+        )
+    };
+    println!(
+        "bags MAE {:.2} / {:.2} / {:.2}; bag1/bag3 {}, bag2/bag3 {}",
+        bag_mae[0].0 / bag_mae[0].1.max(1) as f64,
+        bag_mae[1].0 / bag_mae[1].1.max(1) as f64,
+        bag_mae[2].0 / bag_mae[2].1.max(1) as f64,
+        r(s.bag1_over_bag3),
+        r(s.bag2_over_bag3)
+    );
+    let e = errors_of(cars, p);
+    let mut worst: Vec<(f64, usize)> = e
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (p.0.unwrap_or(0.0).abs().max(p.1.unwrap_or(0.0).abs()), i))
+        .collect();
+    worst.sort_by(|a, b| b.0.total_cmp(&a.0));
+    for &(_, i) in worst.iter().take(3) {
+        let c = cars[i];
+        println!(
+            "worst: row {i} {} {} ({} {}): city {:+.1} highway {:+.1}",
+            c.make,
+            c.model,
+            c.test_vehicle_id,
+            c.configuration,
+            e[i].0.unwrap_or(f64::NAN),
+            e[i].1.unwrap_or(f64::NAN)
+        );
+    }
+}
+
+/// How far under the bound a held-out row's start error (dynamic, default rules) may be and
+/// still be driven in the search: a candidate moves a car by a few points at most, so a car
+/// further under cannot reach the bound (checked by the final dynamic run on every car).
+const TAIL_MARGIN: f64 = 6.0;
+
+/// The objective's options (flags), and what is searched.
+struct Options {
+    /// The worst-car bound, %, and its weight.
+    bound: Option<(f64, f64)>,
+    /// The bound sees every row, not only the even ones.
+    bound_all_rows: bool,
+    /// Constants held at their start values (indices into `PARAMS`).
+    hold: Vec<usize>,
+    /// `(a, b)`: `x[a] x[b]` held at its start value, `x[b]` derived from `x[a]`.
+    product: Option<(usize, usize)>,
+}
+
+fn param_index(name: &str) -> usize {
+    PARAMS.iter().position(|p| p.0 == name).unwrap_or_else(|| {
+        let names: Vec<&str> = PARAMS.iter().map(|p| p.0).collect();
+        eprintln!(
+            "{name}: not a fitted constant (one of {})",
+            names.join(", ")
+        );
+        std::process::exit(2);
+    })
+}
+
+/// Splits the flags off the positional arguments.
+fn parse_options(args: &[String]) -> (Vec<String>, Options) {
+    let mut pos = Vec::new();
+    let mut o = Options {
+        bound: None,
+        bound_all_rows: false,
+        hold: Vec::new(),
+        product: None,
+    };
+    let mut weight = 1.0;
+    let mut it = args.iter();
+    let value = |it: &mut std::slice::Iter<String>, flag: &str| -> String {
+        it.next().cloned().unwrap_or_else(|| {
+            eprintln!("{flag}: needs a value");
+            std::process::exit(2);
+        })
+    };
+    let number = |v: &str, flag: &str| -> f64 {
+        match v.parse::<f64>() {
+            Ok(x) if x.is_finite() && x >= 0.0 => x,
+            _ => {
+                eprintln!("{flag} = {v}: not a number >= 0");
+                std::process::exit(2);
+            }
+        }
+    };
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--bound" => o.bound = Some((number(&value(&mut it, a), a), 0.0)),
+            "--weight" => weight = number(&value(&mut it, a), a),
+            "--bound-rows" => match value(&mut it, a).as_str() {
+                "even" => o.bound_all_rows = false,
+                "all" => o.bound_all_rows = true,
+                v => {
+                    eprintln!("--bound-rows = {v}: must be even or all");
+                    std::process::exit(2);
+                }
+            },
+            "--hold" => o.hold.extend(value(&mut it, a).split(',').map(param_index)),
+            "--hold-product" => {
+                let v = value(&mut it, a);
+                let Some((x, y)) = v.split_once('*') else {
+                    eprintln!("--hold-product = {v}: must be A*B");
+                    std::process::exit(2);
+                };
+                let (x, y) = (param_index(x.trim()), param_index(y.trim()));
+                if x == y {
+                    eprintln!("--hold-product = {v}: needs two different constants");
+                    std::process::exit(2);
+                }
+                o.product = Some((x, y));
+            }
+            _ => pos.push(a.clone()),
+        }
+    }
+    if let Some(b) = o.bound.as_mut() {
+        b.1 = weight;
+    }
+    (pos, o)
+}
+
+/// `sum max(0, |e| - bound)^2` over the cars' city and highway errors.
+fn excess(e: &[(f64, f64)], bound: f64) -> f64 {
+    let sq = |v: f64| (v.abs() - bound).max(0.0).powi(2);
+    e.iter().map(|p| sq(p.0) + sq(p.1)).sum()
+}
+
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
+    let (args, opts) = parse_options(&std::env::args().collect::<Vec<_>>());
     let Some(path) = args.get(1) else {
-        eprintln!("usage: fleet_fit FILE.csv [GENERATIONS [X0,X0,... [SIGMA0]]]");
+        eprintln!("usage: fleet_fit FILE.csv [GENERATIONS [X0,X0,... [SIGMA0]]] [--bound PCT] [--weight W] [--bound-rows even|all] [--hold NAME,...] [--hold-product A*B]");
         std::process::exit(2);
     };
     // Every argument is checked before the first (dynamic, slow) drive of the fleet.
@@ -146,6 +320,25 @@ fn main() {
         }
         None => x_of(&base),
     };
+    // The searched constants: all but the held ones and the derived one of a held product.
+    let free: Vec<usize> = (0..PARAMS.len())
+        .filter(|i| !opts.hold.contains(i) && opts.product.is_none_or(|p| p.1 != *i))
+        .collect();
+    if free.is_empty() {
+        eprintln!("--hold: every constant held, nothing to fit");
+        std::process::exit(2);
+    }
+    let product = opts.product.map(|(a, b)| (a, b, x0[a] * x0[b]));
+    let full = |z: &[f64]| -> Vec<f64> {
+        let mut x = x0.clone();
+        for (k, &i) in free.iter().enumerate() {
+            x[i] = z[k];
+        }
+        if let Some((a, b, p)) = product {
+            x[b] = p / x[a];
+        }
+        x
+    };
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| {
         eprintln!("cannot read {path}: {e}");
         std::process::exit(1);
@@ -154,10 +347,18 @@ fn main() {
         eprintln!("{path}: {e}");
         std::process::exit(1);
     });
-    let even: Vec<&FleetCar> = cars.iter().step_by(2).collect();
     let all: Vec<&FleetCar> = cars.iter().collect();
-    let dyn0 = errors(&even, &base, CycleModel::Dynamic);
-    let qs0 = errors(&even, &base, CycleModel::QuasiStatic);
+    // The rows driven in the search: the even ones, or every one when the bound sees them all
+    // (then the MAE is still over the even ones alone).
+    let bound_all = opts.bound.is_some() && opts.bound_all_rows;
+    let searched: Vec<&FleetCar> = if bound_all {
+        all.clone()
+    } else {
+        cars.iter().step_by(2).collect()
+    };
+    let is_even = |k: usize| !bound_all || k.is_multiple_of(2);
+    let dyn0 = errors(&searched, &base, CycleModel::Dynamic);
+    let qs0 = errors(&searched, &base, CycleModel::QuasiStatic);
     let offset: Vec<(f64, f64)> = dyn0
         .iter()
         .zip(&qs0)
@@ -168,26 +369,58 @@ fn main() {
             )
         })
         .collect();
-    report("default rules, even rows, dynamic", &dyn0);
-    let objective = |x: &[f64]| -> f64 {
-        let e = errors(&even, &rules_of(x), CycleModel::QuasiStatic);
-        let c = stats(
-            e.iter()
-                .zip(&offset)
-                .filter_map(|(p, o)| p.0.map(|v| v + o.0)),
-        );
-        let h = stats(
-            e.iter()
-                .zip(&offset)
-                .filter_map(|(p, o)| p.1.map(|v| v + o.1)),
-        );
-        c.0 + h.0
+    report("default rules, searched rows, dynamic", &dyn0);
+    // A row that is neither fitted (even) nor in the bound's tail (its start error within
+    // `TAIL_MARGIN` of the bound) cannot enter the objective: it is not driven.
+    let keep: Vec<usize> = (0..searched.len())
+        .filter(|&k| {
+            is_even(k)
+                || opts.bound.is_some_and(|(b, _)| {
+                    let d = dyn0[k];
+                    d.0.unwrap_or(0.0).abs().max(d.1.unwrap_or(0.0).abs()) > b - TAIL_MARGIN
+                })
+        })
+        .collect();
+    let searched: Vec<&FleetCar> = keep.iter().map(|&k| searched[k]).collect();
+    let offset: Vec<(f64, f64)> = keep.iter().map(|&k| offset[k]).collect();
+    let fitted: Vec<bool> = keep.iter().map(|&k| is_even(k)).collect();
+    println!(
+        "searched rows: {} ({} fitted, {} in the bound's tail only)",
+        searched.len(),
+        fitted.iter().filter(|f| **f).count(),
+        fitted.iter().filter(|f| !**f).count()
+    );
+    // (even city + highway MAE, the bound's penalty) of a candidate, pseudo-dynamic.
+    let parts = |z: &[f64]| -> (f64, f64) {
+        let e = errors(&searched, &rules_of(&full(z)), CycleModel::QuasiStatic);
+        let shifted: Vec<(Option<f64>, Option<f64>)> = e
+            .iter()
+            .zip(&offset)
+            .map(|(p, o)| (p.0.map(|v| v + o.0), p.1.map(|v| v + o.1)))
+            .collect();
+        let even = || shifted.iter().zip(&fitted).filter(|(_, f)| **f);
+        let c = stats(even().filter_map(|(p, _)| p.0));
+        let h = stats(even().filter_map(|(p, _)| p.1));
+        let penalty = opts.bound.map_or(0.0, |(b, w)| {
+            let seen: Vec<(f64, f64)> = shifted
+                .iter()
+                .map(|p| (p.0.unwrap_or(0.0), p.1.unwrap_or(0.0)))
+                .collect();
+            w * excess(&seen, b)
+        });
+        (c.0 + h.0, penalty)
     };
-    let (lower, upper): (Vec<f64>, Vec<f64>) = PARAMS.iter().map(|p| (p.1, p.2)).unzip();
-    println!("start objective {:.3}", objective(&x0));
-    let x0_copy = x0.clone();
+    let objective = |z: &[f64]| -> f64 {
+        let (mae, penalty) = parts(z);
+        mae + penalty
+    };
+    let z0: Vec<f64> = free.iter().map(|&i| x0[i]).collect();
+    let lower: Vec<f64> = free.iter().map(|&i| PARAMS[i].1).collect();
+    let upper: Vec<f64> = free.iter().map(|&i| PARAMS[i].2).collect();
+    println!("start objective {:.3}", objective(&z0));
+    let z0_copy = z0.clone();
     let mut cma = Cmaes::new(CmaesConfig {
-        x0: Some(x0),
+        x0: Some(z0),
         sigma0,
         restarts: false,
         ..CmaesConfig::new(lower, upper)
@@ -197,22 +430,26 @@ fn main() {
         std::process::exit(1);
     });
     for g in 0..generations {
-        let xs = cma.ask();
-        let f: Vec<f64> = xs.iter().map(|x| objective(x)).collect();
+        let zs = cma.ask();
+        let f: Vec<f64> = zs.iter().map(|z| objective(z)).collect();
         if let Err(e) = cma.tell(&f) {
             eprintln!("{e}");
             std::process::exit(1);
         }
-        if let Some((x, v)) = cma.best() {
-            let shown: Vec<String> = x.iter().map(|v| format!("{v:.4}")).collect();
+        if let Some((z, v)) = cma.best() {
+            let shown: Vec<String> = full(z).iter().map(|v| format!("{v:.4}")).collect();
             println!("generation {g}: best {v:.3} at [{}]", shown.join(", "));
         }
     }
-    let x = cma.best().map_or(x0_copy.as_slice(), |b| b.0);
-    for (p, v) in PARAMS.iter().zip(x) {
+    let z = cma.best().map_or(z0_copy.as_slice(), |b| b.0);
+    let (mae, penalty) = parts(z);
+    println!("best: even city + highway MAE {mae:.3} + penalty {penalty:.3} (pseudo-dynamic)");
+    let x = full(z);
+    for (p, v) in PARAMS.iter().zip(&x) {
         println!("{} = {v:.4}", p.0);
     }
-    let e = errors(&all, &rules_of(x), CycleModel::Dynamic);
+    let p = drive(&all, &rules_of(&x), CycleModel::Dynamic);
+    let e = errors_of(&all, &p);
     report("best, all rows, dynamic", &e);
     report(
         "best, even rows, dynamic",
@@ -222,4 +459,5 @@ fn main() {
         "best, odd rows, dynamic",
         &e.iter().skip(1).step_by(2).copied().collect(),
     );
+    report_bags(&all, &p);
 }
