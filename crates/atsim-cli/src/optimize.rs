@@ -231,8 +231,13 @@ pub fn run(a: &OptimizeArgs) -> Result<()> {
         0,
     )?;
     let start = Instant::now();
-    let problem =
-        Problem::new(&config, &cycle, &options).map_err(|e| anyhow!("'{preset_name}': {e}"))?;
+    let problem = Problem::new(&config, &cycle, &options).map_err(|e| {
+        if flag(&e.field) != e.field {
+            anyhow!("{} = {}: {}", flag(&e.field), e.value, e.rule)
+        } else {
+            anyhow!("'{preset_name}': {e}")
+        }
+    })?;
     let plan = optimize(&problem);
     let dp_wall = start.elapsed().as_secs_f64();
     let map_gears = schedule_gears(&problem, &config.shift);

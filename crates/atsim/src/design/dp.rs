@@ -37,7 +37,9 @@
 //! [`crate::control::shift::overspeed_limit_rpm`]), or when `T_e > (1 - reserve_pct/100) T_wot(n_e)`. Its violation is the
 //! relative excess summed over the three rules. Where no gear is feasible the gear with the
 //! least violation ("most reserve") is allowed; every step driven in a gear that is not
-//! feasible counts as `infeasible_s`.
+//! feasible counts as `infeasible_s`. A `min_engine_speed_rpm` at or above the highest speed is
+//! refused (every gear above 1st would be infeasible), as is a `shift_penalty_g` above
+//! [`MAX_SHIFT_PENALTY_G`].
 //!
 //! # The dynamic programme
 //!
@@ -103,6 +105,10 @@ pub struct DpOptions {
     pub single_steps: bool,
 }
 
+/// The largest `shift_penalty_g`, g: 10 kg of fuel per shift (any penalty above the fuel of a
+/// whole cycle already gives the plan with the fewest shifts).
+pub const MAX_SHIFT_PENALTY_G: f64 = 1e4;
+
 impl Default for DpOptions {
     fn default() -> Self {
         DpOptions {
@@ -152,6 +158,15 @@ impl DpOptions {
             }
         }
         non_negative("shift_penalty_g", self.shift_penalty_g)?;
+        if self.shift_penalty_g > MAX_SHIFT_PENALTY_G {
+            return Err(ParamError::new(
+                "shift_penalty_g",
+                self.shift_penalty_g,
+                format!(
+                    "must be at most {MAX_SHIFT_PENALTY_G} g (10 kg of fuel per shift; any larger penalty gives the plan with the fewest shifts)"
+                ),
+            ));
+        }
         Ok(())
     }
 
@@ -309,6 +324,15 @@ impl Problem {
         let max_rpm = options
             .max_engine_speed_rpm
             .unwrap_or_else(|| car.limit_speed_rpm());
+        if options.min_engine_speed_rpm >= max_rpm {
+            return Err(ParamError::new(
+                "min_engine_speed_rpm",
+                options.min_engine_speed_rpm,
+                format!(
+                    "must be below the highest engine speed, {max_rpm:.0} rpm (max_engine_speed_rpm, else the controller's overspeed limit): no gear above 1st could be used"
+                ),
+            ));
+        }
         let lim = Limits {
             min_rpm: options.min_engine_speed_rpm,
             max_rpm,
