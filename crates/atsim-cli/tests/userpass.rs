@@ -48,3 +48,43 @@ fn optimize_gears_bounds_the_shift_penalty_and_shortens_its_echo() {
     assert!(e.contains("--shift-penalty = 1e300"), "{e}");
     assert!(e.len() < 200, "{e}");
 }
+
+/// `compact`'s vehicle file with the line `key = ...` (the first one) set to `value`.
+fn compact_with(d: &std::path::Path, key: &str, value: &str) -> String {
+    let text = ok(&["preset", "show", "compact"], d);
+    let mut done = false;
+    let out: Vec<String> = text
+        .lines()
+        .map(|l| {
+            if !done && l.starts_with(&format!("{key} = ")) {
+                done = true;
+                format!("{key} = {value}")
+            } else {
+                l.to_string()
+            }
+        })
+        .collect();
+    assert!(done, "no line {key} = ...");
+    let name = format!("{key}-{value}.toml");
+    std::fs::write(d.join(&name), out.join("\n") + "\n").unwrap();
+    name
+}
+
+#[test]
+fn a_rev_limiter_that_cuts_below_the_lowest_engine_speed_is_refused() {
+    let d = tmp("rev-limiter");
+    // cut 1e-300 rpm: the limiter started at -150 rpm, every result was inf or NaN; band 1e9:
+    // a limit of -999993800 rpm.
+    for (key, value) in [("cut_speed_rpm", "1e-300"), ("band_rpm", "1e9")] {
+        let f = compact_with(&d, key, value);
+        let e = fails(
+            &["run", "--vehicle", &f, "--duration", "5", "--plots", "none"],
+            &d,
+        );
+        assert!(
+            e.contains(&format!("engine.rev_limiter.{key}")) && e.contains("speed_min_rpm"),
+            "{e}"
+        );
+        assert!(!e.contains("warning"), "{e}");
+    }
+}

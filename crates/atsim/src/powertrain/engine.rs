@@ -68,7 +68,8 @@ pub struct IdleControl {
 }
 
 /// Rev limiter: above `cut_speed_rpm - band_rpm` the fuel is cut progressively; at
-/// `cut_speed_rpm` the engine delivers only its closed-throttle (friction) torque.
+/// `cut_speed_rpm` the engine delivers only its closed-throttle (friction) torque. The cut
+/// starts above the engine's `speed_min_rpm` (`cut_speed_rpm - band_rpm > speed_min_rpm`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RevLimiter {
@@ -147,6 +148,26 @@ impl EngineParams {
         if let Some(r) = &self.rev_limiter {
             positive("rev_limiter.cut_speed_rpm", r.cut_speed_rpm)?;
             positive("rev_limiter.band_rpm", r.band_rpm)?;
+            if r.cut_speed_rpm <= self.speed_min_rpm {
+                return Err(ParamError::new(
+                    "rev_limiter.cut_speed_rpm",
+                    r.cut_speed_rpm,
+                    format!(
+                        "must be greater than speed_min_rpm ({})",
+                        self.speed_min_rpm
+                    ),
+                ));
+            }
+            if r.cut_speed_rpm - r.band_rpm <= self.speed_min_rpm {
+                return Err(ParamError::new(
+                    "rev_limiter.band_rpm",
+                    r.band_rpm,
+                    format!(
+                        "must be less than cut_speed_rpm - speed_min_rpm ({} - {}): the limiter must start cutting above the lowest engine speed",
+                        r.cut_speed_rpm, self.speed_min_rpm
+                    ),
+                ));
+            }
         }
         if self.fuel.is_none() && self.thermal.is_some() {
             return Err(ParamError::new(
