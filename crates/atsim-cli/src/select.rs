@@ -1,5 +1,6 @@
 //! Choosing what to simulate: a preset (or vehicle file) and a manoeuvre (or scenario file).
 
+use std::fs;
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context, Result};
@@ -359,22 +360,40 @@ pub fn preset_by_name(name: &str) -> Result<atsim::VehicleConfig> {
 
 /// Reads and validates a vehicle file; one with `base = "NAME"` extends a preset or another
 /// file (relative to it, when NAME ends in `.toml`), up to 8 levels.
+/// A file that names itself, directly or through others, is refused as such.
 pub fn read_vehicle(path: &Path) -> Result<atsim::VehicleConfig> {
-    read_vehicle_depth(path, 0)
+    read_vehicle_chain(path, &mut Vec::new())
 }
 
-fn read_vehicle_depth(path: &Path, depth: usize) -> Result<atsim::VehicleConfig> {
+/// `chain`: the files read so far on the way to `path`, as (name, canonical path).
+fn read_vehicle_chain(
+    path: &Path,
+    chain: &mut Vec<(String, PathBuf)>,
+) -> Result<atsim::VehicleConfig> {
     let text = read_input(path, "vehicle file")?;
     let name = path.display().to_string();
+    let canonical = fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
+    chain.push((name.clone(), canonical));
     match atsim::config::base_of(&text, &name)? {
         None => Ok(atsim::VehicleConfig::from_toml_str(&text, &name)?),
         Some(b) => {
-            if depth >= 8 {
-                bail!("{name}: base = \"{b}\": more than 8 levels of base files (a cycle?)");
+            if chain.len() > 8 {
+                bail!("{name}: base = \"{b}\": more than 8 levels of base files");
             }
             let base = if b.ends_with(".toml") {
                 let p = path.parent().unwrap_or(Path::new(".")).join(&b);
-                read_vehicle_depth(&p, depth + 1).with_context(|| format!("{name}: base"))?
+                let canonical = fs::canonicalize(&p).unwrap_or_else(|_| p.clone());
+                if let Some(i) = chain.iter().position(|(_, c)| *c == canonical) {
+                    if i + 1 == chain.len() {
+                        bail!("{name}: base = \"{b}\": names the file itself");
+                    }
+                    let names: Vec<&str> = chain[i..].iter().map(|(n, _)| n.as_str()).collect();
+                    bail!(
+                        "{name}: base = \"{b}\": a cycle of base files: {} -> {b}",
+                        names.join(" -> ")
+                    );
+                }
+                read_vehicle_chain(&p, chain).with_context(|| format!("{name}: base"))?
             } else {
                 preset_by_name(&b).with_context(|| format!("{name}: base"))?
             };

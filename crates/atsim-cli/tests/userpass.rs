@@ -88,3 +88,34 @@ fn a_rev_limiter_that_cuts_below_the_lowest_engine_speed_is_refused() {
         assert!(!e.contains("warning"), "{e}");
     }
 }
+
+#[test]
+fn a_base_file_that_names_itself_or_closes_a_cycle_is_said_to_in_one_short_line() {
+    let d = tmp("base-cycle");
+    std::fs::write(d.join("self.toml"), "base = \"self.toml\"\n").unwrap();
+    std::fs::write(d.join("a.toml"), "base = \"b.toml\"\n").unwrap();
+    std::fs::write(d.join("b.toml"), "base = \"./a.toml\"\n").unwrap();
+    let e = fails(&["run", "--vehicle", "self.toml"], &d);
+    assert_eq!(
+        e.trim_end(),
+        "error: self.toml: base = \"self.toml\": names the file itself"
+    );
+    let e = fails(&["run", "--vehicle", "a.toml"], &d);
+    assert!(
+        e.contains("a cycle of base files: a.toml -> b.toml -> ./a.toml"),
+        "{e}"
+    );
+    assert!(e.len() < 160, "{e}");
+    // Eight files with a base each (the last one a preset) are allowed, nine are not.
+    for i in 0..10 {
+        let base = if i == 9 {
+            "compact".to_string()
+        } else {
+            format!("l{}.toml", i + 1)
+        };
+        std::fs::write(d.join(format!("l{i}.toml")), format!("base = \"{base}\"\n")).unwrap();
+    }
+    ok(&["vehicle", "resolve", "l2.toml", "--out", "full.toml"], &d);
+    let e = fails(&["vehicle", "resolve", "l1.toml", "--out", "full.toml"], &d);
+    assert!(e.contains("more than 8 levels of base files"), "{e}");
+}
