@@ -119,3 +119,20 @@ fn a_base_file_that_names_itself_or_closes_a_cycle_is_said_to_in_one_short_line(
     let e = fails(&["vehicle", "resolve", "l1.toml", "--out", "full.toml"], &d);
     assert!(e.contains("more than 8 levels of base files"), "{e}");
 }
+
+#[test]
+fn a_sample_period_longer_than_the_run_is_refused() {
+    let d = tmp("long-sample-period");
+    // 100 s over the 30 s passing run: signals.csv had the one row at t = 0 and every time
+    // plot was empty.
+    let e = fails(&["run", "--sample-period", "100", "--plots", "none"], &d);
+    assert_eq!(
+        e.trim_end(),
+        "error: --sample-period = 100: must be at most the run's duration (30 s), else only t = 0 is sampled"
+    );
+    assert!(!d.join("out").exists());
+    // As long as the run still gives its two samples, t = 0 and the end.
+    ok(&["run", "--sample-period", "30", "--plots", "none"], &d);
+    let csv = std::fs::read_to_string(d.join("out/signals.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+}
