@@ -136,3 +136,47 @@ fn a_sample_period_longer_than_the_run_is_refused() {
     let csv = std::fs::read_to_string(d.join("out/signals.csv")).unwrap();
     assert_eq!(csv.lines().count(), 3, "{csv}");
 }
+
+#[test]
+fn ratios_and_a_wheel_radius_that_no_car_has_are_refused_by_name() {
+    let d = tmp("ratio-ranges");
+    // final drive 1e9: a warning of 1501340482574 rpm, then NaN fuel figures; 1e300: 300 digits
+    // of rpm, then a step-size failure; a wheel of 1e-300 m ran with a 166-digit rpm warning.
+    for (key, value, field) in [
+        (
+            "final_drive_ratio",
+            "1e9",
+            "gearbox.final_drive_ratio = 1000000000",
+        ),
+        (
+            "final_drive_ratio",
+            "1e300",
+            "gearbox.final_drive_ratio = 1e300",
+        ),
+        (
+            "wheel_radius_m",
+            "1e-300",
+            "vehicle.wheel_radius_m = 1e-300",
+        ),
+        ("wheel_radius_m", "30", "vehicle.wheel_radius_m = 30"),
+    ] {
+        let f = compact_with(&d, key, value);
+        let e = fails(
+            &["run", "--vehicle", &f, "--duration", "5", "--plots", "none"],
+            &d,
+        );
+        assert!(e.contains(field) && e.contains("must lie within"), "{e}");
+        assert!(!e.contains("warning") && e.len() < 200, "{e}");
+    }
+    let text = ok(&["preset", "show", "compact"], &d);
+    let at = text.find("ratios = [").unwrap();
+    let end = at + text[at..].find(']').unwrap() + 1;
+    let mut t = text.clone();
+    t.replace_range(at..end, "ratios = [3.06, 1e300, 1.0, 0.7]");
+    std::fs::write(d.join("r.toml"), t).unwrap();
+    let e = fails(&["run", "--vehicle", "r.toml", "--duration", "5"], &d);
+    assert!(
+        e.contains("gearbox.ratios[1] = 1e300: must lie within"),
+        "{e}"
+    );
+}

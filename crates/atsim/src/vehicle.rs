@@ -96,6 +96,13 @@ impl VehicleParams {
     pub fn validate(&self) -> Result<(), ParamError> {
         positive("mass_kg", self.mass_kg)?;
         positive("wheel_radius_m", self.wheel_radius_m)?;
+        crate::error::within(
+            "wheel_radius_m",
+            self.wheel_radius_m,
+            0.05,
+            2.0,
+            "a road wheel's radius, m",
+        )?;
         non_negative("wheel_inertia_kgm2", self.wheel_inertia_kgm2)?;
         positive("gravity_mps2", self.gravity_mps2)?;
         match &self.road_load {

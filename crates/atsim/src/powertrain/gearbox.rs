@@ -56,6 +56,12 @@ pub struct GearboxParams {
     pub inertia: GearboxInertia,
 }
 
+/// The smallest gear or final-drive ratio a vehicle file may give (a car's overdrives reach
+/// about 0.5, its final drives 2..6).
+pub const MIN_RATIO: f64 = 0.1;
+/// The largest gear or final-drive ratio (a truck's crawler gear is about 15).
+pub const MAX_RATIO: f64 = 20.0;
+
 impl GearboxParams {
     /// Checks every rule.
     pub fn validate(&self) -> Result<(), ParamError> {
@@ -68,8 +74,22 @@ impl GearboxParams {
         }
         for (i, &r) in self.ratios.iter().enumerate() {
             positive(&format!("ratios[{i}]"), r)?;
+            crate::error::within(
+                &format!("ratios[{i}]"),
+                r,
+                MIN_RATIO,
+                MAX_RATIO,
+                "a car gearbox's ratio",
+            )?;
         }
         positive("final_drive_ratio", self.final_drive_ratio)?;
+        crate::error::within(
+            "final_drive_ratio",
+            self.final_drive_ratio,
+            MIN_RATIO,
+            MAX_RATIO,
+            "a car's final drive",
+        )?;
         match &self.inertia {
             GearboxInertia::Lumped {
                 reflected_inertia_kgm2,
