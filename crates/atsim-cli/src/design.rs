@@ -345,12 +345,14 @@ fn table(name: &str, r: &PerformanceReport) -> String {
         fmt(r.zero_to_400_m_s, 2, "s"),
         fmt(r.speed_at_400_m_kmh, 1, "km/h")
     );
+    let kickdown = match (r.kickdown_gear_before, r.kickdown_gear_after) {
+        (Some(b), Some(a)) if a == b => format!("in gear {b}, no kickdown"),
+        (b, a) => format!("kickdown {} -> {}", gear(b), gear(a)),
+    };
     let _ = writeln!(
         s,
-        "  80-120 km/h         {} (kickdown {} -> {})",
+        "  80-120 km/h         {} ({kickdown})",
         fmt(r.kickdown_80_to_120_kmh_s, 2, "s"),
-        gear(r.kickdown_gear_before),
-        gear(r.kickdown_gear_after)
     );
     let _ = writeln!(
         s,

@@ -180,3 +180,12 @@ fn ratios_and_a_wheel_radius_that_no_car_has_are_refused_by_name() {
         "{e}"
     );
 }
+
+#[test]
+fn performance_says_when_the_80_to_120_run_makes_no_kickdown() {
+    let d = tmp("no-kickdown");
+    // seed holds 3rd from 80 km/h at full throttle: the table said "kickdown 3 -> 3".
+    let out = ok(&["performance", "--preset", "seed"], &d);
+    let line = out.lines().find(|l| l.contains("80-120 km/h")).unwrap();
+    assert!(line.ends_with("(in gear 3, no kickdown)"), "{line}");
+}
