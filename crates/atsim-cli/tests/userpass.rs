@@ -189,3 +189,50 @@ fn performance_says_when_the_80_to_120_run_makes_no_kickdown() {
     let line = out.lines().find(|l| l.contains("80-120 km/h")).unwrap();
     assert!(line.ends_with("(in gear 3, no kickdown)"), "{line}");
 }
+
+#[test]
+fn losses_driveline_tyre_and_cold_start_values_no_car_has_are_refused_by_name() {
+    let d = tmp("physical-ranges");
+    // Each ran for minutes (a hang: damping 1e7, spin torque 1e9, tyre min speed 1e9) or failed
+    // with "integration failed: step size ... fell below the minimum", naming no field.
+    for (key, value, field) in [
+        (
+            "damping_nms_per_rad",
+            "1e7",
+            "driveline.damping_nms_per_rad",
+        ),
+        (
+            "stiffness_nm_per_rad",
+            "1e300",
+            "driveline.stiffness_nm_per_rad",
+        ),
+        ("spin_torque_nm", "1e9", "losses.spin_torque_nm"),
+        (
+            "spin_torque_per_krpm_nm",
+            "1e9",
+            "losses.spin_torque_per_krpm_nm",
+        ),
+        ("pump_torque_nm", "1e9", "losses.pump_torque_nm"),
+        (
+            "pump_torque_per_krpm_nm",
+            "1e9",
+            "losses.pump_torque_per_krpm_nm",
+        ),
+        ("accessory_power_w", "1e9", "losses.accessory_power_w"),
+        ("min_speed_mps", "1e9", "tyre.min_speed_mps"),
+        ("stiffness_factor", "1e9", "tyre.stiffness_factor"),
+        ("idle_rate_gps", "1e9", "engine.fuel.idle_rate_gps"),
+        ("friction_factor", "1e9", "engine.thermal.friction_factor"),
+        ("enrichment", "1e9", "engine.thermal.enrichment"),
+    ] {
+        let f = compact_with(&d, key, value);
+        let e = fails(
+            &["run", "--vehicle", &f, "--duration", "5", "--plots", "none"],
+            &d,
+        );
+        assert!(
+            e.contains(&format!("{field} = ")) && e.contains("must lie within"),
+            "{key}: {e}"
+        );
+    }
+}

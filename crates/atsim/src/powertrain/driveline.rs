@@ -7,12 +7,18 @@
 //!             T_x = T_t i_S - J_g dw_v/dt                                    (the benchmark)
 //! ```
 //!
-//! `k_d` is the stiffness (N m/rad) and `c_d` the damping (N m s/rad), both at the wheel side. The
+//! `k_d` is the stiffness (N m/rad, at most 1e7) and `c_d` the damping (N m s/rad, at most 1e5),
+//! both at the wheel side. The
 //! paper's Table 1 prints them as `C_d` and `K_d` with the letters swapped; the units decide.
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{non_negative, positive, ParamError};
+use crate::error::{positive, within, ParamError};
+
+/// The largest driveline stiffness, N m/rad.
+pub const MAX_STIFFNESS_NM_PER_RAD: f64 = 1e7;
+/// The largest driveline damping, N m s/rad (1e6 already takes 0.35 s per simulated second).
+pub const MAX_DAMPING_NMS_PER_RAD: f64 = 1e5;
 
 /// Driveline model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -38,7 +44,20 @@ impl Driveline {
         } = self
         {
             positive("stiffness_nm_per_rad", *stiffness_nm_per_rad)?;
-            non_negative("damping_nms_per_rad", *damping_nms_per_rad)?;
+            within(
+                "stiffness_nm_per_rad",
+                *stiffness_nm_per_rad,
+                0.0,
+                MAX_STIFFNESS_NM_PER_RAD,
+                "a car's half-shafts and tyres give 1e4..1e5 N m/rad; stiffer is kind = \"rigid\"",
+            )?;
+            within(
+                "damping_nms_per_rad",
+                *damping_nms_per_rad,
+                0.0,
+                MAX_DAMPING_NMS_PER_RAD,
+                "above it the driveline is rigid in effect, and its steps a hang; use kind = \"rigid\"",
+            )?;
         }
         Ok(())
     }

@@ -178,6 +178,13 @@ impl EngineParams {
         }
         if let Some(f) = &self.fuel {
             non_negative("fuel.idle_rate_gps", f.idle_rate_gps)?;
+            crate::error::within(
+                "fuel.idle_rate_gps",
+                f.idle_rate_gps,
+                0.0,
+                10.0,
+                "a car's engine idles on 0.1..0.5 g/s",
+            )?;
             non_negative("fuel.cutoff_min_speed_rpm", f.cutoff_min_speed_rpm)?;
             positive("fuel.density_kg_per_l", f.density_kg_per_l)?;
             positive(

@@ -18,7 +18,12 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{non_negative, positive, ParamError};
+use crate::error::{positive, within, ParamError};
+
+/// The largest `accessory_power_w`, W.
+pub const MAX_ACCESSORY_POWER_W: f64 = 20_000.0;
+/// The largest loss torque or loss torque per 1000 rpm, N m.
+pub const MAX_LOSS_TORQUE_NM: f64 = 100.0;
 
 /// Speed below which the losses fade out linearly, rad/s.
 pub const FADE_SPEED_RAD_S: f64 = 10.0;
@@ -44,11 +49,27 @@ pub struct LossParams {
 impl LossParams {
     /// Checks every rule; errors name the field.
     pub fn validate(&self) -> Result<(), ParamError> {
-        non_negative("accessory_power_w", self.accessory_power_w)?;
-        non_negative("pump_torque_nm", self.pump_torque_nm)?;
-        non_negative("pump_torque_per_krpm_nm", self.pump_torque_per_krpm_nm)?;
-        non_negative("spin_torque_nm", self.spin_torque_nm)?;
-        non_negative("spin_torque_per_krpm_nm", self.spin_torque_per_krpm_nm)?;
+        within(
+            "accessory_power_w",
+            self.accessory_power_w,
+            0.0,
+            MAX_ACCESSORY_POWER_W,
+            "a car's accessories draw 0.3..5 kW",
+        )?;
+        for (k, v) in [
+            ("pump_torque_nm", self.pump_torque_nm),
+            ("pump_torque_per_krpm_nm", self.pump_torque_per_krpm_nm),
+            ("spin_torque_nm", self.spin_torque_nm),
+            ("spin_torque_per_krpm_nm", self.spin_torque_per_krpm_nm),
+        ] {
+            within(
+                k,
+                v,
+                0.0,
+                MAX_LOSS_TORQUE_NM,
+                "a transmission's drag is a few N m",
+            )?;
+        }
         positive("gear_efficiency", self.gear_efficiency)?;
         if self.gear_efficiency > 1.0 {
             return Err(ParamError::new(

@@ -77,6 +77,18 @@ impl ThermalParams {
         }
         non_negative("friction_factor", self.friction_factor)?;
         non_negative("enrichment", self.enrichment)?;
+        for (k, v) in [
+            ("friction_factor", self.friction_factor),
+            ("enrichment", self.enrichment),
+        ] {
+            crate::error::within(
+                k,
+                v,
+                0.0,
+                10.0,
+                "a cold engine's extra friction and fuel are fractions",
+            )?;
+        }
         Ok(())
     }
 

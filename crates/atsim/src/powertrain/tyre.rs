@@ -134,6 +134,13 @@ impl TyreParams {
             return Err(ParamError::new("peak_mu", d, "must be in (0, 2]"));
         }
         positive("stiffness_factor", self.stiffness_factor)?;
+        crate::error::within(
+            "stiffness_factor",
+            self.stiffness_factor,
+            0.0,
+            100.0,
+            "Pacejka's B of a road tyre is 5..20",
+        )?;
         let c = self.shape_factor;
         if !(c > 1.0 && c < 2.0) {
             return Err(ParamError::new("shape_factor", c, "must be in (1, 2)"));
@@ -147,6 +154,13 @@ impl TyreParams {
             ));
         }
         positive("min_speed_mps", self.min_speed_mps)?;
+        crate::error::within(
+            "min_speed_mps",
+            self.min_speed_mps,
+            0.0,
+            10.0,
+            "the slip ratio's low-speed floor, m/s",
+        )?;
         positive("relaxation_length_m", self.relaxation_length_m)?;
         Ok(())
     }
