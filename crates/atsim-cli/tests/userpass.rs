@@ -236,3 +236,24 @@ fn losses_driveline_tyre_and_cold_start_values_no_car_has_are_refused_by_name() 
         );
     }
 }
+
+#[test]
+fn a_scenario_point_with_more_or_fewer_than_two_numbers_is_refused() {
+    let d = tmp("three-numbers");
+    // [0, 60, 3] ran as [0, 60], the 3 dropped without a word.
+    for (point, n) in [("[0, 60, 3]", 3), ("[0]", 1)] {
+        std::fs::write(
+            d.join("s.toml"),
+            format!("duration_s = 10\n[throttle_pct]\npoints = [{point}]\n"),
+        )
+        .unwrap();
+        let e = fails(&["run", "--scenario", "s.toml", "--plots", "none"], &d);
+        assert!(
+            e.starts_with("error: s.toml:3:")
+                && e.contains(&format!(
+                    "points[0] has {n} numbers: each point is [time_s, value]"
+                )),
+            "{e}"
+        );
+    }
+}

@@ -63,7 +63,25 @@ pub struct Signal {
     #[serde(default)]
     pub interpolation: Interpolation,
     /// `[time_s, value]` points, times strictly increasing.
+    #[serde(deserialize_with = "pairs")]
     pub points: Vec<[f64; 2]>,
+}
+
+/// `points` as pairs: a point of another length is an error (serde's `[f64; 2]` would drop a
+/// third number without a word).
+fn pairs<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<[f64; 2]>, D::Error> {
+    let points: Vec<Vec<f64>> = Vec::deserialize(d)?;
+    points
+        .into_iter()
+        .enumerate()
+        .map(|(i, p)| match p[..] {
+            [t, v] => Ok([t, v]),
+            _ => Err(serde::de::Error::custom(format!(
+                "points[{i}] has {} numbers: each point is [time_s, value]",
+                p.len()
+            ))),
+        })
+        .collect()
 }
 
 impl Signal {
