@@ -302,7 +302,21 @@ pub fn load(sel: &Selection) -> Result<Loaded> {
         None => None,
     };
     let (maneuver_name, mut scenario) = match (&sel.maneuver, &sel.scenario) {
-        (_, Some(path)) => (path.display().to_string(), read_scenario(path)?),
+        (_, Some(path)) => {
+            let s = read_scenario(path)?;
+            let gears = model.config().gearbox.gear_count();
+            let points = s.gear.iter().flat_map(|g| g.points.iter().enumerate());
+            for (i, p) in points {
+                if p[1] > gears as f64 {
+                    bail!(
+                        "{}: gear.points[{i}] = {}: the gearbox of '{preset_name}' has gears 1..={gears}",
+                        path.display(),
+                        p[1]
+                    );
+                }
+            }
+            (path.display().to_string(), s)
+        }
         (name, None) => {
             let name = name.as_deref().unwrap_or("passing");
             let s = scenario::maneuver(name).ok_or_else(|| {

@@ -257,3 +257,18 @@ fn a_scenario_point_with_more_or_fewer_than_two_numbers_is_refused() {
         );
     }
 }
+
+#[test]
+fn a_prescribed_gear_the_car_lacks_is_refused_with_the_file_name() {
+    let d = tmp("gear-9");
+    std::fs::write(
+        d.join("s.toml"),
+        "duration_s = 10\n[throttle_pct]\npoints = [[0, 60]]\n[gear]\ninterpolation = \"previous\"\npoints = [[0, 1], [2, 9]]\n",
+    )
+    .unwrap();
+    let e = fails(&["run", "--scenario", "s.toml", "--plots", "none"], &d);
+    assert_eq!(
+        e.trim_end(),
+        "error: s.toml: gear.points[1] = 9: the gearbox of 'seed' has gears 1..=4"
+    );
+}
