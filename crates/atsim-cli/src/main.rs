@@ -303,6 +303,9 @@ fn cmd_list(a: &JsonFlag) -> Result<()> {
 
 /// Most timed runs of `bench`.
 const MAX_BENCH_RUNS: usize = 100_000;
+/// Most simulated time of all `bench` runs together, s: 100 000 runs of the 30 s passing
+/// manoeuvre (a run of 24 h may be timed 34 times).
+const MAX_BENCH_SIMULATED_S: f64 = 3e6;
 
 fn cmd_bench(a: &BenchArgs) -> Result<()> {
     check_positive("--sample-period", a.sample_period)?;
@@ -317,6 +320,14 @@ fn cmd_bench(a: &BenchArgs) -> Result<()> {
         l.model = l.model.clone().with_fast_modes(FastModes::Reduced);
     }
     l.check_work(a.sample_period, 0)?;
+    let total_s = a.runs as f64 * l.duration_s();
+    if total_s > MAX_BENCH_SIMULATED_S {
+        bail!(
+            "--runs = {} of {} s: {total_s:.3e} s simulated in all, more than the limit of {MAX_BENCH_SIMULATED_S:e} s",
+            a.runs,
+            l.duration_s()
+        );
+    }
     let opts = RunOptions {
         sample_period_s: a.sample_period,
         duration_s: None,

@@ -272,3 +272,39 @@ fn a_prescribed_gear_the_car_lacks_is_refused_with_the_file_name() {
         "error: s.toml: gear.points[1] = 9: the gearbox of 'seed' has gears 1..=4"
     );
 }
+
+#[test]
+fn bench_refuses_more_simulated_time_in_all_than_its_limit() {
+    let d = tmp("bench-total");
+    // 100 000 runs of 24 h: 8.64e9 s simulated, five days of sldemo; it started.
+    let e = fails(
+        &[
+            "bench",
+            "--preset",
+            "sldemo",
+            "--runs",
+            "100000",
+            "--duration",
+            "86400",
+        ],
+        &d,
+    );
+    assert_eq!(
+        e.trim_end(),
+        "error: --runs = 100000 of 86400 s: 8.640e9 s simulated in all, more than the limit of 3e6 s"
+    );
+    // Just over the limit: 35 runs of 24 h (34 are allowed).
+    let e = fails(
+        &[
+            "bench",
+            "--preset",
+            "sldemo",
+            "--runs",
+            "35",
+            "--duration",
+            "86400",
+        ],
+        &d,
+    );
+    assert!(e.contains("3.024e6 s simulated in all"), "{e}");
+}
