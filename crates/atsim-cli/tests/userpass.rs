@@ -308,3 +308,31 @@ fn bench_refuses_more_simulated_time_in_all_than_its_limit() {
     );
     assert!(e.contains("3.024e6 s simulated in all"), "{e}");
 }
+
+#[test]
+fn fuel_properties_in_the_wrong_unit_and_a_vanishing_relaxation_length_are_refused() {
+    let d = tmp("fuel-units");
+    // density 740 (g/L typed for kg/L) gave 1/1000 of the L/100 km; a heating value in J/kg a
+    // 1e-6 engine efficiency; both ran with exit 0. A relaxation length of 1e-300 m ended in a
+    // step-size failure naming no field.
+    for (key, value, field) in [
+        ("density_kg_per_l", "740", "engine.fuel.density_kg_per_l"),
+        (
+            "lower_heating_value_mj_per_kg",
+            "42600000",
+            "engine.fuel.lower_heating_value_mj_per_kg",
+        ),
+        ("co2_kg_per_kg", "3090", "engine.fuel.co2_kg_per_kg"),
+        ("relaxation_length_m", "1e-300", "tyre.relaxation_length_m"),
+    ] {
+        let f = compact_with(&d, key, value);
+        let e = fails(
+            &["run", "--vehicle", &f, "--duration", "5", "--plots", "none"],
+            &d,
+        );
+        assert!(
+            e.contains(&format!("{field} = ")) && e.contains("must lie within"),
+            "{key}: {e}"
+        );
+    }
+}

@@ -192,6 +192,27 @@ impl EngineParams {
                 f.lower_heating_value_mj_per_kg,
             )?;
             non_negative("fuel.co2_kg_per_kg", f.co2_kg_per_kg)?;
+            crate::error::within(
+                "fuel.density_kg_per_l",
+                f.density_kg_per_l,
+                0.3,
+                1.5,
+                "a liquid fuel's density in kg/L: gasoline 0.74, diesel 0.84",
+            )?;
+            crate::error::within(
+                "fuel.lower_heating_value_mj_per_kg",
+                f.lower_heating_value_mj_per_kg,
+                10.0,
+                150.0,
+                "in MJ/kg: gasoline 42.6, methanol 20, hydrogen 120",
+            )?;
+            crate::error::within(
+                "fuel.co2_kg_per_kg",
+                f.co2_kg_per_kg,
+                0.0,
+                5.0,
+                "kg of CO2 per kg of fuel: gasoline 3.1",
+            )?;
             if let Some(t) = &self.thermal {
                 t.validate().map_err(|e| e.within("thermal"))?;
             }

@@ -162,6 +162,13 @@ impl TyreParams {
             "the slip ratio's low-speed floor, m/s",
         )?;
         positive("relaxation_length_m", self.relaxation_length_m)?;
+        crate::error::within(
+            "relaxation_length_m",
+            self.relaxation_length_m,
+            0.01,
+            10.0,
+            "a tyre's is 0.1..1 m; 1e-4 m already takes 17 000 steps a second",
+        )?;
         Ok(())
     }
 
