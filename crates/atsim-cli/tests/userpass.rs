@@ -336,3 +336,38 @@ fn fuel_properties_in_the_wrong_unit_and_a_vanishing_relaxation_length_are_refus
         );
     }
 }
+
+#[test]
+fn driver_gains_and_brakes_beyond_a_drivers_are_refused_by_name() {
+    let d = tmp("driver-ranges");
+    // On HWFET: proportional_time_s = 0.01 burnt 8.58 L/100 km instead of 5.85 (the driver
+    // chattering between throttle and brake, trace RMSE 0.05 km/h: nothing showed it);
+    // integral_time_s = 1e-300 9.59; standstill_speed_mps = 1e9 ended in NaN, hold_brake_nm = 1e9
+    // in a step-size failure.
+    for (key, value) in [
+        ("proportional_time_s", "0.01"),
+        ("integral_time_s", "1e-300"),
+        ("look_ahead_s", "1e9"),
+        ("standstill_speed_mps", "1e9"),
+        ("hold_brake_nm", "1e9"),
+        ("max_brake_nm", "1e300"),
+    ] {
+        let f = compact_with(&d, key, value);
+        let e = fails(
+            &[
+                "run",
+                "--vehicle",
+                &f,
+                "--cycle",
+                "hwfet",
+                "--plots",
+                "none",
+            ],
+            &d,
+        );
+        assert!(
+            e.contains(&format!("driver.{key} = ")) && e.contains("must lie within"),
+            "{key}: {e}"
+        );
+    }
+}

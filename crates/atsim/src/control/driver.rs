@@ -84,6 +84,54 @@ impl DriverParams {
         positive("max_brake_nm", self.max_brake_nm)?;
         non_negative("hold_brake_nm", self.hold_brake_nm)?;
         non_negative("standstill_speed_mps", self.standstill_speed_mps)?;
+        // What a driver does (a faster correction chatters between throttle and brake:
+        // proportional_time_s = 0.01 burnt 47 % more fuel on HWFET with the trace still met).
+        for (k, v, lo, hi, what) in [
+            (
+                "look_ahead_s",
+                self.look_ahead_s,
+                0.01,
+                10.0,
+                "s, a driver's look-ahead",
+            ),
+            (
+                "proportional_time_s",
+                self.proportional_time_s,
+                0.05,
+                100.0,
+                "s, the time a driver takes to correct a speed error",
+            ),
+            (
+                "integral_time_s",
+                self.integral_time_s,
+                0.1,
+                1e4,
+                "s, the driver's integral time",
+            ),
+            (
+                "max_brake_nm",
+                self.max_brake_nm,
+                0.0,
+                1e5,
+                "N m, a car's wheel brakes",
+            ),
+            (
+                "hold_brake_nm",
+                self.hold_brake_nm,
+                0.0,
+                1e5,
+                "N m, a car's wheel brakes",
+            ),
+            (
+                "standstill_speed_mps",
+                self.standstill_speed_mps,
+                0.0,
+                1.0,
+                "m/s, below which the driver holds the car",
+            ),
+        ] {
+            crate::error::within(k, v, lo, hi, what)?;
+        }
         Ok(())
     }
 }
