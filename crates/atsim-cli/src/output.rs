@@ -309,7 +309,9 @@ fn write_shifts(path: &Path, rec: &MemoryRecorder) -> Result<()> {
 ///   during a commit, which holds the lock), and partial folders of processes that are no
 ///   longer running are deleted.
 ///
-/// Concurrent runs therefore commit one after the other, each replacing `DEST` whole.
+/// Concurrent runs therefore commit one after the other, each replacing `DEST` whole. A `DEST`
+/// that holds anything atsim does not write is refused (when the staging starts, and again
+/// under the lock), never replaced.
 pub struct Staging {
     tmp: PathBuf,
     dest: PathBuf,
@@ -350,9 +352,70 @@ fn pid_of(rest: &str) -> Option<u32> {
     rest.split('-').next()?.parse().ok()
 }
 
+/// The files atsim writes into an output folder, besides the figures
+/// ([`crate::plots::FIGURE_NAMES`] as PNG or SVG).
+const OUTPUT_FILES: &[&str] = &[
+    "signals.csv",
+    "signals.parquet",
+    "shifts.csv",
+    "shifts.parquet",
+    "summary.json",
+    "report.html",
+    "gears.csv",
+    "plan.json",
+    "comparison.csv",
+    "shift_map.toml",
+    "fleet.csv",
+    "skipped.csv",
+    "fleet.png",
+    "falsification.json",
+    "counterexample.toml",
+    "best.toml",
+    "trials.csv",
+    "campaign.json",
+];
+/// The folders atsim writes into an output folder.
+const OUTPUT_FOLDERS: &[&str] = &["counterexamples"];
+
+fn is_output_file(name: &str) -> bool {
+    OUTPUT_FILES.contains(&name)
+        || name.rsplit_once('.').is_some_and(|(stem, ext)| {
+            matches!(ext, "png" | "svg") && crate::plots::FIGURE_NAMES.contains(&stem)
+        })
+}
+
+/// Refuses to replace a folder that holds anything atsim does not write (a folder of the user's
+/// own files given as `--out` would otherwise be deleted whole).
+fn check_replaceable(dest: &Path) -> Result<()> {
+    if !dest.is_dir() {
+        return Ok(());
+    }
+    let entries =
+        fs::read_dir(dest).with_context(|| format!("cannot read folder {}", dest.display()))?;
+    for e in entries {
+        let e = e.with_context(|| format!("cannot read folder {}", dest.display()))?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        let ours = match e.file_type() {
+            Ok(t) if t.is_dir() => OUTPUT_FOLDERS.contains(&name.as_str()),
+            Ok(t) if t.is_file() => is_output_file(&name),
+            _ => false,
+        };
+        if !ours {
+            anyhow::bail!(
+                "output folder {} holds '{}', which atsim does not write; it replaces an output folder whole, so give a new or empty folder (or delete this one first)",
+                dest.display(),
+                atsim::error::shorten(name)
+            );
+        }
+    }
+    Ok(())
+}
+
 impl Staging {
-    /// Creates a fresh temporary folder beside `dest`.
+    /// Creates a fresh temporary folder beside `dest`; refuses a `dest` that holds files atsim
+    /// does not write.
     pub fn new(dest: &Path) -> Result<Self> {
+        check_replaceable(dest)?;
         let (parent, name) = split_dest(dest);
         fs::create_dir_all(&parent)
             .with_context(|| format!("cannot create folder {}", parent.display()))?;
@@ -387,6 +450,7 @@ impl Staging {
                     self.dest.display()
                 );
             }
+            check_replaceable(&self.dest)?;
             let serial = STAGING_SERIAL.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
             let old = parent.join(format!(".{name}.old-{}-{serial}", std::process::id()));
             fs::rename(&self.dest, &old)

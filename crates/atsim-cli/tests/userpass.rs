@@ -371,3 +371,39 @@ fn driver_gains_and_brakes_beyond_a_drivers_are_refused_by_name() {
         );
     }
 }
+
+#[test]
+fn an_output_folder_that_holds_other_files_is_not_replaced() {
+    let d = tmp("precious");
+    std::fs::create_dir(d.join("thesis")).unwrap();
+    std::fs::write(d.join("thesis/thesis.tex"), "keep").unwrap();
+    // `run --out thesis` deleted thesis.tex and put the run's files in its place, exit 0.
+    let e = fails(&["run", "--out", "thesis", "--plots", "none"], &d);
+    assert!(
+        e.contains("output folder thesis holds 'thesis.tex', which atsim does not write"),
+        "{e}"
+    );
+    assert_eq!(files(&d.join("thesis")), ["thesis.tex"]);
+    assert_eq!(files(&d), ["thesis"], "nothing left beside it");
+    // An earlier output folder, and an empty one, are replaced as before.
+    for _ in 0..2 {
+        ok(&["run", "--out", "out", "--duration", "2"], &d);
+    }
+    std::fs::create_dir(d.join("empty")).unwrap();
+    ok(
+        &["run", "--out", "empty", "--duration", "2", "--plots", "svg"],
+        &d,
+    );
+    ok(
+        &[
+            "run",
+            "--out",
+            "empty",
+            "--duration",
+            "2",
+            "--format",
+            "parquet",
+        ],
+        &d,
+    );
+}
