@@ -179,6 +179,13 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
     if l.quasi.is_some() && a.sample_period.is_some() {
         bail!("--sample-period with --model quasi-static: the quasi-static model samples at the cycle's own points");
     }
+    if sample_period > l.duration_s() {
+        bail!(
+            "--sample-period = {}: must be at most the run's duration ({} s), else only t = 0 is sampled",
+            atsim::error::shorten(sample_period.to_string()),
+            l.duration_s()
+        );
+    }
     if a.fast_modes == FastModesArg::Reduced {
         l.model = l.model.clone().with_fast_modes(FastModes::Reduced);
     }
@@ -296,6 +303,9 @@ fn cmd_list(a: &JsonFlag) -> Result<()> {
 
 /// Most timed runs of `bench`.
 const MAX_BENCH_RUNS: usize = 100_000;
+/// Most simulated time of all `bench` runs together, s: 100 000 runs of the 30 s passing
+/// manoeuvre (a run of 24 h may be timed 34 times).
+const MAX_BENCH_SIMULATED_S: f64 = 3e6;
 
 fn cmd_bench(a: &BenchArgs) -> Result<()> {
     check_positive("--sample-period", a.sample_period)?;
@@ -310,6 +320,14 @@ fn cmd_bench(a: &BenchArgs) -> Result<()> {
         l.model = l.model.clone().with_fast_modes(FastModes::Reduced);
     }
     l.check_work(a.sample_period, 0)?;
+    let total_s = a.runs as f64 * l.duration_s();
+    if total_s > MAX_BENCH_SIMULATED_S {
+        bail!(
+            "--runs = {} of {} s: {total_s:.3e} s simulated in all, more than the limit of {MAX_BENCH_SIMULATED_S:e} s",
+            a.runs,
+            l.duration_s()
+        );
+    }
     let opts = RunOptions {
         sample_period_s: a.sample_period,
         duration_s: None,

@@ -68,7 +68,8 @@ pub struct IdleControl {
 }
 
 /// Rev limiter: above `cut_speed_rpm - band_rpm` the fuel is cut progressively; at
-/// `cut_speed_rpm` the engine delivers only its closed-throttle (friction) torque.
+/// `cut_speed_rpm` the engine delivers only its closed-throttle (friction) torque. The cut
+/// starts above the engine's `speed_min_rpm` (`cut_speed_rpm - band_rpm > speed_min_rpm`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RevLimiter {
@@ -147,6 +148,26 @@ impl EngineParams {
         if let Some(r) = &self.rev_limiter {
             positive("rev_limiter.cut_speed_rpm", r.cut_speed_rpm)?;
             positive("rev_limiter.band_rpm", r.band_rpm)?;
+            if r.cut_speed_rpm <= self.speed_min_rpm {
+                return Err(ParamError::new(
+                    "rev_limiter.cut_speed_rpm",
+                    r.cut_speed_rpm,
+                    format!(
+                        "must be greater than speed_min_rpm ({})",
+                        self.speed_min_rpm
+                    ),
+                ));
+            }
+            if r.cut_speed_rpm - r.band_rpm <= self.speed_min_rpm {
+                return Err(ParamError::new(
+                    "rev_limiter.band_rpm",
+                    r.band_rpm,
+                    format!(
+                        "must be less than cut_speed_rpm - speed_min_rpm ({} - {}): the limiter must start cutting above the lowest engine speed",
+                        r.cut_speed_rpm, self.speed_min_rpm
+                    ),
+                ));
+            }
         }
         if self.fuel.is_none() && self.thermal.is_some() {
             return Err(ParamError::new(
@@ -157,6 +178,13 @@ impl EngineParams {
         }
         if let Some(f) = &self.fuel {
             non_negative("fuel.idle_rate_gps", f.idle_rate_gps)?;
+            crate::error::within(
+                "fuel.idle_rate_gps",
+                f.idle_rate_gps,
+                0.0,
+                10.0,
+                "a car's engine idles on 0.1..0.5 g/s",
+            )?;
             non_negative("fuel.cutoff_min_speed_rpm", f.cutoff_min_speed_rpm)?;
             positive("fuel.density_kg_per_l", f.density_kg_per_l)?;
             positive(
@@ -164,6 +192,27 @@ impl EngineParams {
                 f.lower_heating_value_mj_per_kg,
             )?;
             non_negative("fuel.co2_kg_per_kg", f.co2_kg_per_kg)?;
+            crate::error::within(
+                "fuel.density_kg_per_l",
+                f.density_kg_per_l,
+                0.3,
+                1.5,
+                "a liquid fuel's density in kg/L: gasoline 0.74, diesel 0.84",
+            )?;
+            crate::error::within(
+                "fuel.lower_heating_value_mj_per_kg",
+                f.lower_heating_value_mj_per_kg,
+                10.0,
+                150.0,
+                "in MJ/kg: gasoline 42.6, methanol 20, hydrogen 120",
+            )?;
+            crate::error::within(
+                "fuel.co2_kg_per_kg",
+                f.co2_kg_per_kg,
+                0.0,
+                5.0,
+                "kg of CO2 per kg of fuel: gasoline 3.1",
+            )?;
             if let Some(t) = &self.thermal {
                 t.validate().map_err(|e| e.within("thermal"))?;
             }
