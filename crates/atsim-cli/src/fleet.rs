@@ -224,26 +224,36 @@ pub fn run(a: &FleetArgs) -> Result<()> {
     )
     .context("cannot write summary.json")?;
     staging.commit()?;
-    let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+    // A figure the fleet has none of (no car with a measured figure: an empty file, or every
+    // car skipped) is said so, never printed as NaN.
+    let errors = |v: &serde_json::Value| match (
+        v["mae_pct"].as_f64(),
+        v["bias_pct"].as_f64(),
+        v["max_abs_pct"].as_f64(),
+    ) {
+        (Some(mae), Some(bias), Some(worst)) => {
+            format!("MAE {mae:.2} %, bias {bias:+.2} %, worst {worst:.1} %")
+        }
+        _ => "no car with a measured figure".to_string(),
+    };
+    let ratio = |model: Option<f64>, measured: Option<f64>| match (model, measured) {
+        (Some(m), Some(x)) => format!("{m:.3} (measured {x:.3})"),
+        (Some(m), None) => format!("{m:.3} (not measured)"),
+        _ => "n/a (no car with bags)".to_string(),
+    };
     emit(&format!(
         "{name}: {} cars modelled, {} skipped, {:.1} s on {jobs} threads\n\
-         city (FTP-75 composite): MAE {:.2} %, bias {:+.2} %, worst {:.1} %\n\
-         highway (HWFET):         MAE {:.2} %, bias {:+.2} %, worst {:.1} %\n\
-         bag1/bag3 {:.3} (measured {:.3}), bag2/bag3 {:.3} (measured {:.3})\n\
+         city (FTP-75 composite): {}\n\
+         highway (HWFET):         {}\n\
+         bag1/bag3 {}, bag2/bag3 {}\n\
          wrote {}/{{fleet.csv, skipped.csv, summary.json, fleet.png}}\n",
         rows.len(),
         skipped.len(),
         wall,
-        f(&summary["city"], "mae_pct"),
-        f(&summary["city"], "bias_pct"),
-        f(&summary["city"], "max_abs_pct"),
-        f(&summary["highway"], "mae_pct"),
-        f(&summary["highway"], "bias_pct"),
-        f(&summary["highway"], "max_abs_pct"),
-        b1_model.unwrap_or(f64::NAN),
-        b1_meas.unwrap_or(f64::NAN),
-        b2_model.unwrap_or(f64::NAN),
-        b2_meas.unwrap_or(f64::NAN),
+        errors(&summary["city"]),
+        errors(&summary["highway"]),
+        ratio(b1_model, b1_meas),
+        ratio(b2_model, b2_meas),
         a.out.display()
     ))
 }

@@ -407,3 +407,31 @@ fn an_output_folder_that_holds_other_files_is_not_replaced() {
         &d,
     );
 }
+
+#[test]
+fn a_fleet_with_no_measured_car_says_so_instead_of_failing_on_nan() {
+    let d = tmp("fleet-header-only");
+    // The training file's header alone: no car. It wrote summary.json, then failed with
+    // "a result is not a finite number (NaN in 'city (FTP-75 composite): MAE NaN...')".
+    let file = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../data/vehicles/epa_2022_test_car_list_conventional_AT_train.csv"
+    );
+    let header = std::fs::read_to_string(file)
+        .unwrap()
+        .lines()
+        .next()
+        .unwrap()
+        .to_string();
+    std::fs::write(d.join("h.csv"), header + "\n").unwrap();
+    let out = ok(&["fleet", "h.csv", "--out", "f"], &d);
+    assert!(out.contains("0 cars modelled, 0 skipped"), "{out}");
+    assert!(
+        out.contains("city (FTP-75 composite): no car with a measured figure"),
+        "{out}"
+    );
+    assert!(!out.contains("NaN"), "{out}");
+    for f in ["fleet.csv", "skipped.csv", "summary.json", "fleet.png"] {
+        assert!(d.join("f").join(f).exists(), "{f}");
+    }
+}
