@@ -53,7 +53,7 @@ fn from_spec_writes_a_commented_vehicle_file_that_runs() {
         &d,
     );
     assert!(
-        e.contains("road_load.f1_n_per_mps") && e.contains("positive over 0..200 km/h"),
+        e.contains("road_load.b_lbf_per_mph = -3") && e.contains("positive over 0..200 km/h"),
         "{e}"
     );
     assert!(!d.join("bad_car.toml").exists());

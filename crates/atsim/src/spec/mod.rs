@@ -319,7 +319,9 @@ impl CarSpec {
 
     /// Road load in SI `(f0, f1, f2)`; refused unless positive over 0 < v <= 200 km/h.
     pub fn road_load_si(&self) -> Result<(f64, f64, f64), ParamError> {
-        let (f0, f1, f2, key) = match self.road_load {
+        // The keys and values as the file gives them, for the errors: a coefficient in EPA's
+        // units is named with its own key and value, not with the SI one derived from it.
+        let (f0, f1, f2, given) = match self.road_load {
             RoadLoadSpec::Epa {
                 a_lbf,
                 b_lbf_per_mph,
@@ -328,24 +330,49 @@ impl CarSpec {
                 a_lbf * N_PER_LBF,
                 b_lbf_per_mph * N_PER_LBF / MPS_PER_MPH,
                 c_lbf_per_mph2 * N_PER_LBF / (MPS_PER_MPH * MPS_PER_MPH),
-                "road_load",
+                [
+                    ("a_lbf", a_lbf),
+                    ("b_lbf_per_mph", b_lbf_per_mph),
+                    ("c_lbf_per_mph2", c_lbf_per_mph2),
+                ],
             ),
             RoadLoadSpec::Si {
                 f0_n,
                 f1_n_per_mps,
                 f2_n_per_mps2,
-            } => (f0_n, f1_n_per_mps, f2_n_per_mps2, "road_load"),
+            } => (
+                f0_n,
+                f1_n_per_mps,
+                f2_n_per_mps2,
+                [
+                    ("f0_n", f0_n),
+                    ("f1_n_per_mps", f1_n_per_mps),
+                    ("f2_n_per_mps2", f2_n_per_mps2),
+                ],
+            ),
         };
-        for (k, v) in [("f0", f0), ("f1", f1), ("f2", f2)] {
+        for (k, v) in given {
             if !v.is_finite() {
                 return Err(ParamError::new(
-                    format!("{key}.{k}"),
+                    format!("road_load.{k}"),
                     v,
                     "must be a finite number",
                 ));
             }
         }
-        crate::vehicle::check_coastdown(f0, f1, f2).map_err(|e| e.within(key))?;
+        crate::vehicle::check_coastdown(f0, f1, f2).map_err(|e| {
+            let i = ["f0_n", "f1_n_per_mps", "f2_n_per_mps2"]
+                .iter()
+                .position(|k| *k == e.field);
+            match i {
+                Some(i) => ParamError::new(
+                    format!("road_load.{}", given[i].0),
+                    given[i].1,
+                    e.rule.clone(),
+                ),
+                None => e.within("road_load"),
+            }
+        })?;
         Ok((f0, f1, f2))
     }
 }

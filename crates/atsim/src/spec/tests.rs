@@ -100,7 +100,27 @@ fn bad_specs_name_the_field() {
                     c_lbf_per_mph2: 0.01,
                 }
             },
-            "road_load.f1_n_per_mps",
+            "road_load.b_lbf_per_mph",
+        ),
+        (
+            |s| {
+                s.road_load = RoadLoadSpec::Epa {
+                    a_lbf: 20.0,
+                    b_lbf_per_mph: 0.1,
+                    c_lbf_per_mph2: -0.01,
+                }
+            },
+            "road_load.c_lbf_per_mph2",
+        ),
+        (
+            |s| {
+                s.road_load = RoadLoadSpec::Si {
+                    f0_n: -1.0,
+                    f1_n_per_mps: 0.0,
+                    f2_n_per_mps2: 0.4,
+                }
+            },
+            "road_load.f0_n",
         ),
     ];
     for (f, field) in cases {
