@@ -1,5 +1,6 @@
 //! Joint fit of the generic constants of `atsim::spec::Rules` on the even rows of an EPA Test
-//! Car List (the odd rows held out), by CMA-ES (`atsim::optim`). A developer tool: the constants
+//! Car List (the odd rows held out; a car's row is its position in the file, `FleetCar::index`,
+//! skipped cars counted), by CMA-ES (`atsim::optim`). A developer tool: the constants
 //! it finds are written into `Rules::default` by hand, with the figures in `docs/validation.md`.
 //!
 //! ```text
@@ -154,7 +155,8 @@ fn main() {
         eprintln!("{path}: {e}");
         std::process::exit(1);
     });
-    let even: Vec<&FleetCar> = cars.iter().step_by(2).collect();
+    // The file's partition: even positions (`FleetCar::index`) fitted, odd held out.
+    let even: Vec<&FleetCar> = cars.iter().filter(|c| c.index % 2 == 0).collect();
     let all: Vec<&FleetCar> = cars.iter().collect();
     let dyn0 = errors(&even, &base, CycleModel::Dynamic);
     let qs0 = errors(&even, &base, CycleModel::QuasiStatic);
@@ -214,12 +216,13 @@ fn main() {
     }
     let e = errors(&all, &rules_of(x), CycleModel::Dynamic);
     report("best, all rows, dynamic", &e);
-    report(
-        "best, even rows, dynamic",
-        &e.iter().step_by(2).copied().collect(),
-    );
-    report(
-        "best, odd rows, dynamic",
-        &e.iter().skip(1).step_by(2).copied().collect(),
-    );
+    let half = |parity: usize| -> Errors {
+        e.iter()
+            .zip(&all)
+            .filter(|(_, c)| c.index % 2 == parity)
+            .map(|(p, _)| *p)
+            .collect()
+    };
+    report("best, even rows, dynamic", &half(0));
+    report("best, odd rows, dynamic", &half(1));
 }

@@ -184,6 +184,11 @@ pub struct FleetCar {
     pub test_vehicle_id: String,
     /// `Test Veh Configuration #`.
     pub configuration: String,
+    /// The car's position in the file: the index, in file order from 0, of its (`Test Vehicle
+    /// ID`, `Test Veh Configuration #`) group among all the file's cars, skipped ones included.
+    /// The held-out partition is on it (even: fitted, odd: held out), so that skipping a car
+    /// does not move the others between the halves.
+    pub index: usize,
     /// `Represented Test Veh Make`.
     pub make: String,
     /// `Represented Test Veh Model`.
@@ -299,7 +304,7 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
         groups.entry(key).or_default().push(rec);
     }
     let mut cars = Vec::new();
-    for key in order {
+    for (index, key) in order.into_iter().enumerate() {
         let Some(rows) = groups.get(&key) else {
             continue;
         };
@@ -378,6 +383,7 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
                 cars.push(FleetCar {
                     test_vehicle_id: key.0.clone(),
                     configuration: key.1.clone(),
+                    index,
                     vehicle_type: get("Vehicle Type").to_string(),
                     make,
                     model,
@@ -883,6 +889,10 @@ mod tests {
     fn reads_the_training_file() {
         let (cars, skipped) = read_test_car_list(FILE).unwrap();
         assert_eq!(cars.len() + skipped.len(), 295, "{skipped:?}");
+        // Each car's position among the 295, in file order: 131 of the 262 on even ones.
+        assert!(cars.windows(2).all(|w| w[0].index < w[1].index));
+        assert!(cars.iter().all(|c| c.index < 295));
+        assert_eq!(cars.iter().filter(|c| c.index % 2 == 0).count(), 131);
         // The 33 cars whose FTP has a fourth bag are hybrids (mild and full); nothing else is
         // skipped.
         assert_eq!(skipped.len(), 33, "{skipped:?}");
@@ -990,6 +1000,9 @@ mod tests {
         let (cars, skipped) = read_test_car_list(&text).unwrap();
         let ids: Vec<&str> = cars.iter().map(|c| c.test_vehicle_id.as_str()).collect();
         assert_eq!(ids, ["ZERO", "EMPTY"]);
+        // The position in the file counts the skipped car: the held-out partition stays.
+        let index: Vec<usize> = cars.iter().map(|c| c.index).collect();
+        assert_eq!(index, [1, 2]);
         assert_eq!(skipped.len(), 1, "{skipped:?}");
         assert_eq!(skipped[0].test_vehicle_id, "HYBRID");
         assert!(
