@@ -1,5 +1,6 @@
 //! Joint fit of the generic constants of `atsim::spec::Rules` on the even rows of an EPA Test
-//! Car List (the odd rows held out), by CMA-ES (`atsim::optim`). A developer tool: the constants
+//! Car List (the odd rows held out; a car's row is its position in the file, `FleetCar::index`,
+//! skipped cars counted), by CMA-ES (`atsim::optim`). A developer tool: the constants
 //! it finds are written into `Rules::default` by hand, with the figures in `docs/validation.md`.
 //!
 //! ```text
@@ -347,6 +348,8 @@ fn main() {
         eprintln!("{path}: {e}");
         std::process::exit(1);
     });
+    // The file's partition: even positions (`FleetCar::index`) fitted, odd held out.
+    let even: Vec<&FleetCar> = cars.iter().filter(|c| c.index % 2 == 0).collect();
     let all: Vec<&FleetCar> = cars.iter().collect();
     // The rows driven in the search: the even ones, or every one when the bound sees them all
     // (then the MAE is still over the even ones alone).
@@ -354,9 +357,10 @@ fn main() {
     let searched: Vec<&FleetCar> = if bound_all {
         all.clone()
     } else {
-        cars.iter().step_by(2).collect()
+        even.clone()
     };
-    let is_even = |k: usize| !bound_all || k.is_multiple_of(2);
+    // Whether searched row `k` is fitted: every one of `even`; of `all`, the even positions.
+    let is_even = |k: usize| !bound_all || all[k].index.is_multiple_of(2);
     let dyn0 = errors(&searched, &base, CycleModel::Dynamic);
     let qs0 = errors(&searched, &base, CycleModel::QuasiStatic);
     let offset: Vec<(f64, f64)> = dyn0
@@ -451,13 +455,14 @@ fn main() {
     let p = drive(&all, &rules_of(&x), CycleModel::Dynamic);
     let e = errors_of(&all, &p);
     report("best, all rows, dynamic", &e);
-    report(
-        "best, even rows, dynamic",
-        &e.iter().step_by(2).copied().collect(),
-    );
-    report(
-        "best, odd rows, dynamic",
-        &e.iter().skip(1).step_by(2).copied().collect(),
-    );
+    let half = |parity: usize| -> Errors {
+        e.iter()
+            .zip(&all)
+            .filter(|(_, c)| c.index % 2 == parity)
+            .map(|(p, _)| *p)
+            .collect()
+    };
+    report("best, even rows, dynamic", &half(0));
+    report("best, odd rows, dynamic", &half(1));
     report_bags(&all, &p);
 }
