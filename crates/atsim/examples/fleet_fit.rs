@@ -354,11 +354,7 @@ fn main() {
     // The rows driven in the search: the even ones, or every one when the bound sees them all
     // (then the MAE is still over the even ones alone).
     let bound_all = opts.bound.is_some() && opts.bound_all_rows;
-    let searched: Vec<&FleetCar> = if bound_all {
-        all.clone()
-    } else {
-        even.clone()
-    };
+    let searched: Vec<&FleetCar> = if bound_all { all.clone() } else { even.clone() };
     // Whether searched row `k` is fitted: every one of `even`; of `all`, the even positions.
     let is_even = |k: usize| !bound_all || all[k].index.is_multiple_of(2);
     let dyn0 = errors(&searched, &base, CycleModel::Dynamic);

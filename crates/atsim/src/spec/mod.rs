@@ -1075,8 +1075,13 @@ pub const TECHNOLOGY_FACTOR: f64 = 0.922;
 
 /// `f_turbo`: fuel of a turbocharged engine against the generic (mostly naturally aspirated)
 /// map at the same normalised point: a turbocharged engine's compression ratio is lower
-/// (typically 9.5-10.5 against 11-13), which costs part-load efficiency (fitted).
-pub const TURBO_FUEL_FACTOR: f64 = 1.05;
+/// (typically 9.5-10.5 against 11-13), which costs part-load efficiency. Fitted jointly on the
+/// training file's even rows (1.05, with the 33 hybrids then in the file), then raised to 1.06,
+/// the round value at which no car of the training file is worse than 20 % (the worst, a
+/// Maserati Ghibli S Q4, 20.8 -> 19.7 % city) once the hybrids were skipped: a constrained
+/// choice, not the even rows' optimum (their city and highway MAE are 0.04 and 0.05 point better at 1.05; the held-out
+/// rows' city MAE is the same at both, highway +0.04). `docs/validation.md`, section fleetI.
+pub const TURBO_FUEL_FACTOR: f64 = 1.06;
 
 /// Lowest turbine speed after an economy upshift, rpm (fitted jointly).
 pub const SHIFT_MIN_RPM: f64 = 1220.0;
