@@ -123,18 +123,7 @@ impl<const N: usize> State<N> {
         y1: &mut [f64; N],
         seventh: bool,
     ) {
-        if self.fsal {
-            self.k[0] = self.k[6];
-            self.fsal = false;
-            self.k1_valid = true;
-        }
-        if !self.k1_valid {
-            let mut k0 = [0.0; N];
-            sys.rhs(self.t, &self.y, &mut k0);
-            self.k[0] = k0;
-            self.stats.rhs_evals += 1;
-            self.k1_valid = true;
-        }
+        self.ensure_f0(sys);
         let mut ys = self.y;
         for i in 1..6 {
             self.stage_state(sys, i, h, &mut ys);

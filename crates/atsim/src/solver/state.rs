@@ -154,6 +154,7 @@ impl<const N: usize> State<N> {
     }
 
     /// Makes `k[0] = f(t, y)` valid (from the cached end-of-step derivative when there is one).
+    #[inline(always)]
     pub(super) fn ensure_f0<S: OdeSystem<N>>(&mut self, sys: &mut S) {
         if self.fsal {
             self.k[0] = self.k[6];
