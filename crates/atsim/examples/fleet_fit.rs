@@ -24,7 +24,7 @@
 //! say which was used when quoting the odd rows; of the odd rows only those whose start error is
 //! within `TAIL_MARGIN` of the bound are driven in the search). `--hold` keeps the named constants at their
 //! start values; `--hold-product A*B` keeps the product of two constants at its start value and
-//! derives B from A (e.g. `technology_factor*turbo_fuel_factor`: the turbocharged engines' fuel
+//! derives B from A, within B's bounds (e.g. `technology_factor*turbo_fuel_factor`: the turbocharged engines' fuel
 //! factor held while the NA engines' level is refitted). The best candidate is then driven with
 //! the dynamic model on every car and its figures are printed for all, even and odd rows (MAE,
 //! bias, worst car and the bias-free MAE, bags). The search starts from `Rules::default` or from
@@ -231,7 +231,8 @@ fn parse_options(args: &[String]) -> (Vec<String>, Options) {
         hold: Vec::new(),
         product: None,
     };
-    let mut weight = 1.0;
+    let mut weight = None;
+    let mut bound_rows_given = false;
     let mut it = args.iter();
     let value = |it: &mut std::slice::Iter<String>, flag: &str| -> String {
         it.next().cloned().unwrap_or_else(|| {
@@ -251,15 +252,18 @@ fn parse_options(args: &[String]) -> (Vec<String>, Options) {
     while let Some(a) = it.next() {
         match a.as_str() {
             "--bound" => o.bound = Some((number(&value(&mut it, a), a), 0.0)),
-            "--weight" => weight = number(&value(&mut it, a), a),
-            "--bound-rows" => match value(&mut it, a).as_str() {
-                "even" => o.bound_all_rows = false,
-                "all" => o.bound_all_rows = true,
-                v => {
-                    eprintln!("--bound-rows = {v}: must be even or all");
-                    std::process::exit(2);
+            "--weight" => weight = Some(number(&value(&mut it, a), a)),
+            "--bound-rows" => {
+                bound_rows_given = true;
+                match value(&mut it, a).as_str() {
+                    "even" => o.bound_all_rows = false,
+                    "all" => o.bound_all_rows = true,
+                    v => {
+                        eprintln!("--bound-rows = {v}: must be even or all");
+                        std::process::exit(2);
+                    }
                 }
-            },
+            }
             "--hold" => o.hold.extend(value(&mut it, a).split(',').map(param_index)),
             "--hold-product" => {
                 let v = value(&mut it, a);
@@ -277,8 +281,19 @@ fn parse_options(args: &[String]) -> (Vec<String>, Options) {
             _ => pos.push(a.clone()),
         }
     }
-    if let Some(b) = o.bound.as_mut() {
-        b.1 = weight;
+    match o.bound.as_mut() {
+        Some(b) => b.1 = weight.unwrap_or(1.0),
+        None => {
+            // Options of the bound without the bound would be silently ignored.
+            if let Some(w) = weight {
+                eprintln!("--weight = {w}: weights the bound's penalty; give --bound PCT too");
+                std::process::exit(2);
+            }
+            if bound_rows_given {
+                eprintln!("--bound-rows: says which rows the bound sees; give --bound PCT too");
+                std::process::exit(2);
+            }
+        }
     }
     (pos, o)
 }
@@ -336,7 +351,8 @@ fn main() {
             x[i] = z[k];
         }
         if let Some((a, b, p)) = product {
-            x[b] = p / x[a];
+            // Within B's bounds like every fitted constant (the product is then not held).
+            x[b] = (p / x[a]).clamp(PARAMS[b].1, PARAMS[b].2);
         }
         x
     };

@@ -24,7 +24,7 @@
 //! [throttle_pct]            # 0..100
 //! interpolation = "linear"  # or "previous"
 //! points = [[0, 60], [14.9, 40], [15, 100], [100, 0]]
-//! [brake_nm]                # optional, >= 0
+//! [brake_nm]                # optional, 0..1e5 N m
 //! interpolation = "previous"
 //! points = [[0, 0]]
 //! [grade_pct]               # optional, + uphill
@@ -255,8 +255,8 @@ impl Scenario {
         )?;
         self.brake_nm.validate(
             "brake_nm",
-            (0.0, f64::INFINITY),
-            "brake torque must be >= 0 N m",
+            (0.0, 1e5),
+            "brake torque must be >= 0 N m and at most 1e5 N m (a car's wheel brakes)",
         )?;
         self.grade_pct.validate(
             "grade_pct",
@@ -436,6 +436,7 @@ mod tests {
             ("duration_s = 30\n[throttle_pct]\npoints = [[0, 60], [0, 40]]\n", "throttle_pct.points[1]"),
             ("duration_s = 30\n[throttle_pct]\npoints = [[0, 160]]\n", "0..100"),
             ("duration_s = 30\n[throttle_pct]\npoints = [[0, 10]]\n[brake_nm]\npoints = [[0, -5]]\n", "brake_nm.points[0]"),
+            ("duration_s = 30\n[throttle_pct]\npoints = [[0, 10]]\n[brake_nm]\npoints = [[0, 0], [5, 1e300]]\n", "brake_nm.points[1]"),
             ("duration_s = 30\n[throttle_pct]\npoints = [[0, nan]]\n", "finite"),
             ("duration_s = inf\n[throttle_pct]\npoints = [[0, 1]]\n", "duration_s"),
             ("duration_s = 0\n[throttle_pct]\npoints = [[0, 1]]\n", "greater than 0"),
