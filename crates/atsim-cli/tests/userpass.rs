@@ -50,6 +50,19 @@ fn optimize_gears_bounds_the_shift_penalty_and_shortens_its_echo() {
 }
 
 /// `compact`'s vehicle file with the line `key = ...` (the first one) set to `value`.
+/// `compact` with `key = value` is refused naming `field` and its range.
+fn refused_by_range(d: &std::path::Path, key: &str, value: &str, field: &str) {
+    let f = compact_with(d, key, value);
+    let e = fails(
+        &["run", "--vehicle", &f, "--duration", "5", "--plots", "none"],
+        d,
+    );
+    assert!(
+        e.contains(&format!("{field} = ")) && e.contains("must lie within"),
+        "{key}: {e}"
+    );
+}
+
 fn compact_with(d: &std::path::Path, key: &str, value: &str) -> String {
     let text = ok(&["preset", "show", "compact"], d);
     let mut done = false;
@@ -225,15 +238,7 @@ fn losses_driveline_tyre_and_cold_start_values_no_car_has_are_refused_by_name() 
         ("friction_factor", "1e9", "engine.thermal.friction_factor"),
         ("enrichment", "1e9", "engine.thermal.enrichment"),
     ] {
-        let f = compact_with(&d, key, value);
-        let e = fails(
-            &["run", "--vehicle", &f, "--duration", "5", "--plots", "none"],
-            &d,
-        );
-        assert!(
-            e.contains(&format!("{field} = ")) && e.contains("must lie within"),
-            "{key}: {e}"
-        );
+        refused_by_range(&d, key, value, field);
     }
 }
 
@@ -325,15 +330,7 @@ fn fuel_properties_in_the_wrong_unit_and_a_vanishing_relaxation_length_are_refus
         ("co2_kg_per_kg", "3090", "engine.fuel.co2_kg_per_kg"),
         ("relaxation_length_m", "1e-300", "tyre.relaxation_length_m"),
     ] {
-        let f = compact_with(&d, key, value);
-        let e = fails(
-            &["run", "--vehicle", &f, "--duration", "5", "--plots", "none"],
-            &d,
-        );
-        assert!(
-            e.contains(&format!("{field} = ")) && e.contains("must lie within"),
-            "{key}: {e}"
-        );
+        refused_by_range(&d, key, value, field);
     }
 }
 
