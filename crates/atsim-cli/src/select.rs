@@ -304,16 +304,15 @@ pub fn load(sel: &Selection) -> Result<Loaded> {
     let (maneuver_name, mut scenario) = match (&sel.maneuver, &sel.scenario) {
         (_, Some(path)) => {
             let s = read_scenario(path)?;
+            // The run refuses it too, but without the file: say which file and car.
             let gears = model.config().gearbox.gear_count();
-            let points = s.gear.iter().flat_map(|g| g.points.iter().enumerate());
-            for (i, p) in points {
-                if p[1] > gears as f64 {
-                    bail!(
-                        "{}: gear.points[{i}] = {}: the gearbox of '{preset_name}' has gears 1..={gears}",
-                        path.display(),
-                        p[1]
-                    );
-                }
+            if let Err(e) = s.check_gears(gears) {
+                bail!(
+                    "{}: {} = {}: the gearbox of '{preset_name}' has gears 1..={gears}",
+                    path.display(),
+                    e.field,
+                    e.value
+                );
             }
             (path.display().to_string(), s)
         }

@@ -922,29 +922,41 @@ mod tests {
         }
     }
 
-    #[test]
-    fn repeats_that_disagree_are_no_reference() {
+    /// The training file's header, a column's index by name, and the fields of its first row
+    /// for which `pick(fields, col)` holds.
+    fn first_row(
+        pick: impl Fn(&[String], &dyn Fn(&str) -> usize) -> bool,
+    ) -> (&'static str, impl Fn(&str) -> usize, Vec<String>) {
         let mut lines = FILE.lines();
         let header = lines.next().unwrap();
         let cols: Vec<String> = split_csv(header)[0].1.clone().unwrap();
-        let col = |n: &str| cols.iter().position(|c| c == n).unwrap();
-        let ftp = lines
+        let col = move |n: &str| cols.iter().position(|c| c == n).unwrap();
+        let row = lines
             .map(|l| split_csv(l)[0].1.clone().unwrap())
-            .find(|f| f[col("Test Category")] == "FTP")
+            .find(|f| pick(f, &col))
             .unwrap();
+        (header, col, row)
+    }
+
+    /// A CSV line of quoted fields.
+    fn csv_line(fields: &[String]) -> String {
+        fields
+            .iter()
+            .map(|x| format!("\"{}\"", x.replace('"', "\"\"")))
+            .collect::<Vec<_>>()
+            .join(",")
+    }
+
+    #[test]
+    fn repeats_that_disagree_are_no_reference() {
+        let (header, col, ftp) = first_row(|f, col| f[col("Test Category")] == "FTP");
         let fe: f64 = ftp[col("RND_ADJ_FE")].parse().unwrap();
-        let join = |f: &[String]| {
-            f.iter()
-                .map(|x| format!("\"{}\"", x.replace('"', "\"\"")))
-                .collect::<Vec<_>>()
-                .join(",")
-        };
         let with = |id: &str, factor: f64| {
             let mut f = ftp.clone();
             f[col("Test Vehicle ID")] = id.into();
-            let twice = join(&f);
+            let twice = csv_line(&f);
             f[col("RND_ADJ_FE")] = format!("{}", fe * factor);
-            format!("{twice}\n{}", join(&f))
+            format!("{twice}\n{}", csv_line(&f))
         };
         let text = format!(
             "{header}\n{}\n{}\n",
@@ -974,22 +986,13 @@ mod tests {
         assert!(!is_hybrid_test(Some(0.0)));
         assert!(!is_hybrid_test(None));
         assert!(!is_hybrid_test(Some(f64::NAN)));
-        let mut lines = FILE.lines();
-        let header = lines.next().unwrap();
-        let cols: Vec<String> = split_csv(header)[0].1.clone().unwrap();
-        let col = |n: &str| cols.iter().position(|c| c == n).unwrap();
-        let ftp = lines
-            .map(|l| split_csv(l)[0].1.clone().unwrap())
-            .find(|f| f[col("Test Category")] == "FTP" && f[col("FE Bag 4")].is_empty())
-            .unwrap();
+        let (header, col, ftp) =
+            first_row(|f, col| f[col("Test Category")] == "FTP" && f[col("FE Bag 4")].is_empty());
         let with = |id: &str, bag4: &str| {
             let mut f = ftp.clone();
             f[col("Test Vehicle ID")] = id.into();
             f[col("FE Bag 4")] = bag4.into();
-            f.iter()
-                .map(|x| format!("\"{}\"", x.replace('"', "\"\"")))
-                .collect::<Vec<_>>()
-                .join(",")
+            csv_line(&f)
         };
         let text = format!(
             "{header}\n{}\n{}\n{}\n",

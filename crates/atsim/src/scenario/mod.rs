@@ -216,6 +216,27 @@ fn zero_signal() -> Signal {
 pub type ScenarioError = crate::error::FileError;
 
 impl Scenario {
+    /// Checks the prescribed gears (if any) against a gearbox of `gears` gears: a point beyond
+    /// it is refused as `gear.points[i]`.
+    pub fn check_gears(&self, gears: usize) -> Result<(), ParamError> {
+        let Some(g) = &self.gear else {
+            return Ok(());
+        };
+        match g
+            .points
+            .iter()
+            .enumerate()
+            .find(|(_, p)| p[1] as usize > gears)
+        {
+            Some((i, p)) => Err(ParamError::new(
+                format!("gear.points[{i}]"),
+                p[1],
+                format!("the gearbox has gears 1..={gears}"),
+            )),
+            None => Ok(()),
+        }
+    }
+
     /// Parses and validates a scenario file's text.
     pub fn from_toml_str(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
         let s: Scenario = toml::from_str(text).map_err(|e| syntax_error(source_name, text, &e))?;

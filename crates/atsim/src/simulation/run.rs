@@ -539,21 +539,7 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
 /// gearbox) fixes the initial gear, else the car's shift table does.
 fn controller(cfg: &VehicleConfig, scenario: &Scenario) -> Result<ShiftController, SimError> {
     let gears = cfg.gearbox.gear_count();
-    if let Some(g) = &scenario.gear {
-        if let Some((i, p)) = g
-            .points
-            .iter()
-            .enumerate()
-            .find(|(_, p)| p[1] as usize > gears)
-        {
-            return Err(ParamError::new(
-                format!("gear.points[{i}]"),
-                p[1],
-                format!("the gearbox has gears 1..={gears}"),
-            )
-            .into());
-        }
-    }
+    scenario.check_gears(gears)?;
     Ok(
         match scenario.gear.as_ref().map(|g| g.eval(0.0, false, &mut 0)) {
             Some(g0) => ShiftController::new(
