@@ -9,7 +9,8 @@
 //! ignored. A car is modelled only with a torque-converter automatic (transmission codes `A`,
 //! `SA`) on gasoline and tested as a conventional car: a car whose FTP has a fourth bag (`FE Bag
 //! 4`, the four-bag FTP of a hybrid-electric vehicle: [`is_hybrid_test`]) is a hybrid, which the
-//! model is not. Any other car, a malformed row or a missing or nonsensical field is skipped
+//! model is not, and so is any car of the same `Actual Tested Testgroup` (an analytically derived
+//! configuration of that hybrid, which has no bags of its own). Any other car, a malformed row or a missing or nonsensical field is skipped
 //! with the field and the rule. Repeats of one cycle that disagree by more than
 //! [`MAX_REPEAT_SPREAD`] (15 %) are no reference: that figure is left empty, with a note.
 //!
@@ -256,6 +257,7 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
         "FE Bag 2",
         "FE Bag 3",
         "FE Bag 4",
+        "Actual Tested Testgroup",
     ];
     let opt_idx: Vec<Option<usize>> = optional.iter().map(|n| col(n)).collect();
     // Group the rows by car, keeping the file's order.
@@ -303,6 +305,21 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
         }
         groups.entry(key).or_default().push(rec);
     }
+    fn group_of(r: &[String], col: Option<usize>) -> Option<&str> {
+        col.map(|i| r[i].trim()).filter(|g| !g.is_empty())
+    }
+    // The test groups that hold a four-bag FTP: a hybrid's powertrain.
+    let hybrid_groups: std::collections::HashSet<&str> = groups
+        .values()
+        .flatten()
+        .filter(|r| {
+            r[idx["Test Category"]].trim() == "FTP"
+                && opt_idx[4]
+                    .and_then(|i| r[i].trim().parse::<f64>().ok())
+                    .is_some_and(|v| is_hybrid_test(Some(v)))
+        })
+        .filter_map(|r| group_of(r, opt_idx[5]))
+        .collect();
     let mut cars = Vec::new();
     for (index, key) in order.into_iter().enumerate() {
         let Some(rows) = groups.get(&key) else {
@@ -350,6 +367,14 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
         {
             skipped.push(skip(format!(
                 "FE Bag 4 = {b4}: a four-bag FTP, EPA's test of a hybrid-electric vehicle (SAE J1711); hybrids are not modelled"
+            )));
+            continue;
+        }
+        if let Some(g) = group_of(first, opt_idx[5]).filter(|g| hybrid_groups.contains(g)) {
+            // A configuration without bags of its own (its figures derived analytically from
+            // another test) in the test group of a four-bag car is that hybrid's powertrain.
+            skipped.push(skip(format!(
+                "Actual Tested Testgroup = {g}: the test group of a car tested by the four-bag FTP of a hybrid-electric vehicle (SAE J1711); hybrids are not modelled"
             )));
             continue;
         }
@@ -889,17 +914,28 @@ mod tests {
     fn reads_the_training_file() {
         let (cars, skipped) = read_test_car_list(FILE).unwrap();
         assert_eq!(cars.len() + skipped.len(), 295, "{skipped:?}");
-        // Each car's position among the 295, in file order: 131 of the 262 on even ones.
+        // Each car's position among the 295, in file order: 130 of the 261 on even ones.
         assert!(cars.windows(2).all(|w| w[0].index < w[1].index));
         assert!(cars.iter().all(|c| c.index < 295));
-        assert_eq!(cars.iter().filter(|c| c.index % 2 == 0).count(), 131);
-        // The 33 cars whose FTP has a fourth bag are hybrids (mild and full); nothing else is
-        // skipped.
-        assert_eq!(skipped.len(), 33, "{skipped:?}");
-        assert!(
-            skipped.iter().all(|s| s.reason.contains("FE Bag 4")),
+        assert_eq!(cars.iter().filter(|c| c.index % 2 == 0).count(), 130);
+        // The 33 cars whose FTP has a fourth bag are hybrids (mild and full), and so is the
+        // F-Pace MHEV's analytically derived configuration 4 of the same test group as its
+        // four-bag configuration 3; nothing else is skipped.
+        assert_eq!(skipped.len(), 34, "{skipped:?}");
+        assert_eq!(
+            skipped
+                .iter()
+                .filter(|s| s.reason.contains("FE Bag 4"))
+                .count(),
+            33,
             "{skipped:?}"
         );
+        let sibling: Vec<(&str, &str)> = skipped
+            .iter()
+            .filter(|s| s.reason.contains("Actual Tested Testgroup = MJLXJ03.0FSC"))
+            .map(|s| (s.model.as_str(), s.configuration.as_str()))
+            .collect();
+        assert_eq!(sibling, [("F-Pace MHEV", "4")]);
         assert!(skipped.iter().any(|s| s.test_vehicle_id == "22-VK5H"));
         // The Charger's FTP has FE Bag 4 = 0: no fourth bag, modelled.
         assert!(cars.iter().any(|c| c.test_vehicle_id == "L2LDD7713"));
@@ -988,17 +1024,19 @@ mod tests {
         assert!(!is_hybrid_test(Some(f64::NAN)));
         let (header, col, ftp) =
             first_row(|f, col| f[col("Test Category")] == "FTP" && f[col("FE Bag 4")].is_empty());
-        let with = |id: &str, bag4: &str| {
+        let with = |id: &str, bag4: &str, group: &str| {
             let mut f = ftp.clone();
             f[col("Test Vehicle ID")] = id.into();
             f[col("FE Bag 4")] = bag4.into();
+            f[col("Actual Tested Testgroup")] = group.into();
             csv_line(&f)
         };
         let text = format!(
-            "{header}\n{}\n{}\n{}\n",
-            with("HYBRID", "30.5"),
-            with("ZERO", "0"),
-            with("EMPTY", "")
+            "{header}\n{}\n{}\n{}\n{}\n",
+            with("HYBRID", "30.5", "MHYB"),
+            with("ZERO", "0", "MZERO"),
+            with("EMPTY", "", ""),
+            with("SIBLING", "", "MHYB")
         );
         let (cars, skipped) = read_test_car_list(&text).unwrap();
         let ids: Vec<&str> = cars.iter().map(|c| c.test_vehicle_id.as_str()).collect();
@@ -1006,12 +1044,20 @@ mod tests {
         // The position in the file counts the skipped car: the held-out partition stays.
         let index: Vec<usize> = cars.iter().map(|c| c.index).collect();
         assert_eq!(index, [1, 2]);
-        assert_eq!(skipped.len(), 1, "{skipped:?}");
+        assert_eq!(skipped.len(), 2, "{skipped:?}");
         assert_eq!(skipped[0].test_vehicle_id, "HYBRID");
         assert!(
             skipped[0].reason.contains("FE Bag 4 = 30.5") && skipped[0].reason.contains("hybrid"),
             "{}",
             skipped[0].reason
+        );
+        // A configuration of the hybrid's test group without bags of its own is that hybrid.
+        assert_eq!(skipped[1].test_vehicle_id, "SIBLING");
+        assert!(
+            skipped[1].reason.contains("Actual Tested Testgroup = MHYB")
+                && skipped[1].reason.contains("hybrid"),
+            "{}",
+            skipped[1].reason
         );
     }
 
