@@ -485,7 +485,7 @@ impl Engine {
     }
 }
 
-/// A serde adapter module `$m` for a [`Table2d`](crate::table::Table2d) written in files as
+/// A serde adapter module `$m` for a [`Table2d`] written in files as
 /// `{ $rows = [..], $cols = [..], $vals = [[..]], extrapolation }` (unit-suffixed names); errors
 /// name the key path `$path`.
 macro_rules! table2d_serde {

@@ -433,7 +433,7 @@ pub struct SinkError(pub String);
 /// (the shape of ripgrep's `Sink`): a sample's answer is [`Flow::Continue`], [`Flow::Stop`]
 /// (the run ends at that sample's time with a summary of the run up to there, e.g. when a
 /// requirement's verdict is decided or a bound is crossed) or an error (the run ends with
-/// [`SimError::Sink`](super::SimError::Sink)). Shift records arrive when complete (up to
+/// [`SimError::Sink`]). Shift records arrive when complete (up to
 /// half a second after the shift ends, or at the end of the run).
 ///
 /// Every [`Recorder`] is a sink that always continues.
