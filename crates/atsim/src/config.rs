@@ -418,7 +418,7 @@ impl VehicleConfig {
         }
         let read = |doc: toml::Value| -> Result<VehicleConfig, String> {
             doc.try_into()
-                .map_err(|e: toml::de::Error| e.message().trim().replace('\n', " "))
+                .map_err(|e: toml::de::Error| crate::error::readable_message(e.message(), None))
         };
         let config = match read(doc) {
             Ok(c) => c,

@@ -175,8 +175,68 @@ pub fn syntax_error(source_name: &str, text: &str, e: &toml::de::Error) -> FileE
         source_name: source_name.to_string(),
         line,
         column,
-        message: e.message().trim().replace('\n', " "),
+        message: readable_message(e.message(), e.span().and_then(|s| text.get(s))),
     }
+}
+
+/// A TOML deserialisation message as an error shows it: on one line, a number that serde spells
+/// out in full (`floating point `1000...0``, 301 digits where the file says `1e300`) as the file
+/// wrote it (`written`, the text at the error's position, when that is the same number) or else
+/// in exponent notation, and Rust's unsigned integer types in words ("expected a whole number
+/// >= 0", not "expected usize").
+pub fn readable_message(message: &str, written: Option<&str>) -> String {
+    let one_line = message.trim().replace('\n', " ");
+    let mut out = String::with_capacity(one_line.len());
+    let mut parts = one_line.split('`');
+    if let Some(first) = parts.next() {
+        out.push_str(first);
+    }
+    // Odd parts are inside backticks.
+    for (i, part) in parts.enumerate() {
+        out.push('`');
+        if i % 2 == 0 && part.chars().count() > MAX_ECHO_CHARS {
+            out.push_str(&readable_number(part, written));
+        } else {
+            out.push_str(part);
+        }
+    }
+    for ty in ["usize", "u64", "u32", "u16", "u8"] {
+        out = replace_word(&out, &format!("expected {ty}"), "expected a whole number >= 0");
+    }
+    out
+}
+
+/// A long quoted value: `written` when it is the same number, else [`shorten`]'s form.
+fn readable_number(quoted: &str, written: Option<&str>) -> String {
+    let as_written = written.map(str::trim).filter(|w| {
+        w.chars().count() <= MAX_ECHO_CHARS
+            && matches!(
+                (w.replace('_', "").parse::<f64>(), quoted.parse::<f64>()),
+                (Ok(a), Ok(b)) if a == b
+            )
+    });
+    match as_written {
+        Some(w) => w.to_string(),
+        None => shorten(quoted.to_string()),
+    }
+}
+
+/// `text` with each `word` that no letter, digit or `_` follows replaced by `by`.
+fn replace_word(text: &str, word: &str, by: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(at) = rest.find(word) {
+        let after = &rest[at + word.len()..];
+        let whole = !after
+            .chars()
+            .next()
+            .is_some_and(|c| c.is_alphanumeric() || c == '_');
+        out.push_str(&rest[..at]);
+        out.push_str(if whole { by } else { word });
+        rest = after;
+    }
+    out.push_str(rest);
+    out
 }
 
 #[cfg(test)]
@@ -195,5 +255,35 @@ mod tests {
             format!("{}... (100000 characters)", "y".repeat(32))
         );
         assert!(e.to_string().len() < 100);
+    }
+
+    #[test]
+    fn toml_messages_echo_numbers_as_written() {
+        for (text, want) in [
+            ("n = 1e300\n", "n = 1e300"),
+            ("n = 1.5e300\n", "n = 1.5e300"),
+            ("n = -1_0e299\n", "n = -1_0e299"),
+        ] {
+            #[derive(Debug, serde::Deserialize)]
+            #[allow(dead_code)]
+            struct T {
+                n: usize,
+            }
+            let e = toml::from_str::<T>(text).unwrap_err();
+            let m = syntax_error("f.toml", text, &e).to_string();
+            let written = &want[4..];
+            assert!(
+                m.contains(&format!("`{written}`")) && m.contains("a whole number >= 0"),
+                "{m}"
+            );
+            assert!(m.len() < 100, "{m}");
+        }
+        // Without the file's text: exponent notation.
+        let m = readable_message(&format!("floating point `{}`, expected u32", 1e300), None);
+        assert_eq!(m, "floating point `1e300`, expected a whole number >= 0");
+        assert_eq!(
+            readable_message("expected usize_x or u8", None),
+            "expected usize_x or u8"
+        );
     }
 }
