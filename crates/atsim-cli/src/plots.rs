@@ -125,8 +125,14 @@ pub fn check_shift_detail(n: usize, rec: &MemoryRecorder) -> Result<()> {
     Ok(())
 }
 
-/// Writes every figure of the run into `dir` and returns the file names written, in the order
-/// of [`FIGURE_NAMES`].
+/// Whether a run of `config` draws the figure `name`: every one but `fuel_rate` for a car
+/// without a fuel model (it would be a flat line at zero).
+pub fn draws(name: &str, config: &VehicleConfig) -> bool {
+    name != "fuel_rate" || config.engine.fuel.is_some()
+}
+
+/// Writes every figure of the run that [`draws`] into `dir` and returns the file names written,
+/// in the order of [`FIGURE_NAMES`].
 pub fn write_figures(
     dir: &Path,
     rec: &MemoryRecorder,
@@ -139,6 +145,9 @@ pub fn write_figures(
     ctx.set_options(opts);
     let mut names = Vec::with_capacity(FIGURE_NAMES.len());
     for (i, name) in FIGURE_NAMES.iter().enumerate() {
+        if !draws(name, config) {
+            continue;
+        }
         let fig = Figure::ALL[i];
         let file = format!("{name}.{}", format.extension());
         let bytes = render(&ctx, fig, format).with_context(|| format!("cannot draw {file}"))?;
@@ -1882,7 +1891,12 @@ mod tests {
         )
         .unwrap();
         assert_eq!(names, names_b);
-        let expected: Vec<String> = FIGURE_NAMES.iter().map(|n| format!("{n}.png")).collect();
+        // seed has no fuel model: no fuel_rate figure.
+        let expected: Vec<String> = FIGURE_NAMES
+            .iter()
+            .filter(|n| **n != "fuel_rate")
+            .map(|n| format!("{n}.png"))
+            .collect();
         assert_eq!(names, expected);
         for n in &names {
             let x = fs::read(a.join(n)).unwrap();
@@ -1911,7 +1925,7 @@ mod tests {
             &FigureOptions::default(),
         )
         .unwrap();
-        assert_eq!(names.len(), FIGURE_NAMES.len());
+        assert_eq!(names.len(), FIGURE_NAMES.len() - 1, "no fuel_rate for seed");
         for (n, title) in names.iter().zip([
             "Throttle",
             "Engine speed",
@@ -1921,7 +1935,6 @@ mod tests {
             "Traction torque",
             "Acceleration",
             "Brake",
-            "Fuel rate",
             "Run overview",
             "Shift map",
             "Engine torque map",
@@ -1949,7 +1962,7 @@ mod tests {
                 write_figures(&d, &empty, &config, f, &FigureOptions::default())
                     .unwrap()
                     .len(),
-                FIGURE_NAMES.len()
+                FIGURE_NAMES.len() - 1
             );
         }
         // One sample, NaN and infinite values, a shift at NaN time, a constant signal.
@@ -1991,7 +2004,7 @@ mod tests {
                 write_figures(&d, &rec, &config, f, &FigureOptions::default())
                     .unwrap()
                     .len(),
-                FIGURE_NAMES.len()
+                FIGURE_NAMES.len() - 1
             );
         }
         let one = MemoryRecorder {
@@ -2008,7 +2021,7 @@ mod tests {
             )
             .unwrap()
             .len(),
-            FIGURE_NAMES.len()
+            FIGURE_NAMES.len() - 1
         );
         fs::remove_dir_all(&d).ok();
     }

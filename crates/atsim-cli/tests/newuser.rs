@@ -27,6 +27,24 @@ fn preset_with(d: &std::path::Path, preset: &str, key: &str, value: &str) -> Str
 }
 
 #[test]
+fn a_car_without_a_fuel_model_gets_no_fuel_rate_figure() {
+    let d = tmp("no-fuel-figure");
+    // seed has no fuel model: fuel_rate.png was a flat line at zero.
+    ok(&["run", "--duration", "3", "--out", "seed"], &d);
+    assert!(!d.join("seed/fuel_rate.png").exists());
+    assert!(d.join("seed/brake.png").exists());
+    let summary = std::fs::read_to_string(d.join("seed/summary.json")).unwrap();
+    assert!(!summary.contains("fuel_rate.png"), "{summary}");
+    let html = std::fs::read_to_string(d.join("seed/report.html")).unwrap();
+    assert!(!html.contains("fuel_rate.png"));
+    ok(
+        &["run", "--preset", "compact", "--duration", "3", "--out", "compact"],
+        &d,
+    );
+    assert!(d.join("compact/fuel_rate.png").exists());
+}
+
+#[test]
 fn toml_type_errors_echo_a_number_as_written() {
     let d = tmp("toml-echo");
     // `initial_gear = 1e300` said `100000000000000000000000000000000000000... (306 characters)
