@@ -192,7 +192,7 @@ pub fn run(a: &CompareArgs) -> Result<()> {
         }
     }
     if let Some(t) = &target {
-        t.write(&[(t.file("comparison.csv"), csv(&c).into_bytes())])?;
+        t.write(&[(t.file(crate::output::OutFile::Comparison), csv(&c).into_bytes())])?;
     }
     let mut text = if a.json {
         format!("{}\n", serde_json::to_string_pretty(&c)?)
@@ -200,7 +200,7 @@ pub fn run(a: &CompareArgs) -> Result<()> {
         table(&c, wall)
     };
     if let (Some(t), false) = (&target, a.json) {
-        let _ = writeln!(text, "wrote {}", t.file("comparison.csv").display());
+        let _ = writeln!(text, "wrote {}", t.file(crate::output::OutFile::Comparison).display());
     }
     emit(&text)
 }

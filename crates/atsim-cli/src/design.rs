@@ -77,9 +77,9 @@ impl OutTarget {
     }
 
     /// The path of result file `name` (in the folder, or the file itself).
-    pub fn file(&self, name: &str) -> PathBuf {
+    pub fn file(&self, file: crate::output::OutFile) -> PathBuf {
         match self {
-            OutTarget::Folder(d) => d.join(name),
+            OutTarget::Folder(d) => d.join(file.name()),
             OutTarget::File(f) => f.clone(),
         }
     }
@@ -91,7 +91,7 @@ impl OutTarget {
                 let staging = crate::output::Staging::new(d)?;
                 for (name, bytes) in files {
                     let rel = name.file_name().map(PathBuf::from).unwrap_or_default();
-                    let p = staging.path(&rel.to_string_lossy());
+                    let p = staging.path_of(&rel.to_string_lossy())?;
                     std::fs::write(&p, bytes)
                         .with_context(|| format!("cannot write {}", p.display()))?;
                 }
@@ -229,7 +229,7 @@ fn plot_target(plots: Option<&Path>, out: &OutTarget) -> Result<Option<(PathBuf,
     let Some(p) = plots else {
         return Ok(None);
     };
-    let map = out.file("shift_map.toml");
+    let map = out.file(crate::output::OutFile::ShiftMap);
     match p.to_str() {
         Some("none") => return Ok(None),
         Some("png") => return Ok(Some((map.with_extension("png"), PlotFormat::Png))),
@@ -260,7 +260,7 @@ pub fn run_shiftmap(a: &ShiftmapArgs) -> Result<()> {
         )
     })?;
     let target = OutTarget::new(&a.out, "toml");
-    let map_path = target.file("shift_map.toml");
+    let map_path = target.file(crate::output::OutFile::ShiftMap);
     let plot = plot_target(a.plots.as_deref(), &target)?;
     let (config, name) = a.car.load()?;
     let opts = DesignOptions::default();

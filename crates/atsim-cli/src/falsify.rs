@@ -28,7 +28,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::check::{builtin, json_value, spec, Requirement};
-use crate::output::Staging;
+use crate::output::{OutFile, Staging};
 
 #[derive(Args)]
 pub struct FalsifyArgs {
@@ -216,8 +216,8 @@ fn scenario_file(space: &InputSpace, u: &[f64], ctx: &Ctx<'_>, title: &str) -> S
     text
 }
 
-fn write_file(staging: &Staging, name: &str, text: &str) -> Result<()> {
-    let p = staging.path(name);
+fn write_file(staging: &Staging, file: OutFile, text: &str) -> Result<()> {
+    let p = staging.path(file);
     fs::write(&p, text).with_context(|| format!("cannot write {}", p.display()))
 }
 
@@ -424,10 +424,11 @@ impl Ctx<'_> {
 
     fn single(&self, r: &Falsification) -> Result<()> {
         let file = if r.falsified {
-            "counterexample.toml"
+            OutFile::Counterexample
         } else {
-            "best.toml"
+            OutFile::Best
         };
+        let file_name = file.name();
         let scenario = self.space.scenario(&r.best_point);
         let full = full_run_robustness(self.model, &scenario, &self.req.formula)?;
         if full.to_bits() != r.robustness.to_bits() && r.robustness.is_finite() {
@@ -448,9 +449,9 @@ impl Ctx<'_> {
             generations: r.generations,
             restarts: r.restarts,
             input: input_json(self.space, &r.best_point),
-            scenario_file: file,
+            scenario_file: file_name,
             reproduce: format!(
-                "atsim check {} --scenario {dir}/{file} {}",
+                "atsim check {} --scenario {dir}/{file_name} {}",
                 self.car_flag(),
                 self.check_flag()
             ),
@@ -478,13 +479,13 @@ impl Ctx<'_> {
             &scenario_file(self.space, &r.best_point, self, &title),
         )?;
         let json = serde_json::to_string_pretty(&out)?;
-        write_file(&staging, "falsification.json", &(json.clone() + "\n"))?;
+        write_file(&staging, OutFile::Falsification, &(json.clone() + "\n"))?;
         staging.commit()?;
         if self.a.json {
             crate::emit(&format!("{json}\n"))
         } else {
             crate::emit(&format!(
-                "{}: {} after {} simulations in {:.2} s, robustness {full}; wrote {dir}/{{{file}, falsification.json}}\n",
+                "{}: {} after {} simulations in {:.2} s, robustness {full}; wrote {dir}/{{{file_name}, falsification.json}}\n",
                 self.req.name,
                 if r.falsified { "falsified" } else { "not falsified" },
                 r.simulations,
@@ -541,14 +542,14 @@ impl Ctx<'_> {
                 r.wall_time_s
             );
         }
-        write_file(&staging, "trials.csv", &csv)?;
+        write_file(&staging, OutFile::Trials, &csv)?;
         write_file(
             &staging,
-            "campaign.json",
+            OutFile::Campaign,
             &(serde_json::to_string_pretty(&summary(Some(per_trial)))? + "\n"),
         )?;
         if c.successes > 0 {
-            let sub = staging.path("counterexamples");
+            let sub = staging.counterexamples();
             fs::create_dir(&sub).with_context(|| format!("cannot create {}", sub.display()))?;
             for t in c.per_trial.iter().filter(|t| t.result.falsified) {
                 let title = format!(

@@ -18,7 +18,7 @@ use rayon::prelude::*;
 use serde_json::json;
 
 use crate::emit;
-use crate::output::Staging;
+use crate::output::{OutFile, Staging};
 
 #[derive(Args)]
 pub struct FleetArgs {
@@ -159,7 +159,7 @@ pub fn run(a: &FleetArgs) -> Result<()> {
             csv_field(&m.note),
         );
     }
-    std::fs::write(staging.path("fleet.csv"), csv).context("cannot write fleet.csv")?;
+    std::fs::write(staging.path(OutFile::Fleet), csv).context("cannot write fleet.csv")?;
     let mut sk = String::from("test_vehicle_id,configuration,make,model,reason\n");
     for s in &skipped {
         let _ = writeln!(
@@ -172,7 +172,7 @@ pub fn run(a: &FleetArgs) -> Result<()> {
             csv_field(&s.reason)
         );
     }
-    std::fs::write(staging.path("skipped.csv"), sk).context("cannot write skipped.csv")?;
+    std::fs::write(staging.path(OutFile::Skipped), sk).context("cannot write skipped.csv")?;
 
     let pairs: Vec<(&FleetCar, Predicted)> = rows.iter().map(|r| (r.car, r.p)).collect();
     let figures = summarize(&pairs);
@@ -200,7 +200,7 @@ pub fn run(a: &FleetArgs) -> Result<()> {
         m.extend(f);
         m.insert(
             "outputs".into(),
-            json!(["fleet.csv", "skipped.csv", "summary.json", "fleet.png"]),
+            json!([OutFile::Fleet, OutFile::Skipped, OutFile::Summary, OutFile::FleetFigure].map(OutFile::name)),
         );
     }
     let points: Vec<(f64, f64, bool)> = rows
@@ -217,9 +217,9 @@ pub fn run(a: &FleetArgs) -> Result<()> {
         .flatten()
         .collect();
     let png = fleet_figure(&points).context("cannot draw fleet.png")?;
-    std::fs::write(staging.path("fleet.png"), png).context("cannot write fleet.png")?;
+    std::fs::write(staging.path(OutFile::FleetFigure), png).context("cannot write fleet.png")?;
     std::fs::write(
-        staging.path("summary.json"),
+        staging.path(OutFile::Summary),
         serde_json::to_string_pretty(&summary)? + "\n",
     )
     .context("cannot write summary.json")?;

@@ -233,7 +233,7 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
         shift_detail: a.shift_detail,
     };
     let figures = match a.plots.format() {
-        Some(f) => plots::write_figures(&staging.path(""), &rec, l.model.config(), f, &fig_opts)?,
+        Some(f) => plots::write_figures(staging.dir(), &rec, l.model.config(), f, &fig_opts)?,
         None => vec![],
     };
     summary.outputs.extend(figures.iter().cloned());
@@ -243,12 +243,12 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
         list.push("summary.json".into());
     }
     report::write_report(
-        &staging.path("report.html"),
+        &staging.path(output::OutFile::Report),
         &json,
         &rec,
         l.model.config(),
         reference.as_ref(),
-        &staging.path(""),
+        staging.dir(),
         &figures,
     )?;
     output::write_summary(&staging, &mut summary)?;

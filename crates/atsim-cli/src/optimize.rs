@@ -16,7 +16,7 @@ use clap::Args;
 use serde::Serialize;
 
 use crate::emit;
-use crate::output::{tidy_time, Staging};
+use crate::output::{tidy_time, OutFile, Staging};
 use crate::select::{preset_by_name, read_cycle, read_vehicle};
 
 #[derive(Args)]
@@ -274,15 +274,15 @@ pub fn run(a: &OptimizeArgs) -> Result<()> {
         },
         forward_dp_gears: forward(&fwd_dp, bound)?,
         forward_shift_map: forward(&fwd_map, bound)?,
-        outputs: vec!["gears.csv", "plan.json"],
+        outputs: vec![OutFile::Gears.name(), OutFile::Plan.name()],
     };
 
     crate::finite::check("the plan", &report)?;
     if let Some(dir) = &a.out {
         let staging = Staging::new(dir)?;
-        write_gears(&staging.path("gears.csv"), &plan)?;
+        write_gears(&staging.path(OutFile::Gears), &plan)?;
         let json = serde_json::to_string_pretty(&report)?;
-        fs::write(staging.path("plan.json"), json + "\n").context("cannot write plan.json")?;
+        fs::write(staging.path(OutFile::Plan), json + "\n").context("cannot write plan.json")?;
         staging.commit()?;
     }
 

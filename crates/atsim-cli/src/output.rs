@@ -190,7 +190,7 @@ impl<'a> RunTables<'a, fs::File> {
         let shown = dest.join("signals.csv").display().to_string();
         match format {
             Format::Csv => {
-                let path = staging.path(SIGNALS_PARTIAL);
+                let path = staging.working(SIGNALS_PARTIAL);
                 let f =
                     fs::File::create(&path).with_context(|| format!("cannot create {shown}"))?;
                 Ok(Self::new(Some(f), shown, reference, keep_samples)?)
@@ -209,9 +209,9 @@ impl<'a> RunTables<'a, fs::File> {
                 w.into_inner()
                     .map_err(|e| e.into_error())
                     .with_context(|| format!("cannot write {shown}"))?;
-                fs::rename(staging.path(SIGNALS_PARTIAL), staging.path("signals.csv"))
+                fs::rename(staging.working(SIGNALS_PARTIAL), staging.path(OutFile::SignalsCsv))
                     .with_context(|| format!("cannot write {shown}"))?;
-                write_shifts(&staging.path("shifts.csv"), &self.rec)?;
+                write_shifts(&staging.path(OutFile::ShiftsCsv), &self.rec)?;
                 "csv"
             }
             None => {
@@ -352,33 +352,67 @@ fn pid_of(rest: &str) -> Option<u32> {
     rest.split('-').next()?.parse().ok()
 }
 
-/// The files atsim writes into an output folder, besides the figures
-/// ([`crate::plots::FIGURE_NAMES`] as PNG or SVG).
-const OUTPUT_FILES: &[&str] = &[
-    "signals.csv",
-    "signals.parquet",
-    "shifts.csv",
-    "shifts.parquet",
-    "summary.json",
-    "report.html",
-    "gears.csv",
-    "plan.json",
-    "comparison.csv",
-    "shift_map.toml",
-    "fleet.csv",
-    "skipped.csv",
-    "fleet.png",
-    "falsification.json",
-    "counterexample.toml",
-    "best.toml",
-    "trials.csv",
-    "campaign.json",
-];
-/// The folders atsim writes into an output folder.
-const OUTPUT_FOLDERS: &[&str] = &["counterexamples"];
+/// Declares [`OutFile`], the one registration of the files atsim writes into an output folder:
+/// the writers name a file only through it ([`Staging::path`]) and the output folder's guard
+/// knows a file by it ([`OutFile::ALL`]), so no writer can write a file the guard refuses.
+macro_rules! output_files {
+    ($($variant:ident = $name:literal,)*) => {
+        /// A file atsim writes into an output folder, besides the figures of a run
+        /// ([`crate::plots::FIGURE_NAMES`] as PNG or SVG, written by
+        /// [`crate::plots::write_figures`] into [`Staging::dir`]).
+        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+        pub enum OutFile {
+            $(#[doc = concat!("`", $name, "`")] $variant,)*
+        }
+
+        impl OutFile {
+            /// Every file, in the order of the registration.
+            pub const ALL: &'static [OutFile] = &[$(OutFile::$variant,)*];
+
+            /// The file's name.
+            pub const fn name(self) -> &'static str {
+                match self {
+                    $(OutFile::$variant => $name,)*
+                }
+            }
+        }
+    };
+}
+
+output_files! {
+    SignalsCsv = "signals.csv",
+    SignalsParquet = "signals.parquet",
+    ShiftsCsv = "shifts.csv",
+    ShiftsParquet = "shifts.parquet",
+    Summary = "summary.json",
+    Report = "report.html",
+    Gears = "gears.csv",
+    Plan = "plan.json",
+    Comparison = "comparison.csv",
+    ShiftMap = "shift_map.toml",
+    Fleet = "fleet.csv",
+    Skipped = "skipped.csv",
+    FleetFigure = "fleet.png",
+    Falsification = "falsification.json",
+    Counterexample = "counterexample.toml",
+    Best = "best.toml",
+    Trials = "trials.csv",
+    Campaign = "campaign.json",
+}
+
+impl OutFile {
+    /// The file called `name`, if atsim writes one.
+    pub fn named(name: &str) -> Option<OutFile> {
+        OutFile::ALL.iter().copied().find(|f| f.name() == name)
+    }
+}
+
+/// The folder `falsify --trials` writes its counterexamples into, the one folder atsim writes
+/// into an output folder ([`Staging::counterexamples`]).
+const COUNTEREXAMPLES: &str = "counterexamples";
 
 fn is_output_file(name: &str) -> bool {
-    OUTPUT_FILES.contains(&name)
+    OutFile::named(name).is_some()
         || name.rsplit_once('.').is_some_and(|(stem, ext)| {
             matches!(ext, "png" | "svg") && crate::plots::FIGURE_NAMES.contains(&stem)
         })
@@ -396,7 +430,7 @@ fn check_replaceable(dest: &Path) -> Result<()> {
         let e = e.with_context(|| format!("cannot read folder {}", dest.display()))?;
         let name = e.file_name().to_string_lossy().into_owned();
         let ours = match e.file_type() {
-            Ok(t) if t.is_dir() => OUTPUT_FOLDERS.contains(&name.as_str()),
+            Ok(t) if t.is_dir() => name == COUNTEREXAMPLES,
             Ok(t) if t.is_file() => is_output_file(&name),
             _ => false,
         };
@@ -433,8 +467,34 @@ impl Staging {
     }
 
     /// Path of `file` inside the temporary folder.
-    pub fn path(&self, file: &str) -> PathBuf {
-        self.tmp.join(file)
+    pub fn path(&self, file: OutFile) -> PathBuf {
+        self.tmp.join(file.name())
+    }
+
+    /// Path of the file called `name` inside the temporary folder: a file of [`OutFile`] or a
+    /// figure of [`crate::plots::FIGURE_NAMES`] (an error for any other name, which the output
+    /// guard would refuse on the next run).
+    pub fn path_of(&self, name: &str) -> Result<PathBuf> {
+        if !is_output_file(name) {
+            anyhow::bail!("internal: '{name}' is not a file atsim registers as its output");
+        }
+        Ok(self.tmp.join(name))
+    }
+
+    /// The temporary folder itself, where [`crate::plots::write_figures`] writes the figures.
+    pub fn dir(&self) -> &Path {
+        &self.tmp
+    }
+
+    /// Path of the `counterexamples` folder inside the temporary folder.
+    pub fn counterexamples(&self) -> PathBuf {
+        self.tmp.join(COUNTEREXAMPLES)
+    }
+
+    /// Path of a working file inside the temporary folder that is renamed to its final name
+    /// before the commit.
+    fn working(&self, name: &str) -> PathBuf {
+        self.tmp.join(name)
     }
 
     /// Replaces `dest` with the completed folder (see the type's documentation).
@@ -597,10 +657,10 @@ impl Drop for Staging {
 
 /// Writes `summary.json` (listing itself among the outputs).
 pub fn write_summary(staging: &Staging, summary: &mut Summary) -> Result<()> {
-    summary.outputs.push("summary.json".into());
+    summary.outputs.push(OutFile::Summary.name().into());
     crate::finite::check("summary.json", summary)?;
     let json = serde_json::to_string_pretty(summary)?;
-    fs::write(staging.path("summary.json"), json + "\n").context("cannot write summary.json")?;
+    fs::write(staging.path(OutFile::Summary), json + "\n").context("cannot write summary.json")?;
     Ok(())
 }
 
@@ -705,7 +765,7 @@ fn write_parquet(
             rec.samples.iter().map(|s| r.target_mps(s.time_s)).collect(),
         ));
     }
-    parquet_out::write(&staging.path("signals.parquet"), "signals", &cols)?;
+    parquet_out::write(&staging.path(OutFile::SignalsParquet), "signals", &cols)?;
     let shifts = vec![
         Column::F64(
             "time_s",
@@ -740,7 +800,7 @@ fn write_parquet(
             rec.shifts.iter().map(|e| e.peak_jerk_mps3).collect(),
         ),
     ];
-    parquet_out::write(&staging.path("shifts.parquet"), "shifts", &shifts)
+    parquet_out::write(&staging.path(OutFile::ShiftsParquet), "shifts", &shifts)
 }
 
 #[cfg(not(feature = "parquet"))]
@@ -887,7 +947,7 @@ mod tests {
         fs::create_dir_all(&d).unwrap();
         let dest = d.join("out");
         let staging = Staging::new(&dest).unwrap();
-        let file = fs::File::create(staging.path(SIGNALS_PARTIAL)).unwrap();
+        let file = fs::File::create(staging.working(SIGNALS_PARTIAL)).unwrap();
         // The header and part of the run fit; the buffer's second flush fails.
         let disk = FullDisk {
             file,
@@ -913,10 +973,10 @@ mod tests {
         assert!(msg.starts_with(&format!("cannot write {shown}: ")), "{msg}");
         assert!(msg.contains("os error 28") && !msg.contains('\n'), "{msg}");
         assert!(
-            staging.path(SIGNALS_PARTIAL).exists(),
+            staging.working(SIGNALS_PARTIAL).exists(),
             "the partial file is in staging"
         );
-        assert!(!staging.path("signals.csv").exists());
+        assert!(!staging.path(OutFile::SignalsCsv).exists());
         drop(t);
         drop(staging);
         assert!(!dest.exists(), "no output folder");
@@ -926,6 +986,26 @@ mod tests {
             .map(|e| e.file_name())
             .collect();
         assert!(left.is_empty(), "left behind: {left:?}");
+        fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn the_guard_knows_every_registered_file_and_no_other() {
+        let names: Vec<&str> = OutFile::ALL.iter().map(|f| f.name()).collect();
+        for (i, n) in names.iter().enumerate() {
+            assert!(is_output_file(n), "{n}");
+            assert_eq!(OutFile::named(n), Some(OutFile::ALL[i]));
+            assert!(!names[i + 1..].contains(n), "{n} registered twice");
+        }
+        for n in crate::plots::FIGURE_NAMES {
+            assert!(is_output_file(&format!("{n}.png")) && is_output_file(&format!("{n}.svg")));
+        }
+        let d = std::env::temp_dir().join(format!("atsim-registry-{}", std::process::id()));
+        let staging = Staging::new(&d.join("out")).unwrap();
+        assert!(staging.path_of("shift_map.png").is_ok());
+        assert!(staging.path_of("notes.txt").is_err());
+        assert!(!is_output_file(SIGNALS_PARTIAL));
+        drop(staging);
         fs::remove_dir_all(&d).ok();
     }
 

@@ -59,3 +59,112 @@ fn toml_type_errors_echo_a_number_as_written() {
         assert!(!e.contains("characters") && !e.contains("usize"), "{e}");
     }
 }
+
+/// Runs `args` (which end in `--out OUT`) twice: the second run must replace the folder the
+/// first wrote, so every file and folder a command writes is one the output guard knows.
+fn writes_again(d: &std::path::Path, args: &[&str]) {
+    ok(args, d);
+    let out = args[args.len() - 1];
+    assert!(d.join(out).is_dir(), "{args:?} wrote no folder");
+    let o = atsim(args, d);
+    assert!(o.status.success(), "{args:?} again: {}", stderr(&o));
+}
+
+#[test]
+fn every_output_folder_can_be_written_again() {
+    let d = tmp("write-again");
+    writes_again(&d, &["run", "--duration", "3", "--out", "run"]);
+    writes_again(
+        &d,
+        &[
+            "run", "--preset", "compact", "--duration", "3", "--plots", "svg", "--out", "svg",
+        ],
+    );
+    writes_again(
+        &d,
+        &[
+            "run",
+            "--duration",
+            "3",
+            "--format",
+            "parquet",
+            "--plots",
+            "none",
+            "--out",
+            "pq",
+        ],
+    );
+    writes_again(
+        &d,
+        &[
+            "optimize-gears",
+            "--preset",
+            "compact",
+            "--cycle",
+            "hwfet",
+            "--out",
+            "og",
+        ],
+    );
+    writes_again(
+        &d,
+        &[
+            "shiftmap",
+            "--preset",
+            "compact",
+            "--strategy",
+            "economy",
+            "--plots",
+            "png",
+            "--out",
+            "sm",
+        ],
+    );
+    writes_again(
+        &d,
+        &[
+            "falsify",
+            "--requirement",
+            "AT1",
+            "--budget",
+            "3",
+            "--out",
+            "fa",
+        ],
+    );
+    writes_again(
+        &d,
+        &[
+            "falsify",
+            "--spec",
+            "G[0,30](speed_mph < 50)",
+            "--budget",
+            "3",
+            "--trials",
+            "2",
+            "--out",
+            "campaign",
+        ],
+    );
+    assert!(d.join("campaign/counterexamples").is_dir());
+    writes_again(
+        &d,
+        &[
+            "compare-schedules",
+            "--preset",
+            "compact",
+            "--cycle",
+            "hwfet",
+            "--out",
+            "cs",
+        ],
+    );
+    let train = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../data/vehicles/epa_2022_test_car_list_conventional_AT_train.csv"
+    );
+    let text = std::fs::read_to_string(train).unwrap();
+    let five: Vec<&str> = text.lines().take(6).collect();
+    std::fs::write(d.join("five.csv"), five.join("\n") + "\n").unwrap();
+    writes_again(&d, &["fleet", "five.csv", "--out", "fleet"]);
+}
