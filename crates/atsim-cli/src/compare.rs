@@ -150,6 +150,9 @@ pub fn run(a: &CompareArgs) -> Result<()> {
         .out
         .as_deref()
         .map(|p| crate::design::OutTarget::new(p, "csv"));
+    if let Some(t) = &target {
+        t.check()?;
+    }
     let (config, name) = match &a.vehicle {
         Some(path) => {
             let c = read_vehicle(path)?;

@@ -76,6 +76,15 @@ impl OutTarget {
         }
     }
 
+    /// Refuses a folder that the commit would refuse (see [`crate::output::check_out`]), before
+    /// any work is done.
+    pub fn check(&self) -> Result<()> {
+        match self {
+            OutTarget::Folder(d) => crate::output::check_out(d),
+            OutTarget::File(_) => Ok(()),
+        }
+    }
+
     /// The path of result file `name` (in the folder, or the file itself).
     pub fn file(&self, file: crate::output::OutFile) -> PathBuf {
         match self {
@@ -260,6 +269,7 @@ pub fn run_shiftmap(a: &ShiftmapArgs) -> Result<()> {
         )
     })?;
     let target = OutTarget::new(&a.out, "toml");
+    target.check()?;
     let map_path = target.file(crate::output::OutFile::ShiftMap);
     let plot = plot_target(a.plots.as_deref(), &target)?;
     let (config, name) = a.car.load()?;

@@ -222,6 +222,7 @@ fn write_file(staging: &Staging, file: OutFile, text: &str) -> Result<()> {
 }
 
 pub fn run(a: &FalsifyArgs) -> Result<()> {
+    crate::output::check_out(&a.out)?;
     let settings = settings(a)?;
     if a.trials == Some(0) {
         bail!("--trials = 0: must be at least 1");

@@ -68,6 +68,7 @@ fn opt(v: Option<f64>, digits: usize) -> String {
 }
 
 pub fn run(a: &FleetArgs) -> Result<()> {
+    crate::output::check_out(&a.out)?;
     let name = a.file.display().to_string();
     let jobs = match a.jobs {
         Some(0) => bail!("--jobs = 0: must be at least 1"),

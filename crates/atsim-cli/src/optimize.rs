@@ -198,6 +198,9 @@ fn check_dp_size(
 }
 
 pub fn run(a: &OptimizeArgs) -> Result<()> {
+    if let Some(dir) = &a.out {
+        crate::output::check_out(dir)?;
+    }
     let (config, preset_name) = match &a.vehicle {
         Some(path) => {
             let c = read_vehicle(path)?;

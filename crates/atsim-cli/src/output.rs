@@ -418,6 +418,17 @@ fn is_output_file(name: &str) -> bool {
         })
 }
 
+/// Refuses an output path that the commit would refuse, before any work is done: a path that
+/// exists and is not a folder, or a folder that holds anything atsim does not write. Commands
+/// whose staging starts only when the work is done (`fleet`, `falsify`, `optimize-gears`,
+/// `compare-schedules`, `shiftmap`) call it first, so a bad `--out` costs no simulation.
+pub fn check_out(dest: &Path) -> Result<()> {
+    if dest.exists() && !dest.is_dir() {
+        anyhow::bail!("output path {} exists and is not a folder", dest.display());
+    }
+    check_replaceable(dest)
+}
+
 /// Refuses to replace a folder that holds anything atsim does not write (a folder of the user's
 /// own files given as `--out` would otherwise be deleted whole).
 fn check_replaceable(dest: &Path) -> Result<()> {
@@ -449,7 +460,7 @@ impl Staging {
     /// Creates a fresh temporary folder beside `dest`; refuses a `dest` that holds files atsim
     /// does not write.
     pub fn new(dest: &Path) -> Result<Self> {
-        check_replaceable(dest)?;
+        check_out(dest)?;
         let (parent, name) = split_dest(dest);
         fs::create_dir_all(&parent)
             .with_context(|| format!("cannot create folder {}", parent.display()))?;

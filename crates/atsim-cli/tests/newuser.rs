@@ -168,3 +168,41 @@ fn every_output_folder_can_be_written_again() {
     std::fs::write(d.join("five.csv"), five.join("\n") + "\n").unwrap();
     writes_again(&d, &["fleet", "five.csv", "--out", "fleet"]);
 }
+
+#[test]
+fn a_bad_output_path_is_refused_before_the_work() {
+    let d = tmp("out-is-a-file");
+    std::fs::write(d.join("afile"), "mine\n").unwrap();
+    std::fs::create_dir(d.join("mine")).unwrap();
+    std::fs::write(d.join("mine/notes.txt"), "mine\n").unwrap();
+    let train = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../data/vehicles/epa_2022_test_car_list_conventional_AT_train.csv"
+    );
+    // Before: fleet ran all 258 cars (minutes) and falsify its whole search, then refused.
+    for out in ["afile", "mine"] {
+        for args in [
+            vec!["fleet", train],
+            vec!["falsify", "--requirement", "AT1", "--trials", "5"],
+            vec!["run", "--preset", "compact", "--cycle", "udds"],
+            vec!["optimize-gears", "--preset", "compact", "--cycle", "udds"],
+            vec!["compare-schedules", "--preset", "compact"],
+            vec!["shiftmap", "--preset", "compact", "--strategy", "economy"],
+        ] {
+            let mut args = args.clone();
+            args.extend(["--out", out]);
+            let start = std::time::Instant::now();
+            let e = fails(&args, &d);
+            let wall = start.elapsed().as_secs_f64();
+            let want = if out == "afile" {
+                "output path afile exists and is not a folder".to_string()
+            } else {
+                "output folder mine holds 'notes.txt', which atsim does not write".to_string()
+            };
+            assert!(e.contains(&want), "{args:?}: {e}");
+            assert!(wall < 5.0, "{args:?}: refused after {wall:.1} s");
+        }
+    }
+    assert_eq!(std::fs::read_to_string(d.join("afile")).unwrap(), "mine\n");
+    assert_eq!(files(&d.join("mine")), ["notes.txt"]);
+}
