@@ -60,6 +60,72 @@ fn toml_type_errors_echo_a_number_as_written() {
     }
 }
 
+#[test]
+fn car_parameters_beyond_any_car_are_refused_by_name() {
+    let d = tmp("car-ranges");
+    // Before: an engine of 1e300 kg m^2 ran with a 62 % energy residual and exit 0; a car of
+    // 1e300 or 1e-300 kg, gravity 1e300, rolling coefficient 5 said "fuel.l_per_100km = NaN";
+    // drag area or air density 1e300 said "integration failed".
+    for (key, value, field) in [
+        ("inertia_kgm2", "1e300", "engine.inertia_kgm2 = 1e300"),
+        ("mass_kg", "1e300", "vehicle.mass_kg = 1e300"),
+        ("mass_kg", "1e-300", "vehicle.mass_kg = 1e-300"),
+        (
+            "wheel_inertia_kgm2",
+            "1e300",
+            "vehicle.wheel_inertia_kgm2 = 1e300",
+        ),
+        ("gravity_mps2", "1e300", "vehicle.gravity_mps2 = 1e300"),
+        ("gravity_mps2", "1e-300", "vehicle.gravity_mps2 = 1e-300"),
+        (
+            "drag_area_m2",
+            "1e300",
+            "vehicle.road_load.drag_area_m2 = 1e300",
+        ),
+        (
+            "air_density_kg_per_m3",
+            "1e300",
+            "vehicle.road_load.air_density_kg_per_m3 = 1e300",
+        ),
+        (
+            "rolling_coefficient",
+            "5",
+            "vehicle.road_load.rolling_coefficient = 5",
+        ),
+    ] {
+        let f = preset_with(&d, "compact", key, value);
+        let e = fails(
+            &["run", "--vehicle", &f, "--duration", "5", "--plots", "none"],
+            &d,
+        );
+        assert!(e.contains(field) && e.contains("must lie within"), "{e}");
+    }
+    for (key, value, field) in [
+        ("f0_n", "1e300", "vehicle.road_load.f0_n = 1e300"),
+        ("f2_n_per_mps2", "1e300", "vehicle.road_load.f2_n_per_mps2 = 1e300"),
+        ("f1_n_per_mps", "-1e300", "vehicle.road_load.f1_n_per_mps = -1e300"),
+    ] {
+        let f = preset_with(&d, "sldemo", key, value);
+        let e = fails(
+            &["run", "--vehicle", &f, "--duration", "5", "--plots", "none"],
+            &d,
+        );
+        assert!(e.contains(field) && e.contains("must lie within"), "{e}");
+    }
+    // A spec's EPA coefficients: a_lbf = 1e300 built a car file no car drives.
+    std::fs::write(
+        d.join("spec.toml"),
+        "name = \"x\"\ntest_weight_lb = 3375\ndisplacement_l = 2.5\nrated_power_hp = 186\ngears = 6\naxle_ratio = 3.2\nnv_ratio = 26.0\ndrive = \"front\"\nlockup = true\n[road_load]\nunits = \"epa\"\na_lbf = 1e300\nb_lbf_per_mph = 0.12\nc_lbf_per_mph2 = 0.0175\n",
+    )
+    .unwrap();
+    let e = fails(&["vehicle", "from-spec", "spec.toml", "--out", "car.toml"], &d);
+    assert!(
+        e.contains("road_load.a_lbf = 1e300: as f0_n = ") && e.contains("must lie within"),
+        "{e}"
+    );
+    assert!(!d.join("car.toml").exists());
+}
+
 /// Runs `args` (which end in `--out OUT`) twice: the second run must replace the folder the
 /// first wrote, so every file and folder a command writes is one the output guard knows.
 fn writes_again(d: &std::path::Path, args: &[&str]) {

@@ -68,6 +68,9 @@ pub enum Standstill {
     BenchmarkSign,
 }
 
+/// The masses a vehicle file may give, kg: beyond them no result is a car's.
+pub const MASS_RANGE_KG: (f64, f64) = (100.0, 50_000.0);
+
 /// Vehicle body parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -95,6 +98,13 @@ impl VehicleParams {
     /// Checks every rule.
     pub fn validate(&self) -> Result<(), ParamError> {
         positive("mass_kg", self.mass_kg)?;
+        crate::error::within(
+            "mass_kg",
+            self.mass_kg,
+            MASS_RANGE_KG.0,
+            MASS_RANGE_KG.1,
+            "a road vehicle's mass, kg: compact car 1250, loaded truck 40000",
+        )?;
         positive("wheel_radius_m", self.wheel_radius_m)?;
         crate::error::within(
             "wheel_radius_m",
@@ -104,7 +114,21 @@ impl VehicleParams {
             "a road wheel's radius, m",
         )?;
         non_negative("wheel_inertia_kgm2", self.wheel_inertia_kgm2)?;
+        crate::error::within(
+            "wheel_inertia_kgm2",
+            self.wheel_inertia_kgm2,
+            0.0,
+            500.0,
+            "wheels and half shafts, kg m^2: a car's 1..5",
+        )?;
         positive("gravity_mps2", self.gravity_mps2)?;
+        crate::error::within(
+            "gravity_mps2",
+            self.gravity_mps2,
+            1.0,
+            30.0,
+            "m/s^2: Earth 9.81, the Moon 1.62, Jupiter 24.8",
+        )?;
         match &self.road_load {
             RoadLoad::Physical {
                 drag_area_m2,
@@ -114,6 +138,28 @@ impl VehicleParams {
                 non_negative("road_load.drag_area_m2", *drag_area_m2)?;
                 non_negative("road_load.air_density_kg_per_m3", *air_density_kg_per_m3)?;
                 non_negative("road_load.rolling_coefficient", *rolling_coefficient)?;
+                for (field, v, hi, what) in [
+                    (
+                        "road_load.drag_area_m2",
+                        *drag_area_m2,
+                        20.0,
+                        "C_d A in m^2: a car's 0.5..1, a truck's up to 10",
+                    ),
+                    (
+                        "road_load.air_density_kg_per_m3",
+                        *air_density_kg_per_m3,
+                        5.0,
+                        "kg/m^3: 1.2 at sea level",
+                    ),
+                    (
+                        "road_load.rolling_coefficient",
+                        *rolling_coefficient,
+                        0.5,
+                        "a tyre's on a road 0.007..0.015, on sand 0.3",
+                    ),
+                ] {
+                    crate::error::within(field, v, 0.0, hi, what)?;
+                }
             }
             RoadLoad::Coastdown {
                 f0_n,
@@ -147,6 +193,17 @@ pub fn check_coastdown(f0: f64, f1: f64, f2: f64) -> Result<(), ParamError> {
     non_negative("f0_n", f0)?;
     crate::error::finite("f1_n_per_mps", f1)?;
     non_negative("f2_n_per_mps2", f2)?;
+    // Generous bounds around EPA's coefficients (a car's f0 ~ 150 N, f2 ~ 0.4 N/(m/s)^2, a
+    // heavy pickup's twice that): beyond them the road load stops any car.
+    crate::error::within("f0_n", f0, 0.0, 1e4, "N: a car's 100..300")?;
+    crate::error::within("f1_n_per_mps", f1, -1e3, 1e3, "N/(m/s): a car's -5..10")?;
+    crate::error::within(
+        "f2_n_per_mps2",
+        f2,
+        0.0,
+        10.0,
+        "N/(m/s)^2: a car's 0.3..0.6",
+    )?;
     let v_max = 200.0 / 3.6;
     let f = |v: f64| f0 + f1 * v + f2 * v * v;
     // The minimum over (0, v_max]: at the vertex if it lies inside, else at an end.

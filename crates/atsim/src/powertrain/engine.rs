@@ -110,6 +110,13 @@ impl EngineParams {
     /// Checks every rule; errors name the field.
     pub fn validate(&self) -> Result<(), ParamError> {
         positive("inertia_kgm2", self.inertia_kgm2)?;
+        crate::error::within(
+            "inertia_kgm2",
+            self.inertia_kgm2,
+            1e-3,
+            20.0,
+            "an engine with its converter pump, kg m^2: a car's 0.1..0.3",
+        )?;
         positive("speed_min_rpm", self.speed_min_rpm)?;
         positive("speed_max_rpm", self.speed_max_rpm)?;
         if self.speed_max_rpm <= self.speed_min_rpm {

@@ -365,6 +365,12 @@ impl CarSpec {
                 .iter()
                 .position(|k| *k == e.field);
             match i {
+                // EPA's coefficients are checked in SI: say the converted value the rule saw.
+                Some(i) if given[i].0 != e.field => ParamError::new(
+                    format!("road_load.{}", given[i].0),
+                    given[i].1,
+                    format!("as {} = {}: {}", e.field, e.value, e.rule),
+                ),
                 Some(i) => ParamError::new(
                     format!("road_load.{}", given[i].0),
                     given[i].1,
