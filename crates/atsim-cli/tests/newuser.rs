@@ -38,7 +38,15 @@ fn a_car_without_a_fuel_model_gets_no_fuel_rate_figure() {
     let html = std::fs::read_to_string(d.join("seed/report.html")).unwrap();
     assert!(!html.contains("fuel_rate.png"));
     ok(
-        &["run", "--preset", "compact", "--duration", "3", "--out", "compact"],
+        &[
+            "run",
+            "--preset",
+            "compact",
+            "--duration",
+            "3",
+            "--out",
+            "compact",
+        ],
         &d,
     );
     assert!(d.join("compact/fuel_rate.png").exists());
@@ -102,8 +110,16 @@ fn car_parameters_beyond_any_car_are_refused_by_name() {
     }
     for (key, value, field) in [
         ("f0_n", "1e300", "vehicle.road_load.f0_n = 1e300"),
-        ("f2_n_per_mps2", "1e300", "vehicle.road_load.f2_n_per_mps2 = 1e300"),
-        ("f1_n_per_mps", "-1e300", "vehicle.road_load.f1_n_per_mps = -1e300"),
+        (
+            "f2_n_per_mps2",
+            "1e300",
+            "vehicle.road_load.f2_n_per_mps2 = 1e300",
+        ),
+        (
+            "f1_n_per_mps",
+            "-1e300",
+            "vehicle.road_load.f1_n_per_mps = -1e300",
+        ),
     ] {
         let f = preset_with(&d, "sldemo", key, value);
         let e = fails(
@@ -118,7 +134,10 @@ fn car_parameters_beyond_any_car_are_refused_by_name() {
         "name = \"x\"\ntest_weight_lb = 3375\ndisplacement_l = 2.5\nrated_power_hp = 186\ngears = 6\naxle_ratio = 3.2\nnv_ratio = 26.0\ndrive = \"front\"\nlockup = true\n[road_load]\nunits = \"epa\"\na_lbf = 1e300\nb_lbf_per_mph = 0.12\nc_lbf_per_mph2 = 0.0175\n",
     )
     .unwrap();
-    let e = fails(&["vehicle", "from-spec", "spec.toml", "--out", "car.toml"], &d);
+    let e = fails(
+        &["vehicle", "from-spec", "spec.toml", "--out", "car.toml"],
+        &d,
+    );
     assert!(
         e.contains("road_load.a_lbf = 1e300: as f0_n = ") && e.contains("must lie within"),
         "{e}"
@@ -143,7 +162,15 @@ fn every_output_folder_can_be_written_again() {
     writes_again(
         &d,
         &[
-            "run", "--preset", "compact", "--duration", "3", "--plots", "svg", "--out", "svg",
+            "run",
+            "--preset",
+            "compact",
+            "--duration",
+            "3",
+            "--plots",
+            "svg",
+            "--out",
+            "svg",
         ],
     );
     writes_again(
@@ -271,4 +298,13 @@ fn a_bad_output_path_is_refused_before_the_work() {
     }
     assert_eq!(std::fs::read_to_string(d.join("afile")).unwrap(), "mine\n");
     assert_eq!(files(&d.join("mine")), ["notes.txt"]);
+}
+
+#[test]
+fn a_huge_window_is_shown_as_written() {
+    let d = tmp("stl-huge-window");
+    // The table's formula column said `always[0,1000000000...` with 301 digits.
+    let out = ok(&["check", "--spec", "always[0,1e300] speed_mph < 1e20"], &d);
+    assert!(out.contains("always[0,1e300] speed_mph < 1e20"), "{out}");
+    assert!(out.lines().all(|l| l.len() < 120), "{out}");
 }

@@ -529,15 +529,31 @@ fn write_interval(f: &mut fmt::Formatter<'_>, iv: &Interval) -> fmt::Result {
         return Ok(());
     }
     match iv.hi {
-        Some(hi) => write!(f, "[{},{}]", iv.lo, hi),
-        None => write!(f, "[{},inf]", iv.lo),
+        Some(hi) => write!(f, "[{},{}]", Num(iv.lo), Num(hi)),
+        None => write!(f, "[{},inf]", Num(iv.lo)),
+    }
+}
+
+/// A number as a formula shows it: as Rust prints it (shortest text that reads back) up to
+/// 1e15, beyond that (and below 1e-6) in exponent notation, so `always[0,1e300]` is not shown
+/// with 301 digits.
+struct Num(f64);
+
+impl fmt::Display for Num {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let a = self.0.abs();
+        if a != 0.0 && a.is_finite() && !(1e-6..1e15).contains(&a) {
+            write!(f, "{:e}", self.0)
+        } else {
+            write!(f, "{}", self.0)
+        }
     }
 }
 
 fn write_operand(f: &mut fmt::Formatter<'_>, op: &Operand) -> fmt::Result {
     match op {
         Operand::Signal(s) => write!(f, "{s}"),
-        Operand::Const(c) => write!(f, "{c}"),
+        Operand::Const(c) => write!(f, "{}", Num(*c)),
     }
 }
 
@@ -638,7 +654,7 @@ fn describe(tok: &Tok) -> String {
     match tok {
         Tok::Ident(s) if is_keyword(s) => format!("keyword '{s}'"),
         Tok::Ident(s) => format!("'{s}'"),
-        Tok::Num(x) => format!("number {x}"),
+        Tok::Num(x) => format!("number {}", Num(*x)),
         Tok::LParen => "'('".into(),
         Tok::RParen => "')'".into(),
         Tok::LBrack => "'['".into(),
@@ -1684,6 +1700,22 @@ mod tests {
         let stays = eval(&gear_trace(|t| if t < 5.0 { 1.0 } else { 2.0 }));
         assert!(stays.holds, "{stays:?}");
         assert_eq!(stays.value, 0.5);
+    }
+
+    #[test]
+    fn huge_and_tiny_numbers_show_in_exponent_notation_and_read_back() {
+        let f = Formula::parse("always[0,1e300] rpm < 1.5e20 and eventually[0,2] gear > -1e-9")
+            .unwrap();
+        let text = f.to_string();
+        assert_eq!(
+            text,
+            "always[0,1e300] rpm < 1.5e20 and eventually[0,2] gear > -1e-9"
+        );
+        assert_eq!(Formula::parse(&text), Ok(f));
+        let e = Formula::parse("always[0,30] (rpm < 1) 1e300")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("found number 1e300") && e.len() < 200, "{e}");
     }
 
     #[test]
