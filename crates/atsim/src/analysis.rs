@@ -229,6 +229,10 @@ pub const AUDIT_TERMS: &[AuditTerm] = &[
 pub const LIMITER_WARN_J: f64 = 1000.0;
 /// Limiter work above which a run is flagged, as a share of the engine work.
 pub const LIMITER_WARN_SHARE: f64 = 0.01;
+/// Relative residual above which a run is flagged ([`EnergyAudit::residual_warning`]): the
+/// presets' runs close to 1e-5 and better (sldemo's fixed-step UDDS 1.1e-3).
+pub const RESIDUAL_WARN_REL: f64 = 0.01;
+
 fn is_zero(v: &f64) -> bool {
     *v == 0.0
 }
@@ -250,6 +254,28 @@ impl EnergyAudit {
                 self.engine_work_j / 1e3
             )
         })
+    }
+
+    /// A warning when the audit does not close: `residual_rel > RESIDUAL_WARN_REL` (more than
+    /// 1 % of the engine work is in no term), so the run's figures are not to be trusted.
+    pub fn residual_warning(&self) -> Option<String> {
+        let r = self.residual_rel;
+        (!r.is_finite() || r > RESIDUAL_WARN_REL).then(|| {
+            format!(
+                "the energy audit does not close: {:.1} kJ, {:.1} % of the engine work, is in no term (at most {} % is expected), so this run's figures are not to be trusted",
+                self.residual_j / 1e3,
+                r * 100.0,
+                RESIDUAL_WARN_REL * 100.0
+            )
+        })
+    }
+
+    /// Every warning of the audit: the limiter's and the residual's.
+    pub fn warnings(&self) -> Vec<String> {
+        self.limiter_warning()
+            .into_iter()
+            .chain(self.residual_warning())
+            .collect()
     }
 
     /// Fills in the residual from the other terms.
@@ -284,6 +310,25 @@ impl EnergyAudit {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_audit_that_does_not_close_is_flagged() {
+        let mut e = EnergyAudit {
+            engine_work_j: 100e3,
+            kinetic_j: 99.5e3,
+            ..Default::default()
+        }
+        .close();
+        assert!(e.residual_rel > 0.0 && e.warnings().is_empty(), "{e:?}");
+        e.kinetic_j = 38e3;
+        let e = e.close();
+        let w = e.warnings();
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(
+            w[0].starts_with("the energy audit does not close: 62.0 kJ, 62.0 %"),
+            "{w:?}"
+        );
+    }
 
     /// The table has every field of the audit, in `summary.json` order, and its stored and
     /// lost terms are those the residual closes over.

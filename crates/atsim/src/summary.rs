@@ -96,7 +96,7 @@ impl RunSummary {
             energy: r.energy,
             trace: r.trace.clone(),
             fuel: r.fuel.clone(),
-            warnings: r.energy.limiter_warning().into_iter().collect(),
+            warnings: r.energy.warnings(),
             outputs: vec![],
         }
     }
