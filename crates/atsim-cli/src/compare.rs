@@ -195,7 +195,10 @@ pub fn run(a: &CompareArgs) -> Result<()> {
         }
     }
     if let Some(t) = &target {
-        t.write(&[(t.file(crate::output::OutFile::Comparison), csv(&c).into_bytes())])?;
+        t.write(&[(
+            t.file(crate::output::OutFile::Comparison),
+            csv(&c).into_bytes(),
+        )])?;
     }
     let mut text = if a.json {
         format!("{}\n", serde_json::to_string_pretty(&c)?)
@@ -203,7 +206,11 @@ pub fn run(a: &CompareArgs) -> Result<()> {
         table(&c, wall)
     };
     if let (Some(t), false) = (&target, a.json) {
-        let _ = writeln!(text, "wrote {}", t.file(crate::output::OutFile::Comparison).display());
+        let _ = writeln!(
+            text,
+            "wrote {}",
+            t.file(crate::output::OutFile::Comparison).display()
+        );
     }
     emit(&text)
 }

@@ -201,7 +201,13 @@ pub fn run(a: &FleetArgs) -> Result<()> {
         m.extend(f);
         m.insert(
             "outputs".into(),
-            json!([OutFile::Fleet, OutFile::Skipped, OutFile::Summary, OutFile::FleetFigure].map(OutFile::name)),
+            json!([
+                OutFile::Fleet,
+                OutFile::Skipped,
+                OutFile::Summary,
+                OutFile::FleetFigure
+            ]
+            .map(OutFile::name)),
         );
     }
     let points: Vec<(f64, f64, bool)> = rows

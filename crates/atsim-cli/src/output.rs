@@ -209,8 +209,11 @@ impl<'a> RunTables<'a, fs::File> {
                 w.into_inner()
                     .map_err(|e| e.into_error())
                     .with_context(|| format!("cannot write {shown}"))?;
-                fs::rename(staging.working(SIGNALS_PARTIAL), staging.path(OutFile::SignalsCsv))
-                    .with_context(|| format!("cannot write {shown}"))?;
+                fs::rename(
+                    staging.working(SIGNALS_PARTIAL),
+                    staging.path(OutFile::SignalsCsv),
+                )
+                .with_context(|| format!("cannot write {shown}"))?;
                 write_shifts(&staging.path(OutFile::ShiftsCsv), &self.rec)?;
                 "csv"
             }

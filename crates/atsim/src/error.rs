@@ -201,7 +201,11 @@ pub fn readable_message(message: &str, written: Option<&str>) -> String {
         }
     }
     for ty in ["usize", "u64", "u32", "u16", "u8"] {
-        out = replace_word(&out, &format!("expected {ty}"), "expected a whole number >= 0");
+        out = replace_word(
+            &out,
+            &format!("expected {ty}"),
+            "expected a whole number >= 0",
+        );
     }
     out
 }
