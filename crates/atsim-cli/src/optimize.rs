@@ -225,6 +225,13 @@ pub fn run(a: &OptimizeArgs) -> Result<()> {
     if config.engine.fuel.is_none() {
         anyhow::bail!("'{preset_name}' has no fuel model (engine.fuel): optimize-gears needs one (--preset compact has one)");
     }
+    let duration = cycle.stats().duration_s;
+    if a.step > duration / 2.0 {
+        anyhow::bail!(
+            "--step = {}: must be at most half the cycle's duration ({duration} s), else the grid has fewer than 3 points",
+            a.step
+        );
+    }
     check_dp_size(&config, &cycle, &options)?;
     crate::select::check_work(
         &config,

@@ -308,3 +308,34 @@ fn a_huge_window_is_shown_as_written() {
     assert!(out.contains("always[0,1e300] speed_mph < 1e20"), "{out}");
     assert!(out.lines().all(|l| l.len() < 120), "{out}");
 }
+
+#[test]
+fn optimize_gears_names_the_step_it_cannot_use() {
+    let d = tmp("og-step");
+    // Before: --step 1e-300 said "--min-dwell = 3: must be at most 1e6 grid steps", --step 1e300
+    // "gear.points = []: needs at least one [time_s, value] point".
+    for (step, want) in [
+        ("1e-300", "--step = 1e-300: must lie within 0.001..=60.0"),
+        ("1e300", "--step = 1e300: must lie within 0.001..=60.0"),
+        (
+            "60",
+            "--step = 60: must be at most half the cycle's duration",
+        ),
+    ] {
+        let f = "short.csv";
+        std::fs::write(d.join(f), "time_s,speed_mps\n0,0\n30,10\n60,0\n").unwrap();
+        let e = fails(
+            &[
+                "optimize-gears",
+                "--preset",
+                "compact",
+                "--cycle",
+                f,
+                "--step",
+                step,
+            ],
+            &d,
+        );
+        assert!(e.contains(want), "{step}: {e}");
+    }
+}

@@ -123,10 +123,22 @@ impl Default for DpOptions {
     }
 }
 
+/// Finest grid step, s.
+pub const MIN_STEP_S: f64 = 1e-3;
+/// Coarsest grid step, s.
+pub const MAX_STEP_S: f64 = 60.0;
+
 impl DpOptions {
     /// Checks every rule; errors name the field.
     pub fn validate(&self) -> Result<(), ParamError> {
         positive("step_s", self.step_s)?;
+        crate::error::within(
+            "step_s",
+            self.step_s,
+            MIN_STEP_S,
+            MAX_STEP_S,
+            "a grid step in s: the cycles' own 1 s, finer for detail",
+        )?;
         non_negative("min_dwell_s", self.min_dwell_s)?;
         if self.min_dwell_s / self.step_s > 1e6 {
             return Err(ParamError::new(
