@@ -195,21 +195,6 @@ pub fn run(a: &FleetArgs) -> Result<()> {
         "model": a.model.model().name(),
         "wall_s": wall,
     });
-    if let (Some(m), serde_json::Value::Object(f)) =
-        (summary.as_object_mut(), serde_json::to_value(&figures)?)
-    {
-        m.extend(f);
-        m.insert(
-            "outputs".into(),
-            json!([
-                OutFile::Fleet,
-                OutFile::Skipped,
-                OutFile::Summary,
-                OutFile::FleetFigure
-            ]
-            .map(OutFile::name)),
-        );
-    }
     let points: Vec<(f64, f64, bool)> = rows
         .iter()
         .flat_map(|r| {
@@ -223,8 +208,26 @@ pub fn run(a: &FleetArgs) -> Result<()> {
         })
         .flatten()
         .collect();
-    let png = fleet_figure(&points).context("cannot draw fleet.png")?;
-    std::fs::write(staging.path(OutFile::FleetFigure), png).context("cannot write fleet.png")?;
+    // No point, no figure: an empty plot (every car skipped, or none with a measured figure)
+    // showed a grey square on a made-up axis.
+    let mut outputs = vec![OutFile::Fleet, OutFile::Skipped, OutFile::Summary];
+    if !points.is_empty() {
+        outputs.push(OutFile::FleetFigure);
+    }
+    if let (Some(m), serde_json::Value::Object(f)) =
+        (summary.as_object_mut(), serde_json::to_value(&figures)?)
+    {
+        m.extend(f);
+        m.insert(
+            "outputs".into(),
+            json!(outputs.iter().map(|f| f.name()).collect::<Vec<_>>()),
+        );
+    }
+    if !points.is_empty() {
+        let png = fleet_figure(&points).context("cannot draw fleet.png")?;
+        std::fs::write(staging.path(OutFile::FleetFigure), png)
+            .context("cannot write fleet.png")?;
+    }
     std::fs::write(
         staging.path(OutFile::Summary),
         serde_json::to_string_pretty(&summary)? + "\n",
@@ -253,7 +256,7 @@ pub fn run(a: &FleetArgs) -> Result<()> {
          city (FTP-75 composite): {}\n\
          highway (HWFET):         {}\n\
          bag1/bag3 {}, bag2/bag3 {}\n\
-         wrote {}/{{fleet.csv, skipped.csv, summary.json, fleet.png}}\n",
+         wrote {}/{{{}}}\n",
         rows.len(),
         skipped.len(),
         wall,
@@ -261,7 +264,12 @@ pub fn run(a: &FleetArgs) -> Result<()> {
         errors(&summary["highway"]),
         ratio(b1_model, b1_meas),
         ratio(b2_model, b2_meas),
-        a.out.display()
+        a.out.display(),
+        outputs
+            .iter()
+            .map(|f| f.name())
+            .collect::<Vec<_>>()
+            .join(", ")
     ))
 }
 

@@ -339,3 +339,50 @@ fn optimize_gears_names_the_step_it_cannot_use() {
         assert!(e.contains(want), "{step}: {e}");
     }
 }
+
+#[test]
+fn a_fleet_with_no_car_to_plot_writes_no_empty_figure() {
+    let d = tmp("fleet-empty");
+    let train = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../data/vehicles/epa_2022_test_car_list_conventional_AT_train.csv"
+    );
+    let text = std::fs::read_to_string(train).unwrap();
+    let mut lines = text.lines();
+    // The header and one row whose test weight no car has: every car skipped. fleet.png was a
+    // grey square on an axis of 10..10.5 mpg.
+    let header = lines.next().unwrap();
+    let at = header
+        .split(',')
+        .position(|h| h == "Equivalent Test Weight (lbs.)")
+        .unwrap();
+    // The row's fields, quotes kept ("2-Wheel Drive, Rear" holds a comma).
+    let line = lines.next().unwrap();
+    let mut row: Vec<String> = vec![String::new()];
+    let mut quoted = false;
+    for c in line.chars() {
+        match c {
+            '"' => {
+                quoted = !quoted;
+                row.last_mut().unwrap().push(c);
+            }
+            ',' if !quoted => row.push(String::new()),
+            c => row.last_mut().unwrap().push(c),
+        }
+    }
+    assert_eq!(row.len(), header.split(',').count());
+    row[at] = "1e300".into();
+    std::fs::write(d.join("none.csv"), format!("{header}\n{}\n", row.join(","))).unwrap();
+    let out = ok(&["fleet", "none.csv", "--out", "f"], &d);
+    assert!(
+        out.contains("0 cars modelled, 1 skipped")
+            && out.contains("wrote f/{fleet.csv, skipped.csv, summary.json}"),
+        "{out}"
+    );
+    assert_eq!(
+        files(&d.join("f")),
+        ["fleet.csv", "skipped.csv", "summary.json"]
+    );
+    let summary = std::fs::read_to_string(d.join("f/summary.json")).unwrap();
+    assert!(!summary.contains("fleet.png"), "{summary}");
+}
