@@ -68,9 +68,19 @@ fn epa(a: &EpaArgs) -> Result<()> {
             "{name}: the car has no fuel model ([engine.fuel]); `vehicle epa` needs one (e.g. --preset compact)"
         );
     }
-    let p =
-        atsim::fleet::drive_epa_tests(config, atsim::spec::SOAK_TIME_CONSTANT_S, a.model.model())
-            .map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+    let d = atsim::fleet::drive_epa_tests_traced(
+        config,
+        atsim::spec::SOAK_TIME_CONSTANT_S,
+        a.model.model(),
+    )
+    .map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+    let p = &d.predicted;
+    let (outside, wot) = (d.time_outside_band_s, d.time_outside_band_full_throttle_s);
+    if outside > 0.0 {
+        crate::note!(
+            "warning: {name} left EPA's speed tolerance band (+-2 mph, +-1 s) for {outside:.1} s of the three runs, {wot:.1} s of it at full throttle: the car does not keep up with the cycles (EPA accepts a deviation only at full throttle), so these figures are not comparable with EPA's"
+        );
+    }
     if a.json {
         let j = serde_json::json!({
             "vehicle": name,
@@ -80,6 +90,8 @@ fn epa(a: &EpaArgs) -> Result<()> {
             "bag1_mpg": p.bag_mpg[0],
             "bag2_mpg": p.bag_mpg[1],
             "bag3_mpg": p.bag_mpg[2],
+            "time_outside_band_s": outside,
+            "time_outside_band_full_throttle_s": wot,
         });
         return emit(&format!("{}\n", serde_json::to_string_pretty(&j)?));
     }

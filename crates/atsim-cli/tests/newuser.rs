@@ -386,3 +386,28 @@ fn a_fleet_with_no_car_to_plot_writes_no_empty_figure() {
     let summary = std::fs::read_to_string(d.join("f/summary.json")).unwrap();
     assert!(!summary.contains("fleet.png"), "{summary}");
 }
+
+#[test]
+fn vehicle_epa_warns_of_a_car_that_did_not_drive_the_trace() {
+    let d = tmp("epa-trace");
+    // A 50 t car with compact's engine: "city 2.3 mpg ... as EPA drives them" without a word
+    // that it never kept up with the cycles.
+    let f = preset_with(&d, "compact", "mass_kg", "50000");
+    let o = atsim(&["vehicle", "epa", "--vehicle", &f, "--json"], &d);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.starts_with("warning: ") && e.contains("left EPA's speed tolerance band"),
+        "{e}"
+    );
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(j["time_outside_band_s"].as_f64().unwrap() > 100.0, "{j}");
+    let o = atsim(&["vehicle", "epa", "--preset", "compact", "--json"], &d);
+    assert!(
+        o.status.success() && stderr(&o).is_empty(),
+        "{}",
+        stderr(&o)
+    );
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(j["time_outside_band_s"].as_f64(), Some(0.0), "{j}");
+}

@@ -714,6 +714,27 @@ pub fn drive_epa_tests(
     soak_time_constant_s: f64,
     model: CycleModel,
 ) -> Result<Predicted, String> {
+    drive_epa_tests_traced(config, soak_time_constant_s, model).map(|d| d.predicted)
+}
+
+/// What [`drive_epa_tests_traced`] gives: the figures and how well the car drove the traces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpaDrive {
+    /// The fuel economy figures.
+    pub predicted: Predicted,
+    /// Time outside EPA's speed tolerance band (+-2 mph, +-1 s) over the three runs (FTP-75
+    /// bags 1-2, bag 3, HWFET), s: EPA voids a test with such time, except at full throttle.
+    pub time_outside_band_s: f64,
+    /// The part of it at full throttle, s.
+    pub time_outside_band_full_throttle_s: f64,
+}
+
+/// [`drive_epa_tests`] with the time the car spent outside EPA's tolerance band.
+pub fn drive_epa_tests_traced(
+    config: crate::config::VehicleConfig,
+    soak_time_constant_s: f64,
+    model: CycleModel,
+) -> Result<EpaDrive, String> {
     let density = config
         .engine
         .fuel
@@ -804,7 +825,16 @@ pub fn drive_epa_tests(
     .iter()
     .all(|v| v.is_finite() && *v > 0.0)
     {
-        Ok(p)
+        let traces = [&cold, &b3, &hwy].map(|r| r.trace.as_ref());
+        Ok(EpaDrive {
+            predicted: p,
+            time_outside_band_s: traces.iter().flatten().map(|t| t.time_outside_band_s).sum(),
+            time_outside_band_full_throttle_s: traces
+                .iter()
+                .flatten()
+                .map(|t| t.time_outside_band_full_throttle_s)
+                .sum(),
+        })
     } else {
         Err(format!("the runs gave no finite fuel economy: {p:?}"))
     }
