@@ -411,3 +411,26 @@ fn vehicle_epa_warns_of_a_car_that_did_not_drive_the_trace() {
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(j["time_outside_band_s"].as_f64(), Some(0.0), "{j}");
 }
+
+#[test]
+fn a_base_files_bad_key_is_named_at_its_line() {
+    let d = tmp("base-key-line");
+    // Before: "uk.toml:1:1: unknown field `colour`" (line 1 whatever the line) and
+    // "uk.toml:1:1: invalid type: string "heavy", expected f64" (no key named).
+    std::fs::write(d.join("uk.toml"), "base = \"compact\"\ncolour = \"red\"\n").unwrap();
+    let e = fails(&["run", "--vehicle", "uk.toml"], &d);
+    assert!(
+        e.starts_with("error: uk.toml:2:1: colour: unknown field `colour`"),
+        "{e}"
+    );
+    std::fs::write(
+        d.join("uk2.toml"),
+        "base = \"compact\"\n[vehicle]\nmass_kg = \"heavy\"\n",
+    )
+    .unwrap();
+    let e = fails(&["run", "--vehicle", "uk2.toml"], &d);
+    assert_eq!(
+        e.trim_end(),
+        "error: uk2.toml:3:1: vehicle.mass_kg: invalid type: string \"heavy\", expected f64"
+    );
+}

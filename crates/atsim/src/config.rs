@@ -201,6 +201,92 @@ pub fn overlay(base: &mut toml::Table, top: toml::Table) {
     }
 }
 
+/// The error of a file that extends a base, found in the merged document `merged` (written by
+/// `toml::to_string`): the key path at the error, and its line and column in the file's own
+/// `text` (line 1, column 1 when the file does not have the key).
+fn merged_error(source_name: &str, text: &str, merged: &str, e: &toml::de::Error) -> FileError {
+    let span = e.span();
+    let message =
+        crate::error::readable_message(e.message(), span.clone().and_then(|s| merged.get(s)));
+    let path = span.and_then(|s| key_path_at(merged, s.start));
+    let (line, column) = path
+        .as_deref()
+        .and_then(|p| key_position(text, p))
+        .unwrap_or((1, 1));
+    FileError::Syntax {
+        source_name: source_name.to_string(),
+        line,
+        column,
+        message: match path {
+            Some(p) => format!("{p}: {message}"),
+            None => message,
+        },
+    }
+}
+
+/// `[a.b]` -> `a.b`, without quotes or blanks; `None` for a line that is no table header.
+fn header_path(line: &str) -> Option<String> {
+    let t = line.trim();
+    let inner = t
+        .strip_prefix("[[")
+        .and_then(|r| r.strip_suffix("]]"))
+        .or_else(|| {
+            t.strip_prefix('[')
+                .and_then(|r| r.split_once(']').map(|(h, _)| h))
+        })?;
+    Some(inner.replace(['"', '\'', ' '], ""))
+}
+
+/// The key of a `key = value` line, without quotes or blanks.
+fn line_key(line: &str) -> Option<String> {
+    let t = line.trim_start();
+    if t.starts_with('#') || t.starts_with('[') {
+        return None;
+    }
+    let (k, _) = t.split_once('=')?;
+    Some(k.replace(['"', '\'', ' '], ""))
+}
+
+/// The key path (`vehicle.mass_kg`) of the line holding byte `pos` of `doc`.
+fn key_path_at(doc: &str, pos: usize) -> Option<String> {
+    let pos = pos.min(doc.len());
+    let start = doc[..pos].rfind('\n').map_or(0, |i| i + 1);
+    let line = doc[start..].lines().next().unwrap_or("");
+    if let Some(h) = header_path(line) {
+        return Some(h);
+    }
+    let key = line_key(line)?;
+    let section = doc[..start].lines().rev().find_map(header_path);
+    Some(match section {
+        Some(s) if !s.is_empty() => format!("{s}.{key}"),
+        _ => key,
+    })
+}
+
+/// 1-based line and column of the key path `path` in the TOML text `text`.
+fn key_position(text: &str, path: &str) -> Option<(usize, usize)> {
+    let mut section = String::new();
+    for (i, line) in text.lines().enumerate() {
+        let col = line.len() - line.trim_start().len() + 1;
+        if let Some(h) = header_path(line) {
+            if h == path {
+                return Some((i + 1, col));
+            }
+            section = h;
+        } else if let Some(k) = line_key(line) {
+            let full = if section.is_empty() {
+                k
+            } else {
+                format!("{section}.{k}")
+            };
+            if full == path {
+                return Some((i + 1, col));
+            }
+        }
+    }
+    None
+}
+
 impl VehicleConfig {
     /// A vehicle file's text that extends `base` (its `base = ...` already resolved to the
     /// complete configuration `base`): parsed, overlaid (see [`overlay`]) and validated.
@@ -217,15 +303,8 @@ impl VehicleConfig {
         })?;
         overlay(&mut merged, top);
         let merged_text = toml::to_string(&merged).unwrap_or_default();
-        let c: VehicleConfig = toml::from_str(&merged_text).map_err(|e| {
-            let mut err = syntax_error(source_name, text, &e);
-            if let FileError::Syntax { line, column, .. } = &mut err {
-                // The position is in the merged table, not in the file: name no line.
-                *line = 1;
-                *column = 1;
-            }
-            err
-        })?;
+        let c: VehicleConfig = toml::from_str(&merged_text)
+            .map_err(|e| merged_error(source_name, text, &merged_text, &e))?;
         c.validate().map_err(|error| FileError::Invalid {
             source_name: source_name.to_string(),
             error,
@@ -544,5 +623,23 @@ mod base_tests {
         let e = VehicleConfig::from_toml_str_with_base(bad, "c.toml", &base).unwrap_err();
         assert!(e.to_string().contains("gearbox.final_drive_ratio"), "{e}");
         assert!(base_of("base = 3", "c.toml").is_err());
+        // Unknown keys and values of the wrong type: the key path and its line in the file.
+        for (text, want) in [
+            (
+                "base = \"compact\"\ncolour = \"red\"\n",
+                "c.toml:2:1: colour: unknown field `colour`",
+            ),
+            (
+                "base = \"compact\"\n\n[vehicle]\n  mass_kg = \"heavy\"\n",
+                "c.toml:4:3: vehicle.mass_kg: invalid type: string \"heavy\", expected f64",
+            ),
+            (
+                "base = \"compact\"\nshift.initial_gear = 1e300\n",
+                "c.toml:2:1: shift.initial_gear: invalid type: floating point `1e300`, expected a whole number >= 0",
+            ),
+        ] {
+            let e = VehicleConfig::from_toml_str_with_base(text, "c.toml", &base).unwrap_err();
+            assert!(e.to_string().starts_with(want), "{e}");
+        }
     }
 }
