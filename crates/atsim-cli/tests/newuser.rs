@@ -434,3 +434,31 @@ fn a_base_files_bad_key_is_named_at_its_line() {
         "error: uk2.toml:3:1: vehicle.mass_kg: invalid type: string \"heavy\", expected f64"
     );
 }
+
+#[test]
+fn a_car_name_that_names_nothing_or_fills_the_screen_is_refused() {
+    let d = tmp("car-name");
+    // Before: name = "" ran as " / passing: ..."; 5000 characters were printed in full in the
+    // run's line, the report's title and every figure's.
+    let long = "x".repeat(5000);
+    for (value, shown) in [
+        ("", "name = \"\""),
+        ("  ", "name = \"  \""),
+        (long.as_str(), "name = \"xxx"),
+    ] {
+        std::fs::write(
+            d.join("n.toml"),
+            format!("base = \"compact\"\nname = \"{value}\"\n"),
+        )
+        .unwrap();
+        let e = fails(&["run", "--vehicle", "n.toml", "--plots", "none"], &d);
+        assert!(
+            e.contains(shown) && e.contains("must be 1..200 characters"),
+            "{e}"
+        );
+        assert!(e.len() < 300, "{e}");
+    }
+    std::fs::write(d.join("n.toml"), "base = \"compact\"\nname = \"a\\nb\"\n").unwrap();
+    let e = fails(&["run", "--vehicle", "n.toml", "--plots", "none"], &d);
+    assert!(e.contains("no line breaks"), "{e}");
+}

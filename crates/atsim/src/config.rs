@@ -80,6 +80,17 @@ impl VehicleConfig {
 
     /// Checks every rule of every component; the error's field is the full key path.
     pub fn validate(&self) -> Result<(), ParamError> {
+        let n = self.name.chars().count();
+        if self.name.trim().is_empty()
+            || n > MAX_NAME_CHARS
+            || self.name.chars().any(char::is_control)
+        {
+            return Err(ParamError::new(
+                "name",
+                format!("{:?}", self.name),
+                format!("must be 1..{MAX_NAME_CHARS} characters of text (no line breaks): it names the car in every output"),
+            ));
+        }
         self.engine.validate().map_err(|e| e.within("engine"))?;
         self.converter
             .validate()
@@ -286,6 +297,9 @@ fn key_position(text: &str, path: &str) -> Option<(usize, usize)> {
     }
     None
 }
+
+/// Longest car name, characters.
+pub const MAX_NAME_CHARS: usize = 200;
 
 impl VehicleConfig {
     /// A vehicle file's text that extends `base` (its `base = ...` already resolved to the
