@@ -206,6 +206,7 @@ pub fn run(a: &CheckArgs) -> Result<()> {
         return check_trace(path, &reqs, a.json);
     }
     let l = load(&a.sel)?;
+    crate::select::check_sample_period(a.sample_period, l.duration_s())?;
     l.check_work(
         a.sample_period,
         std::mem::size_of::<atsim::simulation::Sample>(),

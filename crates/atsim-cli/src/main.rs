@@ -179,13 +179,7 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
     if l.quasi.is_some() && a.sample_period.is_some() {
         bail!("--sample-period with --model quasi-static: the quasi-static model samples at the cycle's own points");
     }
-    if sample_period > l.duration_s() {
-        bail!(
-            "--sample-period = {}: must be at most the run's duration ({} s), else only t = 0 is sampled",
-            atsim::error::shorten(sample_period.to_string()),
-            l.duration_s()
-        );
-    }
+    select::check_sample_period(sample_period, l.duration_s())?;
     if a.fast_modes == FastModesArg::Reduced {
         l.model = l.model.clone().with_fast_modes(FastModes::Reduced);
     }

@@ -244,15 +244,28 @@ pub fn check_work(
     let samples = ticks(sample_period_s) + 1.0;
     if samples > MAX_STEPS {
         bail!(
-            "{period_flag} = {sample_period_s} over {duration_s} s: {samples:.3e} samples, more than the limit of {MAX_STEPS:e}"
+            "{period_flag} = {} over {duration_s} s: {samples:.3e} samples, more than the limit of {MAX_STEPS:e}",
+            shorten(sample_period_s.to_string())
         );
     }
     let bytes = samples * bytes_per_sample as f64;
     if bytes > MAX_SAMPLE_BYTES {
         bail!(
-            "{period_flag} = {sample_period_s} over {duration_s} s: {samples:.3e} samples, about {:.1} GB in memory, more than the limit of {:.1} GB",
+            "{period_flag} = {} over {duration_s} s: {samples:.3e} samples, about {:.1} GB in memory, more than the limit of {:.1} GB",
+            shorten(sample_period_s.to_string()),
             bytes / 1e9,
             MAX_SAMPLE_BYTES / 1e9
+        );
+    }
+    Ok(())
+}
+
+/// Refuses a sample period longer than the run: only t = 0 would be sampled.
+pub fn check_sample_period(period_s: f64, duration_s: f64) -> Result<()> {
+    if period_s > duration_s {
+        bail!(
+            "--sample-period = {}: must be at most the run's duration ({duration_s} s), else only t = 0 is sampled",
+            shorten(period_s.to_string()),
         );
     }
     Ok(())

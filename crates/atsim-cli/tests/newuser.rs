@@ -462,3 +462,27 @@ fn a_car_name_that_names_nothing_or_fills_the_screen_is_refused() {
     let e = fails(&["run", "--vehicle", "n.toml", "--plots", "none"], &d);
     assert!(e.contains("no line breaks"), "{e}");
 }
+
+#[test]
+fn check_refuses_a_sample_period_it_cannot_use_in_one_short_line() {
+    let d = tmp("check-sample-period");
+    // Before: 1e300 checked one sample, "sampled every 1000...000 s" with 301 digits; 100 s on
+    // the 30 s run checked one sample too; 1e-300 echoed "0.000... (302 characters)".
+    for (v, want) in [
+        (
+            "1e300",
+            "--sample-period = 1e300: must be at most the run's duration (30 s)",
+        ),
+        (
+            "100",
+            "--sample-period = 100: must be at most the run's duration (30 s)",
+        ),
+        (
+            "1e-300",
+            "--sample-period = 1e-300 over 30 s: 3.000e301 samples",
+        ),
+    ] {
+        let e = fails(&["check", "--requirement", "AT1", "--sample-period", v], &d);
+        assert!(e.contains(want) && e.len() < 200, "{v}: {e}");
+    }
+}
