@@ -166,17 +166,29 @@ fn settings(a: &FalsifyArgs) -> Result<SearchSettings> {
     }
     let mut s = SearchSettings::new(a.budget, a.seed);
     if let Some(k) = a.initial_samples {
+        if k > a.budget {
+            bail!(
+                "--initial-samples = {k}: must be at most --budget ({}): the points after the budget are never simulated",
+                a.budget
+            );
+        }
         s.initial_samples = k;
     }
     if let Some(x) = a.sigma0 {
         if !(x.is_finite() && x > 0.0) {
-            bail!("--sigma0 = {x}: must be a finite number greater than 0");
+            bail!(
+                "--sigma0 = {}: must be a finite number greater than 0",
+                atsim::error::shorten(x.to_string())
+            );
         }
         s.sigma0 = Some(x);
     }
     if let Some(m) = a.bound_margin {
         if !(m.is_finite() && (0.0..=10.0).contains(&m)) {
-            bail!("--bound-margin = {m}: must lie within 0..10");
+            bail!(
+                "--bound-margin = {}: must lie within 0..10",
+                atsim::error::shorten(m.to_string())
+            );
         }
         s.bound_margin = m;
     }

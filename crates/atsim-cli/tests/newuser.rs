@@ -486,3 +486,47 @@ fn check_refuses_a_sample_period_it_cannot_use_in_one_short_line() {
         assert!(e.contains(want) && e.len() < 200, "{v}: {e}");
     }
 }
+
+#[test]
+fn falsify_refuses_more_initial_samples_than_its_budget() {
+    let d = tmp("falsify-initial");
+    // Before: --initial-samples 1000000000 built a billion-point design (tens of GB) before the
+    // first simulation and printed nothing for minutes; --bound-margin 1e300 echoed 302 digits.
+    let start = std::time::Instant::now();
+    let e = fails(
+        &[
+            "falsify",
+            "--requirement",
+            "AT1",
+            "--initial-samples",
+            "1000000000",
+        ],
+        &d,
+    );
+    assert!(
+        e.contains("--initial-samples = 1000000000: must be at most --budget (300)"),
+        "{e}"
+    );
+    assert!(start.elapsed().as_secs_f64() < 5.0);
+    let e = fails(
+        &["falsify", "--requirement", "AT1", "--bound-margin", "1e300"],
+        &d,
+    );
+    assert!(
+        e.contains("--bound-margin = 1e300: must lie within 0..10"),
+        "{e}"
+    );
+    // As many as the budget is allowed.
+    ok(
+        &[
+            "falsify",
+            "--requirement",
+            "AT1",
+            "--budget",
+            "5",
+            "--initial-samples",
+            "5",
+        ],
+        &d,
+    );
+}

@@ -921,8 +921,9 @@ pub fn falsify<M: ParallelMap>(
         Vec::new()
     };
     let mut rng = Rng::new(settings.seed ^ 0x9e37_79b9_7f4a_7c15);
+    // No more points than the budget runs (a huge count would only fill memory).
     xs.extend(latin_hypercube(
-        settings.initial_samples,
+        settings.initial_samples.min(budget),
         n,
         -m,
         1.0 + m,
