@@ -16,7 +16,7 @@ use clap::Args;
 use serde::Serialize;
 
 use crate::emit;
-use crate::output::{tidy_time, OutFile, Staging};
+use crate::output::{num, tidy_time, OutFile, Staging};
 use crate::select::{preset_by_name, read_cycle, read_vehicle};
 
 #[derive(Args)]
@@ -306,12 +306,12 @@ pub fn run(a: &OptimizeArgs) -> Result<()> {
         a.cycle,
         dp_wall * 1e3,
         problem.steps(),
-        o.step_s,
-        o.min_dwell_s,
-        o.reserve_pct,
-        o.min_engine_speed_rpm,
-        problem.max_engine_speed_rpm(),
-        o.shift_penalty_g,
+        num(o.step_s),
+        num(o.min_dwell_s),
+        num(o.reserve_pct),
+        num(o.min_engine_speed_rpm),
+        num(problem.max_engine_speed_rpm()),
+        num(o.shift_penalty_g),
         if o.single_steps { ", single steps" } else { "" }
     );
     text += &format!(

@@ -156,6 +156,17 @@ pub fn check_csv_size(duration_s: f64, sample_period_s: f64) -> Result<()> {
     Ok(())
 }
 
+/// A number as a line of text shows a user's value: as Rust prints it up to 1e15, beyond that and
+/// below 1e-6 in exponent notation (`1e-300`, not 302 characters).
+pub fn num(x: f64) -> String {
+    let a = x.abs();
+    if a != 0.0 && a.is_finite() && !(1e-6..1e15).contains(&a) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
 /// The `--format csv` file name of the signals being streamed until the run is complete.
 const SIGNALS_PARTIAL: &str = "signals.csv.partial";
 

@@ -260,12 +260,16 @@ pub fn check_work(
     Ok(())
 }
 
+/// Shortest `--duration`, s.
+pub const MIN_DURATION_S: f64 = 1e-3;
+
 /// Refuses a sample period longer than the run: only t = 0 would be sampled.
 pub fn check_sample_period(period_s: f64, duration_s: f64) -> Result<()> {
     if period_s > duration_s {
         bail!(
-            "--sample-period = {}: must be at most the run's duration ({duration_s} s), else only t = 0 is sampled",
+            "--sample-period = {}: must be at most the run's duration ({} s), else only t = 0 is sampled",
             shorten(period_s.to_string()),
+            crate::output::num(duration_s),
         );
     }
     Ok(())
@@ -343,6 +347,12 @@ pub fn load(sel: &Selection) -> Result<Loaded> {
     };
     if let Some(d) = sel.duration {
         check_positive("--duration", d)?;
+        if d < MIN_DURATION_S {
+            bail!(
+                "--duration = {}: must be at least {MIN_DURATION_S} s (a run of at least one controller tick)",
+                shorten(d.to_string())
+            );
+        }
         if d > scenario::MAX_DURATION_S {
             bail!(
                 "--duration = {}: must be at most {} s (24 h)",

@@ -530,3 +530,40 @@ fn falsify_refuses_more_initial_samples_than_its_budget() {
         &d,
     );
 }
+
+#[test]
+fn tiny_values_are_refused_or_echoed_in_exponent_notation() {
+    let d = tmp("tiny-values");
+    // Before: run --duration 1e-300 said "... the run's duration (0.000... (303 characters) s)",
+    // bench --duration 1e-300 timed 100 runs of "0.000...1 s" with 300 digits.
+    for args in [
+        &["run", "--duration", "1e-300"][..],
+        &["bench", "--duration", "1e-300"][..],
+    ] {
+        let e = fails(args, &d);
+        assert!(
+            e.contains("--duration = 1e-300: must be at least 0.001 s"),
+            "{args:?}: {e}"
+        );
+    }
+    // Legal tiny values of optimize-gears are printed as 1e-300.
+    let out = ok(
+        &[
+            "optimize-gears",
+            "--preset",
+            "compact",
+            "--cycle",
+            "hwfet",
+            "--min-dwell",
+            "1e-300",
+            "--reserve",
+            "1e-300",
+        ],
+        &d,
+    );
+    let first = out.lines().next().unwrap();
+    assert!(
+        first.contains("min dwell 1e-300 s, reserve 1e-300 %") && first.len() < 250,
+        "{first}"
+    );
+}
