@@ -428,7 +428,9 @@ fn a_fleet_with_no_measured_car_says_so_instead_of_failing_on_nan() {
         "{out}"
     );
     assert!(!out.contains("NaN"), "{out}");
-    for f in ["fleet.csv", "skipped.csv", "summary.json", "fleet.png"] {
+    for f in ["fleet.csv", "skipped.csv", "summary.json"] {
         assert!(d.join("f").join(f).exists(), "{f}");
     }
+    // No car, no point: no empty figure (see newuser.rs).
+    assert!(!d.join("f/fleet.png").exists());
 }
