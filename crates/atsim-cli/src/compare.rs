@@ -150,6 +150,9 @@ pub fn run(a: &CompareArgs) -> Result<()> {
         .out
         .as_deref()
         .map(|p| crate::design::OutTarget::new(p, "csv"));
+    if let Some(t) = &target {
+        t.check()?;
+    }
     let (config, name) = match &a.vehicle {
         Some(path) => {
             let c = read_vehicle(path)?;
@@ -192,7 +195,10 @@ pub fn run(a: &CompareArgs) -> Result<()> {
         }
     }
     if let Some(t) = &target {
-        t.write(&[(t.file("comparison.csv"), csv(&c).into_bytes())])?;
+        t.write(&[(
+            t.file(crate::output::OutFile::Comparison),
+            csv(&c).into_bytes(),
+        )])?;
     }
     let mut text = if a.json {
         format!("{}\n", serde_json::to_string_pretty(&c)?)
@@ -200,7 +206,11 @@ pub fn run(a: &CompareArgs) -> Result<()> {
         table(&c, wall)
     };
     if let (Some(t), false) = (&target, a.json) {
-        let _ = writeln!(text, "wrote {}", t.file("comparison.csv").display());
+        let _ = writeln!(
+            text,
+            "wrote {}",
+            t.file(crate::output::OutFile::Comparison).display()
+        );
     }
     emit(&text)
 }

@@ -28,7 +28,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::check::{builtin, json_value, spec, Requirement};
-use crate::output::Staging;
+use crate::output::{OutFile, Staging};
 
 #[derive(Args)]
 pub struct FalsifyArgs {
@@ -166,17 +166,29 @@ fn settings(a: &FalsifyArgs) -> Result<SearchSettings> {
     }
     let mut s = SearchSettings::new(a.budget, a.seed);
     if let Some(k) = a.initial_samples {
+        if k > a.budget {
+            bail!(
+                "--initial-samples = {k}: must be at most --budget ({}): the points after the budget are never simulated",
+                a.budget
+            );
+        }
         s.initial_samples = k;
     }
     if let Some(x) = a.sigma0 {
         if !(x.is_finite() && x > 0.0) {
-            bail!("--sigma0 = {x}: must be a finite number greater than 0");
+            bail!(
+                "--sigma0 = {}: must be a finite number greater than 0",
+                atsim::error::shorten(x.to_string())
+            );
         }
         s.sigma0 = Some(x);
     }
     if let Some(m) = a.bound_margin {
         if !(m.is_finite() && (0.0..=10.0).contains(&m)) {
-            bail!("--bound-margin = {m}: must lie within 0..10");
+            bail!(
+                "--bound-margin = {}: must lie within 0..10",
+                atsim::error::shorten(m.to_string())
+            );
         }
         s.bound_margin = m;
     }
@@ -216,12 +228,13 @@ fn scenario_file(space: &InputSpace, u: &[f64], ctx: &Ctx<'_>, title: &str) -> S
     text
 }
 
-fn write_file(staging: &Staging, name: &str, text: &str) -> Result<()> {
-    let p = staging.path(name);
+fn write_file(staging: &Staging, file: OutFile, text: &str) -> Result<()> {
+    let p = staging.path(file);
     fs::write(&p, text).with_context(|| format!("cannot write {}", p.display()))
 }
 
 pub fn run(a: &FalsifyArgs) -> Result<()> {
+    crate::output::check_out(&a.out)?;
     let settings = settings(a)?;
     if a.trials == Some(0) {
         bail!("--trials = 0: must be at least 1");
@@ -424,10 +437,11 @@ impl Ctx<'_> {
 
     fn single(&self, r: &Falsification) -> Result<()> {
         let file = if r.falsified {
-            "counterexample.toml"
+            OutFile::Counterexample
         } else {
-            "best.toml"
+            OutFile::Best
         };
+        let file_name = file.name();
         let scenario = self.space.scenario(&r.best_point);
         let full = full_run_robustness(self.model, &scenario, &self.req.formula)?;
         if full.to_bits() != r.robustness.to_bits() && r.robustness.is_finite() {
@@ -448,9 +462,9 @@ impl Ctx<'_> {
             generations: r.generations,
             restarts: r.restarts,
             input: input_json(self.space, &r.best_point),
-            scenario_file: file,
+            scenario_file: file_name,
             reproduce: format!(
-                "atsim check {} --scenario {dir}/{file} {}",
+                "atsim check {} --scenario {dir}/{file_name} {}",
                 self.car_flag(),
                 self.check_flag()
             ),
@@ -478,13 +492,13 @@ impl Ctx<'_> {
             &scenario_file(self.space, &r.best_point, self, &title),
         )?;
         let json = serde_json::to_string_pretty(&out)?;
-        write_file(&staging, "falsification.json", &(json.clone() + "\n"))?;
+        write_file(&staging, OutFile::Falsification, &(json.clone() + "\n"))?;
         staging.commit()?;
         if self.a.json {
             crate::emit(&format!("{json}\n"))
         } else {
             crate::emit(&format!(
-                "{}: {} after {} simulations in {:.2} s, robustness {full}; wrote {dir}/{{{file}, falsification.json}}\n",
+                "{}: {} after {} simulations in {:.2} s, robustness {full}; wrote {dir}/{{{file_name}, falsification.json}}\n",
                 self.req.name,
                 if r.falsified { "falsified" } else { "not falsified" },
                 r.simulations,
@@ -541,14 +555,14 @@ impl Ctx<'_> {
                 r.wall_time_s
             );
         }
-        write_file(&staging, "trials.csv", &csv)?;
+        write_file(&staging, OutFile::Trials, &csv)?;
         write_file(
             &staging,
-            "campaign.json",
+            OutFile::Campaign,
             &(serde_json::to_string_pretty(&summary(Some(per_trial)))? + "\n"),
         )?;
         if c.successes > 0 {
-            let sub = staging.path("counterexamples");
+            let sub = staging.counterexamples();
             fs::create_dir(&sub).with_context(|| format!("cannot create {}", sub.display()))?;
             for t in c.per_trial.iter().filter(|t| t.result.falsified) {
                 let title = format!(

@@ -18,7 +18,7 @@ use rayon::prelude::*;
 use serde_json::json;
 
 use crate::emit;
-use crate::output::Staging;
+use crate::output::{OutFile, Staging};
 
 #[derive(Args)]
 pub struct FleetArgs {
@@ -68,6 +68,7 @@ fn opt(v: Option<f64>, digits: usize) -> String {
 }
 
 pub fn run(a: &FleetArgs) -> Result<()> {
+    crate::output::check_out(&a.out)?;
     let name = a.file.display().to_string();
     let jobs = match a.jobs {
         Some(0) => bail!("--jobs = 0: must be at least 1"),
@@ -159,7 +160,7 @@ pub fn run(a: &FleetArgs) -> Result<()> {
             csv_field(&m.note),
         );
     }
-    std::fs::write(staging.path("fleet.csv"), csv).context("cannot write fleet.csv")?;
+    std::fs::write(staging.path(OutFile::Fleet), csv).context("cannot write fleet.csv")?;
     let mut sk = String::from("test_vehicle_id,configuration,make,model,reason\n");
     for s in &skipped {
         let _ = writeln!(
@@ -172,7 +173,7 @@ pub fn run(a: &FleetArgs) -> Result<()> {
             csv_field(&s.reason)
         );
     }
-    std::fs::write(staging.path("skipped.csv"), sk).context("cannot write skipped.csv")?;
+    std::fs::write(staging.path(OutFile::Skipped), sk).context("cannot write skipped.csv")?;
 
     let pairs: Vec<(&FleetCar, Predicted)> = rows.iter().map(|r| (r.car, r.p)).collect();
     let figures = summarize(&pairs);
@@ -194,15 +195,6 @@ pub fn run(a: &FleetArgs) -> Result<()> {
         "model": a.model.model().name(),
         "wall_s": wall,
     });
-    if let (Some(m), serde_json::Value::Object(f)) =
-        (summary.as_object_mut(), serde_json::to_value(&figures)?)
-    {
-        m.extend(f);
-        m.insert(
-            "outputs".into(),
-            json!(["fleet.csv", "skipped.csv", "summary.json", "fleet.png"]),
-        );
-    }
     let points: Vec<(f64, f64, bool)> = rows
         .iter()
         .flat_map(|r| {
@@ -216,10 +208,28 @@ pub fn run(a: &FleetArgs) -> Result<()> {
         })
         .flatten()
         .collect();
-    let png = fleet_figure(&points).context("cannot draw fleet.png")?;
-    std::fs::write(staging.path("fleet.png"), png).context("cannot write fleet.png")?;
+    // No point, no figure: an empty plot (every car skipped, or none with a measured figure)
+    // showed a grey square on a made-up axis.
+    let mut outputs = vec![OutFile::Fleet, OutFile::Skipped, OutFile::Summary];
+    if !points.is_empty() {
+        outputs.push(OutFile::FleetFigure);
+    }
+    if let (Some(m), serde_json::Value::Object(f)) =
+        (summary.as_object_mut(), serde_json::to_value(&figures)?)
+    {
+        m.extend(f);
+        m.insert(
+            "outputs".into(),
+            json!(outputs.iter().map(|f| f.name()).collect::<Vec<_>>()),
+        );
+    }
+    if !points.is_empty() {
+        let png = fleet_figure(&points).context("cannot draw fleet.png")?;
+        std::fs::write(staging.path(OutFile::FleetFigure), png)
+            .context("cannot write fleet.png")?;
+    }
     std::fs::write(
-        staging.path("summary.json"),
+        staging.path(OutFile::Summary),
         serde_json::to_string_pretty(&summary)? + "\n",
     )
     .context("cannot write summary.json")?;
@@ -246,7 +256,7 @@ pub fn run(a: &FleetArgs) -> Result<()> {
          city (FTP-75 composite): {}\n\
          highway (HWFET):         {}\n\
          bag1/bag3 {}, bag2/bag3 {}\n\
-         wrote {}/{{fleet.csv, skipped.csv, summary.json, fleet.png}}\n",
+         wrote {}/{{{}}}\n",
         rows.len(),
         skipped.len(),
         wall,
@@ -254,7 +264,12 @@ pub fn run(a: &FleetArgs) -> Result<()> {
         errors(&summary["highway"]),
         ratio(b1_model, b1_meas),
         ratio(b2_model, b2_meas),
-        a.out.display()
+        a.out.display(),
+        outputs
+            .iter()
+            .map(|f| f.name())
+            .collect::<Vec<_>>()
+            .join(", ")
     ))
 }
 

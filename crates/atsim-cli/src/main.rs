@@ -179,13 +179,7 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
     if l.quasi.is_some() && a.sample_period.is_some() {
         bail!("--sample-period with --model quasi-static: the quasi-static model samples at the cycle's own points");
     }
-    if sample_period > l.duration_s() {
-        bail!(
-            "--sample-period = {}: must be at most the run's duration ({} s), else only t = 0 is sampled",
-            atsim::error::shorten(sample_period.to_string()),
-            l.duration_s()
-        );
-    }
+    select::check_sample_period(sample_period, l.duration_s())?;
     if a.fast_modes == FastModesArg::Reduced {
         l.model = l.model.clone().with_fast_modes(FastModes::Reduced);
     }
@@ -233,7 +227,7 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
         shift_detail: a.shift_detail,
     };
     let figures = match a.plots.format() {
-        Some(f) => plots::write_figures(&staging.path(""), &rec, l.model.config(), f, &fig_opts)?,
+        Some(f) => plots::write_figures(staging.dir(), &rec, l.model.config(), f, &fig_opts)?,
         None => vec![],
     };
     summary.outputs.extend(figures.iter().cloned());
@@ -243,12 +237,12 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
         list.push("summary.json".into());
     }
     report::write_report(
-        &staging.path("report.html"),
+        &staging.path(output::OutFile::Report),
         &json,
         &rec,
         l.model.config(),
         reference.as_ref(),
-        &staging.path(""),
+        staging.dir(),
         &figures,
     )?;
     output::write_summary(&staging, &mut summary)?;

@@ -16,7 +16,7 @@ use clap::Args;
 use serde::Serialize;
 
 use crate::emit;
-use crate::output::{tidy_time, Staging};
+use crate::output::{num, tidy_time, OutFile, Staging};
 use crate::select::{preset_by_name, read_cycle, read_vehicle};
 
 #[derive(Args)]
@@ -198,6 +198,9 @@ fn check_dp_size(
 }
 
 pub fn run(a: &OptimizeArgs) -> Result<()> {
+    if let Some(dir) = &a.out {
+        crate::output::check_out(dir)?;
+    }
     let (config, preset_name) = match &a.vehicle {
         Some(path) => {
             let c = read_vehicle(path)?;
@@ -221,6 +224,13 @@ pub fn run(a: &OptimizeArgs) -> Result<()> {
     }
     if config.engine.fuel.is_none() {
         anyhow::bail!("'{preset_name}' has no fuel model (engine.fuel): optimize-gears needs one (--preset compact has one)");
+    }
+    let duration = cycle.stats().duration_s;
+    if a.step > duration / 2.0 {
+        anyhow::bail!(
+            "--step = {}: must be at most half the cycle's duration ({duration} s), else the grid has fewer than 3 points",
+            a.step
+        );
     }
     check_dp_size(&config, &cycle, &options)?;
     crate::select::check_work(
@@ -274,15 +284,15 @@ pub fn run(a: &OptimizeArgs) -> Result<()> {
         },
         forward_dp_gears: forward(&fwd_dp, bound)?,
         forward_shift_map: forward(&fwd_map, bound)?,
-        outputs: vec!["gears.csv", "plan.json"],
+        outputs: vec![OutFile::Gears.name(), OutFile::Plan.name()],
     };
 
     crate::finite::check("the plan", &report)?;
     if let Some(dir) = &a.out {
         let staging = Staging::new(dir)?;
-        write_gears(&staging.path("gears.csv"), &plan)?;
+        write_gears(&staging.path(OutFile::Gears), &plan)?;
         let json = serde_json::to_string_pretty(&report)?;
-        fs::write(staging.path("plan.json"), json + "\n").context("cannot write plan.json")?;
+        fs::write(staging.path(OutFile::Plan), json + "\n").context("cannot write plan.json")?;
         staging.commit()?;
     }
 
@@ -296,12 +306,12 @@ pub fn run(a: &OptimizeArgs) -> Result<()> {
         a.cycle,
         dp_wall * 1e3,
         problem.steps(),
-        o.step_s,
-        o.min_dwell_s,
-        o.reserve_pct,
-        o.min_engine_speed_rpm,
-        problem.max_engine_speed_rpm(),
-        o.shift_penalty_g,
+        num(o.step_s),
+        num(o.min_dwell_s),
+        num(o.reserve_pct),
+        num(o.min_engine_speed_rpm),
+        num(problem.max_engine_speed_rpm()),
+        num(o.shift_penalty_g),
         if o.single_steps { ", single steps" } else { "" }
     );
     text += &format!(
