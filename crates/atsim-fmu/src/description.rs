@@ -6,6 +6,7 @@
 //! structural parameters (engine, converter and shift tables, ratios) are fixed at export: they
 //! are the vehicle file in `resources/vehicle.toml`.
 
+use atsim::simulation::{BRAKE_RANGE, GRADE_RANGE, THROTTLE_RANGE};
 use atsim::solver::SolverConfig;
 use atsim::VehicleConfig;
 
@@ -301,20 +302,20 @@ pub fn variables(config: &VehicleConfig) -> Vec<Variable> {
         range(
             v(vr::THROTTLE, "throttle_pct", Float64, Input, Some("%"), "Throttle (accelerator pedal), held over each communication step"),
             0.0,
-            Some(0.0),
-            Some(100.0),
+            Some(THROTTLE_RANGE.min),
+            Some(THROTTLE_RANGE.max),
         ),
         range(
             v(vr::BRAKE, "brake_nm", Float64, Input, Some("N.m"), "Brake torque demanded at the wheels"),
             0.0,
-            Some(0.0),
-            None,
+            Some(BRAKE_RANGE.min),
+            Some(BRAKE_RANGE.max),
         ),
         range(
             v(vr::GRADE, "grade_pct", Float64, Input, Some("%"), "Road grade, + uphill"),
             0.0,
-            Some(-100.0),
-            Some(100.0),
+            Some(GRADE_RANGE.min),
+            Some(GRADE_RANGE.max),
         ),
         range(
             v(vr::GEAR_COMMAND, "gear_command", Int32, Input, None, "Commanded gear for an external TCU: 0 lets atsim's shift map choose, 1..n selects that gear (changed at the next shift-controller tick)"),
@@ -694,5 +695,15 @@ mod tests {
         }
         assert!(x.contains(&instantiation_token(&toml)));
         assert_ne!(instantiation_token(&toml), instantiation_token("other"));
+        // Every input states the range the FMU accepts (the brake's is a scenario file's).
+        for (name, range) in [
+            ("throttle_pct", "min=\"0.0\" max=\"100.0\""),
+            ("brake_nm", "min=\"0.0\" max=\"100000.0\""),
+            ("grade_pct", "min=\"-100.0\" max=\"100.0\""),
+        ] {
+            let at = x.find(&format!("name=\"{name}\"")).unwrap();
+            let line = &x[at..at + x[at..].find('>').unwrap()];
+            assert!(line.contains(range), "{line}");
+        }
     }
 }

@@ -7,7 +7,9 @@
 //! model (a tuned run keeps its state, see [`CoSim::set_model`]). Every error is a message
 //! naming the variable, its value and the rule; the caller logs it and returns `fmi3Error`.
 
-use atsim::simulation::{CoSim, CoSimState, Inputs, Model};
+use atsim::simulation::{
+    CoSim, CoSimState, Inputs, Model, BRAKE_RANGE, GRADE_RANGE, THROTTLE_RANGE,
+};
 use atsim::units::rpm_to_rad_s;
 use atsim::VehicleConfig;
 
@@ -170,28 +172,18 @@ impl Instance {
 
     /// Sets a `Float64` variable (an input or a parameter).
     pub fn set_f64(&mut self, r: u32, v: f64) -> Result<()> {
-        let rule = |name: &str, rule: &str| format!("{name} = {v}: {rule}");
         match r {
             vr::THROTTLE => {
                 self.check_settable("throttle_pct")?;
-                if !(v.is_finite() && (0.0..=100.0).contains(&v)) {
-                    return Err(rule("throttle_pct", "must be a number in 0..=100 %"));
-                }
-                self.inputs.throttle_pct = v;
+                self.inputs.throttle_pct = THROTTLE_RANGE.check(v).map_err(|e| e.to_string())?;
             }
             vr::BRAKE => {
                 self.check_settable("brake_nm")?;
-                if !(v.is_finite() && v >= 0.0) {
-                    return Err(rule("brake_nm", "must be a finite number >= 0 N m"));
-                }
-                self.inputs.brake_nm = v;
+                self.inputs.brake_nm = BRAKE_RANGE.check(v).map_err(|e| e.to_string())?;
             }
             vr::GRADE => {
                 self.check_settable("grade_pct")?;
-                if !(v.is_finite() && (-100.0..=100.0).contains(&v)) {
-                    return Err(rule("grade_pct", "must be a number in -100..=100 %"));
-                }
-                self.inputs.grade_pct = v;
+                self.inputs.grade_pct = GRADE_RANGE.check(v).map_err(|e| e.to_string())?;
             }
             _ => {
                 let mut t = self.tunables;
@@ -347,6 +339,8 @@ mod tests {
             (vr::THROTTLE, 101.0, "throttle_pct = 101"),
             (vr::THROTTLE, f64::NAN, "throttle_pct = NaN"),
             (vr::BRAKE, -1.0, "brake_nm = -1"),
+            (vr::BRAKE, f64::MAX, "brake_nm = "),
+            (vr::BRAKE, 2e5, "brake_nm = 200000"),
             (vr::GRADE, f64::INFINITY, "grade_pct = inf"),
             (vr::MASS, -5.0, "mass_kg"),
             (vr::SOLVER, 5.0, "rtol"),

@@ -126,6 +126,9 @@ def test_validation_passes_without_errors_or_warnings(fmu):
     assert names["engine_speed_rad_s"].unit == "rad/s"
     assert names["mass_kg"].variability == "tunable"
     assert names["mass_kg"].start not in (None, "")
+    # The inputs state the ranges the FMU accepts (the brake's is a scenario file's).
+    for n, lo, hi in [("throttle_pct", 0, 100), ("brake_nm", 0, 1e5), ("grade_pct", -100, 100)]:
+        assert (float(names[n].min), float(names[n].max)) == (lo, hi), n
 
 
 @pytest.mark.parametrize("h", [0.01, 0.1])
@@ -205,6 +208,8 @@ def test_bad_inputs_give_the_error_status_with_a_message(fmu, tmp_path):
         ("throttle_pct", math.nan, "throttle_pct = NaN"),
         ("throttle_pct", 120.0, "throttle_pct = 120: must be a number in 0..=100 %"),
         ("brake_nm", -10.0, "brake_nm = -10"),
+        ("brake_nm", 1e6, "brake_nm = 1000000: must be a number in 0..=1e5 N m"),
+        ("grade_pct", math.inf, "grade_pct = inf"),
         ("mass_kg", -1.0, "mass_kg"),
         ("gear_command", 9, "gear_command = 9"),
     ]:

@@ -2,7 +2,9 @@
 //! time (what an FMU's `doStep` needs).
 //!
 //! A master sets the inputs `u = (throttle %, brake N m, grade %, commanded gear)` and asks for
-//! the state at `t_end`; the inputs are held constant over `[t, t_end]` (zero-order hold, the
+//! the state at `t_end`; each input has the range a scenario file's signal has (throttle
+//! 0..=100 %, brake 0..=1e5 N m, grade -100..=100 %: [`THROTTLE_RANGE`], [`BRAKE_RANGE`],
+//! [`GRADE_RANGE`]), a gear 1..=n of the box, and a value outside it is refused naming the input; the inputs are held constant over `[t, t_end]` (zero-order hold, the
 //! FMI co-simulation convention). Inside the step the run is exactly [`simulate`]'s loop
 //! (`Run`): the same integrator with its error control, the same clutch events located inside
 //! the steps and the same controller ticks at `t = k T_c`, so the result depends on the
@@ -40,7 +42,7 @@ use crate::scenario::MAX_DURATION_S;
 pub struct Inputs {
     /// Throttle, % (0..=100).
     pub throttle_pct: f64,
-    /// Brake torque at the wheels, N m (>= 0).
+    /// Brake torque at the wheels, N m (0..=1e5).
     pub brake_nm: f64,
     /// Road grade, %, + uphill (|grade| <= 100).
     pub grade_pct: f64,
@@ -59,37 +61,61 @@ impl Default for Inputs {
     }
 }
 
+/// The range of one co-simulation input (the FMU's `min`/`max` and its error text come from it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InputRange {
+    /// The input's name (the FMU's variable).
+    pub name: &'static str,
+    /// Smallest value accepted.
+    pub min: f64,
+    /// Largest value accepted.
+    pub max: f64,
+    /// The rule an error states.
+    pub rule: &'static str,
+}
+
+impl InputRange {
+    /// `v` if it is a finite number within the range, else an error naming the input.
+    pub fn check(&self, v: f64) -> Result<f64, ParamError> {
+        if v.is_finite() && (self.min..=self.max).contains(&v) {
+            Ok(v)
+        } else {
+            Err(ParamError::new(self.name, v, self.rule))
+        }
+    }
+}
+
+/// Throttle: the scenario files' range.
+pub const THROTTLE_RANGE: InputRange = InputRange {
+    name: "throttle_pct",
+    min: 0.0,
+    max: 100.0,
+    rule: "must be a number in 0..=100 %",
+};
+
+/// Brake torque at the wheels: the scenario files' bound `brake_nm <= 1e5 N m` (a car's wheel
+/// brakes; see `Scenario::validate`).
+pub const BRAKE_RANGE: InputRange = InputRange {
+    name: "brake_nm",
+    min: 0.0,
+    max: 1e5,
+    rule: "must be a number in 0..=1e5 N m (a car's wheel brakes)",
+};
+
+/// Road grade: the scenario files' range.
+pub const GRADE_RANGE: InputRange = InputRange {
+    name: "grade_pct",
+    min: -100.0,
+    max: 100.0,
+    rule: "must be a number in -100..=100 %",
+};
+
 impl Inputs {
     /// Checks every input for a gearbox with `gears` gears; the error names the input.
     pub fn validate(&self, gears: usize) -> Result<(), ParamError> {
-        let check = |name: &str, v: f64, lo: f64, hi: f64, rule: &str| {
-            if v.is_finite() && (lo..=hi).contains(&v) {
-                Ok(())
-            } else {
-                Err(ParamError::new(name, v, rule))
-            }
-        };
-        check(
-            "throttle_pct",
-            self.throttle_pct,
-            0.0,
-            100.0,
-            "must be a number in 0..=100 %",
-        )?;
-        check(
-            "brake_nm",
-            self.brake_nm,
-            0.0,
-            f64::MAX,
-            "must be a finite number >= 0 N m",
-        )?;
-        check(
-            "grade_pct",
-            self.grade_pct,
-            -100.0,
-            100.0,
-            "must be a number in -100..=100 %",
-        )?;
+        THROTTLE_RANGE.check(self.throttle_pct)?;
+        BRAKE_RANGE.check(self.brake_nm)?;
+        GRADE_RANGE.check(self.grade_pct)?;
         if let Some(g) = self.gear {
             if g == 0 || g > gears {
                 return Err(ParamError::new(
@@ -683,6 +709,27 @@ mod tests {
                     ..u
                 },
                 "inputs.brake_nm",
+            ),
+            (
+                Inputs {
+                    brake_nm: f64::MAX,
+                    ..u
+                },
+                "inputs.brake_nm",
+            ),
+            (
+                Inputs {
+                    brake_nm: 1.0001e5,
+                    ..u
+                },
+                "inputs.brake_nm",
+            ),
+            (
+                Inputs {
+                    grade_pct: -100.5,
+                    ..u
+                },
+                "inputs.grade_pct",
             ),
             (Inputs { gear: Some(9), ..u }, "inputs.gear"),
         ] {

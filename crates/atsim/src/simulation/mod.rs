@@ -384,7 +384,7 @@ mod records;
 mod reduced;
 mod run;
 
-pub use cosim::{CoSim, CoSimState, Inputs};
+pub use cosim::{CoSim, CoSimState, InputRange, Inputs, BRAKE_RANGE, GRADE_RANGE, THROTTLE_RANGE};
 use plant::Hints;
 use records::TraceRecorder;
 pub use records::{
