@@ -357,8 +357,8 @@ pub fn variables(config: &VehicleConfig) -> Vec<Variable> {
         range(
             v(vr::FINAL_DRIVE, "final_drive_ratio", Float64, Parameter, Some("1"), "Final drive ratio"),
             t.final_drive_ratio,
-            Some(0.1),
-            None,
+            Some(atsim::powertrain::gearbox::MIN_RATIO),
+            Some(atsim::powertrain::gearbox::MAX_RATIO),
         ),
         range(
             v(vr::SHIFT_SPEED_SCALE, "shift_speed_scale", Float64, Parameter, Some("1"), "Factor on every vehicle speed of the shift map (up- and downshift tables)"),

@@ -38,6 +38,8 @@ struct Fmu2 {
     env: *mut c_void,
     logging: bool,
     start_s: f64,
+    /// `fmi2SetupExperiment`'s stop time, when defined.
+    stop_s: Option<f64>,
 }
 
 unsafe fn log_to(logger: Logger, env: *mut c_void, name: &CString, on: bool, s: Status, m: &str) {
@@ -178,6 +180,7 @@ pub unsafe extern "C" fn fmi2Instantiate(
             env,
             logging: on,
             start_s: 0.0,
+            stop_s: None,
         })) as Comp,
         Ok(Err(m)) => {
             log_to(logger, env, &name, on, ERROR, &m);
@@ -200,21 +203,22 @@ pub unsafe extern "C" fn fmi2SetupExperiment(
     _tolerance_defined: c_int,
     _tolerance: f64,
     start_time: f64,
-    _stop_time_defined: c_int,
-    _stop_time: f64,
+    stop_time_defined: c_int,
+    stop_time: f64,
 ) -> Status {
     with(c, |f| {
         if !start_time.is_finite() {
             return Err(format!("startTime {start_time} must be a finite number"));
         }
         f.start_s = start_time;
+        f.stop_s = (stop_time_defined != 0).then_some(stop_time);
         Ok(())
     })
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2EnterInitializationMode(c: Comp) -> Status {
-    with(c, |f| f.inst.enter_initialization(f.start_s))
+    with(c, |f| f.inst.enter_initialization(f.start_s, f.stop_s))
 }
 
 #[no_mangle]
@@ -231,6 +235,7 @@ pub unsafe extern "C" fn fmi2Terminate(c: Comp) -> Status {
 pub unsafe extern "C" fn fmi2Reset(c: Comp) -> Status {
     with(c, |f| {
         f.start_s = 0.0;
+        f.stop_s = None;
         f.inst.reset()
     })
 }

@@ -250,10 +250,12 @@ pub unsafe extern "C" fn fmi3EnterInitializationMode(
     _tolerance_defined: bool,
     _tolerance: f64,
     start_time: f64,
-    _stop_time_defined: bool,
-    _stop_time: f64,
+    stop_time_defined: bool,
+    stop_time: f64,
 ) -> Status {
-    with(instance, |i| i.enter_initialization(start_time))
+    with(instance, |i| {
+        i.enter_initialization(start_time, stop_time_defined.then_some(stop_time))
+    })
 }
 
 #[no_mangle]

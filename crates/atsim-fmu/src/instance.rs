@@ -13,7 +13,9 @@ use atsim::simulation::{
 use atsim::units::rpm_to_rad_s;
 use atsim::VehicleConfig;
 
-use crate::description::{vr, Tunables};
+use atsim::scenario::MAX_DURATION_S;
+
+use crate::description::{variables, vr, Causality, Tunables, Variable};
 
 /// The instance's mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -43,6 +45,8 @@ pub struct Snapshot {
 #[derive(Debug)]
 pub struct Instance {
     base: VehicleConfig,
+    /// The tunable parameters as the model description declares them (names, ranges).
+    parameters: Vec<Variable>,
     tunables: Tunables,
     /// The tunables the running model was built with.
     built: Tunables,
@@ -54,6 +58,25 @@ pub struct Instance {
 }
 
 type Result<T> = std::result::Result<T, String>;
+
+/// `v` within the declared range of parameter `p` (its `min`/`max` in the model description);
+/// the error names the parameter.
+fn check_range(p: &Variable, v: f64) -> Result<()> {
+    let ok = v.is_finite() && p.min.is_none_or(|m| v >= m) && p.max.is_none_or(|m| v <= m);
+    if ok {
+        return Ok(());
+    }
+    let rule = match (p.min, p.max) {
+        (Some(lo), Some(hi)) => format!(" in {lo}..={hi}"),
+        (Some(lo), None) => format!(" >= {lo}"),
+        (None, Some(hi)) => format!(" <= {hi}"),
+        (None, None) => String::new(),
+    };
+    Err(format!(
+        "{} = {v}: must be a finite number{rule} (the model description's range)",
+        p.name
+    ))
+}
 
 fn model_of(base: &VehicleConfig, t: &Tunables) -> Result<Model> {
     let c = t.apply(base);
@@ -67,8 +90,13 @@ impl Instance {
         let model = model_of(&base, &tunables)?;
         let inputs = Inputs::default();
         let sim = CoSim::new(model, &inputs).map_err(|e| e.to_string())?;
+        let parameters = variables(&base)
+            .into_iter()
+            .filter(|v| v.causality == Causality::Parameter)
+            .collect();
         Ok(Instance {
             base,
+            parameters,
             tunables,
             built: tunables,
             inputs,
@@ -90,8 +118,11 @@ impl Instance {
         Ok(())
     }
 
-    /// `fmi3EnterInitializationMode`.
-    pub fn enter_initialization(&mut self, start_s: f64) -> Result<()> {
+    /// `fmi3EnterInitializationMode` (FMI 2.0: with `fmi2SetupExperiment`'s times): a
+    /// defined `stop_s` must not come before `start_s`, nor more than the longest run
+    /// ([`MAX_DURATION_S`], 24 h) after it, so a run that could not reach it fails here and
+    /// not at the step that crosses the limit.
+    pub fn enter_initialization(&mut self, start_s: f64, stop_s: Option<f64>) -> Result<()> {
         if self.mode != Mode::Instantiated {
             return Err(format!(
                 "EnterInitializationMode in mode {:?}: only after instantiation or reset",
@@ -100,6 +131,14 @@ impl Instance {
         }
         if !start_s.is_finite() {
             return Err(format!("startTime {start_s} must be a finite number"));
+        }
+        if let Some(stop) = stop_s {
+            if !(stop.is_finite() && stop >= start_s && stop - start_s <= MAX_DURATION_S) {
+                return Err(format!(
+                    "stopTime {stop} s must be a finite time from startTime {start_s} s to \
+                     {MAX_DURATION_S} s (24 h) after it"
+                ));
+            }
         }
         self.start_s = start_s;
         self.mode = Mode::Initialization;
@@ -187,17 +226,14 @@ impl Instance {
             }
             _ => {
                 let mut t = self.tunables;
-                if !t.set(r, v) {
+                let Some(p) = self.parameters.iter().find(|p| p.vr == r) else {
                     return Err(format!(
                         "value reference {r} is not a Float64 input or parameter"
                     ));
-                }
-                self.check_settable("a parameter")?;
-                if !v.is_finite() {
-                    return Err(format!(
-                        "parameter (value reference {r}) = {v}: must be a finite number"
-                    ));
-                }
+                };
+                self.check_settable(p.name)?;
+                check_range(p, v)?;
+                t.set(r, v);
                 // Checked now (the model is built from it), so a bad value is refused here.
                 let model = model_of(&self.base, &t)?;
                 self.tunables = t;
@@ -313,7 +349,7 @@ mod tests {
 
     fn stepping() -> Instance {
         let mut i = Instance::new(preset::seed()).unwrap();
-        i.enter_initialization(0.0).unwrap();
+        i.enter_initialization(0.0, None).unwrap();
         i.set_f64(vr::THROTTLE, 100.0).unwrap();
         i.exit_initialization().unwrap();
         i
@@ -363,6 +399,42 @@ mod tests {
             .contains("communicationStepSize"));
         assert_eq!(i.get_f64(vr::THROTTLE).unwrap(), 100.0);
         i.do_step(0.0, 0.1).unwrap();
+    }
+
+    #[test]
+    fn parameters_outside_the_described_range_are_refused_by_name() {
+        let mut i = Instance::new(preset::seed()).unwrap();
+        for (r, v, what) in [
+            (vr::MASS, f64::NAN, "mass_kg = NaN"),
+            (vr::MASS, 0.5, "mass_kg = 0.5: must be a finite number >= 1"),
+            (
+                vr::SHIFT_SPEED_SCALE,
+                1e6,
+                "shift_speed_scale = 1000000: must be a finite number in 0.1..=10",
+            ),
+            (vr::FINAL_DRIVE, 25.0, "final_drive_ratio = 25"),
+            (vr::ROAD_LOAD_SCALE, f64::INFINITY, "road_load_scale = inf"),
+        ] {
+            let e = i.set_f64(r, v).unwrap_err();
+            assert!(e.contains(what), "{e}");
+        }
+        // What the description allows is taken.
+        i.set_f64(vr::MASS, 1.0).unwrap();
+        i.set_f64(vr::SHIFT_SPEED_SCALE, 10.0).unwrap();
+        assert_eq!(i.get_f64(vr::MASS).unwrap(), 1.0);
+    }
+
+    #[test]
+    fn a_stop_time_before_the_start_or_past_a_day_is_refused() {
+        let mut i = Instance::new(preset::seed()).unwrap();
+        let e = i.enter_initialization(5.0, Some(1.0)).unwrap_err();
+        assert!(e.contains("stopTime 1 s"), "{e}");
+        let e = i.enter_initialization(0.0, Some(1e6)).unwrap_err();
+        assert!(e.contains("stopTime 1000000 s"), "{e}");
+        let e = i.enter_initialization(0.0, Some(f64::NAN)).unwrap_err();
+        assert!(e.contains("stopTime NaN"), "{e}");
+        assert_eq!(i.mode(), Mode::Instantiated);
+        i.enter_initialization(-10.0, Some(86_390.0)).unwrap();
     }
 
     #[test]

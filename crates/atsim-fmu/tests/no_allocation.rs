@@ -38,7 +38,7 @@ fn steps_with_changing_inputs_allocate_nothing() {
     COUNTED.with(|c| c.set(true));
     for preset in ["seed", "sldemo", "compact"] {
         let mut i = Instance::new(atsim::preset::by_name(preset).unwrap()).unwrap();
-        i.enter_initialization(0.0).unwrap();
+        i.enter_initialization(0.0, None).unwrap();
         i.exit_initialization().unwrap();
         let before = ALLOCATIONS.load(Ordering::Relaxed);
         for k in 0..3000 {

@@ -211,6 +211,8 @@ def test_bad_inputs_give_the_error_status_with_a_message(fmu, tmp_path):
         ("brake_nm", 1e6, "brake_nm = 1000000: must be a number in 0..=1e5 N m"),
         ("grade_pct", math.inf, "grade_pct = inf"),
         ("mass_kg", -1.0, "mass_kg"),
+        ("mass_kg", math.nan, "mass_kg = NaN"),
+        ("shift_speed_scale", 1e6, "shift_speed_scale = 1000000: must be a finite number in 0.1..=10"),
         ("gear_command", 9, "gear_command = 9"),
     ]:
         with pytest.raises(FMICallException) as e:
@@ -257,3 +259,12 @@ def test_an_external_gear_command_holds_the_gear(fmu):
     )
     assert set(r["gear"][20:]) == {2}
     assert r["vehicle_speed_mps"][-1] > 10.0
+
+
+def test_a_stop_time_before_the_start_or_past_a_day_is_refused(fmu):
+    for start, stop, text in [(10.0, 5.0, "stopTime 5 s"), (0.0, 1e5, "stopTime 100000 s")]:
+        log = []
+        with pytest.raises(FMICallException):
+            simulate_fmu(str(fmu), start_time=start, stop_time=stop, output_interval=1.0,
+                         debug_logging=True, logger=lambda *a: log.append(a[-1]))
+        assert any(text in (m.decode() if isinstance(m, bytes) else str(m)) for m in log), log
