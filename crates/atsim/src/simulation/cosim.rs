@@ -341,7 +341,10 @@ impl CoSim {
             return Err(ParamError::new(
                 "t_end_s",
                 t_end,
-                format!("must come after the present time {t0} s (at most {MAX_DURATION_S} s)"),
+                format!(
+                    "must come more than {EPS} s after the present time {t0} s and be at most \
+                     {MAX_DURATION_S} s (24 h)"
+                ),
             )
             .into());
         }
@@ -738,6 +741,12 @@ mod tests {
         }
         let e = co.advance_to(7.0, &u).unwrap_err().to_string();
         assert!(e.contains("t_end_s"), "{e}");
+        // A step too short to integrate says how short is too short.
+        let e = co.advance_to(8.0 + 1e-10, &u).unwrap_err().to_string();
+        assert!(
+            e.contains("more than 0.000000001 s after the present time 8 s"),
+            "{e}"
+        );
         assert_eq!(*co.outputs(), before);
         assert_eq!(co.time_s(), 8.0);
     }
