@@ -6,7 +6,7 @@
 //! arrays into vectors), runs the library with the GIL released and turns the results into
 //! numpy arrays and dicts.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::{Arc, OnceLock};
 use std::time::Instant;
 
@@ -26,7 +26,7 @@ use atsim::units::{MPS_PER_MPH, NM_PER_LBF_FT};
 use atsim::{preset, VehicleConfig};
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
 use pyo3::create_exception;
-use pyo3::exceptions::PyException;
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use rayon::prelude::*;
@@ -34,8 +34,8 @@ use rayon::prelude::*;
 create_exception!(
     atsim,
     AtsimError,
-    PyException,
-    "Base class of every atsim error; the message is the CLI's one-line error."
+    PyValueError,
+    "Base class of every atsim error (a ValueError); the message is the CLI's one-line error."
 );
 create_exception!(
     atsim,
@@ -164,15 +164,45 @@ impl PyVehicle {
     }
 }
 
-/// Reads `path_or_text`: a path (`str` naming an existing file, or `os.PathLike`) or TOML text.
-fn path_or_text(v: &Bound<'_, PyAny>, what: &str) -> PyResult<(String, String)> {
+/// The largest input file read (as the CLI's limit).
+const MAX_INPUT_BYTES: u64 = 128 << 20;
+
+/// The text of the file `path` (`what`: "vehicle", "scenario"): a FIFO, a device or a folder is
+/// refused before it is opened (reading one could block for ever), and so is a file over
+/// [`MAX_INPUT_BYTES`]; `err` makes the error of the right class.
+fn read_file(path: &Path, what: &str, err: fn(String) -> PyErr) -> PyResult<String> {
+    let shown = path.display();
+    let meta = std::fs::metadata(path)
+        .map_err(|e| err(format!("cannot read {what} file '{shown}': {e}")))?;
+    if !meta.is_file() {
+        return Err(err(format!(
+            "cannot read {what} file '{shown}': not a regular file (a folder, FIFO or device)"
+        )));
+    }
+    if meta.len() > MAX_INPUT_BYTES {
+        return Err(err(format!(
+            "{what} file '{shown}': {} bytes, more than the limit of {MAX_INPUT_BYTES} bytes",
+            meta.len()
+        )));
+    }
+    std::fs::read_to_string(path)
+        .map_err(|e| err(format!("cannot read {what} file '{shown}': {e}")))
+}
+
+/// Reads `path_or_text`: a path (`str` naming an existing file, or `os.PathLike`) or TOML text;
+/// returns the text, its name in errors and the file's path (`None` for text).
+fn path_or_text(
+    v: &Bound<'_, PyAny>,
+    what: &str,
+    err: fn(String) -> PyErr,
+) -> PyResult<(String, String, Option<PathBuf>)> {
     let os = v.py().import("os")?;
     let is_pathlike = v.is_instance(&os.getattr("PathLike")?)?;
     let s: String = if is_pathlike {
         os.call_method1("fspath", (v,))?.extract()?
     } else {
         v.extract().map_err(|_| {
-            param_err(format!(
+            err(format!(
                 "{what}: expected a path or TOML text, got {}",
                 v.repr().map_or_else(|_| "?".into(), |r| r.to_string())
             ))
@@ -180,11 +210,55 @@ fn path_or_text(v: &Bound<'_, PyAny>, what: &str) -> PyResult<(String, String)> 
     };
     let looks_like_text = s.contains('\n') || s.contains('=') || s.contains('[');
     if is_pathlike || !looks_like_text {
-        let text = std::fs::read_to_string(&s)
-            .map_err(|e| param_err(format!("cannot read {what} file '{s}': {e}")))?;
-        return Ok((text, s));
+        let text = read_file(Path::new(&s), what, err)?;
+        return Ok((text, s.clone(), Some(PathBuf::from(s))));
     }
-    Ok((s, format!("<{what} string>")))
+    Ok((s, format!("<{what} string>"), None))
+}
+
+/// The most levels of base files (as the CLI's).
+const MAX_BASE_LEVELS: usize = 8;
+
+/// A vehicle file's text as `atsim run --vehicle` reads it: `base = "NAME"` extends a preset, or
+/// another file when NAME ends in `.toml` (relative to `dir`, the file's folder: the working
+/// folder for text), up to [`MAX_BASE_LEVELS`] levels; `chain` holds the files read on the way
+/// (canonical paths), so a file that names itself, directly or through others, is refused.
+fn vehicle_from_text(
+    text: &str,
+    source: &str,
+    dir: &Path,
+    chain: &mut Vec<PathBuf>,
+) -> PyResult<VehicleConfig> {
+    let Some(b) = atsim::config::base_of(text, source).map_err(param_err)? else {
+        return VehicleConfig::from_toml_str(text, source).map_err(param_err);
+    };
+    let here = |rule: String| param_err(format!("{source}: base = \"{b}\": {rule}"));
+    if chain.len() > MAX_BASE_LEVELS {
+        return Err(here(format!(
+            "more than {MAX_BASE_LEVELS} levels of base files"
+        )));
+    }
+    let base = if b.ends_with(".toml") {
+        let p = dir.join(&b);
+        let canonical = std::fs::canonicalize(&p).unwrap_or_else(|_| p.clone());
+        match chain.iter().position(|c| *c == canonical) {
+            Some(i) if i + 1 == chain.len() => return Err(here("names the file itself".into())),
+            Some(_) => return Err(here("a cycle of base files".into())),
+            None => {}
+        }
+        chain.push(canonical);
+        let t = read_file(&p, "vehicle", param_err)?;
+        let parent = p.parent().unwrap_or(Path::new("."));
+        vehicle_from_text(&t, &p.display().to_string(), parent, chain)?
+    } else {
+        preset::by_name(&b).ok_or_else(|| {
+            here(format!(
+                "unknown preset '{b}'; valid presets: {}",
+                names(preset::PRESETS.iter().map(|p| p.name))
+            ))
+        })?
+    };
+    VehicleConfig::from_toml_str_with_base(text, source, &base).map_err(param_err)
 }
 
 #[pymethods]
@@ -202,12 +276,20 @@ impl PyVehicle {
         }
     }
 
-    /// A vehicle file (TOML, as `atsim preset show` prints): a path or the text itself,
-    /// validated as `atsim run --vehicle` validates it.
+    /// A vehicle file (TOML, as `atsim preset show` prints): a path or the text itself, read
+    /// and validated as `atsim run --vehicle` reads it (`base = "compact"` or
+    /// `base = "other.toml"`, relative to the file, extends a preset or another file).
     #[staticmethod]
     fn from_toml(path_or_text: &Bound<'_, PyAny>) -> PyResult<Self> {
-        let (text, source) = self::path_or_text(path_or_text, "vehicle")?;
-        let c = VehicleConfig::from_toml_str(&text, &source).map_err(param_err)?;
+        let (text, source, path) = self::path_or_text(path_or_text, "vehicle", param_err)?;
+        let (dir, chain) = match &path {
+            Some(p) => (
+                p.parent().unwrap_or(Path::new(".")).to_path_buf(),
+                vec![std::fs::canonicalize(p).unwrap_or_else(|_| p.clone())],
+            ),
+            None => (PathBuf::from("."), Vec::new()),
+        };
+        let c = vehicle_from_text(&text, &source, &dir, &mut { chain })?;
         PyVehicle::new(c, None)
     }
 
@@ -340,7 +422,7 @@ fn read_scenario_spec(v: &Bound<'_, PyAny>) -> PyResult<(Scenario, String)> {
         let s = Scenario::from_toml_str(&text, "scenario").map_err(scenario_err)?;
         return Ok((s, "scenario".into()));
     }
-    let (text, source) = path_or_text(v, "scenario")?;
+    let (text, source, _) = path_or_text(v, "scenario", scenario_err)?;
     let s = Scenario::from_toml_str(&text, &source).map_err(scenario_err)?;
     Ok((s, source))
 }
@@ -535,15 +617,24 @@ fn figures_dict<'py>(py: Python<'py>, s: &RunSummary) -> PyResult<Bound<'py, PyD
     Ok(d)
 }
 
-/// A rayon pool of `threads` threads (all cores when `None`).
-fn pool(threads: Option<usize>) -> PyResult<rayon::ThreadPool> {
-    if threads == Some(0) {
-        return Err(param_err("threads = 0: must be at least 1"));
-    }
+/// The most threads a pool may have.
+const MAX_THREADS: i64 = 1024;
+
+/// A rayon pool of `threads` threads (all cores when `None`); `name` is the argument's.
+fn pool(name: &str, threads: Option<i64>) -> PyResult<rayon::ThreadPool> {
+    let n = match threads {
+        None => 0,
+        Some(n) if (1..=MAX_THREADS).contains(&n) => n as usize,
+        Some(n) => {
+            return Err(param_err(format!(
+                "{name} = {n}: must be at least 1 and at most {MAX_THREADS}"
+            )))
+        }
+    };
     rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.unwrap_or(0))
+        .num_threads(n)
         .build()
-        .map_err(|e| AtsimError::new_err(e.to_string()))
+        .map_err(|e| param_err(format!("{name} = {n}: cannot start the threads ({e})")))
 }
 
 /// Runs one prepared job (GIL released).
@@ -560,10 +651,10 @@ fn run_job(py: Python<'_>, job: &Bound<'_, Job>) -> PyResult<RunData> {
 fn run_jobs(
     py: Python<'_>,
     jobs: Vec<Bound<'_, Job>>,
-    threads: Option<usize>,
+    threads: Option<i64>,
 ) -> PyResult<Vec<Py<PyAny>>> {
     let jobs: Vec<Job> = jobs.iter().map(|j| j.get().clone()).collect();
-    let pool = pool(threads)?;
+    let pool = pool("threads", threads)?;
     let results: Vec<Result<RunData, String>> =
         py.detach(|| pool.install(|| jobs.par_iter().map(Job::run).collect()));
     results
@@ -593,7 +684,7 @@ fn sweep_chunk<'py>(
     base: &Bound<'py, PyVehicle>,
     pairs: Vec<(Bound<'py, PyDict>, usize)>,
     cases: Vec<Bound<'py, PyDict>>,
-    threads: Option<usize>,
+    threads: Option<i64>,
 ) -> PyResult<Vec<Row<'py>>> {
     let base = base.get();
     // Prepare under the GIL (conversion of Python values), run without it.
@@ -621,7 +712,7 @@ fn sweep_chunk<'py>(
         })();
         prepared.push(job.map_err(|e| e.value(py).to_string()));
     }
-    let pool = pool(threads)?;
+    let pool = pool("threads", threads)?;
     let cells: Vec<Cell> = py.detach(|| {
         pool.install(|| {
             prepared
@@ -686,7 +777,7 @@ fn fleet_chunk(
     text: &str,
     indices: Vec<usize>,
     model: &str,
-    threads: Option<usize>,
+    threads: Option<i64>,
 ) -> PyResult<Vec<FleetCell>> {
     let model = cycle_model(model)?;
     let (cars, _) = fleet_cars(text, "Test Car List")?;
@@ -696,7 +787,7 @@ fn fleet_chunk(
             cars.len()
         )));
     }
-    let pool = pool(threads)?;
+    let pool = pool("threads", threads)?;
     let rules = atsim::spec::Rules::default();
     let out = py.detach(|| {
         pool.install(|| {
@@ -1090,7 +1181,7 @@ fn falsify_local<'py>(
     budget: usize,
     seed: u64,
     trials: Option<usize>,
-    threads: Option<usize>,
+    threads: Option<i64>,
     initial_samples: Option<usize>,
     sigma0: Option<f64>,
     population: Option<usize>,
@@ -1112,7 +1203,7 @@ fn falsify_local<'py>(
         corners,
         all_points,
     );
-    let pool = pool(threads)?;
+    let pool = pool("jobs", threads)?;
     let result = py.detach(
         || -> Result<Result<atsim::falsify::Falsification, Campaign>, String> {
             let problem =

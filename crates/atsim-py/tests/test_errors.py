@@ -1,6 +1,8 @@
 """Bad input from Python raises clear exceptions with the CLI's messages."""
 
+import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -89,3 +91,61 @@ def test_check_bad_inputs():
         atsim.check({"time_s": [0, 1], "speed": [1, 2]}, ["AT9"])
     with pytest.raises(atsim.RequirementError, match="nothing to check"):
         atsim.check({"time_s": [0, 1], "speed": [1, 2]})
+
+
+def test_errors_are_value_errors():
+    # `except ValueError` catches every bad input, as for any Python library.
+    assert issubclass(atsim.AtsimError, ValueError)
+    with pytest.raises(ValueError, match="unknown preset 'nope'"):
+        atsim.Vehicle.preset("nope")
+
+
+def test_a_vehicle_file_with_a_base_loads_as_the_cli_reads_it(tmp_path, cli):
+    car = tmp_path / "car.toml"
+    car.write_text('base = "compact"\n[vehicle]\nmass_kg = 1450\n')
+    light = tmp_path / "sub" / "light.toml"
+    light.parent.mkdir()
+    light.write_text('base = "../car.toml"\n[gearbox]\nfinal_drive_ratio = 4.1\n')
+    expected = atsim.Vehicle.preset("compact").with_params({"vehicle.mass_kg": 1450})
+    assert atsim.Vehicle.from_toml(car) == expected
+    assert atsim.Vehicle.from_toml(str(car)) == expected
+    assert atsim.Vehicle.from_toml('base = "compact"\n[vehicle]\nmass_kg = 1450\n') == expected
+    assert atsim.Vehicle.from_toml(light) == expected.with_params({"gearbox.final_drive_ratio": 4.1})
+    # The same run as the CLI's of the file.
+    run = atsim.simulate(atsim.Vehicle.from_toml(light), duration=5)
+    cli("run", "--vehicle", light, "--duration", 5, "--format", "csv", "--plots", "none", "--out", tmp_path / "out")
+    assert run.summary["distance_m"] == json.loads((tmp_path / "out" / "summary.json").read_text())["distance_m"]
+    loop = tmp_path / "loop.toml"
+    loop.write_text('base = "loop.toml"\n')
+    with pytest.raises(atsim.ParameterError, match=r'loop.toml: base = "loop.toml": names the file itself'):
+        atsim.Vehicle.from_toml(loop)
+    with pytest.raises(atsim.ParameterError, match=r"base = \"nope\": unknown preset 'nope'; valid presets: seed, sldemo, compact"):
+        atsim.Vehicle.from_toml('base = "nope"\n')
+    with pytest.raises(atsim.ParameterError, match=r"cannot read vehicle file '.*missing.toml'"):
+        atsim.Vehicle.from_toml('base = "missing.toml"\n')
+
+
+def test_not_a_regular_file_is_refused_without_reading(tmp_path):
+    fifo = tmp_path / "car.fifo"
+    os.mkfifo(fifo)
+    # Reading a FIFO with no writer would block for ever.
+    with pytest.raises(atsim.ParameterError, match="not a regular file"):
+        atsim.Vehicle.from_toml(fifo)
+    with pytest.raises(atsim.ParameterError, match="not a regular file"):
+        atsim.Vehicle.from_toml(str(tmp_path))
+
+
+def test_thread_counts_and_options_name_the_argument():
+    job = [{"vehicle": "seed", "duration": 1}]
+    with pytest.raises(atsim.ParameterError, match="threads = -1: must be at least 1 and at most 1024"):
+        atsim.simulate_many(job, threads=-1)
+    with pytest.raises(atsim.ParameterError, match="threads = 1000000: must be at least 1 and at most 1024"):
+        atsim.simulate_many(job, threads=10**6)
+    with pytest.raises(atsim.ParameterError, match=r"jobs\[0\]: unknown argument 'foo'; expected one of vehicle, maneuver"):
+        atsim.simulate_many([{"vehicle": "seed", "foo": 1}])
+    with pytest.raises(atsim.ScenarioError, match="cannot read scenario file 'missing_scenario.toml'"):
+        atsim.simulate("seed", scenario="missing_scenario.toml")
+    with pytest.raises(atsim.ParameterError, match="chunk_size = 2.5: must be a whole number at least 1"):
+        atsim.sweep("seed", [{}], ["passing"], chunk_size=2.5, progress=False)
+    with pytest.raises(atsim.SweepError, match="backend = 'ray': client must be None or a Ray address"):
+        atsim.sweep("seed", [{}], ["passing"], backend="ray", client=object(), progress=False)

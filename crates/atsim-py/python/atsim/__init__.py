@@ -214,6 +214,10 @@ def simulate(
     return Run(_native.run_job(job))
 
 
+#: The arguments of a :func:`simulate_many` job besides ``vehicle``.
+_JOB_KEYS = ("maneuver", "scenario", "cycle", "duration", "sample_period")
+
+
 def simulate_many(jobs: Iterable[Mapping[str, Any]], threads: Optional[int] = None) -> List[Run]:
     """Run many simulations in parallel in Rust (GIL released), one per job.
 
@@ -229,6 +233,12 @@ def simulate_many(jobs: Iterable[Mapping[str, Any]], threads: Optional[int] = No
             vehicle = j.pop("vehicle")
         except KeyError:
             raise ParameterError(f"jobs[{i}]: missing 'vehicle'") from None
+        bad = [k for k in j if k not in _JOB_KEYS]
+        if bad:
+            raise ParameterError(
+                f"jobs[{i}]: unknown argument '{bad[0]}'; expected one of vehicle, "
+                + ", ".join(_JOB_KEYS)
+            )
         try:
             prepared.append(_prepare(vehicle, **j))
         except TypeError as e:

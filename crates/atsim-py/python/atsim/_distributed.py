@@ -67,6 +67,9 @@ def dask_workers(client: Any) -> int:
 
 
 def _ray_init(client: Any) -> Any:
+    if client is not None and not isinstance(client, str):
+        # Checked first: with Ray already initialised a bad client would be silently ignored.
+        raise sweep_error("backend = 'ray': client must be None or a Ray address")
     try:
         import ray
     except ImportError:
@@ -75,10 +78,8 @@ def _ray_init(client: Any) -> Any:
         try:
             if client is None:
                 ray.init(include_dashboard=False, log_to_driver=False)
-            elif isinstance(client, str):
-                ray.init(address=client, include_dashboard=False, log_to_driver=False)
             else:
-                raise sweep_error("backend = 'ray': client must be None or a Ray address")
+                ray.init(address=client, include_dashboard=False, log_to_driver=False)
         except (ConnectionError, RuntimeError, TimeoutError, ValueError) as e:
             raise sweep_error(f"cannot start or reach Ray at {client or 'local'}: {e}") from None
     return ray

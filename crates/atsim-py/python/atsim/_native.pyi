@@ -6,8 +6,8 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 import numpy as np
 import numpy.typing as npt
 
-class AtsimError(Exception):
-    """Base class of every atsim error; the message is the CLI's one-line error."""
+class AtsimError(ValueError):
+    """Base class of every atsim error (a ValueError); the message is the CLI's one-line error."""
 
 class ParameterError(AtsimError):
     """A vehicle parameter, override, preset name or option broke a rule."""
@@ -29,7 +29,8 @@ class Vehicle:
         """The built-in car ``name`` (``seed``, ``sldemo``, ``compact``)."""
     @staticmethod
     def from_toml(path_or_text: Union[str, PathLike[str]]) -> Vehicle:
-        """A vehicle file (TOML, as ``atsim preset show`` prints): a path or the text itself."""
+        """A vehicle file (TOML, as ``atsim preset show`` prints): a path or the text itself,
+        read as ``atsim run --vehicle`` reads it (``base = ...`` extends a preset or a file)."""
     def to_toml(self) -> str:
         """The car as a vehicle file; it reads back bit for bit."""
     def with_params(self, params: Mapping[str, Any]) -> Vehicle:

@@ -127,8 +127,10 @@ def sweep(
     pairs = [(v, ci) for v in vs for ci in range(len(cs))]
     keys = [(vi, ci) for vi in range(len(vs)) for ci in range(len(cs))]
 
-    if chunk_size is not None and chunk_size < 1:
-        raise ParameterError(f"chunk_size = {chunk_size}: must be at least 1")
+    if chunk_size is not None and (
+        isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1
+    ):
+        raise ParameterError(f"chunk_size = {chunk_size!r}: must be a whole number at least 1")
     with _distributed.Session(backend, client) as session:
         if chunk_size is None:
             w = threads if backend == "threads" and threads else session.workers()
