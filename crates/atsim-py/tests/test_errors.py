@@ -149,3 +149,18 @@ def test_thread_counts_and_options_name_the_argument():
         atsim.sweep("seed", [{}], ["passing"], chunk_size=2.5, progress=False)
     with pytest.raises(atsim.SweepError, match="backend = 'ray': client must be None or a Ray address"):
         atsim.sweep("seed", [{}], ["passing"], backend="ray", client=object(), progress=False)
+
+
+def test_falsify_counts_name_the_argument():
+    for kw, text in [
+        ({"budget": -1}, "budget = -1: must be a whole number >= 0"),
+        ({"seed": -1}, "seed = -1: must be a whole number >= 0"),
+        ({"trials": -3}, "trials = -3: must be a whole number >= 0"),
+        ({"population": 2.5}, "population = 2.5: must be a whole number >= 0"),
+        ({"initial_samples": -1}, "initial_samples = -1: must be a whole number >= 0"),
+        ({"instance": -1}, "instance = -1: must be a whole number >= 0"),
+    ]:
+        with pytest.raises(atsim.ParameterError, match=text):
+            atsim.falsify(requirement="AT1", **kw)
+    # numpy integers are whole numbers too.
+    assert atsim.falsify(requirement="AT1", budget=np.int64(2), seed=np.int64(3))["simulations"] >= 1

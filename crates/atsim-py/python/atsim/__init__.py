@@ -18,6 +18,7 @@ subclasses :class:`ParameterError`, :class:`ScenarioError`, :class:`SimulationEr
 
 from __future__ import annotations
 
+import operator
 import time as _time
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
 
@@ -347,6 +348,12 @@ def falsify(
     content. With ``backend="dask"`` or ``"ray"`` (and ``client`` as for :func:`sweep`) the
     trials of a campaign are spread over the cluster's workers; the statistics are the same.
     """
+    counts = (("instance", instance), ("budget", budget), ("seed", seed), ("trials", trials),
+              ("initial_samples", initial_samples), ("population", population))
+    for name, n in counts:
+        # Checked here: a negative int would reach Rust's unsigned arguments as an OverflowError.
+        if n is not None and not _is_count(n):
+            raise ParameterError(f"{name} = {n!r}: must be a whole number >= 0")
     car = Vehicle.preset(vehicle) if isinstance(vehicle, str) else vehicle
     opts = (initial_samples, sigma0, population, bound_margin, corners, all_points)
     if backend == "threads" or trials is None:
@@ -376,6 +383,16 @@ def falsify(
     c["requirement"] = requirement if requirement is not None else "spec"
     c["instance"] = instance
     return c
+
+
+def _is_count(n: Any) -> bool:
+    """``n`` is a whole number >= 0 (a Python or numpy integer, not a bool)."""
+    if isinstance(n, bool):
+        return False
+    try:
+        return operator.index(n) >= 0
+    except TypeError:
+        return False
 
 
 def _falsify_trial(*args: Any) -> Dict[str, Any]:
