@@ -377,8 +377,7 @@ fn read_cycle_spec(v: &Bound<'_, PyAny>) -> PyResult<Cycle> {
                 names(BUILTIN.iter().map(|c| c.name))
             )));
         }
-        let text = std::fs::read_to_string(p)
-            .map_err(|e| scenario_err(format!("cannot read cycle file '{spec}': {e}")))?;
+        let text = read_file(p, "cycle", scenario_err)?;
         return Cycle::from_csv_str(&text, &spec).map_err(scenario_err);
     }
     // A (time_s, speed_mps) pair of arrays: read as the CSV text of those numbers, so every
@@ -410,7 +409,13 @@ fn float_vec(v: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<f64>> {
     let a = np
         .call_method1("asarray", (v, "float64"))
         .map_err(|e| scenario_err(format!("{what}: not an array of numbers ({e})")))?;
-    let a = np.call_method1("ravel", (a,))?;
+    let ndim: usize = a.getattr("ndim")?.extract()?;
+    if ndim != 1 {
+        let shape = a.getattr("shape")?.repr()?.to_string();
+        return Err(scenario_err(format!(
+            "{what}: must be one-dimensional, has shape {shape}"
+        )));
+    }
     let a: PyReadonlyArray1<'_, f64> = a.extract()?;
     Ok(a.as_array().to_vec())
 }

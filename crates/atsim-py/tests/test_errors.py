@@ -164,3 +164,16 @@ def test_falsify_counts_name_the_argument():
             atsim.falsify(requirement="AT1", **kw)
     # numpy integers are whole numbers too.
     assert atsim.falsify(requirement="AT1", budget=np.int64(2), seed=np.int64(3))["simulations"] >= 1
+
+
+def test_cycle_arrays_and_files_are_checked_before_reading(tmp_path):
+    fifo = tmp_path / "cycle.csv"
+    os.mkfifo(fifo)
+    with pytest.raises(atsim.ScenarioError, match="cannot read cycle file .*: not a regular file"):
+        atsim.simulate("compact", cycle=str(fifo))
+    with pytest.raises(atsim.ScenarioError, match=r"cycle time_s: must be one-dimensional, has shape \(2, 2\)"):
+        atsim.simulate("compact", cycle=(np.zeros((2, 2)), np.zeros((2, 2))))
+    with pytest.raises(TypeError, match="duration = True: must be a number, not a bool"):
+        atsim.simulate("seed", duration=True)
+    with pytest.raises(TypeError, match="sample_period = False: must be a number, not a bool"):
+        atsim.simulate("seed", sample_period=False)

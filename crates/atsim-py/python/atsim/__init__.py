@@ -181,6 +181,10 @@ def _prepare(
     duration: Optional[float] = None,
     sample_period: float = 0.01,
 ) -> Any:
+    for name, v in (("duration", duration), ("sample_period", sample_period)):
+        if isinstance(v, bool):
+            # A bool is an int to Python: True would run for 1 s.
+            raise TypeError(f"{name} = {v}: must be a number, not a bool")
     return _native.prepare(vehicle, maneuver, scenario, cycle, duration, sample_period)
 
 
