@@ -177,3 +177,12 @@ def test_cycle_arrays_and_files_are_checked_before_reading(tmp_path):
         atsim.simulate("seed", duration=True)
     with pytest.raises(TypeError, match="sample_period = False: must be a number, not a bool"):
         atsim.simulate("seed", sample_period=False)
+
+
+def test_a_fleet_file_that_is_a_fifo_is_refused(tmp_path):
+    fifo = tmp_path / "cars.csv"
+    os.mkfifo(fifo)
+    with pytest.raises(atsim.ParameterError, match="cannot read Test Car List .*: not a regular file"):
+        atsim.fleet(fifo, progress=False)
+    with pytest.raises(atsim.ParameterError, match="cannot read Test Car List .*: not a regular file"):
+        atsim.fleet(tmp_path, progress=False)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import stat
 import time
 from typing import Any, Dict, List, NamedTuple, Optional, Tuple
 
@@ -87,6 +88,9 @@ def fleet(
     if chunk_size is not None and chunk_size < 1:
         raise ParameterError(f"chunk_size = {chunk_size}: must be at least 1")
     try:
+        if not stat.S_ISREG(os.stat(name).st_mode):
+            # Refused before it is opened: opening a FIFO with no writer blocks for ever.
+            raise ValueError("not a regular file (a folder, FIFO or device)")
         with open(name, "rb") as f:
             raw = f.read(_MAX_FILE_BYTES + 1)
         if len(raw) > _MAX_FILE_BYTES:
