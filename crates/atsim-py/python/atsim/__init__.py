@@ -18,6 +18,7 @@ subclasses :class:`ParameterError`, :class:`ScenarioError`, :class:`SimulationEr
 
 from __future__ import annotations
 
+import operator
 import time as _time
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
 
@@ -180,6 +181,10 @@ def _prepare(
     duration: Optional[float] = None,
     sample_period: float = 0.01,
 ) -> Any:
+    for name, v in (("duration", duration), ("sample_period", sample_period)):
+        if isinstance(v, bool):
+            # A bool is an int to Python: True would run for 1 s.
+            raise TypeError(f"{name} = {v}: must be a number, not a bool")
     return _native.prepare(vehicle, maneuver, scenario, cycle, duration, sample_period)
 
 
@@ -214,6 +219,10 @@ def simulate(
     return Run(_native.run_job(job))
 
 
+#: The arguments of a :func:`simulate_many` job besides ``vehicle``.
+_JOB_KEYS = ("maneuver", "scenario", "cycle", "duration", "sample_period")
+
+
 def simulate_many(jobs: Iterable[Mapping[str, Any]], threads: Optional[int] = None) -> List[Run]:
     """Run many simulations in parallel in Rust (GIL released), one per job.
 
@@ -229,6 +238,12 @@ def simulate_many(jobs: Iterable[Mapping[str, Any]], threads: Optional[int] = No
             vehicle = j.pop("vehicle")
         except KeyError:
             raise ParameterError(f"jobs[{i}]: missing 'vehicle'") from None
+        bad = [k for k in j if k not in _JOB_KEYS]
+        if bad:
+            raise ParameterError(
+                f"jobs[{i}]: unknown argument '{bad[0]}'; expected one of vehicle, "
+                + ", ".join(_JOB_KEYS)
+            )
         try:
             prepared.append(_prepare(vehicle, **j))
         except TypeError as e:
@@ -337,6 +352,12 @@ def falsify(
     content. With ``backend="dask"`` or ``"ray"`` (and ``client`` as for :func:`sweep`) the
     trials of a campaign are spread over the cluster's workers; the statistics are the same.
     """
+    counts = (("instance", instance), ("budget", budget), ("seed", seed), ("trials", trials),
+              ("initial_samples", initial_samples), ("population", population))
+    for name, n in counts:
+        # Checked here: a negative int would reach Rust's unsigned arguments as an OverflowError.
+        if n is not None and not _is_count(n):
+            raise ParameterError(f"{name} = {n!r}: must be a whole number >= 0")
     car = Vehicle.preset(vehicle) if isinstance(vehicle, str) else vehicle
     opts = (initial_samples, sigma0, population, bound_margin, corners, all_points)
     if backend == "threads" or trials is None:
@@ -366,6 +387,16 @@ def falsify(
     c["requirement"] = requirement if requirement is not None else "spec"
     c["instance"] = instance
     return c
+
+
+def _is_count(n: Any) -> bool:
+    """``n`` is a whole number >= 0 (a Python or numpy integer, not a bool)."""
+    if isinstance(n, bool):
+        return False
+    try:
+        return operator.index(n) >= 0
+    except TypeError:
+        return False
 
 
 def _falsify_trial(*args: Any) -> Dict[str, Any]:
