@@ -398,45 +398,26 @@ pub fn preset_by_name(name: &str) -> Result<atsim::VehicleConfig> {
 /// file (relative to it, when NAME ends in `.toml`), up to 8 levels.
 /// A file that names itself, directly or through others, is refused as such.
 pub fn read_vehicle(path: &Path) -> Result<atsim::VehicleConfig> {
-    read_vehicle_chain(path, &mut Vec::new())
-}
-
-/// `chain`: the files read so far on the way to `path`, as (name, canonical path).
-fn read_vehicle_chain(
-    path: &Path,
-    chain: &mut Vec<(String, PathBuf)>,
-) -> Result<atsim::VehicleConfig> {
     let text = read_input(path, "vehicle file")?;
     let name = path.display().to_string();
-    let canonical = fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
-    chain.push((name.clone(), canonical));
-    match atsim::config::base_of(&text, &name)? {
-        None => Ok(atsim::VehicleConfig::from_toml_str(&text, &name)?),
-        Some(b) => {
-            if chain.len() > 8 {
-                bail!("{name}: base = \"{b}\": more than 8 levels of base files");
-            }
-            let base = if b.ends_with(".toml") {
-                let p = path.parent().unwrap_or(Path::new(".")).join(&b);
-                let canonical = fs::canonicalize(&p).unwrap_or_else(|_| p.clone());
-                if let Some(i) = chain.iter().position(|(_, c)| *c == canonical) {
-                    if i + 1 == chain.len() {
-                        bail!("{name}: base = \"{b}\": names the file itself");
-                    }
-                    let names: Vec<&str> = chain[i..].iter().map(|(n, _)| n.as_str()).collect();
-                    bail!(
-                        "{name}: base = \"{b}\": a cycle of base files: {} -> {b}",
-                        names.join(" -> ")
-                    );
-                }
-                read_vehicle_chain(&p, chain).with_context(|| format!("{name}: base"))?
-            } else {
-                preset_by_name(&b).with_context(|| format!("{name}: base"))?
-            };
-            Ok(atsim::VehicleConfig::from_toml_str_with_base(
-                &text, &name, &base,
-            )?)
-        }
+    Ok(atsim::config::resolve_vehicle(
+        &text,
+        &name,
+        Some(path),
+        &mut Files,
+    )?)
+}
+
+/// The files a vehicle file's bases name, read as every input is ([`read_input`]).
+struct Files;
+
+impl atsim::config::BaseFiles for Files {
+    fn identity(&self, path: &Path) -> PathBuf {
+        fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf())
+    }
+
+    fn read(&mut self, path: &Path) -> std::result::Result<String, String> {
+        read_input(path, "vehicle file").map_err(|e| format!("{e:#}"))
     }
 }
 

@@ -171,22 +171,26 @@ const MAX_INPUT_BYTES: u64 = 128 << 20;
 /// refused before it is opened (reading one could block for ever), and so is a file over
 /// [`MAX_INPUT_BYTES`]; `err` makes the error of the right class.
 fn read_file(path: &Path, what: &str, err: fn(String) -> PyErr) -> PyResult<String> {
+    read_file_text(path, what).map_err(err)
+}
+
+/// [`read_file`] with the reason as text.
+fn read_file_text(path: &Path, what: &str) -> Result<String, String> {
     let shown = path.display();
-    let meta = std::fs::metadata(path)
-        .map_err(|e| err(format!("cannot read {what} file '{shown}': {e}")))?;
+    let meta =
+        std::fs::metadata(path).map_err(|e| format!("cannot read {what} file '{shown}': {e}"))?;
     if !meta.is_file() {
-        return Err(err(format!(
+        return Err(format!(
             "cannot read {what} file '{shown}': not a regular file (a folder, FIFO or device)"
-        )));
+        ));
     }
     if meta.len() > MAX_INPUT_BYTES {
-        return Err(err(format!(
+        return Err(format!(
             "{what} file '{shown}': {} bytes, more than the limit of {MAX_INPUT_BYTES} bytes",
             meta.len()
-        )));
+        ));
     }
-    std::fs::read_to_string(path)
-        .map_err(|e| err(format!("cannot read {what} file '{shown}': {e}")))
+    std::fs::read_to_string(path).map_err(|e| format!("cannot read {what} file '{shown}': {e}"))
 }
 
 /// Reads `path_or_text`: a path (`str` naming an existing file, or `os.PathLike`) or TOML text;
@@ -216,49 +220,17 @@ fn path_or_text(
     Ok((s, format!("<{what} string>"), None))
 }
 
-/// The most levels of base files (as the CLI's).
-const MAX_BASE_LEVELS: usize = 8;
+/// The files a vehicle file's bases name, read as every input is ([`read_file`]).
+struct Files;
 
-/// A vehicle file's text as `atsim run --vehicle` reads it: `base = "NAME"` extends a preset, or
-/// another file when NAME ends in `.toml` (relative to `dir`, the file's folder: the working
-/// folder for text), up to [`MAX_BASE_LEVELS`] levels; `chain` holds the files read on the way
-/// (canonical paths), so a file that names itself, directly or through others, is refused.
-fn vehicle_from_text(
-    text: &str,
-    source: &str,
-    dir: &Path,
-    chain: &mut Vec<PathBuf>,
-) -> PyResult<VehicleConfig> {
-    let Some(b) = atsim::config::base_of(text, source).map_err(param_err)? else {
-        return VehicleConfig::from_toml_str(text, source).map_err(param_err);
-    };
-    let here = |rule: String| param_err(format!("{source}: base = \"{b}\": {rule}"));
-    if chain.len() > MAX_BASE_LEVELS {
-        return Err(here(format!(
-            "more than {MAX_BASE_LEVELS} levels of base files"
-        )));
+impl atsim::config::BaseFiles for Files {
+    fn identity(&self, path: &Path) -> PathBuf {
+        std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf())
     }
-    let base = if b.ends_with(".toml") {
-        let p = dir.join(&b);
-        let canonical = std::fs::canonicalize(&p).unwrap_or_else(|_| p.clone());
-        match chain.iter().position(|c| *c == canonical) {
-            Some(i) if i + 1 == chain.len() => return Err(here("names the file itself".into())),
-            Some(_) => return Err(here("a cycle of base files".into())),
-            None => {}
-        }
-        chain.push(canonical);
-        let t = read_file(&p, "vehicle", param_err)?;
-        let parent = p.parent().unwrap_or(Path::new("."));
-        vehicle_from_text(&t, &p.display().to_string(), parent, chain)?
-    } else {
-        preset::by_name(&b).ok_or_else(|| {
-            here(format!(
-                "unknown preset '{b}'; valid presets: {}",
-                names(preset::PRESETS.iter().map(|p| p.name))
-            ))
-        })?
-    };
-    VehicleConfig::from_toml_str_with_base(text, source, &base).map_err(param_err)
+
+    fn read(&mut self, path: &Path) -> Result<String, String> {
+        read_file_text(path, "vehicle")
+    }
 }
 
 #[pymethods]
@@ -282,14 +254,8 @@ impl PyVehicle {
     #[staticmethod]
     fn from_toml(path_or_text: &Bound<'_, PyAny>) -> PyResult<Self> {
         let (text, source, path) = self::path_or_text(path_or_text, "vehicle", param_err)?;
-        let (dir, chain) = match &path {
-            Some(p) => (
-                p.parent().unwrap_or(Path::new(".")).to_path_buf(),
-                vec![std::fs::canonicalize(p).unwrap_or_else(|_| p.clone())],
-            ),
-            None => (PathBuf::from("."), Vec::new()),
-        };
-        let c = vehicle_from_text(&text, &source, &dir, &mut { chain })?;
+        let c = atsim::config::resolve_vehicle(&text, &source, path.as_deref(), &mut Files)
+            .map_err(|e| param_err(e.to_string()))?;
         PyVehicle::new(c, None)
     }
 

@@ -1,6 +1,8 @@
 //! A whole car: every component's parameters and the solver settings, in one serialisable,
 //! validated structure. Presets are values of it; vehicle files (TOML) deserialise into it.
 
+use std::path::{Path, PathBuf};
+
 use serde::{Deserialize, Serialize};
 
 use crate::control::driver::DriverParams;
@@ -189,6 +191,102 @@ pub fn base_of(text: &str, source_name: &str) -> Result<Option<String>, FileErro
             error: ParamError::new("base", v, "must be a preset name or a file name in quotes"),
         }),
     }
+}
+
+/// Most levels of base files one vehicle file may stack (`base = "other.toml"` in each).
+pub const MAX_BASE_LEVELS: usize = 8;
+
+/// What [`resolve_vehicle`] needs of the files around a vehicle file: the caller's I/O (the
+/// library reads no file).
+pub trait BaseFiles {
+    /// The identity of the file at `path` (its canonical path; `path` itself when it has none),
+    /// by which a file that names itself, directly or through others, is found.
+    fn identity(&self, path: &Path) -> PathBuf;
+    /// The text of the file at `path`, or the one-line reason it cannot be read.
+    fn read(&mut self, path: &Path) -> Result<String, String>;
+}
+
+/// Why a vehicle file's chain of bases does not resolve.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BaseError {
+    /// A file of the chain is malformed or breaks a rule.
+    #[error(transparent)]
+    File(#[from] FileError),
+    /// The chain: a base that cannot be read, an unknown preset, a file that names itself, a
+    /// cycle, too many levels (the message names the file and its `base`).
+    #[error("{0}")]
+    Chain(String),
+}
+
+/// A vehicle file's configuration with its bases resolved, as every front end reads it:
+/// `base = "NAME"` extends the preset NAME, `base = "FILE.toml"` the file FILE.toml (relative
+/// to the folder of the file that names it), which may have a base of its own, up to
+/// [`MAX_BASE_LEVELS`] levels. `text` is the file's text and `name` its name in messages;
+/// `path` where it was read from (`None` for text given directly: its bases are relative to
+/// the working folder).
+pub fn resolve_vehicle(
+    text: &str,
+    name: &str,
+    path: Option<&Path>,
+    files: &mut dyn BaseFiles,
+) -> Result<VehicleConfig, BaseError> {
+    // Text given directly counts as a level too; its identity (empty) is no file's.
+    let id = path.map_or_else(PathBuf::new, |p| files.identity(p));
+    let mut chain = vec![(name.to_string(), id)];
+    let dir = path.map_or(Path::new("."), |p| p.parent().unwrap_or(Path::new(".")));
+    resolve_in(text, name, dir, &mut chain, files)
+}
+
+fn resolve_in(
+    text: &str,
+    name: &str,
+    dir: &Path,
+    chain: &mut Vec<(String, PathBuf)>,
+    files: &mut dyn BaseFiles,
+) -> Result<VehicleConfig, BaseError> {
+    let Some(b) = base_of(text, name)? else {
+        return Ok(VehicleConfig::from_toml_str(text, name)?);
+    };
+    let here = |rule: String| BaseError::Chain(format!("{name}: base = \"{b}\": {rule}"));
+    if chain.len() > MAX_BASE_LEVELS {
+        return Err(here(format!(
+            "more than {MAX_BASE_LEVELS} levels of base files"
+        )));
+    }
+    let base = if b.ends_with(".toml") {
+        let p = dir.join(&b);
+        let id = files.identity(&p);
+        if let Some(i) = chain.iter().position(|(_, c)| *c == id) {
+            if i + 1 == chain.len() {
+                return Err(here("names the file itself".into()));
+            }
+            let names: Vec<&str> = chain[i..].iter().map(|(n, _)| n.as_str()).collect();
+            return Err(here(format!(
+                "a cycle of base files: {} -> {b}",
+                names.join(" -> ")
+            )));
+        }
+        let within = |e: String| BaseError::Chain(format!("{name}: base: {e}"));
+        let t = files.read(&p).map_err(within)?;
+        let base_name = p.display().to_string();
+        chain.push((base_name.clone(), id));
+        let parent = p.parent().unwrap_or(Path::new("."));
+        resolve_in(&t, &base_name, parent, chain, files).map_err(|e| within(e.to_string()))?
+    } else {
+        crate::preset::by_name(&b).ok_or_else(|| {
+            let shown: String = b.chars().take(60).collect();
+            let more = if b.chars().count() > 60 { "..." } else { "" };
+            here(format!(
+                "unknown preset '{shown}{more}'; valid presets: {}",
+                crate::preset::PRESETS
+                    .iter()
+                    .map(|p| p.name)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ))
+        })?
+    };
+    Ok(VehicleConfig::from_toml_str_with_base(text, name, &base)?)
 }
 
 /// Overlays the tables of `top` on `base`: a key of `top` replaces the base's, a table merges
@@ -610,6 +708,126 @@ mod override_tests {
 #[cfg(test)]
 mod base_tests {
     use super::*;
+
+    /// Files in memory, by path; the identity of `./x` and `y/../x` is `x`.
+    struct Mem(Vec<(&'static str, &'static str)>);
+
+    impl BaseFiles for Mem {
+        fn identity(&self, path: &Path) -> PathBuf {
+            let mut id = PathBuf::new();
+            for c in path.components() {
+                match c {
+                    std::path::Component::CurDir => {}
+                    std::path::Component::ParentDir => {
+                        id.pop();
+                    }
+                    c => id.push(c),
+                }
+            }
+            id
+        }
+        fn read(&mut self, path: &Path) -> Result<String, String> {
+            let id = self.identity(path);
+            self.0
+                .iter()
+                .find(|(p, _)| Path::new(p) == id)
+                .map(|(_, t)| t.to_string())
+                .ok_or_else(|| format!("cannot read vehicle file '{}'", path.display()))
+        }
+    }
+
+    fn resolve(
+        top: &'static str,
+        files: Vec<(&'static str, &'static str)>,
+    ) -> Result<VehicleConfig, BaseError> {
+        let mut m = Mem(files);
+        let text = m.read(Path::new(top)).unwrap();
+        resolve_vehicle(&text, top, Some(Path::new(top)), &mut m)
+    }
+
+    #[test]
+    fn a_chain_of_bases_resolves_relative_to_each_file_and_refuses_loops() {
+        let c = resolve(
+            "cars/light.toml",
+            vec![
+                (
+                    "cars/light.toml",
+                    "base = \"../car.toml\"\n[vehicle]\nmass_kg = 1100\n",
+                ),
+                (
+                    "car.toml",
+                    "base = \"compact\"\n[gearbox]\nfinal_drive_ratio = 4.1\n",
+                ),
+            ],
+        )
+        .unwrap();
+        assert_eq!(
+            (c.vehicle.mass_kg, c.gearbox.final_drive_ratio),
+            (1100.0, 4.1)
+        );
+        assert_eq!(c.engine, crate::preset::compact().engine);
+        // Text given directly: its bases are relative to the working folder.
+        let mut m = Mem(vec![("car.toml", "base = \"compact\"\n")]);
+        let t = resolve_vehicle("base = \"car.toml\"\n", "<text>", None, &mut m).unwrap();
+        assert_eq!(t, crate::preset::compact());
+        let e = |r: Result<VehicleConfig, BaseError>| r.unwrap_err().to_string();
+        assert_eq!(
+            e(resolve(
+                "self.toml",
+                vec![("self.toml", "base = \"self.toml\"\n")]
+            )),
+            "self.toml: base = \"self.toml\": names the file itself"
+        );
+        assert_eq!(
+            e(resolve(
+                "a.toml",
+                vec![("a.toml", "base = \"b.toml\"\n"), ("b.toml", "base = \"./a.toml\"\n")]
+            )),
+            "a.toml: base: b.toml: base = \"./a.toml\": a cycle of base files: a.toml -> b.toml -> ./a.toml"
+        );
+        assert_eq!(
+            e(resolve(
+                "a.toml",
+                vec![("a.toml", "base = \"gone.toml\"\n")]
+            )),
+            "a.toml: base: cannot read vehicle file 'gone.toml'"
+        );
+        assert!(e(resolve("a.toml", vec![("a.toml", "base = \"nope\"\n")]))
+            .starts_with("a.toml: base = \"nope\": unknown preset 'nope'; valid presets: seed,"));
+        // A key the base file gets wrong is named in that file.
+        assert!(e(resolve(
+            "a.toml",
+            vec![
+                ("a.toml", "base = \"b.toml\"\n"),
+                ("b.toml", "base = \"compact\"\ncolour = 1\n")
+            ]
+        ))
+        .starts_with("a.toml: base: b.toml:2:1"));
+    }
+
+    #[test]
+    fn at_most_eight_levels_of_base_files() {
+        let names = [
+            "l0.toml", "l1.toml", "l2.toml", "l3.toml", "l4.toml", "l5.toml", "l6.toml", "l7.toml",
+            "l8.toml",
+        ];
+        let texts = [
+            "base = \"l1.toml\"\n",
+            "base = \"l2.toml\"\n",
+            "base = \"l3.toml\"\n",
+            "base = \"l4.toml\"\n",
+            "base = \"l5.toml\"\n",
+            "base = \"l6.toml\"\n",
+            "base = \"l7.toml\"\n",
+            "base = \"l8.toml\"\n",
+            "base = \"compact\"\n",
+        ];
+        let files: Vec<_> = names.iter().copied().zip(texts.iter().copied()).collect();
+        // l1 .. l8: eight files with a base each, the last a preset.
+        assert!(resolve("l1.toml", files.clone()).is_ok());
+        let e = resolve("l0.toml", files).unwrap_err().to_string();
+        assert!(e.ends_with("more than 8 levels of base files"), "{e}");
+    }
 
     #[test]
     fn a_file_extends_a_preset_with_only_the_changed_keys() {
