@@ -91,7 +91,32 @@ impl Plant<'_> {
         }
     }
 
-    /// The root function of `event` at `(t, y)`.
+    /// The output sample at `(t, y)`, which the margins and the reduced tyre's roots read.
+    /// With the fast modes reduced the grip and rim-lead roots are watched together (and the
+    /// lock-up margin with them): the sample is kept for the other roots at the same point
+    /// until the solver's next step ([`OdeSystem::begin_roots`]). With the full states one
+    /// margin at most reads it (a shift opens the lock-up clutch).
+    #[inline]
+    fn root_sample(&mut self, t: f64, y: &[f64; NX]) -> Sample {
+        if !self.reduced {
+            return self.sample(t, y);
+        }
+        let mut key = [t.to_bits(); NX + 1];
+        for (k, v) in key[1..].iter_mut().zip(y) {
+            *k = v.to_bits();
+        }
+        match self.hints.root_sample {
+            Some((k, s)) if k == key => s,
+            _ => {
+                let s = self.sample(t, y);
+                self.hints.root_sample = Some((key, s));
+                s
+            }
+        }
+    }
+
+    /// The root function of `event` at `(t, y)` (the solver's root evaluations call it: the
+    /// sample it may keep is valid within one step's roots, see [`Plant::root_sample`]).
     #[inline]
     pub(super) fn event_root(&mut self, event: ClutchEvent, t: f64, y: &[f64; NX]) -> f64 {
         match event {
@@ -102,7 +127,7 @@ impl Plant<'_> {
                 let inside = (w_e - e.w_min).min(e.w_max - w_e);
                 let held = FrictionClutch::margin(
                     self.lockup_ramp.at(t),
-                    self.sample(t, y).lockup_torque_nm,
+                    self.root_sample(t, y).lockup_torque_nm,
                 );
                 // Break free when the torque exceeds the capacity or the engine would leave
                 // its speed range.
@@ -113,7 +138,7 @@ impl Plant<'_> {
                 }
             }
             ClutchEvent::OffgoingBreak => {
-                let s = self.sample(t, y);
+                let s = self.root_sample(t, y);
                 let c_off = match &self.shift {
                     Some(sh) => sh.plan.capacities(t, s.turbine_torque_nm).0,
                     None => 0.0,
@@ -123,7 +148,7 @@ impl Plant<'_> {
             ClutchEvent::OncomingSync => self.shift_slips(y).1,
             ClutchEvent::Grip => match &self.m.tyre {
                 Some(ty) => {
-                    let kappa = self.sample(t, y).wheel_slip;
+                    let kappa = self.root_sample(t, y).wheel_slip;
                     let grip = EXPAND_AT_MU * ty.peak_mu - ty.mu(kappa).abs();
                     // (In grip units: `v_min` is about the slip's scale.)
                     grip.min(y[idx::V_B].abs() / ty.min_speed_mps - 1.0)
@@ -131,7 +156,7 @@ impl Plant<'_> {
                 None => 1.0,
             },
             ClutchEvent::RimLead => {
-                let lead = y[idx::V_B].abs() * self.sample(t, y).wheel_slip;
+                let lead = y[idx::V_B].abs() * self.root_sample(t, y).wheel_slip;
                 RIM_LEAD_EVENT_MPS - (lead - self.rim_ahead_mps).abs()
             }
         }

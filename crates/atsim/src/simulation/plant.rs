@@ -26,6 +26,9 @@ pub(super) struct Hints {
     pub(super) memo: Memo,
     /// The rigid plant's inputs and converter tables.
     pub(super) rigid: super::reduced::RigidHints,
+    /// The output sample the roots of a step read at one point: the bits of `(t, y)` and the
+    /// sample ([`Plant::root_sample`]; forgotten at [`OdeSystem::begin_roots`]).
+    pub(super) root_sample: Option<([u64; NX + 1], Sample)>,
 }
 
 /// One-entry memos of the components' pure functions: the bits of the last arguments and the
@@ -1198,6 +1201,10 @@ impl OdeSystem<NX> for Plant<'_> {
     #[inline]
     fn root(&mut self, index: usize, t: f64, y: &[f64; NX]) -> f64 {
         self.event_root(ClutchEvent::ROOTS[index], t, y)
+    }
+
+    fn begin_roots(&mut self) {
+        self.hints.root_sample = None;
     }
 
     fn on_accept(&mut self, raw: &[f64; NX], limited: &[f64; NX]) {

@@ -127,9 +127,10 @@ impl<const N: usize> State<N> {
         let mut ys = self.y;
         for i in 1..6 {
             self.stage_state(sys, i, h, &mut ys);
-            let mut ki = [0.0; N];
-            sys.rhs(self.t + DORMAND_PRINCE.c[i] * h, &ys, &mut ki);
-            self.k[i] = ki;
+            // Written in place (the right-hand side may leave unused states' zeros alone).
+            let t_i = self.t + DORMAND_PRINCE.c[i] * h;
+            self.k[i] = [0.0; N];
+            sys.rhs(t_i, &ys, &mut self.k[i]);
         }
         self.stats.rhs_evals += 5;
         let b = &DORMAND_PRINCE.b;
@@ -144,9 +145,8 @@ impl<const N: usize> State<N> {
         self.y_raw = *y1;
         sys.limit(y1);
         if seventh {
-            let mut k6 = [0.0; N];
-            sys.rhs(self.t + h, y1, &mut k6);
-            self.k[6] = k6;
+            self.k[6] = [0.0; N];
+            sys.rhs(self.t + h, y1, &mut self.k[6]);
             self.stats.rhs_evals += 1;
         }
     }

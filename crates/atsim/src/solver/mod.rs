@@ -141,6 +141,10 @@ pub trait OdeSystem<const N: usize> {
     fn root(&mut self, _index: usize, _t: f64, _y: &[f64; N]) -> f64 {
         0.0
     }
+    /// The solver starts on the roots of a new step (default: nothing): until the next call a
+    /// system may keep work its roots share at one point (an evaluation of its outputs that
+    /// several roots read), as nothing discrete changes in between.
+    fn begin_roots(&mut self) {}
 }
 
 /// Integration method and its settings.

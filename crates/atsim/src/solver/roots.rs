@@ -33,13 +33,13 @@ impl<const N: usize> Stepper<N> {
         if t1 <= t0 {
             return None;
         }
-        let (y0, y1) = (self.s.y_prev, self.s.y);
+        sys.begin_roots();
         let mut best: Option<(f64, usize)> = None;
         for i in 0..sys.root_count() {
             let t = match sys.root_kind(i, t1) {
                 None => continue,
                 Some(RootKind::Crossing) => {
-                    let (g0, g1) = (sys.root(i, t0, &y0), sys.root(i, t1, &y1));
+                    let (g0, g1) = (sys.root(i, t0, &self.s.y_prev), sys.root(i, t1, &self.s.y));
                     if !crosses(g0, g1) {
                         continue;
                     }
@@ -50,7 +50,7 @@ impl<const N: usize> Stepper<N> {
                     }
                 }
                 Some(RootKind::Negative) => {
-                    if sys.root(i, t1, &y1) < 0.0 {
+                    if sys.root(i, t1, &self.s.y) < 0.0 {
                         self.locate_root(sys, i, t0, t1)
                     } else {
                         continue;

@@ -162,9 +162,8 @@ impl<const N: usize> State<N> {
             self.k1_valid = true;
         }
         if !self.k1_valid {
-            let mut k0 = [0.0; N];
-            sys.rhs(self.t, &self.y, &mut k0);
-            self.k[0] = k0;
+            self.k[0] = [0.0; N];
+            sys.rhs(self.t, &self.y, &mut self.k[0]);
             self.stats.rhs_evals += 1;
             self.k1_valid = true;
         }
@@ -191,10 +190,11 @@ impl<const N: usize> State<N> {
     /// Evaluates `k[6]`, the derivative at the last step's end.
     #[inline(never)]
     fn end_derivative<S: OdeSystem<N>>(&mut self, sys: &mut S) {
-        let mut k6 = [0.0; N];
-        sys.rhs(self.t_prev + self.h_prev, self.end_state(), &mut k6);
+        // (`end_state` with the fields borrowed apart, so that `k[6]` is written in place.)
+        let y_end = if self.end_in_y { &self.y } else { &self.y_end };
+        self.k[6] = [0.0; N];
+        sys.rhs(self.t_prev + self.h_prev, y_end, &mut self.k[6]);
         self.stats.rhs_evals += 1;
-        self.k[6] = k6;
         self.k7_valid = true;
         // The next step starts from it only if nothing changed since.
         self.fsal = self.at_end;
