@@ -177,13 +177,18 @@ impl Lockup {
         if released && !self.applied {
             return false;
         }
+        let may_apply =
+            speed_mps > p.engage_speed_mps[g] && t - self.last_shift_s >= p.shift_delay_s;
+        if !(self.applied || may_apply) {
+            // Open and not to be applied (too slow, or too soon after a shift), whatever the
+            // pedals: the inputs are not asked for.
+            return false;
+        }
         let release = released || {
             let (throttle_pct, brake_nm) = inputs();
             throttle_pct > p.max_throttle_pct || brake_nm > p.release_brake_nm
         };
-        let apply = !release
-            && speed_mps > p.engage_speed_mps[g]
-            && t - self.last_shift_s >= p.shift_delay_s;
+        let apply = !release && may_apply;
         let want = if release {
             false
         } else if apply {

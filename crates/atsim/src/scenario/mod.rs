@@ -177,6 +177,25 @@ impl Signal {
         }
     }
 
+    /// The least value on `[t0, t1]` (`t0 <= t1`): the least of [`Signal::eval`] at the ends
+    /// (right limits) and of the points between. (Linear interpolation's rounding may put a
+    /// value between two points an ulp below both: a caller compares with a margin.)
+    pub fn min_over(&self, t0: f64, t1: f64, hint: &mut usize) -> f64 {
+        let p = &self.points;
+        let a = self.eval(t0, false, hint);
+        // The first point after t0: the one after t0's segment (`eval` found it).
+        let first = if t0 < p[0][0] {
+            0
+        } else {
+            (*hint).min(p.len() - 1) + 1
+        };
+        let mut low = a.min(self.eval(t1, false, hint));
+        for q in p[first..].iter().take_while(|q| q[0] < t1) {
+            low = low.min(q[1]);
+        }
+        low
+    }
+
     /// Times of the points after the first one.
     pub fn breakpoints(&self) -> impl Iterator<Item = f64> + '_ {
         self.points.iter().skip(1).map(|p| p[0])
@@ -410,6 +429,46 @@ pub fn maneuver(name: &str) -> Option<Scenario> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `min_over` is the least of `eval` at fine steps over the interval and at the points in
+    /// it (a linear signal's least value lies at a point or an end), with any starting hint.
+    #[test]
+    fn min_over_is_the_least_value_on_the_interval() {
+        let pts = vec![[1.0, 3.0], [2.0, 0.5], [3.0, 2.0], [4.0, 4.0]];
+        for interp in [Interpolation::Linear, Interpolation::Previous] {
+            let s = Signal::new(interp, pts.clone());
+            for (t0, t1) in [
+                (0.0, 0.5),
+                (0.0, 1.5),
+                (1.2, 1.8),
+                (1.5, 2.0),
+                (1.5, 2.5),
+                (2.0, 2.0),
+                (2.5, 3.5),
+                (0.5, 5.0),
+                (3.5, 6.0),
+                (4.0, 4.5),
+            ] {
+                let mut fine = f64::INFINITY;
+                for i in 0..=1000 {
+                    let t = t0 + (t1 - t0) * i as f64 / 1000.0;
+                    fine = fine.min(s.eval(t, false, &mut 0));
+                }
+                for q in pts.iter().filter(|q| q[0] >= t0 && q[0] <= t1) {
+                    fine = fine.min(s.eval(q[0], false, &mut 0));
+                }
+                for hint in [0, 2, 9] {
+                    let mut h = hint;
+                    let low = s.min_over(t0, t1, &mut h);
+                    assert!(
+                        (low - fine).abs() < 1e-12,
+                        "{interp:?} [{t0}, {t1}] hint {hint}: {low} against {fine}"
+                    );
+                }
+            }
+        }
+        assert_eq!(Signal::constant(7.0).min_over(0.0, 9.0, &mut 0), 7.0);
+    }
 
     #[test]
     fn passing_throttle_profile() {

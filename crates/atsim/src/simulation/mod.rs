@@ -72,7 +72,9 @@
 //! exactly on every input jump (and, when adaptive, every input kink) and on the end. After each
 //! accepted step the ticks inside it are evaluated on its continuous extension; a tick whose
 //! decision changes nothing costs no stop, and the step is cut at the first one that does
-//! (with a fixed-step method the steps land on every tick instead). A gear change starts at the
+//! (with a fixed-step method the steps land on every tick instead). The driver's ticks while the
+//! car is not held and the trace stays above standstill over the step decide nothing whatever
+//! the state: they are passed over at once, from the trace alone. A gear change starts at the
 //! tick that decides it: instantly (the benchmark) or as a clutch-to-clutch shift that ends when
 //! the on-coming clutch sticks. Output samples at `t = k * sample_period` are taken from the
 //! step that contains them (the continuous extension between steps); a sample on a tick is taken
@@ -302,8 +304,16 @@ impl Model {
     ) -> DriverView {
         let r = self.vehicle.params.wheel_radius_m;
         let v = self.body_speed(y);
-        let target = speed.eval(t, false, &mut hints.target);
-        let ahead = speed.eval(t + p.look_ahead_s, false, &mut hints.ahead);
+        // The stages and Jacobian columns at one time share the trace's values.
+        let (target, ahead) = match hints.trace_at {
+            Some((k, target, ahead)) if k == t.to_bits() => (target, ahead),
+            _ => {
+                let target = speed.eval(t, false, &mut hints.target);
+                let ahead = speed.eval(t + p.look_ahead_s, false, &mut hints.ahead);
+                hints.trace_at = Some((t.to_bits(), target, ahead));
+                (target, ahead)
+            }
+        };
         let i_s = self.overall_ratio[gear - 1];
         let w_e = y[idx::W_E];
         let tr = if tc.pump_nm.abs() > 1e-9 {

@@ -15,6 +15,9 @@ pub(super) struct Hints {
     pub(super) converter: ConverterHints,
     pub(super) target: usize,
     pub(super) ahead: usize,
+    /// The trace and its look-ahead at the last time the driver read them: `(t bits, target,
+    /// ahead)` (the run's trace does not change).
+    pub(super) trace_at: Option<(u64, f64, f64)>,
     pub(super) coast: Hint2d,
     pub(super) map: Hint2d,
     /// The fuel map's segments.

@@ -35,6 +35,10 @@ pub(super) enum TickAction {
 /// Time tolerance of landings and ticks, s.
 pub(super) const EPS: f64 = 1e-9;
 
+/// How far above standstill the trace must be for the driver's ticks to be skipped, m/s
+/// ([`Run::skip_driving_ticks`]; far more than the interpolation's rounding).
+const SKIP_MARGIN_MPS: f64 = 1e-6;
+
 /// One run in progress: the plant, the integrator, the controllers and the recorder.
 ///
 /// The loop ([`Run::advance`]) takes one integrator step at a time, never past the next input
@@ -138,6 +142,9 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
             d.k += 1;
         }
         let speed = self.plant.trace?;
+        if !self.plant.hold && self.skip_driving_ticks(speed, t) {
+            return None;
+        }
         let r = self.model.vehicle.params.wheel_radius_m;
         let p = &self.model.config.driver;
         let h = &mut self.plant.hints;
@@ -148,6 +155,29 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
             driver::at_rest(p, target, ahead, w * r)
         };
         (at_rest != self.plant.hold).then_some(TickAction::Hold(at_rest))
+    }
+
+    /// The car not held, the driver's ticks from `t` (just consumed) to the present decide
+    /// nothing where the trace is above standstill (the car is at rest only where the trace
+    /// is at standstill): when it is, by [`SKIP_MARGIN_MPS`], over all of them, they are
+    /// consumed at once (true).
+    fn skip_driving_ticks(&mut self, speed: &Signal, t: f64) -> bool {
+        let Some(d) = self.driver.as_mut() else {
+            return false;
+        };
+        let t_now = self.stepper.t();
+        // The first tick after the present (as `first_action` finds it).
+        let mut k_end = d.k;
+        while k_end as f64 * d.period <= t_now + EPS {
+            k_end += 1;
+        }
+        let t_last = (k_end - 1) as f64 * d.period;
+        let low = speed.min_over(t, t_last, &mut self.plant.hints.target);
+        let moving = low > self.model.config.driver.standstill_speed_mps + SKIP_MARGIN_MPS;
+        if moving {
+            d.k = k_end;
+        }
+        moving
     }
 
     /// The shift chart's and the lock-up schedule's tick at `t`: a gear change or a new lock-up
