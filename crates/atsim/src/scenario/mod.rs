@@ -183,6 +183,9 @@ impl Signal {
     pub fn min_over(&self, t0: f64, t1: f64, hint: &mut usize) -> f64 {
         let p = &self.points;
         let a = self.eval(t0, false, hint);
+        if t1 <= t0 {
+            return a;
+        }
         // The first point after t0: the one after t0's segment (`eval` found it).
         let first = if t0 < p[0][0] {
             0
