@@ -867,6 +867,16 @@ impl Plant<'_> {
         (thr, brake)
     }
 
+    /// [`Plant::commands`] at a controller tick between steps, bypassing the memos (as the
+    /// output samples do: the states there are seldom the integrator's, and the memos keep
+    /// the entries the next step's evaluations meet).
+    pub(super) fn tick_commands(&mut self, t: f64, y: &[f64; NX]) -> (f64, f64) {
+        self.hints.memo.off = true;
+        let c = self.commands(t, y);
+        self.hints.memo.off = false;
+        c
+    }
+
     /// Lock-up slip `w_e - w_t`, rad/s.
     pub(super) fn lockup_slip(&self, y: &[f64; NX]) -> f64 {
         y[idx::W_E] - y[idx::W_T]

@@ -206,7 +206,7 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
                     plant.scenario_inputs(t, false)
                 } else {
                     let y = stepper.dense(plant, t);
-                    plant.commands(t, &y)
+                    plant.tick_commands(t, &y)
                 }
             })
         };
