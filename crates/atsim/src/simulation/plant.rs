@@ -15,6 +15,9 @@ pub(super) struct Hints {
     pub(super) converter: ConverterHints,
     pub(super) target: usize,
     pub(super) ahead: usize,
+    /// The trace and its look-ahead at the last time the driver read them: `(t bits, target,
+    /// ahead)` (the run's trace does not change).
+    pub(super) trace_at: Option<(u64, f64, f64)>,
     pub(super) coast: Hint2d,
     pub(super) map: Hint2d,
     /// The fuel map's segments.
@@ -26,6 +29,9 @@ pub(super) struct Hints {
     pub(super) memo: Memo,
     /// The rigid plant's inputs and converter tables.
     pub(super) rigid: super::reduced::RigidHints,
+    /// The output sample the roots of a step read at one point: the bits of `(t, y)` and the
+    /// sample ([`Plant::root_sample`]; forgotten at [`OdeSystem::begin_roots`]).
+    pub(super) root_sample: Option<([u64; NX + 1], Sample)>,
 }
 
 /// One-entry memos of the components' pure functions: the bits of the last arguments and the
@@ -861,6 +867,16 @@ impl Plant<'_> {
         (thr, brake)
     }
 
+    /// [`Plant::commands`] at a controller tick between steps, bypassing the memos (as the
+    /// output samples do: the states there are seldom the integrator's, and the memos keep
+    /// the entries the next step's evaluations meet).
+    pub(super) fn tick_commands(&mut self, t: f64, y: &[f64; NX]) -> (f64, f64) {
+        self.hints.memo.off = true;
+        let c = self.commands(t, y);
+        self.hints.memo.off = false;
+        c
+    }
+
     /// Lock-up slip `w_e - w_t`, rad/s.
     pub(super) fn lockup_slip(&self, y: &[f64; NX]) -> f64 {
         y[idx::W_E] - y[idx::W_T]
@@ -1198,6 +1214,10 @@ impl OdeSystem<NX> for Plant<'_> {
     #[inline]
     fn root(&mut self, index: usize, t: f64, y: &[f64; NX]) -> f64 {
         self.event_root(ClutchEvent::ROOTS[index], t, y)
+    }
+
+    fn begin_roots(&mut self) {
+        self.hints.root_sample = None;
     }
 
     fn on_accept(&mut self, raw: &[f64; NX], limited: &[f64; NX]) {
