@@ -345,8 +345,8 @@ pub fn variables(config: &VehicleConfig) -> Vec<Variable> {
         range(
             v(vr::MASS, "mass_kg", Float64, Parameter, Some("kg"), "Translating vehicle mass"),
             t.mass_kg,
-            Some(1.0),
-            None,
+            Some(atsim::vehicle::MASS_RANGE_KG.0),
+            Some(atsim::vehicle::MASS_RANGE_KG.1),
         ),
         range(
             v(vr::ROAD_LOAD_SCALE, "road_load_scale", Float64, Parameter, Some("1"), "Factor on the vehicle file's road load (drag and rolling resistance, or the coast-down coefficients)"),

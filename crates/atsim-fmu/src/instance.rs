@@ -406,7 +406,16 @@ mod tests {
         let mut i = Instance::new(preset::seed()).unwrap();
         for (r, v, what) in [
             (vr::MASS, f64::NAN, "mass_kg = NaN"),
-            (vr::MASS, 0.5, "mass_kg = 0.5: must be a finite number >= 1"),
+            (
+                vr::MASS,
+                0.5,
+                "mass_kg = 0.5: must be a finite number in 100..=50000",
+            ),
+            (
+                vr::MASS,
+                6e4,
+                "mass_kg = 60000: must be a finite number in 100..=50000",
+            ),
             (
                 vr::SHIFT_SPEED_SCALE,
                 1e6,
@@ -419,9 +428,9 @@ mod tests {
             assert!(e.contains(what), "{e}");
         }
         // What the description allows is taken.
-        i.set_f64(vr::MASS, 1.0).unwrap();
+        i.set_f64(vr::MASS, 100.0).unwrap();
         i.set_f64(vr::SHIFT_SPEED_SCALE, 10.0).unwrap();
-        assert_eq!(i.get_f64(vr::MASS).unwrap(), 1.0);
+        assert_eq!(i.get_f64(vr::MASS).unwrap(), 100.0);
     }
 
     #[test]
