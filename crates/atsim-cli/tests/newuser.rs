@@ -5,27 +5,6 @@
 mod common;
 use common::*;
 
-/// `preset`'s vehicle file with the first line `key = ...` set to `value`, written to `d`.
-fn preset_with(d: &std::path::Path, preset: &str, key: &str, value: &str) -> String {
-    let text = ok(&["preset", "show", preset], d);
-    let mut done = false;
-    let out: Vec<String> = text
-        .lines()
-        .map(|l| {
-            if !done && l.starts_with(&format!("{key} = ")) {
-                done = true;
-                format!("{key} = {value}")
-            } else {
-                l.to_string()
-            }
-        })
-        .collect();
-    assert!(done, "no line {key} = ...");
-    let name = format!("{preset}-{key}-{value}.toml");
-    std::fs::write(d.join(&name), out.join("\n") + "\n").unwrap();
-    name
-}
-
 #[test]
 fn a_car_without_a_fuel_model_gets_no_fuel_rate_figure() {
     let d = tmp("no-fuel-figure");
@@ -74,7 +53,7 @@ fn car_parameters_beyond_any_car_are_refused_by_name() {
     // Before: an engine of 1e300 kg m^2 ran with a 62 % energy residual and exit 0; a car of
     // 1e300 or 1e-300 kg, gravity 1e300, rolling coefficient 5 said "fuel.l_per_100km = NaN";
     // drag area or air density 1e300 said "integration failed".
-    for (key, value, field) in [
+    for (preset, key, value, field) in [
         ("inertia_kgm2", "1e300", "engine.inertia_kgm2 = 1e300"),
         ("mass_kg", "1e300", "vehicle.mass_kg = 1e300"),
         ("mass_kg", "1e-300", "vehicle.mass_kg = 1e-300"),
@@ -100,28 +79,26 @@ fn car_parameters_beyond_any_car_are_refused_by_name() {
             "5",
             "vehicle.road_load.rolling_coefficient = 5",
         ),
-    ] {
-        let f = preset_with(&d, "compact", key, value);
-        let e = fails(
-            &["run", "--vehicle", &f, "--duration", "5", "--plots", "none"],
-            &d,
-        );
-        assert!(e.contains(field) && e.contains("must lie within"), "{e}");
-    }
-    for (key, value, field) in [
-        ("f0_n", "1e300", "vehicle.road_load.f0_n = 1e300"),
-        (
-            "f2_n_per_mps2",
-            "1e300",
-            "vehicle.road_load.f2_n_per_mps2 = 1e300",
-        ),
-        (
-            "f1_n_per_mps",
-            "-1e300",
-            "vehicle.road_load.f1_n_per_mps = -1e300",
-        ),
-    ] {
-        let f = preset_with(&d, "sldemo", key, value);
+    ]
+    .map(|(k, v, f)| ("compact", k, v, f))
+    .into_iter()
+    .chain(
+        [
+            ("f0_n", "1e300", "vehicle.road_load.f0_n = 1e300"),
+            (
+                "f2_n_per_mps2",
+                "1e300",
+                "vehicle.road_load.f2_n_per_mps2 = 1e300",
+            ),
+            (
+                "f1_n_per_mps",
+                "-1e300",
+                "vehicle.road_load.f1_n_per_mps = -1e300",
+            ),
+        ]
+        .map(|(k, v, f)| ("sldemo", k, v, f)),
+    ) {
+        let f = preset_with(&d, preset, key, value);
         let e = fails(
             &["run", "--vehicle", &f, "--duration", "5", "--plots", "none"],
             &d,

@@ -63,24 +63,9 @@ fn refused_by_range(d: &std::path::Path, key: &str, value: &str, field: &str) {
     );
 }
 
+/// `compact`'s vehicle file with the first line `key = ...` set to `value`, written to `d`.
 fn compact_with(d: &std::path::Path, key: &str, value: &str) -> String {
-    let text = ok(&["preset", "show", "compact"], d);
-    let mut done = false;
-    let out: Vec<String> = text
-        .lines()
-        .map(|l| {
-            if !done && l.starts_with(&format!("{key} = ")) {
-                done = true;
-                format!("{key} = {value}")
-            } else {
-                l.to_string()
-            }
-        })
-        .collect();
-    assert!(done, "no line {key} = ...");
-    let name = format!("{key}-{value}.toml");
-    std::fs::write(d.join(&name), out.join("\n") + "\n").unwrap();
-    name
+    preset_with(d, "compact", key, value)
 }
 
 #[test]

@@ -60,3 +60,24 @@ pub fn files(d: &Path) -> Vec<String> {
     v.sort();
     v
 }
+
+/// `preset`'s vehicle file with the first line `key = ...` set to `value`, written to `d`.
+pub fn preset_with(d: &Path, preset: &str, key: &str, value: &str) -> String {
+    let text = ok(&["preset", "show", preset], d);
+    let mut done = false;
+    let out: Vec<String> = text
+        .lines()
+        .map(|l| {
+            if !done && l.starts_with(&format!("{key} = ")) {
+                done = true;
+                format!("{key} = {value}")
+            } else {
+                l.to_string()
+            }
+        })
+        .collect();
+    assert!(done, "no line {key} = ...");
+    let name = format!("{preset}-{key}-{value}.toml");
+    std::fs::write(d.join(&name), out.join("\n") + "\n").unwrap();
+    name
+}
