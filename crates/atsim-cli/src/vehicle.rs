@@ -101,7 +101,28 @@ fn epa(a: &EpaArgs) -> Result<()> {
     ))
 }
 
+/// Refuses an `--out` that is a folder: these commands write one file, whose path `--out`
+/// names; the error suggests `DIR/<example>`.
+fn check_out_file(out: &std::path::Path, example: &str) -> Result<()> {
+    if out.is_dir() {
+        let dir = atsim::error::shorten(out.display().to_string());
+        let sep = if dir.ends_with('/') { "" } else { "/" };
+        anyhow::bail!(
+            "--out = {dir}: is a folder; must be the vehicle file to write (e.g. --out {dir}{sep}{example})"
+        );
+    }
+    Ok(())
+}
+
+/// The file name of `path` without its extension, or `car`.
+fn stem(path: &std::path::Path) -> String {
+    path.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "car".to_string())
+}
+
 fn resolve(a: &ResolveArgs) -> Result<()> {
+    check_out_file(&a.out, &format!("{}-full.toml", stem(&a.vehicle)))?;
     let config = crate::select::read_vehicle(&a.vehicle)?;
     let header = format!(
         "atsim vehicle file written by `atsim vehicle resolve {}`: the complete car, every base file and preset\nmerged in (no base key). Units are in the key names.",
@@ -120,6 +141,7 @@ fn resolve(a: &ResolveArgs) -> Result<()> {
 }
 
 fn from_spec(a: &FromSpecArgs) -> Result<()> {
+    check_out_file(&a.out, &format!("{}.toml", stem(&a.spec)))?;
     let name = a.spec.display().to_string();
     let text = crate::fleet::read_bounded(&a.spec, 1 << 20)
         .with_context(|| format!("cannot read spec file '{name}'"))?;
