@@ -1,10 +1,10 @@
 //! Scenarios: the driver's inputs over time (throttle, brake, grade) and the run's duration.
 //!
-//! Each input is a [`Signal`]: points `(t_i, v_i)` with strictly increasing times and either
-//! linear interpolation between them or `previous` (hold each value until the next point). Before
-//! the first point the first value holds, after the last the last value. At a jump of a
-//! `previous` signal the integrator lands on the jump and sees the old value up to it and the new
-//! one after it.
+//! Each input is a [`Signal`]: points `(t_i, v_i)` with strictly increasing times within
+//! `0..=MAX_DURATION_S` (24 h) and either linear interpolation between them or `previous` (hold
+//! each value until the next point). Before the first point the first value holds, after the last
+//! the last value. At a jump of a `previous` signal the integrator lands on the jump and sees the
+//! old value up to it and the new one after it.
 //!
 //! Built-in manoeuvres are those of the benchmark (throttle %, brake at the wheels in N m; the
 //! benchmark's 325 lbf ft is 440.64 N m):
@@ -101,7 +101,8 @@ impl Signal {
         }
     }
 
-    /// Checks the points: at least one, finite, strictly increasing times, values in `range`.
+    /// Checks the points: at least one, times within `0..=MAX_DURATION_S` and strictly
+    /// increasing, finite values in `range`.
     pub fn validate(
         &self,
         name: &str,
@@ -117,8 +118,15 @@ impl Signal {
         }
         for (i, p) in self.points.iter().enumerate() {
             let field = format!("{name}.points[{i}]");
-            if !p[0].is_finite() {
-                return Err(ParamError::new(field, p[0], "time must be a finite number"));
+            if !(0.0..=MAX_DURATION_S).contains(&p[0]) {
+                return Err(ParamError::new(
+                    field,
+                    p[0],
+                    format!(
+                        "time must be a finite number within 0..={MAX_DURATION_S} s (a run lasts at most {} h)",
+                        MAX_DURATION_S / 3600.0
+                    ),
+                ));
             }
             if !p[1].is_finite() {
                 return Err(ParamError::new(
@@ -533,6 +541,43 @@ mod tests {
             assert!(e.contains(want), "{e:?} should contain {want:?}");
             assert!(!e.contains('\n'), "{e:?} is not one line");
         }
+    }
+
+    #[test]
+    fn point_times_must_lie_within_a_day() {
+        // Before: a point at t = 1e300 (or -1e300) was accepted; a run lasts at most
+        // MAX_DURATION_S, so no time beyond it means anything.
+        for (points, field, value) in [
+            ("[[0, 1], [1e300, 2]]", "throttle_pct.points[1]", "1e300"),
+            ("[[-1e300, 1], [5, 2]]", "throttle_pct.points[0]", "-1e300"),
+            ("[[-1, 1]]", "throttle_pct.points[0]", "-1"),
+            (
+                "[[0, 1], [86400.5, 2]]",
+                "throttle_pct.points[1]",
+                "86400.5",
+            ),
+        ] {
+            let e = err(&format!(
+                "duration_s = 30\n[throttle_pct]\npoints = {points}\n"
+            ));
+            assert_eq!(
+                e,
+                format!(
+                    "s.toml: {field} = {value}: time must be a finite number within 0..=86400 s (a run lasts at most 24 h)"
+                )
+            );
+        }
+        let e = err("duration_s = 30\n[throttle_pct]\npoints = [[0, 1]]\n[grade_pct]\npoints = [[inf, 1]]\n");
+        assert!(
+            e.starts_with("s.toml: grade_pct.points[0] = inf: time must"),
+            "{e}"
+        );
+        // The day's last second is a time, as a point beyond the run's end is (`passing`).
+        Scenario::from_toml_str(
+            "duration_s = 30\n[throttle_pct]\npoints = [[0, 1], [100, 0], [86400, 0]]\n",
+            "s.toml",
+        )
+        .unwrap();
     }
 
     #[test]
