@@ -343,7 +343,6 @@ fn fmt(v: Option<f64>, digits: usize, unit: &str) -> String {
 
 fn table(name: &str, r: &PerformanceReport) -> String {
     let mut s = format!("{name}\n");
-    let gear = |g: Option<usize>| g.map_or("-".to_string(), |g| g.to_string());
     let _ = writeln!(
         s,
         "  0-100 km/h          {}",
@@ -355,22 +354,42 @@ fn table(name: &str, r: &PerformanceReport) -> String {
         fmt(r.zero_to_400_m_s, 2, "s"),
         fmt(r.speed_at_400_m_kmh, 1, "km/h")
     );
+    // A gear is printed only with its figure: no placeholder ("in gear -").
     let kickdown = match (r.kickdown_gear_before, r.kickdown_gear_after) {
-        (Some(b), Some(a)) if a == b => format!("in gear {b}, no kickdown"),
-        (b, a) => format!("kickdown {} -> {}", gear(b), gear(a)),
+        (Some(b), Some(a)) if a == b => format!(" (in gear {b}, no kickdown)"),
+        (Some(b), Some(a)) => format!(" (kickdown {b} -> {a})"),
+        _ => String::new(),
     };
     let _ = writeln!(
         s,
-        "  80-120 km/h         {} ({kickdown})",
+        "  80-120 km/h         {}{kickdown}",
         fmt(r.kickdown_80_to_120_kmh_s, 2, "s"),
     );
+    let in_gear = |v: Option<f64>, g: Option<usize>, none: &str| match (v, g) {
+        (Some(_), Some(g)) => format!("{} in gear {g}", fmt(v, 1, "km/h")),
+        _ => none.to_string(),
+    };
+    let unsettled = r
+        .notes
+        .iter()
+        .any(|n| n.starts_with("top_speed_kmh: not settled"));
     let _ = writeln!(
         s,
-        "  top speed           {} in gear {} (road load = full load: {} in gear {})",
-        fmt(r.top_speed_kmh, 1, "km/h"),
-        gear(r.top_speed_gear),
-        fmt(r.top_speed_road_load_kmh, 1, "km/h"),
-        gear(r.top_speed_road_load_gear)
+        "  top speed           {} (road load = full load: {})",
+        in_gear(
+            r.top_speed_kmh,
+            r.top_speed_gear,
+            if unsettled {
+                "not settled"
+            } else {
+                "not reached"
+            }
+        ),
+        in_gear(
+            r.top_speed_road_load_kmh,
+            r.top_speed_road_load_gear,
+            "no gear overcomes the road load"
+        ),
     );
     let _ = writeln!(
         s,

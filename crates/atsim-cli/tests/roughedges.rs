@@ -29,3 +29,33 @@ fn vehicle_resolve_and_from_spec_refuse_a_folder_as_the_file_to_write() {
     );
     assert!(out.contains("wrote dd/full.toml"), "{out}");
 }
+
+#[test]
+fn performance_names_an_unsettled_top_speed_without_a_placeholder_gear() {
+    let d = tmp("perf-unsettled");
+    // A 9 t compact still climbs after 300 s at full throttle: the table said "top speed
+    // not reached in gear -".
+    let text = ok(&["preset", "show", "compact"], &d);
+    let heavy: String = text
+        .lines()
+        .map(|l| {
+            if l.starts_with("mass_kg = ") {
+                "mass_kg = 9000\n".to_string()
+            } else {
+                format!("{l}\n")
+            }
+        })
+        .collect();
+    std::fs::write(d.join("heavy.toml"), heavy).unwrap();
+    let out = ok(&["performance", "--vehicle", "heavy.toml"], &d);
+    assert!(!out.contains("gear -") && !out.contains("-> -"), "{out}");
+    let line = out.lines().find(|l| l.contains("top speed")).unwrap();
+    assert!(
+        line.starts_with("  top speed           not settled (road load = full load: "),
+        "{line}"
+    );
+    assert!(
+        out.contains("note: top_speed_kmh: not settled after 300 s"),
+        "{out}"
+    );
+}
