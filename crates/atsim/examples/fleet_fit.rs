@@ -211,19 +211,24 @@ struct Options {
     product: Option<(usize, usize)>,
 }
 
-fn param_index(name: &str) -> usize {
-    PARAMS.iter().position(|p| p.0 == name).unwrap_or_else(|| {
+fn param_index(name: &str) -> Result<usize, String> {
+    PARAMS.iter().position(|p| p.0 == name).ok_or_else(|| {
         let names: Vec<&str> = PARAMS.iter().map(|p| p.0).collect();
-        eprintln!(
+        format!(
             "{name}: not a fitted constant (one of {})",
             names.join(", ")
-        );
-        std::process::exit(2);
+        )
     })
 }
 
+const USAGE: &str = "usage: fleet_fit FILE.csv [GENERATIONS [X0,X0,... [SIGMA0]]] [--bound PCT] [--weight W] [--bound-rows even|all] [--hold NAME,...] [--hold-product A*B]";
+
+/// Most generations: each drives the searched rows once per candidate (about a minute), so
+/// more is a hang, not a fit.
+const MAX_GENERATIONS: usize = 10_000;
+
 /// Splits the flags off the positional arguments.
-fn parse_options(args: &[String]) -> (Vec<String>, Options) {
+fn parse_options(args: &[String]) -> Result<(Vec<String>, Options), String> {
     let mut pos = Vec::new();
     let mut o = Options {
         bound: None,
@@ -234,49 +239,62 @@ fn parse_options(args: &[String]) -> (Vec<String>, Options) {
     let mut weight = None;
     let mut bound_rows_given = false;
     let mut it = args.iter();
-    let value = |it: &mut std::slice::Iter<String>, flag: &str| -> String {
-        it.next().cloned().unwrap_or_else(|| {
-            eprintln!("{flag}: needs a value");
-            std::process::exit(2);
-        })
+    let value = |it: &mut std::slice::Iter<String>, flag: &str| -> Result<String, String> {
+        it.next()
+            .cloned()
+            .ok_or_else(|| format!("{flag}: needs a value"))
     };
-    let number = |v: &str, flag: &str| -> f64 {
+    // A bound beyond 100 % binds no car; a weight beyond 1e6 drowns the MAE (and squares of
+    // errors times 1e300 overflow).
+    let number = |v: &str, flag: &str| -> Result<f64, String> {
+        let (max, rule) = match flag {
+            "--bound" => (100.0, "a percentage error"),
+            _ => (1e6, "the penalty's weight against the MAE"),
+        };
         match v.parse::<f64>() {
-            Ok(x) if x.is_finite() && x >= 0.0 => x,
-            _ => {
-                eprintln!("{flag} = {v}: not a number >= 0");
-                std::process::exit(2);
-            }
+            Ok(x) if (0.0..=max).contains(&x) => Ok(x),
+            _ => Err(format!(
+                "{flag} = {}: must be a number within 0..={max} ({rule})",
+                atsim::error::shorten(v.to_string())
+            )),
         }
     };
     while let Some(a) = it.next() {
         match a.as_str() {
-            "--bound" => o.bound = Some((number(&value(&mut it, a), a), 0.0)),
-            "--weight" => weight = Some(number(&value(&mut it, a), a)),
+            "--bound" => o.bound = Some((number(&value(&mut it, a)?, a)?, 0.0)),
+            "--weight" => weight = Some(number(&value(&mut it, a)?, a)?),
             "--bound-rows" => {
                 bound_rows_given = true;
-                match value(&mut it, a).as_str() {
+                match value(&mut it, a)?.as_str() {
                     "even" => o.bound_all_rows = false,
                     "all" => o.bound_all_rows = true,
-                    v => {
-                        eprintln!("--bound-rows = {v}: must be even or all");
-                        std::process::exit(2);
-                    }
+                    v => return Err(format!("--bound-rows = {v}: must be even or all")),
                 }
             }
-            "--hold" => o.hold.extend(value(&mut it, a).split(',').map(param_index)),
+            "--hold" => {
+                for name in value(&mut it, a)?.split(',') {
+                    o.hold.push(param_index(name)?);
+                }
+            }
             "--hold-product" => {
-                let v = value(&mut it, a);
+                let v = value(&mut it, a)?;
                 let Some((x, y)) = v.split_once('*') else {
-                    eprintln!("--hold-product = {v}: must be A*B");
-                    std::process::exit(2);
+                    return Err(format!("--hold-product = {v}: must be A*B"));
                 };
-                let (x, y) = (param_index(x.trim()), param_index(y.trim()));
+                let (x, y) = (param_index(x.trim())?, param_index(y.trim())?);
                 if x == y {
-                    eprintln!("--hold-product = {v}: needs two different constants");
-                    std::process::exit(2);
+                    return Err(format!(
+                        "--hold-product = {v}: needs two different constants"
+                    ));
                 }
                 o.product = Some((x, y));
+            }
+            // An unknown flag was taken as a positional argument (`--sigma0 1e300` became
+            // GENERATIONS and X0).
+            f if f.starts_with("--") => {
+                return Err(format!(
+                    "{f}: not a flag (GENERATIONS, X0 and SIGMA0 are positional); {USAGE}"
+                ))
             }
             _ => pos.push(a.clone()),
         }
@@ -286,16 +304,94 @@ fn parse_options(args: &[String]) -> (Vec<String>, Options) {
         None => {
             // Options of the bound without the bound would be silently ignored.
             if let Some(w) = weight {
-                eprintln!("--weight = {w}: weights the bound's penalty; give --bound PCT too");
-                std::process::exit(2);
+                return Err(format!(
+                    "--weight = {w}: weights the bound's penalty; give --bound PCT too"
+                ));
             }
             if bound_rows_given {
-                eprintln!("--bound-rows: says which rows the bound sees; give --bound PCT too");
-                std::process::exit(2);
+                return Err(
+                    "--bound-rows: says which rows the bound sees; give --bound PCT too".into(),
+                );
             }
         }
     }
-    (pos, o)
+    Ok((pos, o))
+}
+
+/// The searched constants: all but the held ones and the derived one of a held product.
+fn free_constants(opts: &Options) -> Result<Vec<usize>, String> {
+    let free: Vec<usize> = (0..PARAMS.len())
+        .filter(|i| !opts.hold.contains(i) && opts.product.is_none_or(|p| p.1 != *i))
+        .collect();
+    if free.is_empty() {
+        return Err("--hold: every constant held, nothing to fit".into());
+    }
+    Ok(free)
+}
+
+/// The positional arguments after FILE.csv: `(generations, x0, sigma0)`, each checked (the
+/// start values of the `free` constants within their bounds, as the search needs, a held one
+/// any finite number; SIGMA0 a fraction of each bound's range).
+fn parse_search(args: &[String], free: &[usize]) -> Result<(usize, Vec<f64>, f64), String> {
+    if args.len() > 5 {
+        return Err(format!("{}: one argument too many; {USAGE}", args[5]));
+    }
+    let echo = |a: &str| atsim::error::shorten(a.trim().to_string());
+    let generations = match args.get(2) {
+        None => 12,
+        Some(a) => match a.parse::<usize>() {
+            Ok(g) if g <= MAX_GENERATIONS => g,
+            _ => {
+                return Err(format!(
+                    "GENERATIONS = {}: must be a whole number within 0..={MAX_GENERATIONS}",
+                    echo(a)
+                ))
+            }
+        },
+    };
+    let x0 = match args.get(3) {
+        Some(list) => {
+            let texts: Vec<&str> = list.split(',').map(str::trim).collect();
+            let x: Vec<f64> = texts
+                .iter()
+                .map(|v| v.parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| format!("X0 = {}: not a list of numbers", echo(list)))?;
+            if x.len() != PARAMS.len() {
+                return Err(format!(
+                    "X0 = {}: needs {} numbers",
+                    echo(list),
+                    PARAMS.len()
+                ));
+            }
+            for (i, (&(name, lo, hi), &v)) in PARAMS.iter().zip(&x).enumerate() {
+                let text = echo(texts[i]);
+                if !v.is_finite() {
+                    return Err(format!("X0: {name} = {text}: must be a finite number"));
+                }
+                if free.contains(&i) && !(lo..=hi).contains(&v) {
+                    return Err(format!(
+                        "X0: {name} = {text}: must lie within its bounds {lo}..={hi} (or be held)"
+                    ));
+                }
+            }
+            x
+        }
+        None => x_of(&Rules::default()),
+    };
+    let sigma0 = match args.get(4) {
+        None => 0.15,
+        Some(a) => match a.parse::<f64>() {
+            Ok(v) if v > 0.0 && v <= 1.0 => v,
+            _ => {
+                return Err(format!(
+                    "SIGMA0 = {}: must be a number within 0 (excluded)..=1, a fraction of each bound's range",
+                    echo(a)
+                ))
+            }
+        },
+    };
+    Ok((generations, x0, sigma0))
 }
 
 /// `sum max(0, |e| - bound)^2` over the cars' city and highway errors.
@@ -305,45 +401,19 @@ fn excess(e: &[(f64, f64)], bound: f64) -> f64 {
 }
 
 fn main() {
-    let (args, opts) = parse_options(&std::env::args().collect::<Vec<_>>());
-    let Some(path) = args.get(1) else {
-        eprintln!("usage: fleet_fit FILE.csv [GENERATIONS [X0,X0,... [SIGMA0]]] [--bound PCT] [--weight W] [--bound-rows even|all] [--hold NAME,...] [--hold-product A*B]");
+    let fail = |e: String| -> ! {
+        eprintln!("{e}");
         std::process::exit(2);
+    };
+    let (args, opts) =
+        parse_options(&std::env::args().collect::<Vec<_>>()).unwrap_or_else(|e| fail(e));
+    let Some(path) = args.get(1) else {
+        fail(USAGE.to_string());
     };
     // Every argument is checked before the first (dynamic, slow) drive of the fleet.
-    let number = |i: usize, name: &str, default: f64| -> f64 {
-        args.get(i).map_or(default, |a| {
-            a.parse().unwrap_or_else(|_| {
-                eprintln!("{name} = {a}: not a number");
-                std::process::exit(2);
-            })
-        })
-    };
-    let generations = number(2, "GENERATIONS", 12.0) as usize;
-    let sigma0 = number(4, "SIGMA0", 0.15);
+    let free = free_constants(&opts).unwrap_or_else(|e| fail(e));
+    let (generations, x0, sigma0) = parse_search(&args, &free).unwrap_or_else(|e| fail(e));
     let base = Rules::default();
-    let x0 = match args.get(3) {
-        Some(list) => {
-            let x: Vec<f64> = list
-                .split(',')
-                .filter_map(|v| v.trim().parse().ok())
-                .collect();
-            if x.len() != PARAMS.len() {
-                eprintln!("X0 = {list}: needs {} numbers", PARAMS.len());
-                std::process::exit(2);
-            }
-            x
-        }
-        None => x_of(&base),
-    };
-    // The searched constants: all but the held ones and the derived one of a held product.
-    let free: Vec<usize> = (0..PARAMS.len())
-        .filter(|i| !opts.hold.contains(i) && opts.product.is_none_or(|p| p.1 != *i))
-        .collect();
-    if free.is_empty() {
-        eprintln!("--hold: every constant held, nothing to fit");
-        std::process::exit(2);
-    }
     let product = opts.product.map(|(a, b)| (a, b, x0[a] * x0[b]));
     let full = |z: &[f64]| -> Vec<f64> {
         let mut x = x0.clone();
@@ -477,4 +547,96 @@ fn main() {
     report("best, even rows, dynamic", &half(0));
     report("best, odd rows, dynamic", &half(1));
     report_bags(&all, &p);
+}
+
+#[cfg(test)]
+mod tests {
+    //! `cargo test -p atsim --example fleet_fit`.
+    use super::*;
+
+    fn args(a: &[&str]) -> Vec<String> {
+        std::iter::once("fleet_fit")
+            .chain(a.iter().copied())
+            .map(String::from)
+            .collect()
+    }
+
+    fn x0_default() -> String {
+        x_of(&Rules::default())
+            .iter()
+            .map(|v| v.to_string())
+            .collect::<Vec<_>>()
+            .join(",")
+    }
+
+    fn search(a: &[&str]) -> Result<(usize, Vec<f64>, f64), String> {
+        let (pos, o) = parse_options(&args(a))?;
+        parse_search(&pos, &free_constants(&o)?)
+    }
+
+    #[test]
+    fn sigma0_and_generations_are_bounded_like_the_flags() {
+        let x0 = x0_default();
+        // Before: SIGMA0 = 1e300 was accepted (and 0 failed only after the dynamic drive of
+        // the fleet); GENERATIONS = 1e300 was not a whole number, -5 ran 0 generations.
+        for bad in ["1e300", "0", "-0.1", "inf", "NaN", "1.5"] {
+            let e = search(&["f.csv", "3", &x0, bad]).unwrap_err();
+            assert_eq!(
+                e,
+                format!("SIGMA0 = {bad}: must be a number within 0 (excluded)..=1, a fraction of each bound's range")
+            );
+        }
+        assert_eq!(search(&["f.csv", "3", &x0, "0.05"]).unwrap().2, 0.05);
+        assert_eq!(search(&["f.csv"]).unwrap().2, 0.15);
+        for bad in ["1e300", "-5", "2.5", "10001"] {
+            let e = search(&["f.csv", bad]).unwrap_err();
+            assert_eq!(
+                e,
+                format!("GENERATIONS = {bad}: must be a whole number within 0..=10000")
+            );
+        }
+        assert_eq!(search(&["f.csv", "0"]).unwrap().0, 0);
+    }
+
+    #[test]
+    fn start_values_unknown_flags_and_extra_arguments_are_refused() {
+        let x = x_of(&Rules::default());
+        let list = |x: &[f64]| {
+            x.iter()
+                .enumerate()
+                .map(|(i, v)| {
+                    if i == 2 {
+                        "1e300".into()
+                    } else {
+                        v.to_string()
+                    }
+                })
+                .collect::<Vec<_>>()
+                .join(",")
+        };
+        let e = search(&["f.csv", "3", &list(&x)]).unwrap_err();
+        assert_eq!(
+            e,
+            "X0: accessory_power_w = 1e300: must lie within its bounds 200..=1000 (or be held)"
+        );
+        // A held constant may start anywhere finite.
+        search(&["f.csv", "3", &list(&x), "--hold", "accessory_power_w"]).unwrap();
+        let e = search(&["f.csv", "3", "1,2,x"]).unwrap_err();
+        assert_eq!(e, "X0 = 1,2,x: not a list of numbers");
+        let e = search(&["f.csv", "--sigma0", "1e300"]).unwrap_err();
+        assert!(e.starts_with("--sigma0: not a flag (GENERATIONS, X0 and SIGMA0 are positional); usage: fleet_fit"), "{e}");
+        let e = search(&["f.csv", "3", &x0_default(), "0.1", "7"]).unwrap_err();
+        assert!(e.starts_with("7: one argument too many"), "{e}");
+        let e = search(&["f.csv", "--bound", "1e300"]).unwrap_err();
+        assert_eq!(
+            e,
+            "--bound = 1e300: must be a number within 0..=100 (a percentage error)"
+        );
+        let e = search(&["f.csv", "--bound", "8", "--weight", "-1"]).unwrap_err();
+        assert_eq!(
+            e,
+            "--weight = -1: must be a number within 0..=1000000 (the penalty's weight against the MAE)"
+        );
+        search(&["f.csv", "--bound", "8", "--weight", "30"]).unwrap();
+    }
 }
