@@ -52,6 +52,19 @@ def test_threads_sweep_rows(threads_sweep):
     assert row["shift_count"] == one.summary["shift_count"]
 
 
+def test_count_columns_are_integers(threads_sweep):
+    # Before: shift_count and final_gear came back as float64 (a run's `gear` is int64).
+    counts = ("shift_count", "final_gear", "integrator_steps", "rejected_steps", "rhs_evaluations")
+    ok = atsim.sweep("compact", VARIANTS[:2], CASES[1:], progress=False)
+    for col in counts:
+        assert ok[col].dtype == "int64", (col, ok[col].dtype)
+    # With a failed row (no figures) pandas' nullable integers, the failed rows <NA>.
+    for col in counts:
+        assert str(threads_sweep[col].dtype) == "Int64", (col, threads_sweep[col].dtype)
+        assert threads_sweep[col].isna().sum() == len(CASES), col
+    assert (ok["final_gear"] >= 1).all()
+
+
 def test_chunking_does_not_change_rows(threads_sweep):
     for size in (1, 5):
         assert_same_rows(atsim.sweep("compact", VARIANTS, CASES, chunk_size=size, threads=2, progress=False), threads_sweep)

@@ -72,6 +72,11 @@ def _variants(variants: Any) -> List[Dict[str, Any]]:
     return out
 
 
+# Figures that are counts: Rust's figures are all floats, these columns are whole numbers
+# (int64, or pandas' nullable Int64 when a failed run's row has none).
+_COUNT_COLUMNS = ("shift_count", "final_gear", "integrator_steps", "rejected_steps", "rhs_evaluations")
+
+
 def _run_chunk(base: Vehicle, pairs: List[Tuple[Dict[str, Any], int]], cases: List[Dict[str, Any]],
                threads: Optional[int]) -> List[Tuple[Optional[Dict[str, float]], Optional[str]]]:
     """Runs on a worker: one chunk of (overrides, case index) pairs, in Rust."""
@@ -108,8 +113,10 @@ def sweep(
     the override key paths, ``case``, the summary figures (``duration_s``, ``final_speed_kmh``,
     ``distance_m``, ``shift_count``, ``energy.residual_rel``, ``fuel.fuel_g``,
     ``fuel.l_per_100km``, ``trace.speed_rmse_kmh``, ...: those of
-    ``atsim::summary::RunSummary::figures``) and ``error`` (``None``, or the message of a
-    failed run: a failed case is a row, never a lost sweep).
+    ``atsim::summary::RunSummary::figures``; the counts ``shift_count``, ``final_gear``,
+    ``integrator_steps``, ``rejected_steps`` and ``rhs_evaluations`` are int64, pandas' nullable
+    Int64 when a row failed) and ``error`` (``None``, or the message of a failed run: a failed
+    case is a row, never a lost sweep).
     """
     import pandas as pd
 
@@ -170,4 +177,8 @@ def sweep(
                 row["error"] = err
             rows.append(row)
     columns = ["variant", *override_cols, "case", *figure_cols, "error"]
-    return pd.DataFrame(rows, columns=columns)
+    df = pd.DataFrame(rows, columns=columns)
+    for col in _COUNT_COLUMNS:
+        if col in figure_cols:
+            df[col] = df[col].astype("int64" if df[col].notna().all() else "Int64")
+    return df
