@@ -367,7 +367,25 @@ fn read_cycle_spec(v: &Bound<'_, PyAny>) -> PyResult<Cycle> {
     for (a, b) in t.iter().zip(&s) {
         csv.push_str(&format!("{a},{b}\n"));
     }
-    Cycle::from_csv_str(&csv, "cycle").map_err(scenario_err)
+    Cycle::from_csv_str(&csv, "cycle").map_err(|e| scenario_err(array_cycle_error(e)))
+}
+
+/// A cycle file's error for the CSV text made of a pair of arrays, said of the arrays: the
+/// sample on line `n` (after the header) is index `n - 2`, so `cycle:4:1: time_s = 2: ...`
+/// becomes `cycle: time_s[2] = 2: ...`.
+fn array_cycle_error(e: atsim::error::FileError) -> String {
+    match e {
+        atsim::error::FileError::Syntax { line, message, .. } => {
+            let i = line.saturating_sub(2);
+            match message.split_once(" = ") {
+                Some((field, rest)) if !field.contains(' ') => {
+                    format!("cycle: {field}[{i}] = {rest}")
+                }
+                _ => format!("cycle: index {i} of the arrays: {message}"),
+            }
+        }
+        e => e.to_string(),
+    }
 }
 
 fn float_vec(v: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<f64>> {

@@ -166,6 +166,22 @@ def test_falsify_counts_name_the_argument():
     assert atsim.falsify(requirement="AT1", budget=np.int64(2), seed=np.int64(3))["simulations"] >= 1
 
 
+def test_cycle_array_errors_name_the_index():
+    # Before: "cycle:4:1: time_s = 2: ...", a line of a CSV file the user never wrote.
+    t = np.array([0.0, 1.0, 2.0, 2.0])
+    v = np.array([0.0, 1.0, 2.0, 3.0])
+    with pytest.raises(atsim.ScenarioError) as e:
+        atsim.simulate("compact", cycle=(t, v))
+    assert str(e.value) == (
+        "cycle: time_s[3] = 2: times must be strictly increasing (the one before is 2)"
+    )
+    v = np.array([0.0, 1.0, 200.0, 3.0])
+    with pytest.raises(atsim.ScenarioError, match=r"^cycle: speed_mps\[2\] = 200: must lie within 0\.\.="):
+        atsim.simulate("compact", cycle=(np.arange(4.0), v))
+    with pytest.raises(atsim.ScenarioError, match=r"^cycle: time_s\[1\] = NaN: must be a finite number$"):
+        atsim.simulate("compact", cycle=(np.array([0.0, np.nan]), np.zeros(2)))
+
+
 def test_cycle_arrays_and_files_are_checked_before_reading(tmp_path):
     fifo = tmp_path / "cycle.csv"
     os.mkfifo(fifo)
