@@ -391,11 +391,20 @@ fn table(name: &str, r: &PerformanceReport) -> String {
             "no gear overcomes the road load"
         ),
     );
+    // No quasi-static start grade because the stall force exceeds the car's weight: no grade
+    // stops it ("not reached" said the opposite).
+    let stall_beyond_weight = r
+        .notes
+        .iter()
+        .any(|n| n.starts_with("max_start_grade_quasi_static_pct: the stall force ("));
+    let stall = match r.max_start_grade_quasi_static_pct {
+        None if stall_beyond_weight => "no limit, more than the weight".to_string(),
+        v => fmt(v, 1, "%"),
+    };
     let _ = writeln!(
         s,
-        "  start grade         {} (stall force: {}; tyre grip, mu {:.2} on {:.0} % of the weight: {})",
+        "  start grade         {} (stall force: {stall}; tyre grip, mu {:.2} on {:.0} % of the weight: {})",
         fmt(r.max_start_grade_pct, 1, "%"),
-        fmt(r.max_start_grade_quasi_static_pct, 1, "%"),
         r.adhesion_mu,
         100.0 * r.adhesion_load_share,
         fmt(r.max_start_grade_adhesion_pct, 1, "%")

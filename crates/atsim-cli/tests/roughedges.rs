@@ -59,3 +59,24 @@ fn performance_names_an_unsettled_top_speed_without_a_placeholder_gear() {
         "{out}"
     );
 }
+
+#[test]
+fn performance_says_a_stall_force_beyond_the_weight_has_no_grade_limit() {
+    let d = tmp("perf-stall");
+    // seed's stall force (21 kN) exceeds its weight: the table said "stall force: not
+    // reached", the opposite of the note below it.
+    let out = ok(&["performance", "--preset", "seed"], &d);
+    let line = out.lines().find(|l| l.contains("start grade")).unwrap();
+    assert!(
+        line.contains("(stall force: no limit, more than the weight; tyre grip"),
+        "{line}"
+    );
+    assert!(!out.contains("not reached"), "{out}");
+    // A figure that exists is still printed (compact).
+    let out = ok(&["performance", "--preset", "compact"], &d);
+    let line = out.lines().find(|l| l.contains("start grade")).unwrap();
+    assert!(
+        line.contains("(stall force: ") && line.contains(" %; tyre grip"),
+        "{line}"
+    );
+}
