@@ -98,12 +98,7 @@ fn car_parameters_beyond_any_car_are_refused_by_name() {
         ]
         .map(|(k, v, f)| ("sldemo", k, v, f)),
     ) {
-        let f = preset_with(&d, preset, key, value);
-        let e = fails(
-            &["run", "--vehicle", &f, "--duration", "5", "--plots", "none"],
-            &d,
-        );
-        assert!(e.contains(field) && e.contains("must lie within"), "{e}");
+        refused_by_range(&d, preset, key, value, field);
     }
     // A spec's EPA coefficients: a_lbf = 1e300 built a car file no car drives.
     std::fs::write(

@@ -49,20 +49,6 @@ fn optimize_gears_bounds_the_shift_penalty_and_shortens_its_echo() {
     assert!(e.len() < 200, "{e}");
 }
 
-/// `compact`'s vehicle file with the line `key = ...` (the first one) set to `value`.
-/// `compact` with `key = value` is refused naming `field` and its range.
-fn refused_by_range(d: &std::path::Path, key: &str, value: &str, field: &str) {
-    let f = compact_with(d, key, value);
-    let e = fails(
-        &["run", "--vehicle", &f, "--duration", "5", "--plots", "none"],
-        d,
-    );
-    assert!(
-        e.contains(&format!("{field} = ")) && e.contains("must lie within"),
-        "{key}: {e}"
-    );
-}
-
 /// `compact`'s vehicle file with the first line `key = ...` set to `value`, written to `d`.
 fn compact_with(d: &std::path::Path, key: &str, value: &str) -> String {
     preset_with(d, "compact", key, value)
@@ -158,12 +144,7 @@ fn ratios_and_a_wheel_radius_that_no_car_has_are_refused_by_name() {
         ),
         ("wheel_radius_m", "30", "vehicle.wheel_radius_m = 30"),
     ] {
-        let f = compact_with(&d, key, value);
-        let e = fails(
-            &["run", "--vehicle", &f, "--duration", "5", "--plots", "none"],
-            &d,
-        );
-        assert!(e.contains(field) && e.contains("must lie within"), "{e}");
+        let e = refused_by_range(&d, "compact", key, value, field);
         assert!(!e.contains("warning") && e.len() < 200, "{e}");
     }
     let text = ok(&["preset", "show", "compact"], &d);
@@ -223,7 +204,7 @@ fn losses_driveline_tyre_and_cold_start_values_no_car_has_are_refused_by_name() 
         ("friction_factor", "1e9", "engine.thermal.friction_factor"),
         ("enrichment", "1e9", "engine.thermal.enrichment"),
     ] {
-        refused_by_range(&d, key, value, field);
+        refused_by_range(&d, "compact", key, value, &format!("{field} = "));
     }
 }
 
@@ -315,7 +296,7 @@ fn fuel_properties_in_the_wrong_unit_and_a_vanishing_relaxation_length_are_refus
         ("co2_kg_per_kg", "3090", "engine.fuel.co2_kg_per_kg"),
         ("relaxation_length_m", "1e-300", "tyre.relaxation_length_m"),
     ] {
-        refused_by_range(&d, key, value, field);
+        refused_by_range(&d, "compact", key, value, &format!("{field} = "));
     }
 }
 

@@ -81,3 +81,18 @@ pub fn preset_with(d: &Path, preset: &str, key: &str, value: &str) -> String {
     std::fs::write(d.join(&name), out.join("\n") + "\n").unwrap();
     name
 }
+
+/// Runs `preset` with the first line `key = ...` set to `value` for 5 s and returns its error,
+/// which must name `field` (the key path, and what else the caller gives) and a range.
+pub fn refused_by_range(d: &Path, preset: &str, key: &str, value: &str, field: &str) -> String {
+    let f = preset_with(d, preset, key, value);
+    let e = fails(
+        &["run", "--vehicle", &f, "--duration", "5", "--plots", "none"],
+        d,
+    );
+    assert!(
+        e.contains(field) && e.contains("must lie within"),
+        "{key}: {e}"
+    );
+    e
+}
