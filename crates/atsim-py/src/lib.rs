@@ -21,7 +21,7 @@ use atsim::scenario::{maneuver, Interpolation, Scenario, MANEUVERS};
 use atsim::simulation::{
     simulate, simulate_cycle, MemoryRecorder, Model, RunOptions, SAMPLE_COLUMNS,
 };
-use atsim::summary::RunSummary;
+use atsim::summary::{RunSummary, COUNT_FIGURES};
 use atsim::units::{MPS_PER_MPH, NM_PER_LBF_FT};
 use atsim::{preset, VehicleConfig};
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
@@ -592,16 +592,23 @@ impl RunData {
         Ok(d)
     }
 
-    /// The summary's figures, flat: `{"shift_count": 5.0, "energy.residual_rel": ..., ...}`.
+    /// The summary's figures, flat: `{"shift_count": 5, "energy.residual_rel": ..., ...}`; the
+    /// counts (`COUNT_FIGURES`) are ints, the rest floats.
     fn figures<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        figures_dict(py, &self.summary)
+        figures_dict(py, self.summary.figures())
     }
 }
 
-fn figures_dict<'py>(py: Python<'py>, s: &RunSummary) -> PyResult<Bound<'py, PyDict>> {
+/// `figures` as a dict: the counts of [`atsim::summary::COUNT_FIGURES`] as ints (exact: they
+/// are whole numbers), the rest as floats.
+fn figures_dict(py: Python<'_>, figures: Vec<(String, f64)>) -> PyResult<Bound<'_, PyDict>> {
     let d = PyDict::new(py);
-    for (k, v) in s.figures() {
-        d.set_item(k, v)?;
+    for (k, v) in figures {
+        if COUNT_FIGURES.contains(&k.as_str()) {
+            d.set_item(k, v as i64)?;
+        } else {
+            d.set_item(k, v)?;
+        }
     }
     Ok(d)
 }
@@ -716,13 +723,7 @@ fn sweep_chunk<'py>(
     cells
         .into_iter()
         .map(|c| match c {
-            Ok(figs) => {
-                let d = PyDict::new(py);
-                for (k, v) in figs {
-                    d.set_item(k, v)?;
-                }
-                Ok((Some(d), None))
-            }
+            Ok(figs) => Ok((Some(figures_dict(py, figs)?), None)),
             Err(e) => Ok((None, Some(e))),
         })
         .collect()
@@ -1314,6 +1315,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ScenarioError", py.get_type::<ScenarioError>())?;
     m.add("SimulationError", py.get_type::<SimulationError>())?;
     m.add("RequirementError", py.get_type::<RequirementError>())?;
+    m.add("COUNT_FIGURES", COUNT_FIGURES.to_vec())?;
     m.add_class::<PyVehicle>()?;
     m.add_class::<Job>()?;
     m.add_class::<RunData>()?;

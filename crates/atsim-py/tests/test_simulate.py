@@ -130,6 +130,22 @@ def test_vehicles_and_runs_pickle():
     assert atsim.check(r2, ["AT1"]) == atsim.check(run, ["AT1"])
 
 
+COUNTS = ("shift_count", "final_gear", "integrator_steps", "rejected_steps", "rhs_evaluations")
+
+
+def test_figures_counts_are_ints_the_rest_floats():
+    run = atsim.simulate("seed", maneuver="passing")
+    figs = run.figures()
+    assert figs["shift_count"] == run.summary["shift_count"] > 0
+    for k, v in figs.items():
+        assert type(v) is (int if k in COUNTS else float), (k, v)
+        if k in run.summary:
+            assert v == run.summary[k], k
+    # The same figures after a pickle round trip (no native data behind the copy).
+    assert pickle.loads(pickle.dumps(run)).figures() == figs
+    assert set(COUNTS) <= set(figs)
+
+
 def test_to_toml_round_trips_and_preset_show_matches(cli, tmp_path):
     for name in atsim.presets():
         car = atsim.Vehicle.preset(name)

@@ -65,6 +65,16 @@ pub struct RunSummary {
     pub outputs: Vec<String>,
 }
 
+/// The names of [`RunSummary::figures`] that are counts: whole numbers (exact as floats), which
+/// the Python package returns as ints.
+pub const COUNT_FIGURES: [&str; 5] = [
+    "shift_count",
+    "final_gear",
+    "integrator_steps",
+    "rejected_steps",
+    "rhs_evaluations",
+];
+
 impl RunSummary {
     /// The summary of run `r` of car `preset` through `maneuver`, sampled every
     /// `sample_period_s`, that took `wall_time_s`.
@@ -103,8 +113,8 @@ impl RunSummary {
 
     /// The numbers of the summary as `(name, value)` pairs, in `summary.json` order, without the
     /// wall time: the scalars by name, then `energy.*`, then `trace.*` (cycle runs; not the list
-    /// of excursions) and `fuel.*` (without the per-phase list), each when present. Counts are
-    /// given as floats. The `energy.*` figures are the rows of
+    /// of excursions) and `fuel.*` (without the per-phase list), each when present. Counts (the
+    /// names in [`COUNT_FIGURES`]) are given as floats, exact. The `energy.*` figures are the rows of
     /// [`crate::analysis::AUDIT_TERMS`], every one of them.
     pub fn figures(&self) -> Vec<(String, f64)> {
         let mut out: Vec<(String, f64)> = vec![

@@ -101,16 +101,18 @@ class Run:
     - ``shifts``: the ``shifts.csv`` columns;
     - ``summary``: the ``summary.json`` content as a dict (without ``outputs``).
 
-    A run pickles (as its arrays and summary).
+    :meth:`figures` gives the summary's numbers flat. A run pickles (as its arrays, summary and
+    figures).
     """
 
-    __slots__ = ("_data", "_signals", "_shifts", "_summary")
+    __slots__ = ("_data", "_signals", "_shifts", "_summary", "_figures")
 
     def __init__(self, data: Any) -> None:
         self._data = data
         self._signals: Optional[Dict[str, np.ndarray]] = None
         self._shifts: Optional[Dict[str, np.ndarray]] = None
         self._summary: Optional[Dict[str, Any]] = None
+        self._figures: Optional[Dict[str, Union[int, float]]] = None
 
     @property
     def signals(self) -> Dict[str, np.ndarray]:
@@ -133,6 +135,15 @@ class Run:
             self._summary = self._data.summary()
         return self._summary
 
+    def figures(self) -> Dict[str, Union[int, float]]:
+        """The summary's numbers flat, as :func:`sweep`'s columns name them:
+        ``{"shift_count": 5, "distance_m": 713.2, "energy.residual_rel": ..., "fuel.fuel_g": ...}``.
+        The counts (``shift_count``, ``final_gear``, ``integrator_steps``, ``rejected_steps``,
+        ``rhs_evaluations``) are ints, every other figure a float."""
+        if self._figures is None:
+            self._figures = self._data.figures()
+        return dict(self._figures)
+
     def to_pandas(self, table: str = "signals") -> Any:
         """``signals`` (default) or ``shifts`` as a pandas DataFrame (needs pandas)."""
         import pandas as pd
@@ -153,13 +164,15 @@ class Run:
         raise ParameterError(f"table = '{table}': must be 'signals' or 'shifts'")
 
     def __getstate__(self) -> Dict[str, Any]:
-        return {"signals": self.signals, "shifts": self.shifts, "summary": self.summary}
+        return {"signals": self.signals, "shifts": self.shifts, "summary": self.summary,
+                "figures": self.figures()}
 
     def __setstate__(self, state: Dict[str, Any]) -> None:
         self._data = None
         self._signals = state["signals"]
         self._shifts = state["shifts"]
         self._summary = state["summary"]
+        self._figures = state["figures"]
 
     def __repr__(self) -> str:
         s = self.summary

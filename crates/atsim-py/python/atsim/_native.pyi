@@ -43,6 +43,9 @@ class Vehicle:
         """Every parameter as nested dicts (the vehicle file's tables)."""
     def __eq__(self, other: object) -> bool: ...
 
+COUNT_FIGURES: List[str]
+"""The figures that are counts (ints in ``RunData.figures``)."""
+
 class Job:
     """One prepared run (car, inputs, options)."""
 
@@ -52,7 +55,7 @@ class RunData:
     def signals(self) -> Dict[str, np.ndarray]: ...
     def shifts(self) -> Dict[str, np.ndarray]: ...
     def summary(self) -> Dict[str, Any]: ...
-    def figures(self) -> Dict[str, float]: ...
+    def figures(self) -> Dict[str, Union[int, float]]: ...
 
 def prepare(
     vehicle: Union[Vehicle, str],
@@ -75,7 +78,7 @@ def sweep_chunk(
     pairs: Sequence[Tuple[Mapping[str, Any], int]],
     cases: Sequence[Mapping[str, Any]],
     threads: Optional[int] = None,
-) -> List[Tuple[Optional[Dict[str, float]], Optional[str]]]:
+) -> List[Tuple[Optional[Dict[str, Union[int, float]]], Optional[str]]]:
     """One chunk of a sweep: ``(figures, error)`` per (overrides, case index) pair."""
 
 def fleet_count(text: str, name: str) -> int:

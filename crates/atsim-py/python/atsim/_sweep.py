@@ -72,13 +72,13 @@ def _variants(variants: Any) -> List[Dict[str, Any]]:
     return out
 
 
-# Figures that are counts: Rust's figures are all floats, these columns are whole numbers
-# (int64, or pandas' nullable Int64 when a failed run's row has none).
-_COUNT_COLUMNS = ("shift_count", "final_gear", "integrator_steps", "rejected_steps", "rhs_evaluations")
+# Figures that are counts (ints from Rust): their columns are int64, or pandas' nullable Int64
+# when a failed run's row has none (pandas would make them floats).
+_COUNT_COLUMNS = tuple(_native.COUNT_FIGURES)
 
 
 def _run_chunk(base: Vehicle, pairs: List[Tuple[Dict[str, Any], int]], cases: List[Dict[str, Any]],
-               threads: Optional[int]) -> List[Tuple[Optional[Dict[str, float]], Optional[str]]]:
+               threads: Optional[int]) -> List[Tuple[Optional[Dict[str, Union[int, float]]], Optional[str]]]:
     """Runs on a worker: one chunk of (overrides, case index) pairs, in Rust."""
     return _native.sweep_chunk(base, pairs, cases, threads)
 
