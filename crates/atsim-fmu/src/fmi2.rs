@@ -4,16 +4,19 @@
 //! As in `fmi3`: pointers are checked, every call runs inside `catch_unwind` (a panic is
 //! `fmi2Fatal`), and an error is `fmi2Error` with a message through the importer's logger
 //! (the logger's message is a printf format: `%` is written `%%`, and no argument follows).
+//! Errors and warnings always reach the logger (categories `logStatusError` and
+//! `logStatusWarning` of `modelDescription.xml`); `loggingOn` switches debug messages only.
 #![allow(non_snake_case, clippy::missing_safety_doc)]
 
 use std::ffi::{c_char, c_int, c_void, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
-use crate::fmi3::{arrays, load, none_of, string, Vr};
+use crate::fmi3::{arrays, category, load, none_of, string, Vr};
 use crate::instance::{Instance, Snapshot};
 
 type Status = c_int;
 const OK: Status = 0;
+const WARNING: Status = 1;
 const ERROR: Status = 3;
 const FATAL: Status = 4;
 type Comp = *mut c_void;
@@ -42,16 +45,19 @@ struct Fmu2 {
     stop_s: Option<f64>,
 }
 
-unsafe fn log_to(logger: Logger, env: *mut c_void, name: &CString, on: bool, s: Status, m: &str) {
-    if let (Some(f), true) = (logger, on) {
+/// Sends `m` to the importer's logger: always for a warning or an error, a debug message
+/// (status OK) only when `debug` logging is on.
+unsafe fn log_to(
+    logger: Logger,
+    env: *mut c_void,
+    name: &CString,
+    debug: bool,
+    s: Status,
+    m: &str,
+) {
+    if let (Some(f), true) = (logger, debug || s >= WARNING) {
         let m = CString::new(m.replace('\0', " ").replace('%', "%%")).unwrap_or_default();
-        f(
-            env,
-            name.as_ptr(),
-            s,
-            c"logStatusError".as_ptr(),
-            m.as_ptr(),
-        );
+        f(env, name.as_ptr(), s, category(s).as_ptr(), m.as_ptr());
     }
 }
 

@@ -4,7 +4,9 @@
 //!
 //! Every function checks its pointers, runs inside `catch_unwind` (a panic becomes
 //! `fmi3Fatal`, never an unwinding into the host) and reports an error through the importer's
-//! `logMessage` callback when logging is on.
+//! `logMessage` callback. Errors and warnings always reach it (categories `logStatusError` and
+//! `logStatusWarning` of `modelDescription.xml`, as FMPy's default `debug_logging=False` would
+//! otherwise show a bare status 3); `loggingOn` switches debug messages only.
 #![allow(non_snake_case, clippy::missing_safety_doc, clippy::too_many_arguments)]
 // The functions' contract is the FMI 3.0 standard's: valid pointers to arrays of the lengths
 // given, and an instance from `fmi3InstantiateCoSimulation`.
@@ -19,6 +21,7 @@ use crate::instance::{Instance, Snapshot};
 
 type Status = c_int;
 const OK: Status = 0;
+const WARNING: Status = 1;
 const ERROR: Status = 3;
 const FATAL: Status = 4;
 
@@ -34,16 +37,22 @@ struct Fmu {
     logging: bool,
 }
 
-/// Sends `message` to the importer's logger (when logging is on).
-unsafe fn log_to(log: LogFn, env: *mut c_void, logging: bool, status: Status, message: &str) {
-    if let (Some(f), true) = (log, logging) {
-        let category = if status >= ERROR {
-            c"logStatusError"
-        } else {
-            c"logStatusWarning"
-        };
+/// The log category of a message of `status` (those `modelDescription.xml` declares; a debug
+/// message goes with the warnings').
+pub(crate) fn category(status: Status) -> &'static CStr {
+    if status >= ERROR {
+        c"logStatusError"
+    } else {
+        c"logStatusWarning"
+    }
+}
+
+/// Sends `message` to the importer's logger: always for a warning or an error, a debug
+/// message (status OK) only when `debug` logging is on.
+unsafe fn log_to(log: LogFn, env: *mut c_void, debug: bool, status: Status, message: &str) {
+    if let (Some(f), true) = (log, debug || status >= WARNING) {
         let m = CString::new(message.replace('\0', " ")).unwrap_or_default();
-        f(env, status, category.as_ptr(), m.as_ptr());
+        f(env, status, category(status).as_ptr(), m.as_ptr());
     }
 }
 

@@ -150,9 +150,10 @@ def test_full_throttle_equals_atsim_run(fmu, tmp_path, h):
 
 
 class Slave:
-    """FMPy's FMU3Slave or FMU2Slave behind one interface, logging into `log`."""
+    """FMPy's FMU3Slave or FMU2Slave behind one interface, logging `(status, message,
+    category)` into `log`; `logging_on` is the instantiation's `loggingOn`."""
 
-    def __init__(self, fmu, tmp_path, log):
+    def __init__(self, fmu, tmp_path, log, logging_on=True):
         md = read_model_description(str(fmu))
         unzipdir = extract(str(fmu), unzipdir=str(tmp_path / "unzipped"))
         self.v3 = md.fmiVersion == "3.0"
@@ -161,20 +162,20 @@ class Slave:
         if self.v3:
             self.s = FMU3Slave(**kw)
             self.s.instantiate(
-                loggingOn=True,
+                loggingOn=logging_on,
                 logMessage=lambda env, status, category, message: log.append(
-                    (status, message.decode())),
+                    (status, message.decode(), category.decode())),
             )
         else:
             self.s = FMU2Slave(**kw)
             self.callbacks = fmi2CallbackFunctions()
             self.callbacks.logger = fmi2CallbackLoggerTYPE(
                 lambda env, name, status, category, message: log.append(
-                    (status, message.decode().replace("%%", "%"))))
+                    (status, message.decode().replace("%%", "%"), category.decode())))
             self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(0)
             self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(0)
             self.callbacks.stepFinished = fmi2StepFinishedTYPE(0)
-            self.s.instantiate(callbacks=self.callbacks, loggingOn=True)
+            self.s.instantiate(callbacks=self.callbacks, loggingOn=logging_on)
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
 
     def init(self, **start):
@@ -227,6 +228,33 @@ def test_bad_inputs_give_the_error_status_with_a_message(fmu, tmp_path):
     assert s.get("throttle_pct") == 50.0
     s.terminate()
     s.freeInstance()
+
+
+def test_errors_reach_the_logger_with_debug_logging_off(fmu, tmp_path):
+    # loggingOn switches debug logging only: an error is logged all the same, in the category
+    # modelDescription.xml declares, also after fmi*SetDebugLogging(False).
+    log = []
+    s = Slave(fmu, tmp_path, log, logging_on=False)
+    s.init()
+    for off in (False, True):
+        if off:
+            s.setDebugLogging(False, [])
+        with pytest.raises(FMICallException):
+            s.set("mass_kg", -1.0)
+        assert log[-1][0] == fmi3Error, log
+        assert "mass_kg = -1" in log[-1][1], log
+        assert log[-1][2] == "logStatusError", log
+    s.terminate()
+    s.freeInstance()
+
+
+def test_fmpy_shows_a_refused_start_value_without_debug_logging(fmu, capsys):
+    # FMPy's simulate_fmu (debug_logging=False by default) prints what the FMU logs.
+    with pytest.raises(Exception):
+        simulate_fmu(str(fmu), stop_time=1.0, output_interval=0.5,
+                     start_values={"mass_kg": -1.0})
+    out = capsys.readouterr().out
+    assert "[ERROR]" in out and "mass_kg = -1" in out, out
 
 
 def test_state_rollback_and_tuning(fmu, tmp_path):
