@@ -9,7 +9,8 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use atsim::fleet::{
-    error_pct as err_pct, predict_with, read_test_car_list, summarize, FleetCar, Predicted, Skipped,
+    cars_outside_band, error_pct as err_pct, predict_traced, read_test_car_list, summarize,
+    EpaDrive, FleetCar, OutsideBand, Predicted, Skipped,
 };
 use atsim::spec::Rules;
 use clap::Args;
@@ -53,6 +54,8 @@ pub fn read_bounded(path: &Path, limit: u64) -> Result<String> {
 struct Row<'a> {
     car: &'a FleetCar,
     p: Predicted,
+    /// The runs' time outside EPA's speed band, s (`d.predicted` is `p`).
+    d: EpaDrive,
 }
 
 fn csv_field(s: &str) -> String {
@@ -97,10 +100,10 @@ pub fn run(a: &FleetArgs) -> Result<()> {
     });
     let done = AtomicUsize::new(0);
     let rules = Rules::default();
-    let results: Vec<Result<Predicted, String>> = pool.install(|| {
+    let results: Vec<Result<EpaDrive, String>> = pool.install(|| {
         cars.par_iter()
             .map(|c| {
-                let r = predict_with(&c.spec, &rules, a.model.model());
+                let r = predict_traced(&c.spec, &rules, a.model.model());
                 done.fetch_add(1, Ordering::Relaxed);
                 if let Some(b) = &bar {
                     b.inc(1);
@@ -116,7 +119,11 @@ pub fn run(a: &FleetArgs) -> Result<()> {
     let mut rows = Vec::new();
     for (car, r) in cars.iter().zip(results) {
         match r {
-            Ok(p) => rows.push(Row { car, p }),
+            Ok(d) => rows.push(Row {
+                car,
+                p: d.predicted,
+                d,
+            }),
             Err(e) => skipped.push(Skipped {
                 test_vehicle_id: car.test_vehicle_id.clone(),
                 configuration: car.configuration.clone(),
@@ -128,13 +135,13 @@ pub fn run(a: &FleetArgs) -> Result<()> {
     }
 
     let staging = Staging::new(&a.out)?;
-    let mut csv = String::from("test_vehicle_id,configuration,make,model,family,vehicle_type,displacement_l,rated_hp,gears,etw_lb,city_mpg,highway_mpg,city_mpg_measured,highway_mpg_measured,city_error_pct,highway_error_pct,bag1_mpg,bag2_mpg,bag3_mpg,bag1_mpg_measured,bag2_mpg_measured,bag3_mpg_measured,measured_note\n");
+    let mut csv = String::from("test_vehicle_id,configuration,make,model,family,vehicle_type,displacement_l,rated_hp,gears,etw_lb,city_mpg,highway_mpg,city_mpg_measured,highway_mpg_measured,city_error_pct,highway_error_pct,bag1_mpg,bag2_mpg,bag3_mpg,bag1_mpg_measured,bag2_mpg_measured,bag3_mpg_measured,time_outside_band_s,time_outside_band_full_throttle_s,measured_note\n");
     for r in &rows {
         let c = r.car;
         let m = &c.measured;
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{},{},{},{},{},{:.3},{:.3},{},{},{},{},{:.3},{:.3},{:.3},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{:.3},{:.3},{},{},{},{},{:.3},{:.3},{:.3},{},{},{},{:.3},{:.3},{}",
             csv_field(&c.test_vehicle_id),
             csv_field(&c.configuration),
             csv_field(&c.make),
@@ -157,6 +164,8 @@ pub fn run(a: &FleetArgs) -> Result<()> {
             opt(m.bag_mpg[0], 3),
             opt(m.bag_mpg[1], 3),
             opt(m.bag_mpg[2], 3),
+            r.d.time_outside_band_s,
+            r.d.time_outside_band_full_throttle_s,
             csv_field(&m.note),
         );
     }
@@ -185,12 +194,14 @@ pub fn run(a: &FleetArgs) -> Result<()> {
         figures.bag2_over_bag3.model_mean,
         figures.bag2_over_bag3.measured_mean,
     );
+    let outside = cars_outside_band(rows.iter().map(|r| (r.car, &r.d)));
     let mut summary = json!({
         "file": name,
         "cars_in_file": cars.len() + skipped_in_file,
         "cars_modelled": rows.len(),
         "cars_skipped": skipped.len(),
         "cars_without_reference": rows.iter().filter(|r| !r.car.measured.note.is_empty()).count(),
+        "cars_outside_band": outside,
         "jobs": jobs,
         "model": a.model.model().name(),
         "wall_s": wall,
@@ -234,6 +245,9 @@ pub fn run(a: &FleetArgs) -> Result<()> {
     )
     .context("cannot write summary.json")?;
     staging.commit()?;
+    if !outside.is_empty() {
+        crate::note!("{}", band_warning(&outside, rows.len()));
+    }
     // A figure the fleet has none of (no car with a measured figure: an empty file, or every
     // car skipped) is said so, never printed as NaN.
     let errors = |v: &serde_json::Value| match (
@@ -271,6 +285,35 @@ pub fn run(a: &FleetArgs) -> Result<()> {
             .collect::<Vec<_>>()
             .join(", ")
     ))
+}
+
+/// The most cars the band warning names (fleet.csv and summary.json list them all).
+const NAMED_CARS: usize = 10;
+
+/// The warning about the cars that left EPA's speed band (`outside`, of `modelled` cars).
+fn band_warning(outside: &[OutsideBand], modelled: usize) -> String {
+    let mut names: Vec<String> = outside
+        .iter()
+        .take(NAMED_CARS)
+        .map(|c| {
+            format!(
+                "{} ({} {}, {:.1} s, {:.1} s of it at full throttle)",
+                c.test_vehicle_id,
+                c.make,
+                c.model,
+                c.time_outside_band_s,
+                c.time_outside_band_full_throttle_s
+            )
+        })
+        .collect();
+    if outside.len() > NAMED_CARS {
+        names.push(format!("and {} more", outside.len() - NAMED_CARS));
+    }
+    format!(
+        "warning: {} of {modelled} cars left EPA's speed tolerance band (+-2 mph, +-1 s) on the three runs: they do not keep up with the cycles (EPA accepts a deviation only at full throttle), so their figures are not comparable with EPA's: {} (time_outside_band_s in fleet.csv, cars_outside_band in summary.json)",
+        outside.len(),
+        names.join(", ")
+    )
 }
 
 /// Predicted against measured mpg, city and highway, with the 1:1 line and the +-5 % band.

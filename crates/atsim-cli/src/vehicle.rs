@@ -76,7 +76,7 @@ fn epa(a: &EpaArgs) -> Result<()> {
     .map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
     let p = &d.predicted;
     let (outside, wot) = (d.time_outside_band_s, d.time_outside_band_full_throttle_s);
-    if outside > 0.0 {
+    if d.left_band() {
         crate::note!(
             "warning: {name} left EPA's speed tolerance band (+-2 mph, +-1 s) for {outside:.1} s of the three runs, {wot:.1} s of it at full throttle: the car does not keep up with the cycles (EPA accepts a deviation only at full throttle), so these figures are not comparable with EPA's"
         );

@@ -104,6 +104,64 @@ fn fleet_models_the_good_rows_and_lists_the_bad_ones() {
 }
 
 #[test]
+fn fleet_flags_the_cars_that_leave_epas_speed_band() {
+    let d = tmp("fleet-band");
+    let file =
+        include_str!("../../../data/vehicles/epa_2022_test_car_list_conventional_AT_train.csv");
+    let mut lines = file.lines();
+    let header = lines.next().unwrap();
+    // The first car, and a copy of it with 40 hp instead of 255, which cannot keep up with
+    // the cycles: before, fleet gave its figures with no word (only `vehicle epa` warned).
+    let first: Vec<&str> = lines.take(2).collect();
+    let slow: Vec<String> = first
+        .iter()
+        .map(|l| {
+            l.replacen(",Both,255,", ",Both,40,", 1)
+                .replacen("8B66909", "SLOWCAR", 1)
+        })
+        .collect();
+    let text = format!("{header}\n{}\n{}\n{}\n", first.join("\n"), slow[0], slow[1]);
+    std::fs::write(d.join("list.csv"), text).unwrap();
+    let o = atsim(&["fleet", "list.csv", "--out", "res", "--jobs", "2"], &d);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.starts_with("warning: 1 of 2 cars left EPA's speed tolerance band")
+            && e.contains("SLOWCAR")
+            && !e.contains("8B66909"),
+        "{e}"
+    );
+    let fleet = std::fs::read_to_string(d.join("res/fleet.csv")).unwrap();
+    let head: Vec<&str> = fleet.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| head.iter().position(|h| *h == name).expect(name);
+    let (band, wot) = (
+        col("time_outside_band_s"),
+        col("time_outside_band_full_throttle_s"),
+    );
+    for row in fleet.lines().skip(1) {
+        let f: Vec<&str> = row.split(',').collect();
+        let (t, w): (f64, f64) = (f[band].parse().unwrap(), f[wot].parse().unwrap());
+        assert!(w <= t, "{row}");
+        match f[0] {
+            "SLOWCAR" => assert!(t > 10.0, "{row}"),
+            _ => assert_eq!(t, 0.0, "{row}"),
+        }
+    }
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("res/summary.json")).unwrap())
+            .unwrap();
+    let out = s["cars_outside_band"]
+        .as_array()
+        .expect("cars_outside_band");
+    assert_eq!(out.len(), 1, "{s}");
+    assert_eq!(out[0]["test_vehicle_id"], "SLOWCAR", "{s}");
+    assert!(
+        out[0]["time_outside_band_s"].as_f64().unwrap() > 10.0,
+        "{s}"
+    );
+}
+
+#[test]
 fn a_changed_final_drive_warns_and_does_not_strand_the_car() {
     let d = tmp("stranded");
     let car = ok(&["preset", "show", "compact"], &d)

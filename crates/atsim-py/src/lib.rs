@@ -755,8 +755,12 @@ fn fleet_count(text: &str, name: &str) -> PyResult<usize> {
     Ok(fleet_cars(text, name)?.0.len())
 }
 
-/// One prediction: (city, highway, bag 1, bag 2, bag 3) mpg, or the error.
-type FleetCell = (Option<(f64, f64, f64, f64, f64)>, Option<String>);
+/// One prediction: (city, highway, bag 1, bag 2, bag 3) mpg and the time outside EPA's speed
+/// band (all of it, at full throttle; s), or the error.
+type FleetCell = (Option<FleetFigures>, Option<String>);
+
+/// The figures of a [`FleetCell`].
+type FleetFigures = (f64, f64, f64, f64, f64, f64, f64);
 
 /// Predicts the cars `indices` (of the modelled cars) of a Test Car List with `model`, on
 /// `threads` Rust threads with the GIL released.
@@ -783,20 +787,22 @@ fn fleet_chunk(
         pool.install(|| {
             indices
                 .par_iter()
-                .map(|&i| atsim::fleet::predict_with(&cars[i].spec, &rules, model))
+                .map(|&i| atsim::fleet::predict_traced(&cars[i].spec, &rules, model))
                 .collect::<Vec<_>>()
         })
     });
     Ok(out
         .into_iter()
         .map(|r| match r {
-            Ok(p) => (
+            Ok(d) => (
                 Some((
-                    p.city_mpg,
-                    p.highway_mpg,
-                    p.bag_mpg[0],
-                    p.bag_mpg[1],
-                    p.bag_mpg[2],
+                    d.predicted.city_mpg,
+                    d.predicted.highway_mpg,
+                    d.predicted.bag_mpg[0],
+                    d.predicted.bag_mpg[1],
+                    d.predicted.bag_mpg[2],
+                    d.time_outside_band_s,
+                    d.time_outside_band_full_throttle_s,
                 )),
                 None,
             ),
@@ -813,9 +819,10 @@ type FleetTables<'py> = (
 );
 
 /// The fleet's tables from the predictions of every modelled car (in file order; each a
-/// `(city, highway, bag1, bag2, bag3)` tuple or an error message): the rows of `fleet.csv`, those
-/// of `skipped.csv` (the cars skipped reading the file, then the failed ones) and the figures of
-/// `summary.json` (`atsim::fleet::summarize`).
+/// `(city, highway, bag1, bag2, bag3, time outside band, of it at full throttle)` tuple or an
+/// error message): the rows of `fleet.csv`, those of `skipped.csv` (the cars skipped reading the
+/// file, then the failed ones) and the figures of `summary.json` (`atsim::fleet::summarize` and
+/// `cars_outside_band`).
 #[pyfunction]
 fn fleet_report<'py>(
     py: Python<'py>,
@@ -823,7 +830,7 @@ fn fleet_report<'py>(
     name: &str,
     results: Vec<FleetCell>,
 ) -> PyResult<FleetTables<'py>> {
-    use atsim::fleet::{error_pct, summarize, Predicted, Skipped};
+    use atsim::fleet::{cars_outside_band, error_pct, summarize, EpaDrive, Predicted, Skipped};
     let (cars, mut skipped) = fleet_cars(text, name)?;
     if results.len() != cars.len() {
         return Err(param_err(format!(
@@ -835,12 +842,16 @@ fn fleet_report<'py>(
     let mut pairs = Vec::with_capacity(cars.len());
     for (car, r) in cars.iter().zip(results) {
         match r {
-            (Some((c, h, b1, b2, b3)), _) => pairs.push((
+            (Some((c, h, b1, b2, b3, band, wot)), _) => pairs.push((
                 car,
-                Predicted {
-                    city_mpg: c,
-                    highway_mpg: h,
-                    bag_mpg: [b1, b2, b3],
+                EpaDrive {
+                    predicted: Predicted {
+                        city_mpg: c,
+                        highway_mpg: h,
+                        bag_mpg: [b1, b2, b3],
+                    },
+                    time_outside_band_s: band,
+                    time_outside_band_full_throttle_s: wot,
                 },
             )),
             (None, e) => skipped.push(Skipped {
@@ -856,8 +867,8 @@ fn fleet_report<'py>(
         }
     }
     let mut rows = Vec::with_capacity(pairs.len());
-    for (c, p) in &pairs {
-        let m = &c.measured;
+    for (c, drive) in &pairs {
+        let (m, p) = (&c.measured, &drive.predicted);
         let d = PyDict::new(py);
         d.set_item("test_vehicle_id", &c.test_vehicle_id)?;
         d.set_item("configuration", &c.configuration)?;
@@ -881,6 +892,11 @@ fn fleet_report<'py>(
         for k in 0..3 {
             d.set_item(format!("bag{}_mpg_measured", k + 1), m.bag_mpg[k])?;
         }
+        d.set_item("time_outside_band_s", drive.time_outside_band_s)?;
+        d.set_item(
+            "time_outside_band_full_throttle_s",
+            drive.time_outside_band_full_throttle_s,
+        )?;
         d.set_item("measured_note", &m.note)?;
         rows.push(d);
     }
@@ -894,8 +910,16 @@ fn fleet_report<'py>(
         d.set_item("reason", &s.reason)?;
         sk.push(d);
     }
-    let summary = pythonize::pythonize(py, &summarize(&pairs))
+    let predicted: Vec<(&atsim::fleet::FleetCar, Predicted)> =
+        pairs.iter().map(|(c, d)| (*c, d.predicted)).collect();
+    let summary = pythonize::pythonize(py, &summarize(&predicted))
         .map_err(|e| AtsimError::new_err(e.to_string()))?;
+    let outside = cars_outside_band(pairs.iter().map(|(c, d)| (*c, d)));
+    if let Ok(d) = summary.cast::<PyDict>() {
+        let outside =
+            pythonize::pythonize(py, &outside).map_err(|e| AtsimError::new_err(e.to_string()))?;
+        d.set_item("cars_outside_band", outside)?;
+    }
     Ok((rows, sk, summary))
 }
 

@@ -69,7 +69,8 @@ def assert_equals_cli(cars, table):
 
 def assert_same_figures(a, b):
     for k in ("cars_in_file", "cars_modelled", "cars_skipped", "model", "city", "highway",
-              "bag1_over_bag3", "bag2_over_bag3", "worst", "by_gears", "by_vehicle_type"):
+              "bag1_over_bag3", "bag2_over_bag3", "worst", "by_gears", "by_vehicle_type",
+              "cars_outside_band"):
         assert a[k] == b[k], k
 
 

@@ -727,8 +727,18 @@ pub fn predict(spec: &CarSpec, rules: &Rules) -> Result<Predicted, String> {
 
 /// [`predict`] with the cycles run by `model` (the dynamic or the quasi-static model).
 pub fn predict_with(spec: &CarSpec, rules: &Rules, model: CycleModel) -> Result<Predicted, String> {
+    predict_traced(spec, rules, model).map(|d| d.predicted)
+}
+
+/// [`predict_with`] with the time the car spent outside EPA's tolerance band
+/// ([`drive_epa_tests_traced`], what `atsim vehicle epa` reports).
+pub fn predict_traced(
+    spec: &CarSpec,
+    rules: &Rules,
+    model: CycleModel,
+) -> Result<EpaDrive, String> {
     let built = build_with(spec, rules).map_err(|e| e.to_string())?;
-    drive_epa_tests(built.config, rules.soak_time_constant_s, model)
+    drive_epa_tests_traced(built.config, rules.soak_time_constant_s, model)
 }
 
 /// Drives `config` through FTP-75 (cold start, soak `soak_time_constant_s`, see [`predict`]) and
@@ -752,6 +762,50 @@ pub struct EpaDrive {
     pub time_outside_band_s: f64,
     /// The part of it at full throttle, s.
     pub time_outside_band_full_throttle_s: f64,
+}
+
+impl EpaDrive {
+    /// Whether the car left EPA's tolerance band on any of the runs (`time_outside_band_s > 0`):
+    /// it did not keep up with the cycles, so its figures are not comparable with EPA's. The
+    /// rule `atsim vehicle epa` and `atsim fleet` warn by.
+    pub fn left_band(&self) -> bool {
+        self.time_outside_band_s > 0.0
+    }
+}
+
+/// A car that left EPA's tolerance band ([`EpaDrive::left_band`]): an entry of `atsim fleet`'s
+/// `summary.json` `cars_outside_band`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct OutsideBand {
+    /// `Test Vehicle ID`.
+    pub test_vehicle_id: String,
+    /// `Test Veh Configuration #`.
+    pub configuration: String,
+    /// Make.
+    pub make: String,
+    /// Model.
+    pub model: String,
+    /// [`EpaDrive::time_outside_band_s`], s.
+    pub time_outside_band_s: f64,
+    /// [`EpaDrive::time_outside_band_full_throttle_s`], s.
+    pub time_outside_band_full_throttle_s: f64,
+}
+
+/// The cars of `rows` (each with its drive) that left EPA's tolerance band, in order.
+pub fn cars_outside_band<'a>(
+    rows: impl IntoIterator<Item = (&'a FleetCar, &'a EpaDrive)>,
+) -> Vec<OutsideBand> {
+    rows.into_iter()
+        .filter(|(_, d)| d.left_band())
+        .map(|(c, d)| OutsideBand {
+            test_vehicle_id: c.test_vehicle_id.clone(),
+            configuration: c.configuration.clone(),
+            make: c.make.clone(),
+            model: c.model.clone(),
+            time_outside_band_s: d.time_outside_band_s,
+            time_outside_band_full_throttle_s: d.time_outside_band_full_throttle_s,
+        })
+        .collect()
 }
 
 /// [`drive_epa_tests`] with the time the car spent outside EPA's tolerance band.

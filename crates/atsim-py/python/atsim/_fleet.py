@@ -20,7 +20,8 @@ FLEET_COLUMNS: Tuple[str, ...] = (
     "displacement_l", "rated_hp", "gears", "etw_lb", "city_mpg", "highway_mpg",
     "city_mpg_measured", "highway_mpg_measured", "city_error_pct", "highway_error_pct",
     "bag1_mpg", "bag2_mpg", "bag3_mpg", "bag1_mpg_measured", "bag2_mpg_measured",
-    "bag3_mpg_measured", "measured_note",
+    "bag3_mpg_measured", "time_outside_band_s", "time_outside_band_full_throttle_s",
+    "measured_note",
 )
 #: The ``skipped.csv`` columns.
 SKIPPED_COLUMNS: Tuple[str, ...] = ("test_vehicle_id", "configuration", "make", "model", "reason")

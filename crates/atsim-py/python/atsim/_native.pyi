@@ -90,14 +90,15 @@ def fleet_chunk(
     indices: Sequence[int],
     model: str,
     threads: Optional[int] = None,
-) -> List[Tuple[Optional[Tuple[float, float, float, float, float]], Optional[str]]]:
-    """One chunk of a fleet: ``((city, highway, bag1, bag2, bag3) mpg, error)`` per car index
-    (of the modelled cars), predicted in Rust with the GIL released."""
+) -> List[Tuple[Optional[Tuple[float, float, float, float, float, float, float]], Optional[str]]]:
+    """One chunk of a fleet: ``((city, highway, bag1, bag2, bag3) mpg + (time outside EPA's
+    speed band, of it at full throttle) s, error)`` per car index (of the modelled cars),
+    predicted in Rust with the GIL released."""
 
 def fleet_report(
     text: str,
     name: str,
-    results: Sequence[Tuple[Optional[Tuple[float, float, float, float, float]], Optional[str]]],
+    results: Sequence[Tuple[Optional[Tuple[float, float, float, float, float, float, float]], Optional[str]]],
 ) -> Tuple[List[Dict[str, Any]], List[Dict[str, Any]], Dict[str, Any]]:
     """The ``fleet.csv`` rows, the ``skipped.csv`` rows and the figures of ``summary.json`` from
     the predictions of every modelled car."""
