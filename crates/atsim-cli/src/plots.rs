@@ -254,6 +254,9 @@ fn draw<DB: DrawingBackend>(
 ) -> DrawResult<DB> {
     root.fill(&WHITE)?;
     match fig {
+        Figure::Signal(i) if SIGNALS[i].title == "Brake" && !braked(ctx.rec) => {
+            no_braking(root, ctx)
+        }
         Figure::Signal(i) => {
             let sig = &SIGNALS[i];
             let title = format!("{} — {}", sig.title, ctx.name);
@@ -967,11 +970,33 @@ where
     Ok(())
 }
 
+/// Whether the run braked at all (some sample with a brake torque).
+fn braked(rec: &MemoryRecorder) -> bool {
+    rec.samples.iter().any(|s| s.brake_nm != 0.0)
+}
+
+/// The brake figure of a run that never braked: its title and a sentence saying so (a flat line
+/// at zero on a made-up -1..1 axis said nothing).
+fn no_braking<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, ctx: &Ctx) -> DrawResult<DB> {
+    let body = titled(root, &format!("Brake — {}", ctx.name))?;
+    let (w, h) = body.dim_in_pixel();
+    let t0 = ctx.rec.samples.first().map_or(0.0, |s| s.time_s);
+    body.draw(&Text::new(
+        format!(
+            "No braking in this run: the brake torque is 0 N m from {} to {} s",
+            tick(&t0),
+            tick(&ctx.t_end)
+        ),
+        (w as i32 / 2, h as i32 / 2),
+        font(24).pos(Pos::new(HPos::Center, VPos::Center)),
+    ))
+}
+
 /// Whether the overview shows `sig`: always, except the brake of a run that never braked and the
 /// fuel rate of a car without a fuel model (flat zero panels).
 fn in_overview(ctx: &Ctx, sig: &Signal) -> bool {
     match sig.title {
-        "Brake" => ctx.rec.samples.iter().any(|s| s.brake_nm != 0.0),
+        "Brake" => braked(ctx.rec),
         "Fuel rate" => ctx.config.engine.fuel.is_some(),
         _ => true,
     }
@@ -1911,6 +1936,32 @@ mod tests {
         );
         fs::remove_dir_all(&a).ok();
         fs::remove_dir_all(&b).ok();
+    }
+
+    #[test]
+    fn the_brake_figure_of_a_run_that_never_brakes_says_so() {
+        // It was a flat line at zero on a -1..1 axis.
+        let (mut rec, config) = short_run();
+        assert!(rec.samples.iter().all(|s| s.brake_nm == 0.0));
+        let brake = FIGURE_NAMES.iter().position(|n| *n == "brake").unwrap();
+        let svg = |rec: &MemoryRecorder| {
+            let ctx = Ctx::new(rec, &config, PlotFormat::Svg);
+            String::from_utf8(render(&ctx, Figure::ALL[brake], PlotFormat::Svg).unwrap()).unwrap()
+        };
+        let s = svg(&rec);
+        assert!(s.contains("Brake — seed"), "{s}");
+        assert!(
+            s.contains("No braking in this run: the brake torque is 0 N m from 0 to 5 s"),
+            "{s}"
+        );
+        assert!(!s.contains("brake torque [N m]"), "{s}");
+        let n = rec.samples.len();
+        rec.samples[n / 2].brake_nm = 800.0;
+        let s = svg(&rec);
+        assert!(
+            s.contains("brake torque [N m]") && !s.contains("No braking"),
+            "{s}"
+        );
     }
 
     #[test]
