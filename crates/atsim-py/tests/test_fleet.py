@@ -184,3 +184,24 @@ def test_help_is_useful():
     doc = atsim.fleet.__doc__
     for word in ("quasi-static", "dask", "ray", "fleet.csv", "skipped", "summary.json"):
         assert word in doc, word
+
+
+def test_a_car_that_leaves_epas_speed_band_is_flagged_as_the_cli_flags_it(cli, tmp_path):
+    # The first car and a 40 hp copy of it, which cannot keep up with the cycles.
+    with open(TRAIN, encoding="utf-8-sig", newline="") as f:
+        rows = list(csv.reader(f))
+    header, first = rows[0], rows[1:3]
+    slow = [list(r) for r in first]
+    for r in slow:
+        r[header.index("Test Vehicle ID")] = "SLOWCAR"
+        r[header.index("Rated Horsepower")] = "40"
+    path = tmp_path / "slow.csv"
+    with open(path, "w", newline="") as f:
+        csv.writer(f, lineterminator="\n").writerows([header, *first, *slow])
+    cars, _, summary = atsim.fleet(path, model="quasi-static", progress=False)
+    band = dict(zip(cars["test_vehicle_id"], cars["time_outside_band_s"]))
+    assert band["SLOWCAR"] > 10.0 and band[first[0][header.index("Test Vehicle ID")]] == 0.0
+    assert [c["test_vehicle_id"] for c in summary["cars_outside_band"]] == ["SLOWCAR"]
+    table, _, cli_summary = cli_fleet(cli, path, "quasi-static", tmp_path)
+    assert_equals_cli(cars, table)
+    assert summary["cars_outside_band"] == cli_summary["cars_outside_band"]
