@@ -136,10 +136,11 @@ class Run:
         return self._summary
 
     def figures(self) -> Dict[str, Union[int, float]]:
-        """The summary's numbers flat, as :func:`sweep`'s columns name them:
-        ``{"shift_count": 5, "distance_m": 713.2, "energy.residual_rel": ..., "fuel.fuel_g": ...}``.
-        The counts (``shift_count``, ``final_gear``, ``integrator_steps``, ``rejected_steps``,
-        ``rhs_evaluations``) are ints, every other figure a float."""
+        """The summary's numbers flat, as :func:`sweep`'s columns name them: ``seed`` through
+        ``passing`` gives ``{"shift_count": 5, "distance_m": 841.73..., "energy.residual_rel":
+        ..., ...}`` (``fuel.*`` too for a car with a fuel model). The counts (``shift_count``,
+        ``final_gear``, ``integrator_steps``, ``rejected_steps``, ``rhs_evaluations``) are ints,
+        every other figure a float."""
         if self._figures is None:
             self._figures = self._data.figures()
         return dict(self._figures)
