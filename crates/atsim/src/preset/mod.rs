@@ -7,7 +7,7 @@
 //!   read as the paper read them. Every choice the paper leaves open is stated at its value.
 
 mod compact;
-pub use compact::{compact, COMPACT_NOTES};
+pub use compact::{compact, compact_dormand_prince, COMPACT_NOTES};
 
 use crate::config::VehicleConfig;
 use crate::control::shift::ShiftParams;

@@ -597,7 +597,9 @@ mod shift_clutches {
 
     #[test]
     fn the_audit_closes_with_clutch_losses_and_fuel_over_udds() {
-        let (r, rec) = udds(preset::by_name("compact").unwrap());
+        // On Dormand-Prince at 1e-6 (the preset's Rosenbrock method at rtol 5e-4 closes the
+        // audit to about 1e-3, the quadratures' own error: README "Speed").
+        let (r, rec) = udds(preset::compact_dormand_prince());
         let e = &r.energy;
         assert!(e.residual_rel < 1e-4, "{e:?}");
         // Ticks that decide nothing cost no steps (79 500 without the tyre model when every
@@ -764,10 +766,12 @@ mod shift_clutches {
 mod tyre {
     use super::*;
 
-    /// `seed` on Dormand-Prince ([`seed_dp`]): the audit is checked to 1e-6.
+    /// `seed` and `compact` on Dormand-Prince ([`seed_dp`], [`preset::compact_dormand_prince`]):
+    /// the audit is checked to 1e-6.
     fn launch(name: &str, throttle: f64) -> (Model, RunResult, MemoryRecorder) {
         let config = match name {
             "seed" => seed_dp(),
+            "compact" => preset::compact_dormand_prince(),
             _ => preset::by_name(name).unwrap(),
         };
         let model = Model::new(config).unwrap();
@@ -884,10 +888,12 @@ mod fast_modes {
         simulate_cycle(model, &cycle, &opts, &mut NullRecorder).unwrap()
     }
 
+    /// On `compact`'s former solver, Dormand-Prince at 1e-6 ([`preset::compact_dormand_prince`]):
+    /// the reduction is made for an explicit method, whose steps the fast modes bound.
     #[test]
     fn compact_udds_reduced_agrees_with_the_full_model() {
         let reduced = cycle_run(
-            &Model::new(preset::compact())
+            &Model::new(preset::compact_dormand_prince())
                 .unwrap()
                 .with_fast_modes(FastModes::Reduced),
         );
@@ -897,7 +903,7 @@ mod fast_modes {
                 .with_fast_modes(FastModes::Full),
         );
         let preset_full = cycle_run(
-            &Model::new(preset::compact())
+            &Model::new(preset::compact_dormand_prince())
                 .unwrap()
                 .with_fast_modes(FastModes::Full),
         );
@@ -932,7 +938,10 @@ mod fast_modes {
     #[test]
     fn passing_reduced_agrees_with_the_full_model() {
         let sc = maneuver("passing").unwrap();
-        for (name, config) in [("seed", seed_dp()), ("compact", preset::compact())] {
+        for (name, config) in [
+            ("seed", seed_dp()),
+            ("compact", preset::compact_dormand_prince()),
+        ] {
             let (r, rec) = run_reduced(config.clone(), &sc);
             let (f, recf) = run_full(tight(config.clone()), &sc);
             let (p, _) = run_full(config, &sc);
@@ -1019,15 +1028,22 @@ fn step_counts_are_pinned() {
     // root function is flat to round-off; the restarted step sizes amplify that).
     assert_eq!(run_reduced(preset::seed(), &sc).0.solver.steps, 579);
     let cycle = crate::scenario::cycle::Cycle::builtin("udds").unwrap();
-    let model = Model::new(preset::compact()).unwrap();
-    let r = simulate_cycle(&model, &cycle, &RunOptions::default(), &mut NullRecorder).unwrap();
-    // 61510 -> 61688 when compact got its losses and cold start.
-    assert_eq!(r.solver.steps, 61688);
-    let model = model.with_fast_modes(FastModes::Reduced);
-    let r = simulate_cycle(&model, &cycle, &RunOptions::default(), &mut NullRecorder).unwrap();
+    let udds_steps = |config: VehicleConfig, fast: FastModes| {
+        let model = Model::new(config).unwrap().with_fast_modes(fast);
+        let r = simulate_cycle(&model, &cycle, &RunOptions::default(), &mut NullRecorder).unwrap();
+        r.solver.steps
+    };
+    // The compact car on Dormand-Prince at 1e-6 ([`preset::compact_dormand_prince`], the
+    // preset's solver until it moved to the Rosenbrock method). 61510 -> 61688 when compact got
+    // its losses and cold start.
+    let dp = preset::compact_dormand_prince();
+    assert_eq!(udds_steps(dp.clone(), FastModes::Full), 61688);
     // 34006 before compact's losses and cold start, 34102 after; 42240 when the reduced driveline
     // ran ahead of the body by the slip (reductions only where they start on the full solution).
-    assert_eq!(r.solver.steps, 42240);
+    assert_eq!(udds_steps(dp, FastModes::Reduced), 42240);
+    // The preset: Rosenbrock at rtol 5e-4, restarted at every discontinuity.
+    assert_eq!(udds_steps(preset::compact(), FastModes::Full), 14234);
+    assert_eq!(udds_steps(preset::compact(), FastModes::Reduced), 15270);
 }
 
 /// The switches between the full and the reduced fast modes are consistent: the full states

@@ -660,8 +660,11 @@ fn rosenbrock_work_on_the_stiff_problem_is_pinned() {
     );
 }
 
-/// `compact` over UDDS: the Rosenbrock method at a tight tolerance against the preset's
-/// Dormand-Prince (rtol 1e-6): the same shifts, the fuel within 0.1 %, the audit closed.
+/// `compact` over UDDS, both ways: the Rosenbrock method at a tight tolerance against
+/// Dormand-Prince at rtol 1e-6 (the preset's solver before, [`preset::compact_dormand_prince`]):
+/// the same shifts, the fuel within 0.1 %, the audit closed; and the preset (Rosenbrock at rtol
+/// 5e-4) against the same Dormand-Prince run, to the rules (fuel within 0.5 %, shifts
+/// within 2, the trace RMSE no worse).
 #[test]
 fn rosenbrock_agrees_with_dormand_prince_on_compact_udds() {
     use crate::preset;
@@ -672,22 +675,20 @@ fn rosenbrock_agrees_with_dormand_prince_on_compact_udds() {
         sample_period_s: 1.0,
         ..Default::default()
     };
-    let drive = |solver: Option<SolverConfig>| {
-        let mut cfg = preset::by_name("compact").unwrap();
-        if let Some(s) = solver {
-            cfg.solver = s;
-        }
+    let drive = |cfg| {
         let model = Model::new(cfg).unwrap();
         simulate_cycle(&model, &cycle, &opts, &mut MemoryRecorder::default()).unwrap()
     };
-    let dp = drive(None);
-    let ros = drive(Some(SolverConfig::Rosenbrock {
+    let dp = drive(preset::compact_dormand_prince());
+    let mut tight = preset::compact();
+    tight.solver = SolverConfig::Rosenbrock {
         rtol: 1e-5,
         atol: 1e-5,
         initial_step_s: 1e-3,
         max_step_s: 0.5,
         min_step_s: 1e-9,
-    }));
+    };
+    let ros = drive(tight);
     let fuel = |r: &crate::simulation::RunResult| r.fuel.as_ref().unwrap().fuel_g;
     let rel = fuel(&ros) / fuel(&dp) - 1.0;
     assert!(rel.abs() < 1e-3, "fuel {} vs {} g", fuel(&ros), fuel(&dp));
@@ -706,6 +707,26 @@ fn rosenbrock_agrees_with_dormand_prince_on_compact_udds() {
         ros.solver.steps < dp.solver.steps,
         "{:?} vs {:?}",
         ros.solver,
+        dp.solver
+    );
+    // The preset. Measured: fuel 770.48 against 770.18 g (+0.04 %), 80 = 80 shifts, RMSE
+    // 0.2558 against 0.2557 km/h, residual 1.0e-3 (the quadratures' error at rtol 5e-4),
+    // 14 234 against 61 688 steps.
+    let pre = drive(preset::compact());
+    let rel = fuel(&pre) / fuel(&dp) - 1.0;
+    assert!(rel.abs() < 5e-3, "fuel {} vs {} g", fuel(&pre), fuel(&dp));
+    assert!(pre.shift_count.abs_diff(dp.shift_count) <= 2);
+    assert!(
+        rmse(&pre) <= rmse(&dp) + 1e-3,
+        "{} vs {}",
+        rmse(&pre),
+        rmse(&dp)
+    );
+    assert!(pre.energy.residual_rel < 3e-3, "{:?}", pre.energy);
+    assert!(
+        3 * pre.solver.steps < dp.solver.steps,
+        "{:?} vs {:?}",
+        pre.solver,
         dp.solver
     );
 }
@@ -902,21 +923,33 @@ fn work_per_method_is_pinned() {
         SolverConfig::Rosenbrock { .. }
     ));
     assert_eq!(work(&seed), (538, 29, 3299), "seed passing: Rosenbrock");
-    // `compact`: adaptive Dormand-Prince over UDDS's first 120 s.
+    // `compact` over UDDS's first 120 s: adaptive Dormand-Prince (the preset's solver until it
+    // moved to the Rosenbrock method, [`preset::compact_dormand_prince`]) and the preset.
     let cycle = Cycle::builtin("udds").unwrap();
-    let model = Model::new(preset::compact()).unwrap();
-    assert!(matches!(
-        preset::compact().solver,
-        SolverConfig::AdaptiveDormandPrince { .. }
-    ));
     let opts = RunOptions {
         duration_s: Some(120.0),
         ..Default::default()
     };
-    let compact = simulate_cycle(&model, &cycle, &opts, &mut MemoryRecorder::default()).unwrap();
+    let udds = |config| {
+        let model = Model::new(config).unwrap();
+        simulate_cycle(&model, &cycle, &opts, &mut MemoryRecorder::default()).unwrap()
+    };
+    assert!(matches!(
+        preset::compact_dormand_prince().solver,
+        SolverConfig::AdaptiveDormandPrince { .. }
+    ));
     assert_eq!(
-        work(&compact),
+        work(&udds(preset::compact_dormand_prince())),
         (4911, 753, 34020),
         "compact UDDS 0-120 s: Dormand-Prince 5(4)"
+    );
+    assert!(matches!(
+        preset::compact().solver,
+        SolverConfig::Rosenbrock { .. }
+    ));
+    assert_eq!(
+        work(&udds(preset::compact())),
+        (913, 92, 6087),
+        "compact UDDS 0-120 s: Rosenbrock"
     );
 }
