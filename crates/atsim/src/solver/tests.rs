@@ -675,11 +675,14 @@ fn rosenbrock_agrees_with_dormand_prince_on_compact_udds() {
         sample_period_s: 1.0,
         ..Default::default()
     };
-    let drive = |cfg| {
+    let drive_rec = |cfg| {
         let model = Model::new(cfg).unwrap();
-        simulate_cycle(&model, &cycle, &opts, &mut MemoryRecorder::default()).unwrap()
+        let mut rec = MemoryRecorder::default();
+        let r = simulate_cycle(&model, &cycle, &opts, &mut rec).unwrap();
+        (r, rec)
     };
-    let dp = drive(preset::compact_dormand_prince());
+    let drive = |cfg| drive_rec(cfg).0;
+    let (dp, dp_rec) = drive_rec(preset::compact_dormand_prince());
     let mut tight = preset::compact();
     tight.solver = SolverConfig::Rosenbrock {
         rtol: 1e-5,
@@ -712,7 +715,7 @@ fn rosenbrock_agrees_with_dormand_prince_on_compact_udds() {
     // The preset. Measured: fuel 770.48 against 770.18 g (+0.04 %), 80 = 80 shifts, RMSE
     // 0.2558 against 0.2557 km/h, residual 1.0e-3 (the quadratures' error at rtol 5e-4),
     // 14 234 against 61 688 steps.
-    let pre = drive(preset::compact());
+    let (pre, pre_rec) = drive_rec(preset::compact());
     let rel = fuel(&pre) / fuel(&dp) - 1.0;
     assert!(rel.abs() < 5e-3, "fuel {} vs {} g", fuel(&pre), fuel(&dp));
     assert!(pre.shift_count.abs_diff(dp.shift_count) <= 2);
@@ -729,6 +732,18 @@ fn rosenbrock_agrees_with_dormand_prince_on_compact_udds() {
         pre.solver,
         dp.solver
     );
+    // Shift by shift: each of either run has one of the same gears in the other within 3 shift
+    // ticks (0.12 s; measured: 13 of the 80 one to three ticks apart). At rtol 1e-3 this fails:
+    // a 3-4-3 pair Dormand-Prince does not make, a 2-3 seven seconds early.
+    let near = |a: &MemoryRecorder, b: &MemoryRecorder| {
+        a.shifts.iter().all(|s| {
+            b.shifts.iter().any(|t| {
+                (s.from_gear, s.to_gear) == (t.from_gear, t.to_gear)
+                    && (s.time_s - t.time_s).abs() < 0.125
+            })
+        })
+    };
+    assert!(near(&pre_rec, &dp_rec) && near(&dp_rec, &pre_rec));
 }
 
 /// `seed` passing at 0.01 s samples: the Rosenbrock method's samples against the preset's
