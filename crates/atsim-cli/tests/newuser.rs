@@ -539,3 +539,41 @@ fn tiny_values_are_refused_or_echoed_in_exponent_notation() {
         "{first}"
     );
 }
+
+#[test]
+fn a_car_held_at_rest_gets_its_fuel_without_a_per_distance_figure() {
+    let d = tmp("held-at-rest");
+    // compact idling 20 s on its brakes (an idle-fuel check) said 'summary.json: a result is not
+    // a finite number (fuel.l_per_100km = NaN) ... nothing was written'.
+    std::fs::write(
+        d.join("idle.toml"),
+        "duration_s = 20\n[throttle_pct]\ninterpolation = \"linear\"\npoints = [[0, 0]]\n\
+         [brake_nm]\ninterpolation = \"previous\"\npoints = [[0, 3000]]\n",
+    )
+    .unwrap();
+    let args = [
+        "run",
+        "--preset",
+        "compact",
+        "--scenario",
+        "idle.toml",
+        "--plots",
+        "none",
+        "--out",
+        "idle",
+    ];
+    ok(&args, &d);
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("idle/summary.json")).unwrap())
+            .unwrap();
+    let fuel = &s["fuel"];
+    // 20 s of idle at about 0.13..0.3 g/s.
+    let g = fuel["fuel_g"].as_f64().unwrap();
+    assert!((1.0..10.0).contains(&g), "{fuel}");
+    for k in ["l_per_100km", "mpg_us", "co2_g_per_km"] {
+        assert!(fuel[k].is_null(), "{k}: {fuel}");
+    }
+    assert!(s["distance_m"].as_f64().unwrap() < 1.0, "{s}");
+    let json = ok(&[&args[..], &["--json"]].concat(), &d);
+    assert!(json.contains("\"l_per_100km\": null"), "{json}");
+}

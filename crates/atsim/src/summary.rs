@@ -153,7 +153,8 @@ impl RunSummary {
                 ("ftp75_weighted_l_per_100km", f.ftp75_weighted_l_per_100km),
                 ("ftp75_weighted_mpg_us", f.ftp75_weighted_mpg_us),
             ] {
-                if let Some(v) = v {
+                // Fuel per distance over no distance is NaN: left out, as in summary.json.
+                if let Some(v) = v.filter(|v| v.is_finite()) {
                     out.push((format!("fuel.{k}"), v));
                 }
             }

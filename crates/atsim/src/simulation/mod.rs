@@ -462,15 +462,19 @@ pub struct FuelSummary {
     pub fuel_l: f64,
     /// Distance, m.
     pub distance_m: f64,
-    /// L/100 km.
+    /// L/100 km; NaN (`null` in JSON) over less than [`MIN_FUEL_DISTANCE_M`].
+    #[serde(serialize_with = "finite_or_null")]
     pub l_per_100km: f64,
-    /// US miles per gallon.
+    /// US miles per gallon; NaN (`null`) as `l_per_100km`.
+    #[serde(serialize_with = "finite_or_null")]
     pub mpg_us: f64,
-    /// g CO2 per km.
+    /// g CO2 per km; NaN (`null`) as `l_per_100km`.
+    #[serde(serialize_with = "finite_or_null")]
     pub co2_g_per_km: f64,
     /// Chemical energy of the fuel (lower heating value), J.
     pub fuel_energy_j: f64,
-    /// Mean engine efficiency: engine work / fuel energy.
+    /// Mean engine efficiency: engine work / fuel energy; NaN (`null`) when no fuel was burnt.
+    #[serde(serialize_with = "finite_or_null")]
     pub engine_efficiency: f64,
     /// Per phase (WLTC phases, FTP-75 bags).
     #[serde(skip_serializing_if = "Vec::is_empty")]
@@ -492,13 +496,29 @@ pub struct PhaseFuel {
     pub fuel_g: f64,
     /// Distance, m.
     pub distance_m: f64,
-    /// L/100 km.
+    /// L/100 km; NaN (`null` in JSON) over less than [`MIN_FUEL_DISTANCE_M`].
+    #[serde(serialize_with = "finite_or_null")]
     pub l_per_100km: f64,
 }
 
-/// L/100 km from litres and metres (NaN over no distance).
+/// The shortest distance over which a run's or phase's fuel per distance (L/100 km, mpg, g CO2
+/// per km) is given, m: over less (a car held at rest, one that never moved off) the figure is
+/// NaN, `null` in `summary.json`, rather than a division by (almost) nothing.
+pub const MIN_FUEL_DISTANCE_M: f64 = 1.0;
+
+/// A figure that may be undefined (NaN: fuel per distance over no distance) as JSON writes it:
+/// the number, or `null`.
+fn finite_or_null<S: serde::Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+    if v.is_finite() {
+        s.serialize_f64(*v)
+    } else {
+        s.serialize_none()
+    }
+}
+
+/// L/100 km from litres and metres (NaN over less than [`MIN_FUEL_DISTANCE_M`]).
 fn l_per_100km(litres: f64, metres: f64) -> f64 {
-    if metres > 0.0 {
+    if metres >= MIN_FUEL_DISTANCE_M {
         litres / (metres / 1e5)
     } else {
         f64::NAN
@@ -544,7 +564,7 @@ impl FuelSummary {
             distance_m,
             l_per_100km: l100,
             mpg_us: mpg(l100),
-            co2_g_per_km: if distance_m > 0.0 {
+            co2_g_per_km: if distance_m >= MIN_FUEL_DISTANCE_M {
                 fuel_g * p.co2_kg_per_kg / (distance_m / 1000.0)
             } else {
                 f64::NAN
@@ -571,8 +591,11 @@ impl FuelSummary {
             let hot = (b3.fuel_g + b2.fuel_g) / (b3.distance_m + b2.distance_m);
             let g_per_m = 0.43 * cold + 0.57 * hot;
             let l100 = g_per_m * 1e5 / 1000.0 / p.density_kg_per_l;
-            self.ftp75_weighted_l_per_100km = Some(l100);
-            self.ftp75_weighted_mpg_us = Some(mpg(l100));
+            // A car that did not move through the bags has no weighted figure.
+            if l100.is_finite() {
+                self.ftp75_weighted_l_per_100km = Some(l100);
+                self.ftp75_weighted_mpg_us = Some(mpg(l100));
+            }
         }
     }
 }
