@@ -577,3 +577,70 @@ fn a_car_held_at_rest_gets_its_fuel_without_a_per_distance_figure() {
     let json = ok(&[&args[..], &["--json"]].concat(), &d);
     assert!(json.contains("\"l_per_100km\": null"), "{json}");
 }
+
+#[test]
+fn map_and_converter_values_beyond_any_car_are_refused_by_name() {
+    let d = tmp("map-ranges");
+    // Each ran to 'integration failed: step size ... fell below the minimum' without a field, or
+    // crawled (K = 1: five million steps for 5 s), or ran with an inverted pedal or a fuel map of
+    // a tonne per second (exit 0).
+    let torque =
+        "[engine.torque_map_nm]\nthrottle_pct = [0.0, 100.0]\nspeed_rpm = [500.0, 6000.0]\n";
+    let k = "[converter.capacity_factor_rpm_per_sqrt_nm]\nspeed_ratio = [0.0, 0.5, 0.95]\n";
+    let cases = [
+        (
+            format!("{torque}torque_nm = [[-10.0, -50.0], [1e300, 1e300]]"),
+            "engine.torque_map_nm.torque_nm[1][0] = 1e300: must lie within",
+        ),
+        (
+            format!("{torque}torque_nm = [[-1e5, -1e5], [100.0, 100.0]]"),
+            "engine.torque_map_nm.torque_nm[0][0] = -100000: must lie within",
+        ),
+        (
+            format!("{torque}torque_nm = [[100.0, 150.0], [-10.0, -50.0]]"),
+            "engine.torque_map_nm.torque_nm[1][0] = -10: the torque at the highest throttle",
+        ),
+        (
+            "[engine.fuel.rate_map_gps]\nspeed_rpm = [500.0, 6000.0]\ntorque_nm = [0.0, 150.0]\n\
+             rate_gps = [[0.1, 1e6], [0.5, 5.0]]"
+                .to_string(),
+            "engine.fuel.rate_map_gps.rate_gps[0][1] = 1000000: must lie within",
+        ),
+        (
+            format!("{k}values = [1e-300, 1e-300, 1e-300]"),
+            "converter.capacity_factor_rpm_per_sqrt_nm.values[0] = 1e-300: must be at least 20",
+        ),
+        (
+            format!("{k}values = [144.0, 1.0, 300.0]"),
+            "converter.capacity_factor_rpm_per_sqrt_nm.values[1] = 1: must be at least 20",
+        ),
+        (
+            "[converter.torque_ratio]\nspeed_ratio = [0.0, 1.0]\nvalues = [1e300, 1.0]"
+                .to_string(),
+            "converter.torque_ratio.values[0] = 1e300: must lie within",
+        ),
+        (
+            "[converter.overrun.coast_table]\nspeed_ratio = [1.05, 1.1]\n\
+             capacity_factor_rpm_per_sqrt_nm = [5.0, 300.0]\ntorque_ratio = 0.987"
+                .to_string(),
+            "converter.overrun.coast_table.capacity_factor_rpm_per_sqrt_nm[0] = 5: must be at least 20",
+        ),
+        // The coupling-point rule named an internal `.x`.
+        (
+            "[converter.capacity_factor_rpm_per_sqrt_nm]\nspeed_ratio = [0.0, 0.5, 1.0]\n\
+             values = [144.0, 160.0, 300.0]"
+                .to_string(),
+            "converter.capacity_factor_rpm_per_sqrt_nm.speed_ratio[2] = 1: with overrun",
+        ),
+    ];
+    for (i, (table, expected)) in cases.iter().enumerate() {
+        let f = format!("map{i}.toml");
+        std::fs::write(d.join(&f), format!("base = \"compact\"\n{table}\n")).unwrap();
+        let e = fails(
+            &["run", "--vehicle", &f, "--duration", "5", "--plots", "none"],
+            &d,
+        );
+        assert!(e.contains(expected), "{table}\n{e}");
+        assert_eq!(e.trim().lines().count(), 1, "{e}");
+    }
+}

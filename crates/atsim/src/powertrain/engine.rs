@@ -139,7 +139,9 @@ impl EngineParams {
                 ),
             ));
         }
-        // The maps are valid by construction (their constructors and deserialisers check them).
+        // The maps' shapes are valid by construction (their constructors and deserialisers
+        // check them); their values are checked here.
+        torque_map(&self.torque_map_nm)?;
         if let Some(i) = &self.idle {
             positive("idle.target_speed_rpm", i.target_speed_rpm)?;
             non_negative("idle.gain_pct_per_rpm", i.gain_pct_per_rpm)?;
@@ -233,11 +235,58 @@ impl EngineParams {
                             "fuel rates must be >= 0",
                         ));
                     }
+                    crate::error::within(
+                        &format!("fuel.rate_map_gps.rate_gps[{i}][{j}]"),
+                        m.at(i, j),
+                        0.0,
+                        MAX_FUEL_RATE_GPS,
+                        "g/s: a car's engine burns up to 10, a 1100 kW engine about 80",
+                    )?;
                 }
             }
         }
         Ok(())
     }
+}
+
+/// The largest torque a torque map may give (and, negated, the strongest closed-throttle drag),
+/// N m: a car's engine gives up to about 600, the largest truck engines 3500; beyond this the
+/// integrator fails or crawls instead of giving an answer.
+pub const MAX_MAP_TORQUE_NM: f64 = 10_000.0;
+
+/// The largest fuel rate a fuel map may give, g/s.
+pub const MAX_FUEL_RATE_GPS: f64 = 1000.0;
+
+/// The torque map's values: within +-[`MAX_MAP_TORQUE_NM`], and at every speed the full-throttle
+/// torque (last row) at least the closed-throttle torque (first row), so that the pedal opens
+/// the engine rather than closing it.
+fn torque_map(m: &Table2d) -> Result<(), ParamError> {
+    let last = m.rows().len() - 1;
+    for j in 0..m.cols().len() {
+        for i in 0..=last {
+            crate::error::within(
+                &format!("torque_map_nm.torque_nm[{i}][{j}]"),
+                m.at(i, j),
+                -MAX_MAP_TORQUE_NM,
+                MAX_MAP_TORQUE_NM,
+                "N m: a car's engine gives up to about 600, a truck's 3500",
+            )?;
+        }
+        if m.at(last, j) < m.at(0, j) {
+            return Err(ParamError::new(
+                format!("torque_map_nm.torque_nm[{last}][{j}]"),
+                m.at(last, j),
+                format!(
+                    "the torque at the highest throttle ({} %) must be at least the torque at the lowest ({} %: {} N m) at each speed ({} rpm)",
+                    m.rows()[last],
+                    m.rows()[0],
+                    m.at(0, j),
+                    m.cols()[j]
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// The engine with its derived constants, ready for the inner loop.

@@ -95,6 +95,9 @@ impl TorqueConverterParams {
                 "capacity factors must be greater than 0",
             ));
         }
+        for (i, &v) in k.y().iter().enumerate() {
+            capacity_in_range(&format!("capacity_factor_rpm_per_sqrt_nm.values[{i}]"), v)?;
+        }
         let tr = &self.torque_ratio;
         if let Some(i) = tr.y().iter().position(|&v| !(v.is_finite() && v > 0.0)) {
             return Err(ParamError::new(
@@ -103,11 +106,21 @@ impl TorqueConverterParams {
                 "torque ratios must be finite and greater than 0 (the turbine torque has the sign of the pump torque)",
             ));
         }
+        for (i, &v) in tr.y().iter().enumerate() {
+            crate::error::within(
+                &format!("torque_ratio.values[{i}]"),
+                v,
+                0.0,
+                MAX_TORQUE_RATIO,
+                "a converter multiplies the torque by 1.5..3 at stall",
+            )?;
+        }
         if self.overrun != OverrunRule::Benchmark {
-            let last = k.x()[k.x().len() - 1];
+            let n = k.x().len() - 1;
+            let last = k.x()[n];
             if last >= 1.0 {
                 return Err(ParamError::new(
-                    "capacity_factor_rpm_per_sqrt_nm.x",
+                    format!("capacity_factor_rpm_per_sqrt_nm.speed_ratio[{n}]"),
                     last,
                     "with overrun = \"mirrored_coupling\" or \"coast_table\" the last speed-ratio breakpoint must be below 1 (the coupling point)",
                 ));
@@ -122,6 +135,28 @@ impl TorqueConverterParams {
             coast_table(speed_ratio, capacity_factor_rpm_per_sqrt_nm, *torque_ratio)?;
         }
         Ok(())
+    }
+}
+
+/// The smallest capacity factor a converter may have, rpm / sqrt(N m): a car's are 50..450 in
+/// drive (the stall speed is `K sqrt(T)`), up to about 1400 in coast. Below it the converter
+/// locks the engine to the wheels so stiffly that the integrator crawls (K = 1: five million
+/// steps for 5 s) or fails. A large K is a loose converter (the car may not move off), which the
+/// model computes.
+pub const MIN_CAPACITY_FACTOR: f64 = 20.0;
+
+/// The largest torque ratio a converter may give (at stall), T_t / T_b.
+pub const MAX_TORQUE_RATIO: f64 = 10.0;
+
+fn capacity_in_range(field: &str, v: f64) -> Result<(), ParamError> {
+    if v >= MIN_CAPACITY_FACTOR {
+        Ok(())
+    } else {
+        Err(ParamError::new(
+            field,
+            v,
+            format!("must be at least {MIN_CAPACITY_FACTOR} rpm / sqrt(N m) (a car's converter: 50..450 in drive, up to 1400 in coast)"),
+        ))
     }
 }
 
@@ -169,6 +204,7 @@ fn coast_table(sr: &[f64], k: &[f64], tr: f64) -> Result<Table1d, ParamError> {
                 "capacity factors must be finite and greater than 0",
             ));
         }
+        capacity_in_range(&format!("{base}.capacity_factor_rpm_per_sqrt_nm[{i}]"), v)?;
     }
     if !(tr.is_finite() && tr > 0.0) {
         return Err(ParamError::new(
@@ -177,6 +213,13 @@ fn coast_table(sr: &[f64], k: &[f64], tr: f64) -> Result<Table1d, ParamError> {
             "must be finite and greater than 0",
         ));
     }
+    crate::error::within(
+        &format!("{base}.torque_ratio"),
+        tr,
+        0.0,
+        MAX_TORQUE_RATIO,
+        "the pump-to-turbine torque ratio in coast, about 1",
+    )?;
     // A single breakpoint is a constant table.
     let (x, y) = if sr.len() == 1 {
         (vec![sr[0], sr[0] + 1.0], vec![k[0], k[0]])
@@ -571,26 +614,35 @@ mod tests {
             p.validate().unwrap_err().field
         };
         assert_eq!(
-            bad(vec![1.0, 1.1], vec![1.0, 1.0], 1.0),
+            bad(vec![1.0, 1.1], vec![300.0, 300.0], 1.0),
             "overrun.coast_table.speed_ratio[0]"
         );
         assert_eq!(
-            bad(vec![1.2, 1.1], vec![1.0, 1.0], 1.0),
+            bad(vec![1.2, 1.1], vec![300.0, 300.0], 1.0),
             "overrun.coast_table.speed_ratio[1]"
         );
         assert_eq!(
-            bad(vec![1.1, 1.2], vec![1.0, 0.0], 1.0),
+            bad(vec![1.1, 1.2], vec![300.0, 0.0], 1.0),
             "overrun.coast_table.capacity_factor_rpm_per_sqrt_nm[1]"
         );
         assert_eq!(
-            bad(vec![1.1, 1.2], vec![1.0], 1.0),
+            bad(vec![1.1, 1.2], vec![300.0], 1.0),
             "overrun.coast_table.capacity_factor_rpm_per_sqrt_nm"
         );
         assert_eq!(
-            bad(vec![1.1], vec![1.0], f64::NAN),
+            bad(vec![1.1], vec![300.0], f64::NAN),
             "overrun.coast_table.torque_ratio"
         );
         assert_eq!(bad(vec![], vec![], 1.0), "overrun.coast_table.speed_ratio");
+        // Beyond any converter: the integrator crawled or failed without naming a field.
+        assert_eq!(
+            bad(vec![1.1, 1.2], vec![300.0, 1.0], 1.0),
+            "overrun.coast_table.capacity_factor_rpm_per_sqrt_nm[1]"
+        );
+        assert_eq!(
+            bad(vec![1.1], vec![300.0], 1e300),
+            "overrun.coast_table.torque_ratio"
+        );
     }
 
     #[test]
