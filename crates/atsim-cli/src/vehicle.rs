@@ -101,9 +101,19 @@ fn epa(a: &EpaArgs) -> Result<()> {
     ))
 }
 
-/// Refuses an `--out` that is a folder: these commands write one file, whose path `--out`
-/// names; the error suggests `DIR/<example>`.
-fn check_out_file(out: &std::path::Path, example: &str) -> Result<()> {
+/// Refuses an `--out` that is a folder (these commands write one file, whose path `--out`
+/// names; the error suggests `DIR/<example>`) or the file `input` they read, which writing
+/// would replace (`from-spec car.toml --out car.toml` put the car file over the spec).
+fn check_out_file(out: &std::path::Path, input: &std::path::Path, example: &str) -> Result<()> {
+    if let (Ok(o), Ok(i)) = (std::fs::canonicalize(out), std::fs::canonicalize(input)) {
+        if o == i {
+            anyhow::bail!(
+                "--out = {}: is the file read ({}); must be another file (writing would replace it)",
+                atsim::error::shorten(out.display().to_string()),
+                atsim::error::shorten(input.display().to_string())
+            );
+        }
+    }
     if out.is_dir() {
         let dir = atsim::error::shorten(out.display().to_string());
         let sep = if dir.ends_with('/') { "" } else { "/" };
@@ -122,7 +132,11 @@ fn stem(path: &std::path::Path) -> String {
 }
 
 fn resolve(a: &ResolveArgs) -> Result<()> {
-    check_out_file(&a.out, &format!("{}-full.toml", stem(&a.vehicle)))?;
+    check_out_file(
+        &a.out,
+        &a.vehicle,
+        &format!("{}-full.toml", stem(&a.vehicle)),
+    )?;
     let config = crate::select::read_vehicle(&a.vehicle)?;
     let header = format!(
         "atsim vehicle file written by `atsim vehicle resolve {}`: the complete car, every base file and preset\nmerged in (no base key). Units are in the key names.",
@@ -141,7 +155,7 @@ fn resolve(a: &ResolveArgs) -> Result<()> {
 }
 
 fn from_spec(a: &FromSpecArgs) -> Result<()> {
-    check_out_file(&a.out, &format!("{}.toml", stem(&a.spec)))?;
+    check_out_file(&a.out, &a.spec, &format!("{}.toml", stem(&a.spec)))?;
     let name = a.spec.display().to_string();
     let text = crate::fleet::read_bounded(&a.spec, 1 << 20)
         .with_context(|| format!("cannot read spec file '{name}'"))?;

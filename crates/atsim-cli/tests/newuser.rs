@@ -644,3 +644,42 @@ fn map_and_converter_values_beyond_any_car_are_refused_by_name() {
         assert_eq!(e.trim().lines().count(), 1, "{e}");
     }
 }
+
+/// A spec file with the given EPA road-load coefficients.
+fn spec_with_road_load(a: &str, b: &str, c: &str) -> String {
+    format!(
+        "name = \"x\"\ntest_weight_lb = 3375\ndisplacement_l = 2.5\nrated_power_hp = 186\ngears = 6\n\
+         axle_ratio = 3.2\nnv_ratio = 26.0\n[road_load]\nunits = \"epa\"\na_lbf = {a}\n\
+         b_lbf_per_mph = {b}\nc_lbf_per_mph2 = {c}\n"
+    )
+}
+
+#[test]
+fn vehicle_files_are_not_written_over_the_file_they_read() {
+    let d = tmp("out-is-input");
+    // `from-spec spec.toml --out spec.toml` replaced the user's spec with the car file (exit 0).
+    let spec = spec_with_road_load("27.5", "0.12", "0.0175");
+    std::fs::write(d.join("spec.toml"), &spec).unwrap();
+    for out in ["spec.toml", "./spec.toml"] {
+        let e = fails(&["vehicle", "from-spec", "spec.toml", "--out", out], &d);
+        assert_eq!(
+            e.trim_end(),
+            format!("error: --out = {out}: is the file read (spec.toml); must be another file (writing would replace it)")
+        );
+    }
+    assert_eq!(std::fs::read_to_string(d.join("spec.toml")).unwrap(), spec);
+    std::fs::write(d.join("c410.toml"), "base = \"compact\"\n").unwrap();
+    let e = fails(
+        &["vehicle", "resolve", "c410.toml", "--out", "c410.toml"],
+        &d,
+    );
+    assert!(e.contains("is the file read (c410.toml)"), "{e}");
+    assert_eq!(
+        std::fs::read_to_string(d.join("c410.toml")).unwrap(),
+        "base = \"compact\"\n"
+    );
+    ok(
+        &["vehicle", "from-spec", "spec.toml", "--out", "car.toml"],
+        &d,
+    );
+}
