@@ -683,3 +683,32 @@ fn vehicle_files_are_not_written_over_the_file_they_read() {
         &d,
     );
 }
+
+#[test]
+fn a_spec_without_road_load_is_refused() {
+    let d = tmp("spec-no-road-load");
+    // A = B = C = 0 built a car with no road load at all (the README: 'the road load must be
+    // positive over 0..200 km/h'); A = 0 with B < 0 said '= -0.000 N at 0.0 km/h'.
+    for ((a, b, c), expected) in [
+        (
+            ("0", "0", "0"),
+            "error: spec.toml: road_load.a_lbf = 0: with the other coefficients 0 the road load vanishes at every speed",
+        ),
+        (
+            ("0", "-0.5", "0.0175"),
+            "error: spec.toml: road_load.b_lbf_per_mph = -0.5: as f1_n_per_mps = -4.97",
+        ),
+    ] {
+        std::fs::write(d.join("spec.toml"), spec_with_road_load(a, b, c)).unwrap();
+        let e = fails(&["vehicle", "from-spec", "spec.toml", "--out", "car.toml"], &d);
+        assert!(e.starts_with(expected), "{e}");
+        assert_eq!(e.trim().lines().count(), 1, "{e}");
+        assert!(!e.contains("-0.000"), "{e}");
+        assert!(!d.join("car.toml").exists());
+    }
+    let e = fails(
+        &["vehicle", "from-spec", "spec.toml", "--out", "car.toml"],
+        &d,
+    );
+    assert!(e.contains("negative just above 0 km/h (f0 = 0)"), "{e}");
+}

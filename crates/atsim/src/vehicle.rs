@@ -216,13 +216,18 @@ pub fn check_coastdown(f0: f64, f1: f64, f2: f64) -> Result<(), ParamError> {
     }
     for v in candidates {
         if f(v) <= 0.0 && !(f0 == 0.0 && f1 == 0.0 && f2 == 0.0) {
+            // Just above rest (f0 = 0 with f1 <= 0) the load is a few nN: say where, not
+            // '-0.000 N at 0.0 km/h'.
+            let at = if v < 1e-3 {
+                "negative just above 0 km/h (f0 = 0)".to_string()
+            } else {
+                format!("= {:.3} N at {:.1} km/h", f(v), v * 3.6)
+            };
             return Err(ParamError::new(
                 "f1_n_per_mps",
                 f1,
                 format!(
-                    "makes the road load f0 + f1 v + f2 v^2 = {:.3} N at {:.1} km/h; it must be positive over 0..200 km/h",
-                    f(v),
-                    v * 3.6
+                    "makes the road load f0 + f1 v + f2 v^2 {at}; it must be positive over 0..200 km/h"
                 ),
             ));
         }

@@ -379,6 +379,15 @@ impl CarSpec {
                 None => e.within("road_load"),
             }
         })?;
+        // A vehicle file may have no road load (a car in a vacuum, for tests); a real car's
+        // EPA target coefficients never all vanish.
+        if f0 == 0.0 && f1 == 0.0 && f2 == 0.0 {
+            return Err(ParamError::new(
+                format!("road_load.{}", given[0].0),
+                given[0].1,
+                "with the other coefficients 0 the road load vanishes at every speed; it must be positive over 0..200 km/h (a car's A is 20..50 lbf, C 0.015..0.03 lbf/mph^2)",
+            ));
+        }
         Ok((f0, f1, f2))
     }
 }
