@@ -712,3 +712,21 @@ fn a_spec_without_road_load_is_refused() {
     );
     assert!(e.contains("negative just above 0 km/h (f0 = 0)"), "{e}");
 }
+
+#[test]
+fn vehicle_epa_says_why_a_car_that_does_not_move_has_no_fuel_economy() {
+    let d = tmp("epa-no-move");
+    // A converter too loose to move the car off: 'the runs gave no finite fuel economy:
+    // Predicted { city_mpg: 0.0, highway_mpg: NaN, bag_mpg: [0.0, 0.0, 0.0] }'.
+    std::fs::write(
+        d.join("loose.toml"),
+        "base = \"compact\"\n[converter.capacity_factor_rpm_per_sqrt_nm]\n\
+         speed_ratio = [0.0, 0.5, 0.95]\nvalues = [5000.0, 5000.0, 5000.0]\n",
+    )
+    .unwrap();
+    let e = fails(&["vehicle", "epa", "--vehicle", "loose.toml"], &d);
+    assert_eq!(
+        e.trim_end(),
+        "error: compact: no fuel economy: the car drove 0 m in FTP-75's bags 1-2 (12 km long), 0 m in bag 3 (5.8 km) and 0 m in HWFET (16.5 km): it does not follow the cycles"
+    );
+}

@@ -861,7 +861,12 @@ pub fn drive_epa_tests_traced(
                 .sum(),
         })
     } else {
-        Err(format!("the runs gave no finite fuel economy: {p:?}"))
+        // The figures divide by the distance: a car that did not move through the cycles
+        // has none (a Debug dump of NaNs said so before).
+        Err(format!(
+            "no fuel economy: the car drove {:.0} m in FTP-75's bags 1-2 (12 km long), {:.0} m in bag 3 (5.8 km) and {:.0} m in HWFET (16.5 km): it does not follow the cycles",
+            cold.distance_m, b3.distance_m, hwy.distance_m
+        ))
     }
 }
 
