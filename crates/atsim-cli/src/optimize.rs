@@ -132,11 +132,23 @@ fn gap(x: f64, bound: f64) -> f64 {
     100.0 * (x / bound - 1.0)
 }
 
-fn forward(r: &RunResult, bound: f64) -> Result<Forward> {
+fn forward(r: &RunResult, bound: f64, what: &str) -> Result<Forward> {
     let f = r
         .fuel
         .as_ref()
         .ok_or_else(|| anyhow!("the forward simulation has no fuel result"))?;
+    if !f.l_per_100km.is_finite() {
+        // Fuel per distance over no distance: a car the converter cannot move off.
+        let trace = r
+            .trace
+            .as_ref()
+            .map_or(f64::NAN, |t| r.distance_m - t.distance_error_m);
+        anyhow::bail!(
+            "the forward simulation with {what} drove {:.0} m of the cycle's {:.0} m: the car does not follow the cycle, so there is nothing to compare the bound with",
+            r.distance_m,
+            trace
+        );
+    }
     Ok(Forward {
         fuel_g: f.fuel_g,
         l_per_100km: f.l_per_100km,
@@ -282,8 +294,8 @@ pub fn run(a: &OptimizeArgs) -> Result<()> {
             dwell_violations: map.dwell_violations,
             gap_to_bound_pct: gap(map.fuel_g, bound),
         },
-        forward_dp_gears: forward(&fwd_dp, bound)?,
-        forward_shift_map: forward(&fwd_map, bound)?,
+        forward_dp_gears: forward(&fwd_dp, bound, "the DP's gears")?,
+        forward_shift_map: forward(&fwd_map, bound, "the shift map")?,
         outputs: vec![OutFile::Gears.name(), OutFile::Plan.name()],
     };
 

@@ -730,3 +730,30 @@ fn vehicle_epa_says_why_a_car_that_does_not_move_has_no_fuel_economy() {
         "error: compact: no fuel economy: the car drove 0 m in FTP-75's bags 1-2 (12 km long), 0 m in bag 3 (5.8 km) and 0 m in HWFET (16.5 km): it does not follow the cycles"
     );
 }
+
+#[test]
+fn optimize_gears_says_why_a_car_that_does_not_move_has_no_comparison() {
+    let d = tmp("dp-no-move");
+    // 'the plan: a result is not a finite number (forward_dp_gears.l_per_100km = NaN): the input
+    // is outside what the model computes; nothing was written'.
+    std::fs::write(
+        d.join("loose.toml"),
+        "base = \"compact\"\n[converter.capacity_factor_rpm_per_sqrt_nm]\n\
+         speed_ratio = [0.0, 0.5, 0.95]\nvalues = [5000.0, 5000.0, 5000.0]\n",
+    )
+    .unwrap();
+    let e = fails(
+        &[
+            "optimize-gears",
+            "--vehicle",
+            "loose.toml",
+            "--cycle",
+            "udds",
+        ],
+        &d,
+    );
+    assert_eq!(
+        e.trim_end(),
+        "error: the forward simulation with the DP's gears drove 0 m of the cycle's 11990 m: the car does not follow the cycle, so there is nothing to compare the bound with"
+    );
+}
