@@ -318,17 +318,26 @@ fn merged_error(source_name: &str, text: &str, merged: &str, e: &toml::de::Error
     let message =
         crate::error::readable_message(e.message(), span.clone().and_then(|s| merged.get(s)));
     let path = span.and_then(|s| key_path_at(merged, s.start));
-    let (line, column) = path
+    // A table's own check names the key inside it (`engine.torque_map_nm.speed_rpm[1] = 500:
+    // ...`): that key, without its index, is the place, and the message needs no prefix.
+    let inner = path.as_deref().and_then(|p| {
+        let head = message.split(" = ").next()?;
+        let rest = head.strip_prefix(p)?;
+        rest.starts_with(['.', '['])
+            .then(|| head.split('[').next().unwrap_or(head).to_string())
+    });
+    let (line, column) = inner
         .as_deref()
-        .and_then(|p| key_position(text, p))
+        .and_then(|k| key_position(text, k))
+        .or_else(|| path.as_deref().and_then(|p| key_position(text, p)))
         .unwrap_or((1, 1));
     FileError::Syntax {
         source_name: source_name.to_string(),
         line,
         column,
-        message: match path {
-            Some(p) => format!("{p}: {message}"),
-            None => message,
+        message: match (path, inner) {
+            (Some(p), None) => format!("{p}: {message}"),
+            _ => message,
         },
     }
 }
@@ -827,6 +836,21 @@ mod base_tests {
         assert!(resolve("l1.toml", files.clone()).is_ok());
         let e = resolve("l0.toml", files).unwrap_err().to_string();
         assert!(e.ends_with("more than 8 levels of base files"), "{e}");
+    }
+
+    #[test]
+    fn a_tables_own_error_in_a_file_with_a_base_is_named_once_at_its_key() {
+        // It said 'c.toml:2:1: engine.torque_map_nm: engine.torque_map_nm.speed_rpm[1] = 500:
+        // ...': the key path twice, at the table's header.
+        let text = "base = \"compact\"\n[engine.torque_map_nm]\nthrottle_pct = [0.0, 100.0]\n\
+                    speed_rpm = [500.0, 500.0]\ntorque_nm = [[1.0, 1.0], [2.0, 2.0]]\n";
+        let e = VehicleConfig::from_toml_str_with_base(text, "c.toml", &crate::preset::compact())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("c.toml:4:1: engine.torque_map_nm.speed_rpm[1] = 500: breakpoints must be strictly increasing"),
+            "{e}"
+        );
     }
 
     #[test]
