@@ -214,6 +214,17 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
     let mut summary =
         output::Summary::new(&l.preset_name, &l.maneuver_name, sample_period, &r, wall);
     summary.model = l.cycle_model().name();
+    if let (Some(_), Some(t)) = (&l.quasi, &r.trace) {
+        if t.time_outside_band_s > 0.0 {
+            // The backward model follows the trace whatever the engine gives: its speeds are
+            // the trace's, not the car's (a 15 % grade at 100 km/h printed 'final speed 100.0
+            // km/h' for a car that cannot hold 94).
+            summary.warnings.push(format!(
+                "the car cannot drive this trace: for {:.1} s of the {} s full throttle does not give the torque the trace demands; the quasi-static model follows the trace regardless, so its speeds are the trace's and its fuel lacks that work (--model dynamic shows what the car does)",
+                t.time_outside_band_s, r.duration_s
+            ));
+        }
+    }
     if l.quasi.is_some() && r.solver.steps > 0 {
         // One sample per point of the cycle: the mean step.
         summary.sample_period_s = r.duration_s / r.solver.steps as f64;

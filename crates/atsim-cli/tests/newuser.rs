@@ -757,3 +757,49 @@ fn optimize_gears_says_why_a_car_that_does_not_move_has_no_comparison() {
         "error: the forward simulation with the DP's gears drove 0 m of the cycle's 11990 m: the car does not follow the cycle, so there is nothing to compare the bound with"
     );
 }
+
+#[test]
+fn a_quasi_static_run_says_when_the_car_cannot_drive_the_trace() {
+    let d = tmp("quasi-cannot");
+    // 100 km/h up a 15 % grade: compact cannot hold it (the dynamic model ends at 93.5 km/h),
+    // the quasi-static run printed 'final speed 100.0 km/h' and 'trace RMSE 0.00 km/h'.
+    std::fs::write(
+        d.join("climb.csv"),
+        "time_s,speed_kmh,grade_pct\n0,0,15\n30,100,15\n400,100,15\n",
+    )
+    .unwrap();
+    let args = [
+        "run",
+        "--preset",
+        "compact",
+        "--cycle",
+        "climb.csv",
+        "--model",
+        "quasi-static",
+        "--plots",
+        "none",
+    ];
+    let out = ok(&args, &d);
+    assert!(
+        out.contains("warning: the car cannot drive this trace: for "),
+        "{out}"
+    );
+    let s = std::fs::read_to_string(d.join("out/summary.json")).unwrap();
+    assert!(s.contains("the car cannot drive this trace"), "{s}");
+    // A trace the car can drive gets no such warning.
+    let out = ok(
+        &[
+            "run",
+            "--preset",
+            "compact",
+            "--cycle",
+            "udds",
+            "--model",
+            "quasi-static",
+            "--plots",
+            "none",
+        ],
+        &d,
+    );
+    assert!(!out.contains("cannot drive"), "{out}");
+}
