@@ -269,7 +269,8 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
         wall * 1e3,
         r.solver.steps,
         r.shift_count,
-        r.final_speed_mps * 3.6,
+        // A car at rest creeps back by micrometres per second: '0.0 km/h', not '-0.0 km/h'.
+        rounded_zero(r.final_speed_mps * 3.6, 0.05),
         r.energy.residual_rel
     ))?;
     if let Some(line) = output::cycle_line(&r) {
@@ -283,6 +284,15 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
         a.out.display(),
         summary.outputs.join(", ")
     ))
+}
+
+/// `x`, or 0 when it would print as `0.0` or `-0.0` (|x| below `half_unit`).
+fn rounded_zero(x: f64, half_unit: f64) -> f64 {
+    if x.abs() < half_unit {
+        0.0
+    } else {
+        x
+    }
 }
 
 fn cmd_list(a: &JsonFlag) -> Result<()> {

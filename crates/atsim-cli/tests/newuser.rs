@@ -803,3 +803,17 @@ fn a_quasi_static_run_says_when_the_car_cannot_drive_the_trace() {
     );
     assert!(!out.contains("cannot drive"), "{out}");
 }
+
+#[test]
+fn a_car_at_rest_ends_at_zero_not_minus_zero() {
+    let d = tmp("minus-zero");
+    // A converter too loose to move compact off: 'final speed -0.0 km/h'.
+    std::fs::write(
+        d.join("loose.toml"),
+        "base = \"compact\"\n[converter.capacity_factor_rpm_per_sqrt_nm]\n\
+         speed_ratio = [0.0, 0.5, 0.95]\nvalues = [3000.0, 3000.0, 3000.0]\n",
+    )
+    .unwrap();
+    let out = ok(&["run", "--vehicle", "loose.toml", "--plots", "none"], &d);
+    assert!(out.contains(", final speed 0.0 km/h,"), "{out}");
+}
