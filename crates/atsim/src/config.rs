@@ -289,9 +289,13 @@ fn resolve_in(
     Ok(VehicleConfig::from_toml_str_with_base(text, name, &base)?)
 }
 
+/// The keys that name a table's variant: `kind` (road load, driveline, gearbox inertia,
+/// standstill) and `method` (`[solver]`).
+const VARIANT_KEYS: [&str; 2] = ["kind", "method"];
+
 /// Overlays the tables of `top` on `base`: a key of `top` replaces the base's, a table merges
-/// key by key, except a table whose `kind` differs from the base's (another variant), which
-/// replaces it whole. `base` (the key) is dropped.
+/// key by key, except a table whose variant ([`VARIANT_KEYS`]: `kind`, `method`) differs from
+/// the base's, which replaces it whole. `base` (the key) is dropped.
 pub fn overlay(base: &mut toml::Table, top: toml::Table) {
     for (k, v) in top {
         if k == "base" {
@@ -299,7 +303,9 @@ pub fn overlay(base: &mut toml::Table, top: toml::Table) {
         }
         match (base.get_mut(&k), v) {
             (Some(toml::Value::Table(b)), toml::Value::Table(t))
-                if b.get("kind") == t.get("kind") || t.get("kind").is_none() =>
+                if VARIANT_KEYS
+                    .iter()
+                    .all(|key| t.get(*key).is_none() || b.get(*key) == t.get(*key)) =>
             {
                 overlay(b, t)
             }
@@ -836,6 +842,31 @@ mod base_tests {
         assert!(resolve("l1.toml", files.clone()).is_ok());
         let e = resolve("l0.toml", files).unwrap_err().to_string();
         assert!(e.ends_with("more than 8 levels of base files"), "{e}");
+    }
+
+    #[test]
+    fn a_file_with_a_base_may_change_the_solver_method() {
+        // '[solver] method = "fixed_dormand_prince"' over compact's adaptive solver merged key by
+        // key: 'solver: unknown field `atol`, expected `step_s`'.
+        let text =
+            "base = \"compact\"\n[solver]\nmethod = \"fixed_dormand_prince\"\nstep_s = 0.001\n";
+        let c = VehicleConfig::from_toml_str_with_base(text, "c.toml", &crate::preset::compact())
+            .unwrap();
+        assert_eq!(
+            c.solver,
+            crate::solver::SolverConfig::FixedDormandPrince { step_s: 0.001 }
+        );
+        // The same method merges key by key.
+        let text = "base = \"compact\"\n[solver]\nrtol = 1e-7\n";
+        let c = VehicleConfig::from_toml_str_with_base(text, "c.toml", &crate::preset::compact())
+            .unwrap();
+        let crate::solver::SolverConfig::AdaptiveDormandPrince {
+            rtol, max_step_s, ..
+        } = c.solver
+        else {
+            panic!("{:?}", c.solver)
+        };
+        assert_eq!((rtol, max_step_s), (1e-7, 0.05));
     }
 
     #[test]
