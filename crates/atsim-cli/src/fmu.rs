@@ -84,6 +84,29 @@ pub fn run(a: &FmuArgs) -> Result<()> {
             a.fmi_version
         ),
     };
+    // Refused before the work: a folder (it said 'cannot write DIR: Is a directory'), the
+    // vehicle file read (written over with a zip), a name without `.fmu`.
+    let stem = a
+        .car
+        .vehicle
+        .as_deref()
+        .and_then(Path::file_stem)
+        .map_or_else(
+            || a.car.preset.clone(),
+            |s| s.to_string_lossy().into_owned(),
+        );
+    crate::vehicle::check_out_file_of(
+        &a.out,
+        a.car.vehicle.as_deref(),
+        "the FMU",
+        &format!("{stem}.fmu"),
+    )?;
+    if a.out.extension().is_none_or(|e| e != "fmu") {
+        bail!(
+            "--out = {}: an FMU's file name ends in .fmu (FMI 3.0 and 2.0 both require it; e.g. --out {stem}.fmu)",
+            atsim::error::shorten(a.out.display().to_string())
+        );
+    }
     let (config, name) = a.car.load()?;
     let (source, notes) = match &a.car.vehicle {
         Some(p) => (format!("the vehicle file {}", p.display()), &[][..]),

@@ -105,6 +105,17 @@ fn epa(a: &EpaArgs) -> Result<()> {
 /// names; the error suggests `DIR/<example>`) or the file `input` they read, which writing
 /// would replace (`from-spec car.toml --out car.toml` put the car file over the spec).
 fn check_out_file(out: &std::path::Path, input: &std::path::Path, example: &str) -> Result<()> {
+    check_out_file_of(out, Some(input), "the vehicle file", example)
+}
+
+/// [`check_out_file`] for a file that is `what` (`the FMU`), read from `input` if any.
+pub(crate) fn check_out_file_of(
+    out: &std::path::Path,
+    input: Option<&std::path::Path>,
+    what: &str,
+    example: &str,
+) -> Result<()> {
+    let input = input.unwrap_or(std::path::Path::new(""));
     if let (Ok(o), Ok(i)) = (std::fs::canonicalize(out), std::fs::canonicalize(input)) {
         if o == i {
             anyhow::bail!(
@@ -118,7 +129,7 @@ fn check_out_file(out: &std::path::Path, input: &std::path::Path, example: &str)
         let dir = atsim::error::shorten(out.display().to_string());
         let sep = if dir.ends_with('/') { "" } else { "/" };
         anyhow::bail!(
-            "--out = {dir}: is a folder; must be the vehicle file to write (e.g. --out {dir}{sep}{example})"
+            "--out = {dir}: is a folder; must be {what} to write (e.g. --out {dir}{sep}{example})"
         );
     }
     Ok(())

@@ -817,3 +817,40 @@ fn a_car_at_rest_ends_at_zero_not_minus_zero() {
     let out = ok(&["run", "--vehicle", "loose.toml", "--plots", "none"], &d);
     assert!(out.contains(", final speed 0.0 km/h,"), "{out}");
 }
+
+#[test]
+fn fmu_refuses_a_folder_its_own_vehicle_file_and_a_name_without_fmu() {
+    let d = tmp("fmu-out");
+    std::fs::write(
+        d.join("heavy.toml"),
+        "base = \"compact\"\n[vehicle]\nmass_kg = 1600.0\n",
+    )
+    .unwrap();
+    std::fs::create_dir(d.join("dd")).unwrap();
+    // `--out heavy.toml` wrote the FMU's zip over the vehicle file (exit 0); a folder said
+    // 'cannot write dd: Is a directory (os error 21)'; `--out x.txt` wrote an FMU no importer
+    // opens.
+    let e = fails(
+        &["fmu", "--vehicle", "heavy.toml", "--out", "heavy.toml"],
+        &d,
+    );
+    assert!(
+        e.contains("--out = heavy.toml: is the file read (heavy.toml)"),
+        "{e}"
+    );
+    assert!(std::fs::read_to_string(d.join("heavy.toml"))
+        .unwrap()
+        .starts_with("base = "));
+    let e = fails(&["fmu", "--vehicle", "heavy.toml", "--out", "dd"], &d);
+    assert_eq!(
+        e.trim_end(),
+        "error: --out = dd: is a folder; must be the FMU to write (e.g. --out dd/heavy.fmu)"
+    );
+    let e = fails(&["fmu", "--out", "x.txt"], &d);
+    assert_eq!(
+        e.trim_end(),
+        "error: --out = x.txt: an FMU's file name ends in .fmu (FMI 3.0 and 2.0 both require it; e.g. --out seed.fmu)"
+    );
+    assert!(!d.join("x.txt").exists());
+    assert!(files(&d.join("dd")).is_empty());
+}
