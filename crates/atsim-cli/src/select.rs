@@ -361,6 +361,21 @@ pub fn load(sel: &Selection) -> Result<Loaded> {
             );
         }
         scenario.duration_s = d;
+        if let Some(c) = &cycle {
+            let end = c.stats().duration_s;
+            if d > end {
+                // A figure labelled with the cycle's name that is not the cycle's: udds
+                // --duration 2000 gave 10.36 L/100 km against the cycle's 8.57, without a word.
+                crate::note!(
+                    "note: --duration = {} s runs {} s past the end of {} ({} s): the trace's last speed ({:.1} km/h) holds that long, and the run's figures (fuel per distance, trace metrics) include it",
+                    crate::output::num(d),
+                    crate::output::num(((d - end) * 1e6).round() / 1e6),
+                    c.name,
+                    crate::output::num(end),
+                    c.speed_mps.last().copied().unwrap_or(0.0) * 3.6
+                );
+            }
+        }
     }
     let maneuver_name = match (&sel.cycle, &cycle) {
         (Some(spec), Some(c)) if atsim::scenario::cycle::builtin(spec).is_some() => c.name.clone(),

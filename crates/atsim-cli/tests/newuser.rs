@@ -854,3 +854,48 @@ fn fmu_refuses_a_folder_its_own_vehicle_file_and_a_name_without_fmu() {
     assert!(!d.join("x.txt").exists());
     assert!(files(&d.join("dd")).is_empty());
 }
+
+#[test]
+fn a_duration_past_the_cycles_end_is_said() {
+    let d = tmp("past-the-end");
+    // udds --duration 2000 printed 10.36 L/100 km (the cycle's: 8.57) as the run's fuel, with
+    // 631 s of idle after the trace's end and no word of it.
+    let o = atsim(
+        &[
+            "run",
+            "--preset",
+            "compact",
+            "--cycle",
+            "udds",
+            "--duration",
+            "1400",
+            "--plots",
+            "none",
+        ],
+        &d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains(
+            "note: --duration = 1400 s runs 31 s past the end of udds (1369 s): the trace's last speed (0.0 km/h) holds that long"
+        ),
+        "{}",
+        stderr(&o)
+    );
+    // Within the cycle: no note.
+    let o = atsim(
+        &[
+            "run",
+            "--preset",
+            "compact",
+            "--cycle",
+            "udds",
+            "--duration",
+            "100",
+            "--plots",
+            "none",
+        ],
+        &d,
+    );
+    assert!(!stderr(&o).contains("past the end"), "{}", stderr(&o));
+}
