@@ -82,6 +82,21 @@ impl GearboxParams {
                 "a car gearbox's ratio",
             )?;
         }
+        // An upshift lowers the ratio: the shift map, the overspeed protection and the
+        // kickdown all take gear n + 1 to be taller than gear n.
+        for i in 1..self.ratios.len() {
+            if self.ratios[i] >= self.ratios[i - 1] {
+                return Err(ParamError::new(
+                    format!("ratios[{i}]"),
+                    self.ratios[i],
+                    format!(
+                        "ratios must fall from gear to gear (gear {} has {})",
+                        i,
+                        self.ratios[i - 1]
+                    ),
+                ));
+            }
+        }
         positive("final_drive_ratio", self.final_drive_ratio)?;
         crate::error::within(
             "final_drive_ratio",
@@ -184,6 +199,14 @@ mod tests {
         };
         assert_eq!(g.validate().unwrap_err().field, "ratios");
         g.ratios = vec![2.0, -1.0];
+        assert_eq!(g.validate().unwrap_err().field, "ratios[1]");
+        // A gear no taller than the one before ran, the limiter holding the engine.
+        for r in [vec![1.0, 1.62, 3.06, 0.7], vec![3.0, 2.0, 2.0, 1.0]] {
+            g.ratios = r;
+            let e = g.validate().unwrap_err();
+            assert!(e.rule.starts_with("ratios must fall"), "{e:?}");
+        }
+        g.ratios = vec![1.0, 1.62, 3.06, 0.7];
         assert_eq!(g.validate().unwrap_err().field, "ratios[1]");
         g.ratios = vec![2.0, 1.0];
         g.inertia = GearboxInertia::PerGear {
