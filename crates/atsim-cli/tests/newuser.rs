@@ -1,6 +1,9 @@
-//! End-to-end tests of what a third new-user pass found: figures that show nothing, TOML
+//! End-to-end tests of what the new-user passes found: figures that show nothing, TOML
 //! errors that spell a number out in 300 digits, car parameters that ran to a wrong answer, and
-//! output folders that every command can write again.
+//! output folders that every command can write again; then (the next pass) a car at rest whose
+//! summary was refused, map and converter values that failed the integrator, output files
+//! written over the file read, cars that do not move or cannot drive the trace, and runs past a
+//! cycle's end.
 
 mod common;
 use common::*;
