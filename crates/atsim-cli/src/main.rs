@@ -214,6 +214,17 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
     let mut summary =
         output::Summary::new(&l.preset_name, &l.maneuver_name, sample_period, &r, wall);
     summary.model = l.cycle_model().name();
+    if let (Some(_), Some(t)) = (&l.quasi, &r.trace) {
+        if t.time_outside_band_s > 0.0 {
+            // The backward model follows the trace whatever the engine gives: its speeds are
+            // the trace's, not the car's (a 15 % grade at 100 km/h printed 'final speed 100.0
+            // km/h' for a car that cannot hold 94).
+            summary.warnings.push(format!(
+                "the car cannot drive this trace: for {:.1} s of the {} s full throttle does not give the torque the trace demands; the quasi-static model follows the trace regardless, so its speeds are the trace's and its fuel lacks that work (--model dynamic shows what the car does)",
+                t.time_outside_band_s, r.duration_s
+            ));
+        }
+    }
     if l.quasi.is_some() && r.solver.steps > 0 {
         // One sample per point of the cycle: the mean step.
         summary.sample_period_s = r.duration_s / r.solver.steps as f64;
@@ -258,7 +269,8 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
         wall * 1e3,
         r.solver.steps,
         r.shift_count,
-        r.final_speed_mps * 3.6,
+        // A car at rest creeps back by micrometres per second: '0.0 km/h', not '-0.0 km/h'.
+        rounded_zero(r.final_speed_mps * 3.6, 0.05),
         r.energy.residual_rel
     ))?;
     if let Some(line) = output::cycle_line(&r) {
@@ -272,6 +284,15 @@ fn cmd_run(a: &RunArgs) -> Result<()> {
         a.out.display(),
         summary.outputs.join(", ")
     ))
+}
+
+/// `x`, or 0 when it would print as `0.0` or `-0.0` (|x| below `half_unit`).
+fn rounded_zero(x: f64, half_unit: f64) -> f64 {
+    if x.abs() < half_unit {
+        0.0
+    } else {
+        x
+    }
 }
 
 fn cmd_list(a: &JsonFlag) -> Result<()> {

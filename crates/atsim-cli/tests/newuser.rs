@@ -1,6 +1,9 @@
-//! End-to-end tests of what a third new-user pass found: figures that show nothing, TOML
+//! End-to-end tests of what the new-user passes found: figures that show nothing, TOML
 //! errors that spell a number out in 300 digits, car parameters that ran to a wrong answer, and
-//! output folders that every command can write again.
+//! output folders that every command can write again; then (the next pass) a car at rest whose
+//! summary was refused, map and converter values that failed the integrator, output files
+//! written over the file read, cars that do not move or cannot drive the trace, and runs past a
+//! cycle's end.
 
 mod common;
 use common::*;
@@ -538,4 +541,364 @@ fn tiny_values_are_refused_or_echoed_in_exponent_notation() {
         first.contains("min dwell 1e-300 s, reserve 1e-300 %") && first.len() < 250,
         "{first}"
     );
+}
+
+#[test]
+fn a_car_held_at_rest_gets_its_fuel_without_a_per_distance_figure() {
+    let d = tmp("held-at-rest");
+    // compact idling 20 s on its brakes (an idle-fuel check) said 'summary.json: a result is not
+    // a finite number (fuel.l_per_100km = NaN) ... nothing was written'.
+    std::fs::write(
+        d.join("idle.toml"),
+        "duration_s = 20\n[throttle_pct]\ninterpolation = \"linear\"\npoints = [[0, 0]]\n\
+         [brake_nm]\ninterpolation = \"previous\"\npoints = [[0, 3000]]\n",
+    )
+    .unwrap();
+    let args = [
+        "run",
+        "--preset",
+        "compact",
+        "--scenario",
+        "idle.toml",
+        "--plots",
+        "none",
+        "--out",
+        "idle",
+    ];
+    ok(&args, &d);
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("idle/summary.json")).unwrap())
+            .unwrap();
+    let fuel = &s["fuel"];
+    // 20 s of idle at about 0.13..0.3 g/s.
+    let g = fuel["fuel_g"].as_f64().unwrap();
+    assert!((1.0..10.0).contains(&g), "{fuel}");
+    for k in ["l_per_100km", "mpg_us", "co2_g_per_km"] {
+        assert!(fuel[k].is_null(), "{k}: {fuel}");
+    }
+    assert!(s["distance_m"].as_f64().unwrap() < 1.0, "{s}");
+    let json = ok(&[&args[..], &["--json"]].concat(), &d);
+    assert!(json.contains("\"l_per_100km\": null"), "{json}");
+}
+
+#[test]
+fn map_and_converter_values_beyond_any_car_are_refused_by_name() {
+    let d = tmp("map-ranges");
+    // Each ran to 'integration failed: step size ... fell below the minimum' without a field, or
+    // crawled (K = 1: five million steps for 5 s), or ran with an inverted pedal or a fuel map of
+    // a tonne per second (exit 0).
+    let torque =
+        "[engine.torque_map_nm]\nthrottle_pct = [0.0, 100.0]\nspeed_rpm = [500.0, 6000.0]\n";
+    let k = "[converter.capacity_factor_rpm_per_sqrt_nm]\nspeed_ratio = [0.0, 0.5, 0.95]\n";
+    let cases = [
+        (
+            format!("{torque}torque_nm = [[-10.0, -50.0], [1e300, 1e300]]"),
+            "engine.torque_map_nm.torque_nm[1][0] = 1e300: must lie within",
+        ),
+        (
+            format!("{torque}torque_nm = [[-1e5, -1e5], [100.0, 100.0]]"),
+            "engine.torque_map_nm.torque_nm[0][0] = -100000: must lie within",
+        ),
+        (
+            format!("{torque}torque_nm = [[100.0, 150.0], [-10.0, -50.0]]"),
+            "engine.torque_map_nm.torque_nm[1][0] = -10: the torque at the highest throttle",
+        ),
+        (
+            "[engine.fuel.rate_map_gps]\nspeed_rpm = [500.0, 6000.0]\ntorque_nm = [0.0, 150.0]\n\
+             rate_gps = [[0.1, 1e6], [0.5, 5.0]]"
+                .to_string(),
+            "engine.fuel.rate_map_gps.rate_gps[0][1] = 1000000: must lie within",
+        ),
+        (
+            format!("{k}values = [1e-300, 1e-300, 1e-300]"),
+            "converter.capacity_factor_rpm_per_sqrt_nm.values[0] = 1e-300: must be at least 20",
+        ),
+        (
+            format!("{k}values = [144.0, 1.0, 300.0]"),
+            "converter.capacity_factor_rpm_per_sqrt_nm.values[1] = 1: must be at least 20",
+        ),
+        (
+            "[converter.torque_ratio]\nspeed_ratio = [0.0, 1.0]\nvalues = [1e300, 1.0]"
+                .to_string(),
+            "converter.torque_ratio.values[0] = 1e300: must lie within",
+        ),
+        (
+            "[converter.overrun.coast_table]\nspeed_ratio = [1.05, 1.1]\n\
+             capacity_factor_rpm_per_sqrt_nm = [5.0, 300.0]\ntorque_ratio = 0.987"
+                .to_string(),
+            "converter.overrun.coast_table.capacity_factor_rpm_per_sqrt_nm[0] = 5: must be at least 20",
+        ),
+        // The coupling-point rule named an internal `.x`.
+        (
+            "[converter.capacity_factor_rpm_per_sqrt_nm]\nspeed_ratio = [0.0, 0.5, 1.0]\n\
+             values = [144.0, 160.0, 300.0]"
+                .to_string(),
+            "converter.capacity_factor_rpm_per_sqrt_nm.speed_ratio[2] = 1: with overrun",
+        ),
+    ];
+    for (i, (table, expected)) in cases.iter().enumerate() {
+        let f = format!("map{i}.toml");
+        std::fs::write(d.join(&f), format!("base = \"compact\"\n{table}\n")).unwrap();
+        let e = fails(
+            &["run", "--vehicle", &f, "--duration", "5", "--plots", "none"],
+            &d,
+        );
+        assert!(e.contains(expected), "{table}\n{e}");
+        assert_eq!(e.trim().lines().count(), 1, "{e}");
+    }
+}
+
+/// A spec file with the given EPA road-load coefficients.
+fn spec_with_road_load(a: &str, b: &str, c: &str) -> String {
+    format!(
+        "name = \"x\"\ntest_weight_lb = 3375\ndisplacement_l = 2.5\nrated_power_hp = 186\ngears = 6\n\
+         axle_ratio = 3.2\nnv_ratio = 26.0\n[road_load]\nunits = \"epa\"\na_lbf = {a}\n\
+         b_lbf_per_mph = {b}\nc_lbf_per_mph2 = {c}\n"
+    )
+}
+
+#[test]
+fn vehicle_files_are_not_written_over_the_file_they_read() {
+    let d = tmp("out-is-input");
+    // `from-spec spec.toml --out spec.toml` replaced the user's spec with the car file (exit 0).
+    let spec = spec_with_road_load("27.5", "0.12", "0.0175");
+    std::fs::write(d.join("spec.toml"), &spec).unwrap();
+    for out in ["spec.toml", "./spec.toml"] {
+        let e = fails(&["vehicle", "from-spec", "spec.toml", "--out", out], &d);
+        assert_eq!(
+            e.trim_end(),
+            format!("error: --out = {out}: is the file read (spec.toml); must be another file (writing would replace it)")
+        );
+    }
+    assert_eq!(std::fs::read_to_string(d.join("spec.toml")).unwrap(), spec);
+    std::fs::write(d.join("c410.toml"), "base = \"compact\"\n").unwrap();
+    let e = fails(
+        &["vehicle", "resolve", "c410.toml", "--out", "c410.toml"],
+        &d,
+    );
+    assert!(e.contains("is the file read (c410.toml)"), "{e}");
+    assert_eq!(
+        std::fs::read_to_string(d.join("c410.toml")).unwrap(),
+        "base = \"compact\"\n"
+    );
+    ok(
+        &["vehicle", "from-spec", "spec.toml", "--out", "car.toml"],
+        &d,
+    );
+}
+
+#[test]
+fn a_spec_without_road_load_is_refused() {
+    let d = tmp("spec-no-road-load");
+    // A = B = C = 0 built a car with no road load at all (the README: 'the road load must be
+    // positive over 0..200 km/h'); A = 0 with B < 0 said '= -0.000 N at 0.0 km/h'.
+    for ((a, b, c), expected) in [
+        (
+            ("0", "0", "0"),
+            "error: spec.toml: road_load.a_lbf = 0: with the other coefficients 0 the road load vanishes at every speed",
+        ),
+        (
+            ("0", "-0.5", "0.0175"),
+            "error: spec.toml: road_load.b_lbf_per_mph = -0.5: as f1_n_per_mps = -4.97",
+        ),
+    ] {
+        std::fs::write(d.join("spec.toml"), spec_with_road_load(a, b, c)).unwrap();
+        let e = fails(&["vehicle", "from-spec", "spec.toml", "--out", "car.toml"], &d);
+        assert!(e.starts_with(expected), "{e}");
+        assert_eq!(e.trim().lines().count(), 1, "{e}");
+        assert!(!e.contains("-0.000"), "{e}");
+        assert!(!d.join("car.toml").exists());
+    }
+    let e = fails(
+        &["vehicle", "from-spec", "spec.toml", "--out", "car.toml"],
+        &d,
+    );
+    assert!(e.contains("negative just above 0 km/h (f0 = 0)"), "{e}");
+}
+
+#[test]
+fn vehicle_epa_says_why_a_car_that_does_not_move_has_no_fuel_economy() {
+    let d = tmp("epa-no-move");
+    // A converter too loose to move the car off: 'the runs gave no finite fuel economy:
+    // Predicted { city_mpg: 0.0, highway_mpg: NaN, bag_mpg: [0.0, 0.0, 0.0] }'.
+    std::fs::write(
+        d.join("loose.toml"),
+        "base = \"compact\"\n[converter.capacity_factor_rpm_per_sqrt_nm]\n\
+         speed_ratio = [0.0, 0.5, 0.95]\nvalues = [5000.0, 5000.0, 5000.0]\n",
+    )
+    .unwrap();
+    let e = fails(&["vehicle", "epa", "--vehicle", "loose.toml"], &d);
+    assert_eq!(
+        e.trim_end(),
+        "error: compact: no fuel economy: the car drove 0 m in FTP-75's bags 1-2 (12 km long), 0 m in bag 3 (5.8 km) and 0 m in HWFET (16.5 km): it does not follow the cycles"
+    );
+}
+
+#[test]
+fn optimize_gears_says_why_a_car_that_does_not_move_has_no_comparison() {
+    let d = tmp("dp-no-move");
+    // 'the plan: a result is not a finite number (forward_dp_gears.l_per_100km = NaN): the input
+    // is outside what the model computes; nothing was written'.
+    std::fs::write(
+        d.join("loose.toml"),
+        "base = \"compact\"\n[converter.capacity_factor_rpm_per_sqrt_nm]\n\
+         speed_ratio = [0.0, 0.5, 0.95]\nvalues = [5000.0, 5000.0, 5000.0]\n",
+    )
+    .unwrap();
+    let e = fails(
+        &[
+            "optimize-gears",
+            "--vehicle",
+            "loose.toml",
+            "--cycle",
+            "udds",
+        ],
+        &d,
+    );
+    assert_eq!(
+        e.trim_end(),
+        "error: the forward simulation with the DP's gears drove 0 m of the cycle's 11990 m: the car does not follow the cycle, so there is nothing to compare the bound with"
+    );
+}
+
+#[test]
+fn a_quasi_static_run_says_when_the_car_cannot_drive_the_trace() {
+    let d = tmp("quasi-cannot");
+    // 100 km/h up a 15 % grade: compact cannot hold it (the dynamic model ends at 93.5 km/h),
+    // the quasi-static run printed 'final speed 100.0 km/h' and 'trace RMSE 0.00 km/h'.
+    std::fs::write(
+        d.join("climb.csv"),
+        "time_s,speed_kmh,grade_pct\n0,0,15\n30,100,15\n400,100,15\n",
+    )
+    .unwrap();
+    let args = [
+        "run",
+        "--preset",
+        "compact",
+        "--cycle",
+        "climb.csv",
+        "--model",
+        "quasi-static",
+        "--plots",
+        "none",
+    ];
+    let out = ok(&args, &d);
+    assert!(
+        out.contains("warning: the car cannot drive this trace: for "),
+        "{out}"
+    );
+    let s = std::fs::read_to_string(d.join("out/summary.json")).unwrap();
+    assert!(s.contains("the car cannot drive this trace"), "{s}");
+    // A trace the car can drive gets no such warning.
+    let out = ok(
+        &[
+            "run",
+            "--preset",
+            "compact",
+            "--cycle",
+            "udds",
+            "--model",
+            "quasi-static",
+            "--plots",
+            "none",
+        ],
+        &d,
+    );
+    assert!(!out.contains("cannot drive"), "{out}");
+}
+
+#[test]
+fn a_car_at_rest_ends_at_zero_not_minus_zero() {
+    let d = tmp("minus-zero");
+    // A converter too loose to move compact off: 'final speed -0.0 km/h'.
+    std::fs::write(
+        d.join("loose.toml"),
+        "base = \"compact\"\n[converter.capacity_factor_rpm_per_sqrt_nm]\n\
+         speed_ratio = [0.0, 0.5, 0.95]\nvalues = [3000.0, 3000.0, 3000.0]\n",
+    )
+    .unwrap();
+    let out = ok(&["run", "--vehicle", "loose.toml", "--plots", "none"], &d);
+    assert!(out.contains(", final speed 0.0 km/h,"), "{out}");
+}
+
+#[test]
+fn fmu_refuses_a_folder_its_own_vehicle_file_and_a_name_without_fmu() {
+    let d = tmp("fmu-out");
+    std::fs::write(
+        d.join("heavy.toml"),
+        "base = \"compact\"\n[vehicle]\nmass_kg = 1600.0\n",
+    )
+    .unwrap();
+    std::fs::create_dir(d.join("dd")).unwrap();
+    // `--out heavy.toml` wrote the FMU's zip over the vehicle file (exit 0); a folder said
+    // 'cannot write dd: Is a directory (os error 21)'; `--out x.txt` wrote an FMU no importer
+    // opens.
+    let e = fails(
+        &["fmu", "--vehicle", "heavy.toml", "--out", "heavy.toml"],
+        &d,
+    );
+    assert!(
+        e.contains("--out = heavy.toml: is the file read (heavy.toml)"),
+        "{e}"
+    );
+    assert!(std::fs::read_to_string(d.join("heavy.toml"))
+        .unwrap()
+        .starts_with("base = "));
+    let e = fails(&["fmu", "--vehicle", "heavy.toml", "--out", "dd"], &d);
+    assert_eq!(
+        e.trim_end(),
+        "error: --out = dd: is a folder; must be the FMU to write (e.g. --out dd/heavy.fmu)"
+    );
+    let e = fails(&["fmu", "--out", "x.txt"], &d);
+    assert_eq!(
+        e.trim_end(),
+        "error: --out = x.txt: an FMU's file name ends in .fmu (FMI 3.0 and 2.0 both require it; e.g. --out seed.fmu)"
+    );
+    assert!(!d.join("x.txt").exists());
+    assert!(files(&d.join("dd")).is_empty());
+}
+
+#[test]
+fn a_duration_past_the_cycles_end_is_said() {
+    let d = tmp("past-the-end");
+    // udds --duration 2000 printed 10.36 L/100 km (the cycle's: 8.57) as the run's fuel, with
+    // 631 s of idle after the trace's end and no word of it.
+    let o = atsim(
+        &[
+            "run",
+            "--preset",
+            "compact",
+            "--cycle",
+            "udds",
+            "--duration",
+            "1400",
+            "--plots",
+            "none",
+        ],
+        &d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains(
+            "note: --duration = 1400 s runs 31 s past the end of udds (1369 s): the trace's last speed (0.0 km/h) holds that long"
+        ),
+        "{}",
+        stderr(&o)
+    );
+    // Within the cycle: no note.
+    let o = atsim(
+        &[
+            "run",
+            "--preset",
+            "compact",
+            "--cycle",
+            "udds",
+            "--duration",
+            "100",
+            "--plots",
+            "none",
+        ],
+        &d,
+    );
+    assert!(!stderr(&o).contains("past the end"), "{}", stderr(&o));
 }
