@@ -120,7 +120,8 @@ struct RunArgs {
     plots: plots::PlotsArg,
     /// How the fast modes (compliant driveline, tyre slip) are integrated: `full` states always
     /// (the default), or `reduced` to their quasi-steady values while nothing excites them
-    /// (about half the steps; see README "The model").
+    /// (about half the steps on Dormand-Prince; none saved on the Rosenbrock method of `seed` and
+    /// `compact`, which steps over the fast modes anyway; see README "The model").
     #[arg(long, value_name = "MODE", default_value = "full")]
     fast_modes: FastModesArg,
     /// Print the summary (summary.json) instead of two lines.
@@ -150,7 +151,8 @@ struct BenchArgs {
     sample_period: f64,
     /// How the fast modes (compliant driveline, tyre slip) are integrated: `full` states always
     /// (the default), or `reduced` to their quasi-steady values while nothing excites them
-    /// (about half the steps; see README "The model").
+    /// (about half the steps on Dormand-Prince; none saved on the Rosenbrock method of `seed` and
+    /// `compact`, which steps over the fast modes anyway; see README "The model").
     #[arg(long, value_name = "MODE", default_value = "full")]
     fast_modes: FastModesArg,
     /// Print one JSON object instead of a line.
