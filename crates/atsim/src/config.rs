@@ -847,7 +847,8 @@ mod base_tests {
     #[test]
     fn a_file_with_a_base_may_change_the_solver_method() {
         // '[solver] method = "fixed_dormand_prince"' over compact's adaptive solver merged key by
-        // key: 'solver: unknown field `atol`, expected `step_s`'.
+        // key: 'solver: unknown field `atol`, expected `step_s`'. (compact's solver is the
+        // Rosenbrock method since branch roscompact; the rule is the same.)
         let text =
             "base = \"compact\"\n[solver]\nmethod = \"fixed_dormand_prince\"\nstep_s = 0.001\n";
         let c = VehicleConfig::from_toml_str_with_base(text, "c.toml", &crate::preset::compact())
@@ -860,13 +861,16 @@ mod base_tests {
         let text = "base = \"compact\"\n[solver]\nrtol = 1e-7\n";
         let c = VehicleConfig::from_toml_str_with_base(text, "c.toml", &crate::preset::compact())
             .unwrap();
-        let crate::solver::SolverConfig::AdaptiveDormandPrince {
-            rtol, max_step_s, ..
+        let crate::solver::SolverConfig::Rosenbrock {
+            rtol,
+            atol,
+            max_step_s,
+            ..
         } = c.solver
         else {
             panic!("{:?}", c.solver)
         };
-        assert_eq!((rtol, max_step_s), (1e-7, 0.05));
+        assert_eq!((rtol, atol, max_step_s), (1e-7, 5e-4, 1.0));
     }
 
     #[test]
