@@ -294,7 +294,7 @@ fn resolve_in(
 const VARIANT_KEYS: [&str; 2] = ["kind", "method"];
 
 /// Overlays the tables of `top` on `base`: a key of `top` replaces the base's, a table merges
-/// key by key, except a table whose variant ([`VARIANT_KEYS`]: `kind`, `method`) differs from
+/// key by key, except a table whose variant (`kind` or `method`) differs from
 /// the base's, which replaces it whole. `base` (the key) is dropped.
 pub fn overlay(base: &mut toml::Table, top: toml::Table) {
     for (k, v) in top {
