@@ -716,17 +716,23 @@ fn a_spec_without_road_load_is_refused() {
     assert!(e.contains("negative just above 0 km/h (f0 = 0)"), "{e}");
 }
 
-#[test]
-fn vehicle_epa_says_why_a_car_that_does_not_move_has_no_fuel_economy() {
-    let d = tmp("epa-no-move");
-    // A converter too loose to move the car off: 'the runs gave no finite fuel economy:
-    // Predicted { city_mpg: 0.0, highway_mpg: NaN, bag_mpg: [0.0, 0.0, 0.0] }'.
+/// Writes `loose.toml`: `compact` with a converter too loose to move the car off (a capacity
+/// factor of 5000 rpm/sqrt(N m) at every speed ratio).
+fn write_loose_car(d: &std::path::Path) {
     std::fs::write(
         d.join("loose.toml"),
         "base = \"compact\"\n[converter.capacity_factor_rpm_per_sqrt_nm]\n\
          speed_ratio = [0.0, 0.5, 0.95]\nvalues = [5000.0, 5000.0, 5000.0]\n",
     )
     .unwrap();
+}
+
+#[test]
+fn vehicle_epa_says_why_a_car_that_does_not_move_has_no_fuel_economy() {
+    let d = tmp("epa-no-move");
+    // A converter too loose to move the car off: 'the runs gave no finite fuel economy:
+    // Predicted { city_mpg: 0.0, highway_mpg: NaN, bag_mpg: [0.0, 0.0, 0.0] }'.
+    write_loose_car(&d);
     let e = fails(&["vehicle", "epa", "--vehicle", "loose.toml"], &d);
     assert_eq!(
         e.trim_end(),
@@ -739,12 +745,7 @@ fn optimize_gears_says_why_a_car_that_does_not_move_has_no_comparison() {
     let d = tmp("dp-no-move");
     // 'the plan: a result is not a finite number (forward_dp_gears.l_per_100km = NaN): the input
     // is outside what the model computes; nothing was written'.
-    std::fs::write(
-        d.join("loose.toml"),
-        "base = \"compact\"\n[converter.capacity_factor_rpm_per_sqrt_nm]\n\
-         speed_ratio = [0.0, 0.5, 0.95]\nvalues = [5000.0, 5000.0, 5000.0]\n",
-    )
-    .unwrap();
+    write_loose_car(&d);
     let e = fails(
         &[
             "optimize-gears",
