@@ -1,5 +1,6 @@
 //! End-to-end tests of small rough edges that two new-user passes noticed: an output file given
-//! as a folder, scenario points beyond any run, figures that print a placeholder.
+//! as a folder, scenario points beyond any run, figures that print a placeholder; then (the
+//! next pass) a four-speed spec with its ratios.
 
 mod common;
 use common::*;
@@ -78,5 +79,52 @@ fn performance_says_a_stall_force_beyond_the_weight_has_no_grade_limit() {
     assert!(
         line.contains("(stall force: ") && line.contains(" %; tyre grip"),
         "{line}"
+    );
+}
+
+#[test]
+fn from_spec_takes_a_four_speed_whose_ratios_are_given() {
+    let d = tmp("spec-4-gears");
+    let spec = "name = \"old4\"\ntest_weight_lb = 3375\ndisplacement_l = 2.5\nrated_power_hp = 186\ngears = 4\nratios = [3.06, 1.63, 1.0, 0.70]\naxle_ratio = 3.2\nnv_ratio = 32.0\n[road_load]\nunits = \"epa\"\na_lbf = 27.5\nb_lbf_per_mph = -0.05\nc_lbf_per_mph2 = 0.0175\n";
+    std::fs::write(d.join("s4.toml"), spec).unwrap();
+    // Before: "gears = 4: must lie within 5..10 (the ratio sets atsim knows)", with the ratios
+    // given.
+    let out = ok(&["vehicle", "from-spec", "s4.toml", "--out", "c4.toml"], &d);
+    assert!(out.contains("4 gears"), "{out}");
+    ok(
+        &[
+            "run",
+            "--vehicle",
+            "c4.toml",
+            "--cycle",
+            "ftp75",
+            "--plots",
+            "none",
+            "--out",
+            "r4",
+        ],
+        &d,
+    );
+    // Without ratios the message says what is missing.
+    std::fs::write(
+        d.join("s4n.toml"),
+        spec.replace("ratios = [3.06, 1.63, 1.0, 0.70]\n", ""),
+    )
+    .unwrap();
+    let e = fails(&["vehicle", "from-spec", "s4n.toml", "--out", "c.toml"], &d);
+    assert!(
+        e.contains("gears = 4: must lie within 5..10 without ratios") && e.contains("give ratios"),
+        "{e}"
+    );
+    std::fs::write(
+        d.join("s1.toml"),
+        spec.replace("gears = 4", "gears = 2")
+            .replace("[3.06, 1.63, 1.0, 0.70]", "[1.5, 1.0]"),
+    )
+    .unwrap();
+    let e = fails(&["vehicle", "from-spec", "s1.toml", "--out", "c.toml"], &d);
+    assert!(
+        e.contains("gears = 2: must lie within 3..10 with ratios given"),
+        "{e}"
     );
 }

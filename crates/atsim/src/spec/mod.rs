@@ -12,7 +12,7 @@
 //!                 T(u, n) = T_ct(n) + (u/100)^1.3 (T_wot(n) - T_ct(n)),   idle 700 rpm, limiter from 1.08 n_rated
 //!                 T_ct(n) = -FMEP(n) V_d / (4 pi), FMEP = 0.97 + 0.15 N + 0.05 N^2 bar (Barnes-Moss, N in 1000 rpm)
 //!                 J_e = 0.08 + 0.04 V_d[L] kg m^2 (engine, flexplate, converter pump)
-//! ratios          given, else the set of the gear count (RATIO_SETS), scaled so that top gear matches N/V
+//! ratios          given (3..10 gears), else the set of the gear count (RATIO_SETS, 5..10 gears), scaled so that top gear matches N/V
 //!                 when the tyre radius from N/V would fall outside 0.28..0.42 m
 //! tyre            r_w = 60 i_top i_axle / (2 pi N/V) * 0.44704   (N/V in rpm per mph in top gear)
 //! converter       4L60E K(SR), TR(SR) with K scaled to a stall speed of 2400 rpm at peak torque: K = 2400 / sqrt(T_max) at SR 0
@@ -423,11 +423,19 @@ pub fn build_check(spec: &CarSpec) -> Result<(), ParamError> {
     if let Some(t) = spec.rated_torque_nm {
         range("rated_torque_nm", t, 30.0, 2000.0, "N m")?;
     }
-    if !(5..=10).contains(&spec.gears) {
+    if spec.ratios.is_some() {
+        if !(3..=10).contains(&spec.gears) {
+            return Err(ParamError::new(
+                "gears",
+                spec.gears,
+                "must lie within 3..10 with ratios given (the generic lock-up schedule starts in 3rd gear)",
+            ));
+        }
+    } else if !(5..=10).contains(&spec.gears) {
         return Err(ParamError::new(
             "gears",
             spec.gears,
-            "must lie within 5..10 (the ratio sets atsim knows)",
+            "must lie within 5..10 without ratios (atsim has a typical ratio set for 5 to 10 gears); give ratios = [...] for another count",
         ));
     }
     range("axle_ratio", spec.axle_ratio, 1.5, 7.0, "")?;
