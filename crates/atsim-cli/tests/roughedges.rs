@@ -128,3 +128,22 @@ fn from_spec_takes_a_four_speed_whose_ratios_are_given() {
         "{e}"
     );
 }
+
+#[test]
+fn compare_schedules_says_a_car_that_cannot_move_off_cannot_move() {
+    let d = tmp("compare-no-move");
+    // Before: "'compact': economy shift map: the designed map is refused:
+    // shift.downshift_speed_mps = 0 m/s at 0 % throttle: the 2->1 downshift line must stay below
+    // the 1->2 upshift line (0 m/s there), or the gear hunts between 1 and 2".
+    std::fs::write(
+        d.join("loose.toml"),
+        "base = \"compact\"\n[converter.capacity_factor_rpm_per_sqrt_nm]\n\
+         speed_ratio = [0.0, 0.5, 0.95]\nvalues = [5000.0, 5000.0, 5000.0]\n",
+    )
+    .unwrap();
+    let e = fails(&["compare-schedules", "--vehicle", "loose.toml"], &d);
+    assert_eq!(
+        e.trim_end(),
+        "error: 'compact': the car cannot move off: at full throttle in 1st its wheel force at rest is 115 N, no more than the road load of 122 N there, so there are no shift maps to compare"
+    );
+}

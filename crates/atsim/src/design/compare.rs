@@ -21,6 +21,10 @@
 //! is no shift map).
 //!
 //! The simulations are independent and run in parallel (rayon).
+//!
+//! A car that cannot move off, `F_w(1st, v = 0, u = 100 %) <= F_road(v = 0, level)` (the
+//! quasi-static wheel force at full throttle at rest against the road load there), is refused as
+//! such ([`CompareError::CannotMove`]): every designed line would sit at 0 m/s.
 
 use rayon::prelude::*;
 use serde::Serialize;
@@ -75,6 +79,15 @@ pub enum CompareError {
     /// The car, a cycle or an option broke a rule (including: the car has no fuel model).
     #[error(transparent)]
     Invalid(#[from] ParamError),
+    /// Full throttle in 1st at rest does not overcome the road load there: the car cannot move
+    /// off, so there is no shift map to design or compare.
+    #[error("the car cannot move off: at full throttle in 1st its wheel force at rest is {force_n:.0} N, no more than the road load of {road_n:.0} N there, so there are no shift maps to compare")]
+    CannotMove {
+        /// Wheel force at full throttle in 1st at rest (quasi-static), N.
+        force_n: f64,
+        /// Road load at rest on the level, N.
+        road_n: f64,
+    },
     /// A shift map could not be designed.
     #[error("{strategy} shift map: {error}")]
     Design {
@@ -286,6 +299,14 @@ pub fn compare_schedules(
         return Err(ParamError::new("cycles", "(none)", "needs at least one cycle").into());
     }
 
+    // A car that cannot move off has no upshift speeds (every designed line sits at 0 m/s).
+    let qs = crate::quasi::QuasiCar::new(config)?;
+    let force_n = qs.point_scheduled(1, 0.0, 100.0).wheel_force_n;
+    let road_n = qs.road_force_n(0.0, 0.0);
+    if force_n <= road_n {
+        return Err(CompareError::CannotMove { force_n, road_n });
+    }
+
     // The schedules.
     let mut names = vec![PRESET_SCHEDULE.to_string()];
     names.extend(Strategy::ALL.iter().map(|s| s.name().to_string()));
@@ -461,6 +482,23 @@ mod tests {
         let e = compare_schedules(&car, &[cycle], &CompareOptions::default()).unwrap_err();
         match e {
             CompareError::Invalid(p) => assert_eq!(p.field, "engine.fuel"),
+            other => panic!("{other}"),
+        }
+    }
+
+    #[test]
+    fn a_car_that_cannot_move_off_is_refused_as_such() {
+        // A converter so loose that full throttle at rest pulls 115 N against 122 N of rolling
+        // resistance: the designed maps were refused for their downshift line at 0 m/s.
+        let base = preset::by_name("compact").unwrap();
+        let loose = "[converter.capacity_factor_rpm_per_sqrt_nm]\nspeed_ratio = [0.0, 0.5, 0.95]\nvalues = [5000.0, 5000.0, 5000.0]\n";
+        let car = VehicleConfig::from_toml_str_with_base(loose, "loose", &base).unwrap();
+        let cycle = Cycle::builtin("udds").unwrap();
+        let e = compare_schedules(&car, &[cycle], &CompareOptions::default()).unwrap_err();
+        match e {
+            CompareError::CannotMove { force_n, road_n } => {
+                assert!(force_n > 100.0 && force_n < road_n, "{force_n} {road_n}")
+            }
             other => panic!("{other}"),
         }
     }
