@@ -246,7 +246,8 @@ pub fn run(a: &FleetArgs) -> Result<()> {
     .context("cannot write summary.json")?;
     staging.commit()?;
     if !outside.is_empty() {
-        crate::note!("{}", band_warning(&outside, rows.len()));
+        let quasi = a.model == crate::select::ModelArg::QuasiStatic;
+        crate::note!("{}", band_warning(&outside, rows.len(), quasi));
     }
     // A figure the fleet has none of (no car with a measured figure: an empty file, or every
     // car skipped) is said so, never printed as NaN.
@@ -290,24 +291,35 @@ pub fn run(a: &FleetArgs) -> Result<()> {
 /// The most cars the band warning names (fleet.csv and summary.json list them all).
 const NAMED_CARS: usize = 10;
 
-/// The warning about the cars that left EPA's speed band (`outside`, of `modelled` cars).
-fn band_warning(outside: &[OutsideBand], modelled: usize) -> String {
+/// The warning about the cars that left EPA's speed band (`outside`, of `modelled` cars); with
+/// the quasi-static model (`quasi`), whose speeds are the trace's, the cars that lack the
+/// torque the trace demands.
+fn band_warning(outside: &[OutsideBand], modelled: usize, quasi: bool) -> String {
     let mut names: Vec<String> = outside
         .iter()
         .take(NAMED_CARS)
         .map(|c| {
-            format!(
-                "{} ({} {}, {:.1} s, {:.1} s of it at full throttle)",
-                c.test_vehicle_id,
-                c.make,
-                c.model,
-                c.time_outside_band_s,
-                c.time_outside_band_full_throttle_s
-            )
+            let (id, make, model, t) =
+                (&c.test_vehicle_id, &c.make, &c.model, c.time_outside_band_s);
+            if quasi {
+                format!("{id} ({make} {model}, {t:.1} s)")
+            } else {
+                format!(
+                    "{id} ({make} {model}, {t:.1} s, {:.1} s of it at full throttle)",
+                    c.time_outside_band_full_throttle_s
+                )
+            }
         })
         .collect();
     if outside.len() > NAMED_CARS {
         names.push(format!("and {} more", outside.len() - NAMED_CARS));
+    }
+    if quasi {
+        return format!(
+            "warning: {} of {modelled} cars cannot drive the cycles: on the three runs full throttle does not give the torque the trace demands; the quasi-static model follows the trace regardless, so their speeds are the cycles' and their fuel lacks that work: their figures are not comparable with EPA's (--model dynamic shows what the cars do): {} (time_outside_band_s in fleet.csv, cars_outside_band in summary.json)",
+            outside.len(),
+            names.join(", ")
+        );
     }
     format!(
         "warning: {} of {modelled} cars left EPA's speed tolerance band (+-2 mph, +-1 s) on the three runs: they do not keep up with the cycles (EPA accepts a deviation only at full throttle), so their figures are not comparable with EPA's: {} (time_outside_band_s in fleet.csv, cars_outside_band in summary.json)",

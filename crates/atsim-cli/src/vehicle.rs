@@ -76,7 +76,12 @@ fn epa(a: &EpaArgs) -> Result<()> {
     .map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
     let p = &d.predicted;
     let (outside, wot) = (d.time_outside_band_s, d.time_outside_band_full_throttle_s);
-    if d.left_band() {
+    if d.left_band() && a.model == ModelArg::QuasiStatic {
+        // The backward model's speeds are the trace's: it leaves no band, it lacks the torque.
+        crate::note!(
+            "warning: {name} cannot drive the cycles: for {outside:.1} s of the three runs full throttle does not give the torque the trace demands; the quasi-static model follows the trace regardless, so its speeds are the cycles' and its fuel lacks that work: these figures are not comparable with EPA's (--model dynamic shows what the car does)"
+        );
+    } else if d.left_band() {
         crate::note!(
             "warning: {name} left EPA's speed tolerance band (+-2 mph, +-1 s) for {outside:.1} s of the three runs, {wot:.1} s of it at full throttle: the car does not keep up with the cycles (EPA accepts a deviation only at full throttle), so these figures are not comparable with EPA's"
         );

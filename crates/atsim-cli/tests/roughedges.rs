@@ -147,3 +147,67 @@ fn compare_schedules_says_a_car_that_cannot_move_off_cannot_move() {
         "error: 'compact': the car cannot move off: at full throttle in 1st its wheel force at rest is 115 N, no more than the road load of 122 N there, so there are no shift maps to compare"
     );
 }
+
+#[test]
+fn vehicle_epa_words_its_trace_warning_for_the_model_that_ran() {
+    let d = tmp("epa-quasi-warning");
+    let f = preset_with(&d, "compact", "mass_kg", "50000");
+    // Before, with --model quasi-static: "left EPA's speed tolerance band (+-2 mph, +-1 s) for
+    // 1320.0 s ...": that model's speeds are the trace's, it leaves no band.
+    let o = atsim(
+        &["vehicle", "epa", "--vehicle", &f, "--model", "quasi-static"],
+        &d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.starts_with("warning: compact cannot drive the cycles: for 1320.0 s of the three runs full throttle does not give the torque the trace demands; the quasi-static model follows the trace regardless")
+            && e.contains("not comparable with EPA's (--model dynamic shows what the car does)"),
+        "{e}"
+    );
+    assert!(!e.contains("band"), "{e}");
+    // The dynamic model's warning still names the band.
+    let o = atsim(&["vehicle", "epa", "--vehicle", &f], &d);
+    assert!(
+        stderr(&o).starts_with("warning: compact left EPA's speed tolerance band"),
+        "{}",
+        stderr(&o)
+    );
+    // fleet's: a copy of the first car with 40 hp instead of 255.
+    let file =
+        include_str!("../../../data/vehicles/epa_2022_test_car_list_conventional_AT_train.csv");
+    let mut lines = file.lines();
+    let header = lines.next().unwrap();
+    let slow: Vec<String> = lines
+        .take(2)
+        .map(|l| {
+            l.replacen(",Both,255,", ",Both,40,", 1)
+                .replacen("8B66909", "SLOWCAR", 1)
+        })
+        .collect();
+    std::fs::write(
+        d.join("list.csv"),
+        format!("{header}\n{}\n", slow.join("\n")),
+    )
+    .unwrap();
+    let o = atsim(
+        &[
+            "fleet",
+            "list.csv",
+            "--out",
+            "res",
+            "--model",
+            "quasi-static",
+        ],
+        &d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.starts_with("warning: 1 of 1 cars cannot drive the cycles: on the three runs full throttle does not give the torque the trace demands")
+            && e.contains("SLOWCAR")
+            && !e.contains("band (")
+            && !e.contains("of it at full throttle"),
+        "{e}"
+    );
+}
