@@ -211,3 +211,19 @@ fn vehicle_epa_words_its_trace_warning_for_the_model_that_ran() {
         "{e}"
     );
 }
+
+#[test]
+fn a_cycle_that_starts_after_0_s_is_refused_at_its_first_row() {
+    let d = tmp("cycle-late-start");
+    // Before: ran (exit 0) with a standstill from 0 to 5 s that the file does not have.
+    std::fs::write(
+        d.join("late.csv"),
+        "time_s,speed_mps\n5,0\n15,10\n25,10\n35,0\n",
+    )
+    .unwrap();
+    let e = fails(&["run", "--cycle", "late.csv", "--plots", "none"], &d);
+    assert_eq!(
+        e.trim_end(),
+        "error: late.csv:2:1: time_s = 5: the first time must be 0 (a run starts at 0 s; add a row at 0 s or shift the times)"
+    );
+}

@@ -2,7 +2,8 @@
 //!
 //! The standard cycles are compiled in from `data/cycles/` (their provenance and licences are in
 //! `data/cycles/SOURCES.md`); any other comes from a CSV file with a header naming the columns
-//! `time_s`, `speed_mps` and optionally `grade_pct`, times strictly increasing, speeds >= 0.
+//! `time_s`, `speed_mps` and optionally `grade_pct`, times from 0 and strictly increasing,
+//! speeds >= 0.
 //! Between samples the trace is linear.
 
 use crate::error::{FileError, ParamError};
@@ -338,7 +339,7 @@ impl Cycle {
     ///
     /// Besides the syntax, the trace must be one a car can drive: speeds within
     /// 0..=[`MAX_SPEED_MPS`], accelerations between samples within +-[`MAX_ACCELERATION_MPS2`],
-    /// a duration of at most [`MAX_DURATION_S`], times from 0 up, and at least [`MIN_DISTANCE_M`]
+    /// a duration of at most [`MAX_DURATION_S`], times from 0 (the first one 0) up, and at least [`MIN_DISTANCE_M`]
     /// covered (fuel per distance needs a distance). Errors name the line, the value and the rule.
     pub fn from_csv_str(text: &str, source_name: &str) -> Result<Cycle, FileError> {
         let invalid = |field: String, value: String, rule: &str| FileError::Invalid {
@@ -449,6 +450,15 @@ impl Cycle {
                         "time_s = {}: must lie within 0..={MAX_DURATION_S} s (a cycle of at most {} h)",
                         show(ti),
                         MAX_DURATION_S / 3600.0
+                    ),
+                ));
+            }
+            if t.is_empty() && ti != 0.0 {
+                return Err(at_line(
+                    line_no,
+                    format!(
+                        "time_s = {}: the first time must be 0 (a run starts at 0 s; add a row at 0 s or shift the times)",
+                        crate::error::shorten(fields[it].into())
                     ),
                 ));
             }
@@ -632,6 +642,14 @@ mod tests {
                 "time_s = 1000000000: must lie within 0..=86400 s",
             ),
             ("time_s,speed_mps\n-5,0\n10,1\n", "time_s = -5"),
+            (
+                "time_s,speed_mps\n# x\n5,0\n15,10\n",
+                "c.csv:3:1: time_s = 5: the first time must be 0",
+            ),
+            (
+                "time_s,speed_mps\n5e0,0\n15,10\n",
+                "time_s = 5e0: the first",
+            ),
         ];
         for (text, want) in cases {
             let e = Cycle::from_csv_str(text, "c.csv").unwrap_err().to_string();
