@@ -227,3 +227,18 @@ fn a_cycle_that_starts_after_0_s_is_refused_at_its_first_row() {
         "error: late.csv:2:1: time_s = 5: the first time must be 0 (a run starts at 0 s; add a row at 0 s or shift the times)"
     );
 }
+
+#[test]
+fn a_byte_order_mark_does_not_shift_the_column() {
+    let d = tmp("bom-column");
+    // Before: "bom.toml:1:12: extra `=`" (the editor's column 11) and "spec.toml:1:10".
+    std::fs::write(d.join("bom.toml"), "\u{feff}mass_kg = = 3\n").unwrap();
+    let e = fails(&["run", "--vehicle", "bom.toml", "--plots", "none"], &d);
+    assert!(e.starts_with("error: bom.toml:1:11: "), "{e}");
+    std::fs::write(d.join("spec.toml"), "\u{feff}gears = = 4\n").unwrap();
+    let e = fails(
+        &["vehicle", "from-spec", "spec.toml", "--out", "c.toml"],
+        &d,
+    );
+    assert!(e.starts_with("error: spec.toml:1:9: "), "{e}");
+}

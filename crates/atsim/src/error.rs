@@ -149,15 +149,22 @@ pub enum FileError {
     },
 }
 
-/// 1-based line and column of byte offset `pos` in `text`.
+/// 1-based line and column of byte offset `pos` in `text`, as an editor shows them: a UTF-8
+/// byte-order mark at the start is no column.
 pub fn line_column(text: &str, pos: usize) -> (usize, usize) {
     let pos = pos.min(text.len());
     let before = &text.as_bytes()[..pos];
     let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
+    let bom = "\u{feff}".as_bytes();
+    let first = if before.starts_with(bom) {
+        bom.len()
+    } else {
+        0
+    };
     let col_start = before
         .iter()
         .rposition(|&b| b == b'\n')
-        .map_or(0, |i| i + 1);
+        .map_or(first, |i| i + 1);
     let column = String::from_utf8_lossy(&before[col_start..])
         .chars()
         .count()
@@ -259,6 +266,17 @@ mod tests {
             format!("{}... (100000 characters)", "y".repeat(32))
         );
         assert!(e.to_string().len() < 100);
+    }
+
+    #[test]
+    fn a_byte_order_mark_is_no_column() {
+        // Before: (1, 12) with the mark, (1, 11) without.
+        let text = "mass_kg = = 3\n";
+        assert_eq!(line_column(text, 10), (1, 11));
+        let marked = format!("\u{feff}{text}");
+        assert_eq!(line_column(&marked, 10 + 3), (1, 11));
+        assert_eq!(line_column(&marked, 0), (1, 1));
+        assert_eq!(line_column(&format!("{marked}x = 1\n"), 3 + 14), (2, 1));
     }
 
     #[test]
