@@ -242,3 +242,41 @@ fn a_byte_order_mark_does_not_shift_the_column() {
     );
     assert!(e.starts_with("error: spec.toml:1:9: "), "{e}");
 }
+
+#[test]
+fn a_tables_error_about_one_key_points_at_that_key() {
+    let d = tmp("table-key-line");
+    // Before: "t.toml:3:1: converter.capacity_factor_rpm_per_sqrt_nm.values has 2 values: ..."
+    // (the table's header line) for the `values` on line 5.
+    std::fs::write(
+        d.join("t.toml"),
+        "base = \"compact\"\n\n[converter.capacity_factor_rpm_per_sqrt_nm]\n\
+         speed_ratio = [0.0, 0.5, 0.95]\nvalues = [5000.0, 5000.0]\n",
+    )
+    .unwrap();
+    let e = fails(&["run", "--vehicle", "t.toml", "--plots", "none"], &d);
+    assert_eq!(
+        e.trim_end(),
+        "error: t.toml:5:1: converter.capacity_factor_rpm_per_sqrt_nm.values has 2 values: needs one per speed_ratio breakpoint (3)"
+    );
+    // The same in a complete file (no base): line 103, not the header's 101.
+    let text = ok(&["preset", "show", "compact"], &d);
+    let full = text.replacen(
+        "values = [144.4, 144.3, 144.6,",
+        "values = [144.3, 144.6,",
+        1,
+    );
+    std::fs::write(d.join("full.toml"), full).unwrap();
+    let e = fails(&["run", "--vehicle", "full.toml", "--plots", "none"], &d);
+    let at = text
+        .lines()
+        .position(|l| l.starts_with("values = [144.4, 144.3,"))
+        .unwrap()
+        + 1;
+    assert!(
+        e.starts_with(&format!(
+            "error: full.toml:{at}:1: converter.capacity_factor_rpm_per_sqrt_nm.values has 27 values"
+        )),
+        "{e}"
+    );
+}

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::control::driver::DriverParams;
 use crate::control::lockup::LockupParams;
 use crate::control::shift::ShiftParams;
-use crate::error::{syntax_error, FileError, ParamError};
+use crate::error::{inner_key, key_path_at, key_position, syntax_error, FileError, ParamError};
 use crate::powertrain::driveline::Driveline;
 use crate::powertrain::engine::EngineParams;
 use crate::powertrain::gearbox::{GearboxInertia, GearboxParams};
@@ -325,13 +325,9 @@ fn merged_error(source_name: &str, text: &str, merged: &str, e: &toml::de::Error
         crate::error::readable_message(e.message(), span.clone().and_then(|s| merged.get(s)));
     let path = span.and_then(|s| key_path_at(merged, s.start));
     // A table's own check names the key inside it (`engine.torque_map_nm.speed_rpm[1] = 500:
-    // ...`): that key, without its index, is the place, and the message needs no prefix.
-    let inner = path.as_deref().and_then(|p| {
-        let head = message.split(" = ").next()?;
-        let rest = head.strip_prefix(p)?;
-        rest.starts_with(['.', '['])
-            .then(|| head.split('[').next().unwrap_or(head).to_string())
-    });
+    // ...`, `... .values has 2 values: ...`): that key, without its index, is the place, and
+    // the message needs no prefix.
+    let inner = path.as_deref().and_then(|p| inner_key(&message, p));
     let (line, column) = inner
         .as_deref()
         .and_then(|k| key_position(text, k))
@@ -346,69 +342,6 @@ fn merged_error(source_name: &str, text: &str, merged: &str, e: &toml::de::Error
             _ => message,
         },
     }
-}
-
-/// `[a.b]` -> `a.b`, without quotes or blanks; `None` for a line that is no table header.
-fn header_path(line: &str) -> Option<String> {
-    let t = line.trim();
-    let inner = t
-        .strip_prefix("[[")
-        .and_then(|r| r.strip_suffix("]]"))
-        .or_else(|| {
-            t.strip_prefix('[')
-                .and_then(|r| r.split_once(']').map(|(h, _)| h))
-        })?;
-    Some(inner.replace(['"', '\'', ' '], ""))
-}
-
-/// The key of a `key = value` line, without quotes or blanks.
-fn line_key(line: &str) -> Option<String> {
-    let t = line.trim_start();
-    if t.starts_with('#') || t.starts_with('[') {
-        return None;
-    }
-    let (k, _) = t.split_once('=')?;
-    Some(k.replace(['"', '\'', ' '], ""))
-}
-
-/// The key path (`vehicle.mass_kg`) of the line holding byte `pos` of `doc`.
-fn key_path_at(doc: &str, pos: usize) -> Option<String> {
-    let pos = pos.min(doc.len());
-    let start = doc[..pos].rfind('\n').map_or(0, |i| i + 1);
-    let line = doc[start..].lines().next().unwrap_or("");
-    if let Some(h) = header_path(line) {
-        return Some(h);
-    }
-    let key = line_key(line)?;
-    let section = doc[..start].lines().rev().find_map(header_path);
-    Some(match section {
-        Some(s) if !s.is_empty() => format!("{s}.{key}"),
-        _ => key,
-    })
-}
-
-/// 1-based line and column of the key path `path` in the TOML text `text`.
-fn key_position(text: &str, path: &str) -> Option<(usize, usize)> {
-    let mut section = String::new();
-    for (i, line) in text.lines().enumerate() {
-        let col = line.len() - line.trim_start().len() + 1;
-        if let Some(h) = header_path(line) {
-            if h == path {
-                return Some((i + 1, col));
-            }
-            section = h;
-        } else if let Some(k) = line_key(line) {
-            let full = if section.is_empty() {
-                k
-            } else {
-                format!("{section}.{k}")
-            };
-            if full == path {
-                return Some((i + 1, col));
-            }
-        }
-    }
-    None
 }
 
 /// Longest car name, characters.

@@ -172,11 +172,91 @@ pub fn line_column(text: &str, pos: usize) -> (usize, usize) {
     (line, column)
 }
 
+/// `[a.b]` -> `a.b`, without quotes or blanks; `None` for a line that is no table header.
+fn header_path(line: &str) -> Option<String> {
+    let t = line.trim();
+    let inner = t
+        .strip_prefix("[[")
+        .and_then(|r| r.strip_suffix("]]"))
+        .or_else(|| {
+            t.strip_prefix('[')
+                .and_then(|r| r.split_once(']').map(|(h, _)| h))
+        })?;
+    Some(inner.replace(['"', '\'', ' '], ""))
+}
+
+/// The key of a `key = value` line, without quotes or blanks.
+fn line_key(line: &str) -> Option<String> {
+    let t = line.trim_start();
+    if t.starts_with('#') || t.starts_with('[') {
+        return None;
+    }
+    let (k, _) = t.split_once('=')?;
+    Some(k.replace(['"', '\'', ' '], ""))
+}
+
+/// The key path (`vehicle.mass_kg`) of the line holding byte `pos` of `doc`.
+pub(crate) fn key_path_at(doc: &str, pos: usize) -> Option<String> {
+    let pos = pos.min(doc.len());
+    let start = doc[..pos].rfind('\n').map_or(0, |i| i + 1);
+    let line = doc[start..].lines().next().unwrap_or("");
+    if let Some(h) = header_path(line) {
+        return Some(h);
+    }
+    let key = line_key(line)?;
+    let section = doc[..start].lines().rev().find_map(header_path);
+    Some(match section {
+        Some(s) if !s.is_empty() => format!("{s}.{key}"),
+        _ => key,
+    })
+}
+
+/// 1-based line and column of the key path `path` in the TOML text `text`.
+pub(crate) fn key_position(text: &str, path: &str) -> Option<(usize, usize)> {
+    let mut section = String::new();
+    for (i, line) in text.lines().enumerate() {
+        let col = line.len() - line.trim_start().len() + 1;
+        if let Some(h) = header_path(line) {
+            if h == path {
+                return Some((i + 1, col));
+            }
+            section = h;
+        } else if let Some(k) = line_key(line) {
+            let full = if section.is_empty() {
+                k
+            } else {
+                format!("{section}.{k}")
+            };
+            if full == path {
+                return Some((i + 1, col));
+            }
+        }
+    }
+    None
+}
+
+/// The key path a table's own check names at the start of `message` when it lies inside
+/// `path` (`path.speed_rpm[1] = 500: ...`, `path.values has 2 values: ...`), without its index.
+pub(crate) fn inner_key(message: &str, path: &str) -> Option<String> {
+    let rest = message.strip_prefix(path)?;
+    if !rest.starts_with(['.', '[']) {
+        return None;
+    }
+    let end = rest
+        .find(|c: char| !(c.is_alphanumeric() || c == '_' || c == '.'))
+        .unwrap_or(rest.len());
+    Some(format!("{path}{}", &rest[..end]))
+}
+
 /// Turns a TOML deserialisation error into a one-line error with line and column.
 pub fn syntax_error(source_name: &str, text: &str, e: &toml::de::Error) -> FileError {
-    let (line, column) = e
-        .span()
-        .map(|s| line_column(text, s.start))
+    // A table's own check names the key inside it: that key's line, not the table's header.
+    let inner = e.span().and_then(|s| {
+        let path = key_path_at(text, s.start)?;
+        key_position(text, &inner_key(e.message(), &path)?)
+    });
+    let (line, column) = inner
+        .or_else(|| e.span().map(|s| line_column(text, s.start)))
         .unwrap_or((1, 1));
     FileError::Syntax {
         source_name: source_name.to_string(),
