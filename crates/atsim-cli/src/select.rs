@@ -464,9 +464,6 @@ pub fn parse_shift_map(text: &str, name: &str, gears: usize) -> Result<ShiftPara
         toml::from_str(text).map_err(|e| atsim::error::syntax_error(name, text, &e))?;
     f.shift
         .validate(gears)
-        .map_err(|error| atsim::error::FileError::Invalid {
-            source_name: name.to_string(),
-            error: error.within("shift"),
-        })?;
+        .map_err(|error| atsim::error::invalid_in(name, text, error.within("shift")))?;
     Ok(f.shift)
 }

@@ -176,10 +176,8 @@ fn from_spec(a: &FromSpecArgs) -> Result<()> {
     let text = crate::fleet::read_bounded(&a.spec, 1 << 20)
         .with_context(|| format!("cannot read spec file '{name}'"))?;
     let spec = atsim::spec::from_toml_str(&text, &name)?;
-    let built = atsim::spec::build(&spec).map_err(|error| atsim::error::FileError::Invalid {
-        source_name: name.clone(),
-        error,
-    })?;
+    let built =
+        atsim::spec::build(&spec).map_err(|error| atsim::error::invalid_in(&name, &text, error))?;
     let mut notes = vec![(
         String::new(),
         format!(

@@ -268,7 +268,7 @@ fn non_physical_parameters_are_refused() {
     std::fs::write(d.join("tr.toml"), text).unwrap();
     let e = fails(&["run", "--vehicle", "tr.toml", "--plots", "none"], &d);
     assert!(
-        e.contains("converter.torque_ratio.values[0] = -2: torque ratios must be"),
+        e.contains("converter.torque_ratio.values[0] = -2.0: torque ratios must be"),
         "{e}"
     );
     // Cycles a car cannot drive, in optimize-gears and run alike.

@@ -615,7 +615,7 @@ fn map_and_converter_values_beyond_any_car_are_refused_by_name() {
         ),
         (
             format!("{k}values = [144.0, 1.0, 300.0]"),
-            "converter.capacity_factor_rpm_per_sqrt_nm.values[1] = 1: must be at least 20",
+            "converter.capacity_factor_rpm_per_sqrt_nm.values[1] = 1.0: must be at least 20",
         ),
         (
             "[converter.torque_ratio]\nspeed_ratio = [0.0, 1.0]\nvalues = [1e300, 1.0]"
@@ -626,14 +626,14 @@ fn map_and_converter_values_beyond_any_car_are_refused_by_name() {
             "[converter.overrun.coast_table]\nspeed_ratio = [1.05, 1.1]\n\
              capacity_factor_rpm_per_sqrt_nm = [5.0, 300.0]\ntorque_ratio = 0.987"
                 .to_string(),
-            "converter.overrun.coast_table.capacity_factor_rpm_per_sqrt_nm[0] = 5: must be at least 20",
+            "converter.overrun.coast_table.capacity_factor_rpm_per_sqrt_nm[0] = 5.0: must be at least 20",
         ),
         // The coupling-point rule named an internal `.x`.
         (
             "[converter.capacity_factor_rpm_per_sqrt_nm]\nspeed_ratio = [0.0, 0.5, 1.0]\n\
              values = [144.0, 160.0, 300.0]"
                 .to_string(),
-            "converter.capacity_factor_rpm_per_sqrt_nm.speed_ratio[2] = 1: with overrun",
+            "converter.capacity_factor_rpm_per_sqrt_nm.speed_ratio[2] = 1.0: with overrun",
         ),
     ];
     for (i, (table, expected)) in cases.iter().enumerate() {

@@ -280,3 +280,20 @@ fn a_tables_error_about_one_key_points_at_that_key() {
         "{e}"
     );
 }
+
+#[test]
+fn value_errors_echo_the_number_as_written() {
+    let d = tmp("value-as-written");
+    // Before: "solver.rtol = 0.000000000000001: must lie within 1e-12..=0.1".
+    let f = preset_with(&d, "compact", "rtol", "1e-15");
+    let e = fails(&["run", "--vehicle", &f, "--plots", "none"], &d);
+    assert!(e.contains(": solver.rtol = 1e-15: must lie within"), "{e}");
+    // In a file with a base, too.
+    std::fs::write(
+        d.join("b.toml"),
+        "base = \"compact\"\n[solver]\nrtol = 1e-15\n",
+    )
+    .unwrap();
+    let e = fails(&["run", "--vehicle", "b.toml", "--plots", "none"], &d);
+    assert!(e.starts_with("error: b.toml: solver.rtol = 1e-15: "), "{e}");
+}

@@ -130,7 +130,7 @@ fn ratios_and_a_wheel_radius_that_no_car_has_are_refused_by_name() {
         (
             "final_drive_ratio",
             "1e9",
-            "gearbox.final_drive_ratio = 1000000000",
+            "gearbox.final_drive_ratio = 1e9",
         ),
         (
             "final_drive_ratio",

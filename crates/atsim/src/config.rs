@@ -321,8 +321,10 @@ pub fn overlay(base: &mut toml::Table, top: toml::Table) {
 /// `text` (line 1, column 1 when the file does not have the key).
 fn merged_error(source_name: &str, text: &str, merged: &str, e: &toml::de::Error) -> FileError {
     let span = e.span();
-    let message =
-        crate::error::readable_message(e.message(), span.clone().and_then(|s| merged.get(s)));
+    let message = crate::error::message_as_written(
+        text,
+        crate::error::readable_message(e.message(), span.clone().and_then(|s| merged.get(s))),
+    );
     let path = span.and_then(|s| key_path_at(merged, s.start));
     // A table's own check names the key inside it (`engine.torque_map_nm.speed_rpm[1] = 500:
     // ...`, `... .values has 2 values: ...`): that key, without its index, is the place, and
@@ -365,10 +367,8 @@ impl VehicleConfig {
         let merged_text = toml::to_string(&merged).unwrap_or_default();
         let c: VehicleConfig = toml::from_str(&merged_text)
             .map_err(|e| merged_error(source_name, text, &merged_text, &e))?;
-        c.validate().map_err(|error| FileError::Invalid {
-            source_name: source_name.to_string(),
-            error,
-        })?;
+        c.validate()
+            .map_err(|error| crate::error::invalid_in(source_name, text, error))?;
         Ok(c)
     }
 
@@ -376,10 +376,8 @@ impl VehicleConfig {
     pub fn from_toml_str(text: &str, source_name: &str) -> Result<Self, FileError> {
         let c: VehicleConfig =
             toml::from_str(text).map_err(|e| syntax_error(source_name, text, &e))?;
-        c.validate().map_err(|error| FileError::Invalid {
-            source_name: source_name.to_string(),
-            error,
-        })?;
+        c.validate()
+            .map_err(|error| crate::error::invalid_in(source_name, text, error))?;
         Ok(c)
     }
 
@@ -621,7 +619,7 @@ mod override_tests {
             .ratios
             .iter()
             .enumerate()
-            .map(|(i, r)| if i == 1 { "0.0".into() } else { r.to_string() })
+            .map(|(i, r)| if i == 1 { "0".into() } else { r.to_string() })
             .collect();
         text.replace_range(at..end, &format!("ratios = [{}]", ratios.join(", ")));
         let file = VehicleConfig::from_toml_str(&text, "car.toml").unwrap_err();
@@ -812,7 +810,7 @@ mod base_tests {
             .unwrap_err()
             .to_string();
         assert!(
-            e.starts_with("c.toml:4:1: engine.torque_map_nm.speed_rpm[1] = 500: breakpoints must be strictly increasing"),
+            e.starts_with("c.toml:4:1: engine.torque_map_nm.speed_rpm[1] = 500.0: breakpoints must be strictly increasing (the one before is 500.0)"),
             "{e}"
         );
     }

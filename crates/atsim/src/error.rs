@@ -248,6 +248,92 @@ pub(crate) fn inner_key(message: &str, path: &str) -> Option<String> {
     Some(format!("{path}{}", &rest[..end]))
 }
 
+/// `error` with its value as `text` (the TOML file it was read from) writes it, when the file
+/// has the field's key on a line and the text there is the same number: `solver.rtol = 1e-15`,
+/// not the value's `0.000000000000001`. An element `key[i]` is read from a one-line array.
+pub fn as_written(text: &str, mut error: ParamError) -> ParamError {
+    if let Some(w) = written_value(text, &error.field) {
+        let same = matches!(
+            (w.replace('_', "").parse::<f64>(), error.value.parse::<f64>()),
+            (Ok(a), Ok(b)) if a == b
+        );
+        if same {
+            error.value = shorten(w);
+        }
+    }
+    error
+}
+
+/// The text of the value of `field` (`a.b` or `a.b[i]`) in the TOML text `text`, if one line
+/// holds it.
+fn written_value(text: &str, field: &str) -> Option<String> {
+    let (key, index) = match field.split_once('[') {
+        Some((k, rest)) => (k, Some(rest.strip_suffix(']')?.parse::<usize>().ok()?)),
+        None => (field, None),
+    };
+    let (line, _) = key_position(text, key)?;
+    let (_, value) = text.lines().nth(line - 1)?.split_once('=')?;
+    let value = value.split('#').next()?.trim();
+    let w = match index {
+        None => value,
+        Some(i) => value
+            .strip_prefix('[')?
+            .strip_suffix(']')?
+            .split(',')
+            .nth(i)?
+            .trim(),
+    };
+    Some(w.to_string())
+}
+
+/// A message `field = value: rule` (a table's own check) with the value as `text` writes it
+/// ([`as_written`]); any other message as it is.
+pub fn message_as_written(text: &str, message: String) -> String {
+    let Some((field, rest)) = message.split_once(" = ") else {
+        return message;
+    };
+    let Some((value, rule)) = rest.split_once(": ") else {
+        return message;
+    };
+    if field.contains(' ') {
+        return message;
+    }
+    let mut rule = rule.to_string();
+    // A breakpoint's rule names the one before (`(the one before is 500)`): as written, too.
+    let before = field
+        .rsplit_once('[')
+        .and_then(|(key, i)| Some((key, i.strip_suffix(']')?.parse::<usize>().ok()?)))
+        .filter(|&(_, i)| i > 0)
+        .and_then(|(key, i)| {
+            let marker = "(the one before is ";
+            let at = rule.find(marker)? + marker.len();
+            let end = at + rule[at..].find(')')?;
+            let b = as_written(
+                text,
+                ParamError::new(format!("{key}[{}]", i - 1), &rule[at..end], ""),
+            );
+            Some((at, end, b.value))
+        });
+    if let Some((at, end, w)) = before {
+        rule.replace_range(at..end, &w);
+    }
+    let e = ParamError {
+        field: field.to_string(),
+        value: value.to_string(),
+        rule,
+    };
+    as_written(text, e).to_string()
+}
+
+/// A value's error in the TOML file `text` called `source_name`, its value as written
+/// ([`as_written`]).
+pub fn invalid_in(source_name: &str, text: &str, error: ParamError) -> FileError {
+    FileError::Invalid {
+        source_name: source_name.to_string(),
+        error: as_written(text, error),
+    }
+}
+
 /// Turns a TOML deserialisation error into a one-line error with line and column.
 pub fn syntax_error(source_name: &str, text: &str, e: &toml::de::Error) -> FileError {
     // A table's own check names the key inside it: that key's line, not the table's header.
@@ -262,7 +348,10 @@ pub fn syntax_error(source_name: &str, text: &str, e: &toml::de::Error) -> FileE
         source_name: source_name.to_string(),
         line,
         column,
-        message: readable_message(e.message(), e.span().and_then(|s| text.get(s))),
+        message: message_as_written(
+            text,
+            readable_message(e.message(), e.span().and_then(|s| text.get(s))),
+        ),
     }
 }
 
@@ -357,6 +446,35 @@ mod tests {
         assert_eq!(line_column(&marked, 10 + 3), (1, 11));
         assert_eq!(line_column(&marked, 0), (1, 1));
         assert_eq!(line_column(&format!("{marked}x = 1\n"), 3 + 14), (2, 1));
+    }
+
+    #[test]
+    fn value_errors_echo_the_number_as_written() {
+        // Before: "solver.rtol = 0.000000000000001: ...".
+        let text = "[solver]\nrtol = 1e-15 # tight\n[gearbox]\nratios = [3.0, 1_0e-1, 2.0]\n";
+        let e = as_written(text, ParamError::new("solver.rtol", 1e-15, "rule"));
+        assert_eq!(e.to_string(), "solver.rtol = 1e-15: rule");
+        let e = as_written(text, ParamError::new("gearbox.ratios[1]", 1.0, "rule"));
+        assert_eq!(e.value, "1_0e-1");
+        // Another number, a key the file lacks, a value that is no number: as the value is.
+        let e = as_written(text, ParamError::new("solver.rtol", 2e-15, "rule"));
+        assert_eq!(e.value, "0.000000000000002");
+        let e = as_written(text, ParamError::new("solver.atol", 1e-15, "rule"));
+        assert_eq!(e.value, "0.000000000000001");
+        let e = as_written(text, ParamError::new("gearbox.ratios", "3 ratios", "rule"));
+        assert_eq!(e.value, "3 ratios");
+        let m = message_as_written(text, "gearbox.ratios[2] = 2: must fall".into());
+        assert_eq!(m, "gearbox.ratios[2] = 2.0: must fall");
+        let m = message_as_written(
+            text,
+            "gearbox.ratios[2] = 2: must fall (the one before is 1)".into(),
+        );
+        assert_eq!(
+            m,
+            "gearbox.ratios[2] = 2.0: must fall (the one before is 1_0e-1)"
+        );
+        let m = message_as_written(text, "unknown field `x` = 1: y".into());
+        assert_eq!(m, "unknown field `x` = 1: y");
     }
 
     #[test]

@@ -408,6 +408,8 @@ impl Cycle {
         let max_speed = MAX_SPEED_MPS / to_mps;
         let ig = find("grade_pct");
         let (mut t, mut v, mut g) = (vec![], vec![], vec![]);
+        // The time before as the file writes it.
+        let mut prev_time = "";
         for (lineno, line) in lines {
             let line_no = lineno + 1;
             let fields: Vec<&str> = line.split(',').map(|f| f.trim()).collect();
@@ -467,11 +469,14 @@ impl Cycle {
                     return Err(at_line(
                         line_no,
                         format!(
-                            "time_s = {ti}: times must be strictly increasing (the one before is {prev})"
+                            "time_s = {}: times must be strictly increasing (the one before is {})",
+                            crate::error::shorten(fields[it].into()),
+                            crate::error::shorten(prev_time.into())
                         ),
                     ));
                 }
             }
+            prev_time = fields[it];
             if !(0.0..=max_speed).contains(&raw) {
                 return Err(at_line(
                     line_no,
@@ -649,6 +654,10 @@ mod tests {
             (
                 "time_s,speed_mps\n5e0,0\n15,10\n",
                 "time_s = 5e0: the first",
+            ),
+            (
+                "time_s,speed_mps\n0,0\n1e-15,0\n1e-16,0\n",
+                "time_s = 1e-16: times must be strictly increasing (the one before is 1e-15)",
             ),
         ];
         for (text, want) in cases {

@@ -272,7 +272,7 @@ impl Scenario {
         let s: Scenario = toml::from_str(text).map_err(|e| syntax_error(source_name, text, &e))?;
         s.validate().map_err(|error| ScenarioError::Invalid {
             source_name: source_name.to_string(),
-            error,
+            error: crate::error::as_written(text, error),
         })?;
         Ok(s)
     }
