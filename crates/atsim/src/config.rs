@@ -791,13 +791,13 @@ mod base_tests {
         let text = "base = \"compact\"\n[solver]\nrtol = 1e-7\n";
         let c = VehicleConfig::from_toml_str_with_base(text, "c.toml", &crate::preset::compact())
             .unwrap();
-        let crate::solver::SolverConfig::AdaptiveDormandPrince {
+        let crate::solver::SolverConfig::Rosenbrock {
             rtol, max_step_s, ..
         } = c.solver
         else {
             panic!("{:?}", c.solver)
         };
-        assert_eq!((rtol, max_step_s), (1e-7, 0.05));
+        assert_eq!((rtol, max_step_s), (1e-7, 1.0));
     }
 
     #[test]
