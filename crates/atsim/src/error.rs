@@ -174,7 +174,7 @@ pub fn line_column(text: &str, pos: usize) -> (usize, usize) {
 
 /// `[a.b]` -> `a.b`, without quotes or blanks; `None` for a line that is no table header.
 fn header_path(line: &str) -> Option<String> {
-    let t = line.trim();
+    let t = line.trim_start_matches('\u{feff}').trim();
     let inner = t
         .strip_prefix("[[")
         .and_then(|r| r.strip_suffix("]]"))
@@ -187,7 +187,7 @@ fn header_path(line: &str) -> Option<String> {
 
 /// The key of a `key = value` line, without quotes or blanks.
 fn line_key(line: &str) -> Option<String> {
-    let t = line.trim_start();
+    let t = line.trim_start_matches('\u{feff}').trim_start();
     if t.starts_with('#') || t.starts_with('[') {
         return None;
     }
@@ -475,6 +475,15 @@ mod tests {
         );
         let m = message_as_written(text, "unknown field `x` = 1: y".into());
         assert_eq!(m, "unknown field `x` = 1: y");
+    }
+
+    #[test]
+    fn a_byte_order_mark_hides_no_key() {
+        let text = "\u{feff}[solver]\nrtol = 1e-15\n";
+        assert_eq!(key_position(text, "solver.rtol"), Some((2, 1)));
+        assert_eq!(key_position("\u{feff}rtol = 1\n", "rtol"), Some((1, 1)));
+        let e = as_written(text, ParamError::new("solver.rtol", 1e-15, "rule"));
+        assert_eq!(e.value, "1e-15");
     }
 
     #[test]
