@@ -149,15 +149,22 @@ pub enum FileError {
     },
 }
 
-/// 1-based line and column of byte offset `pos` in `text`.
+/// 1-based line and column of byte offset `pos` in `text`, as an editor shows them: a UTF-8
+/// byte-order mark at the start is no column.
 pub fn line_column(text: &str, pos: usize) -> (usize, usize) {
     let pos = pos.min(text.len());
     let before = &text.as_bytes()[..pos];
     let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
+    let bom = "\u{feff}".as_bytes();
+    let first = if before.starts_with(bom) {
+        bom.len()
+    } else {
+        0
+    };
     let col_start = before
         .iter()
         .rposition(|&b| b == b'\n')
-        .map_or(0, |i| i + 1);
+        .map_or(first, |i| i + 1);
     let column = String::from_utf8_lossy(&before[col_start..])
         .chars()
         .count()
@@ -165,17 +172,186 @@ pub fn line_column(text: &str, pos: usize) -> (usize, usize) {
     (line, column)
 }
 
+/// `[a.b]` -> `a.b`, without quotes or blanks; `None` for a line that is no table header.
+fn header_path(line: &str) -> Option<String> {
+    let t = line.trim_start_matches('\u{feff}').trim();
+    let inner = t
+        .strip_prefix("[[")
+        .and_then(|r| r.strip_suffix("]]"))
+        .or_else(|| {
+            t.strip_prefix('[')
+                .and_then(|r| r.split_once(']').map(|(h, _)| h))
+        })?;
+    Some(inner.replace(['"', '\'', ' '], ""))
+}
+
+/// The key of a `key = value` line, without quotes or blanks.
+fn line_key(line: &str) -> Option<String> {
+    let t = line.trim_start_matches('\u{feff}').trim_start();
+    if t.starts_with('#') || t.starts_with('[') {
+        return None;
+    }
+    let (k, _) = t.split_once('=')?;
+    Some(k.replace(['"', '\'', ' '], ""))
+}
+
+/// The key path (`vehicle.mass_kg`) of the line holding byte `pos` of `doc`.
+pub(crate) fn key_path_at(doc: &str, pos: usize) -> Option<String> {
+    let pos = pos.min(doc.len());
+    let start = doc[..pos].rfind('\n').map_or(0, |i| i + 1);
+    let line = doc[start..].lines().next().unwrap_or("");
+    if let Some(h) = header_path(line) {
+        return Some(h);
+    }
+    let key = line_key(line)?;
+    let section = doc[..start].lines().rev().find_map(header_path);
+    Some(match section {
+        Some(s) if !s.is_empty() => format!("{s}.{key}"),
+        _ => key,
+    })
+}
+
+/// 1-based line and column of the key path `path` in the TOML text `text`.
+pub(crate) fn key_position(text: &str, path: &str) -> Option<(usize, usize)> {
+    let mut section = String::new();
+    for (i, line) in text.lines().enumerate() {
+        let col = line.len() - line.trim_start().len() + 1;
+        if let Some(h) = header_path(line) {
+            if h == path {
+                return Some((i + 1, col));
+            }
+            section = h;
+        } else if let Some(k) = line_key(line) {
+            let full = if section.is_empty() {
+                k
+            } else {
+                format!("{section}.{k}")
+            };
+            if full == path {
+                return Some((i + 1, col));
+            }
+        }
+    }
+    None
+}
+
+/// The key path a table's own check names at the start of `message` when it lies inside
+/// `path` (`path.speed_rpm[1] = 500: ...`, `path.values has 2 values: ...`), without its index.
+pub(crate) fn inner_key(message: &str, path: &str) -> Option<String> {
+    let rest = message.strip_prefix(path)?;
+    if !rest.starts_with(['.', '[']) {
+        return None;
+    }
+    let end = rest
+        .find(|c: char| !(c.is_alphanumeric() || c == '_' || c == '.'))
+        .unwrap_or(rest.len());
+    Some(format!("{path}{}", &rest[..end]))
+}
+
+/// `error` with its value as `text` (the TOML file it was read from) writes it, when the file
+/// has the field's key on a line and the text there is the same number: `solver.rtol = 1e-15`,
+/// not the value's `0.000000000000001`. An element `key[i]` is read from a one-line array.
+pub fn as_written(text: &str, mut error: ParamError) -> ParamError {
+    if let Some(w) = written_value(text, &error.field) {
+        let same = matches!(
+            (w.replace('_', "").parse::<f64>(), error.value.parse::<f64>()),
+            (Ok(a), Ok(b)) if a == b
+        );
+        if same {
+            error.value = shorten(w);
+        }
+    }
+    error
+}
+
+/// The text of the value of `field` (`a.b` or `a.b[i]`) in the TOML text `text`, if one line
+/// holds it.
+fn written_value(text: &str, field: &str) -> Option<String> {
+    let (key, index) = match field.split_once('[') {
+        Some((k, rest)) => (k, Some(rest.strip_suffix(']')?.parse::<usize>().ok()?)),
+        None => (field, None),
+    };
+    let (line, _) = key_position(text, key)?;
+    let (_, value) = text.lines().nth(line - 1)?.split_once('=')?;
+    let value = value.split('#').next()?.trim();
+    let w = match index {
+        None => value,
+        Some(i) => value
+            .strip_prefix('[')?
+            .strip_suffix(']')?
+            .split(',')
+            .nth(i)?
+            .trim(),
+    };
+    Some(w.to_string())
+}
+
+/// A message `field = value: rule` (a table's own check) with the value as `text` writes it
+/// ([`as_written`]); any other message as it is.
+pub fn message_as_written(text: &str, message: String) -> String {
+    let Some((field, rest)) = message.split_once(" = ") else {
+        return message;
+    };
+    let Some((value, rule)) = rest.split_once(": ") else {
+        return message;
+    };
+    if field.contains(' ') {
+        return message;
+    }
+    let mut rule = rule.to_string();
+    // A breakpoint's rule names the one before (`(the one before is 500)`): as written, too.
+    let before = field
+        .rsplit_once('[')
+        .and_then(|(key, i)| Some((key, i.strip_suffix(']')?.parse::<usize>().ok()?)))
+        .filter(|&(_, i)| i > 0)
+        .and_then(|(key, i)| {
+            let marker = "(the one before is ";
+            let at = rule.find(marker)? + marker.len();
+            let end = at + rule[at..].find(')')?;
+            let b = as_written(
+                text,
+                ParamError::new(format!("{key}[{}]", i - 1), &rule[at..end], ""),
+            );
+            Some((at, end, b.value))
+        });
+    if let Some((at, end, w)) = before {
+        rule.replace_range(at..end, &w);
+    }
+    let e = ParamError {
+        field: field.to_string(),
+        value: value.to_string(),
+        rule,
+    };
+    as_written(text, e).to_string()
+}
+
+/// A value's error in the TOML file `text` called `source_name`, its value as written
+/// ([`as_written`]).
+pub fn invalid_in(source_name: &str, text: &str, error: ParamError) -> FileError {
+    FileError::Invalid {
+        source_name: source_name.to_string(),
+        error: as_written(text, error),
+    }
+}
+
 /// Turns a TOML deserialisation error into a one-line error with line and column.
 pub fn syntax_error(source_name: &str, text: &str, e: &toml::de::Error) -> FileError {
-    let (line, column) = e
-        .span()
-        .map(|s| line_column(text, s.start))
+    // A table's own check names the key inside it: that key's line, not the table's header.
+    let inner = e.span().and_then(|s| {
+        let path = key_path_at(text, s.start)?;
+        key_position(text, &inner_key(e.message(), &path)?)
+    });
+    let (line, column) = inner
+        .or_else(|| e.span().map(|s| line_column(text, s.start)))
         .unwrap_or((1, 1));
     FileError::Syntax {
         source_name: source_name.to_string(),
         line,
         column,
-        message: readable_message(e.message(), e.span().and_then(|s| text.get(s))),
+        message: message_as_written(
+            text,
+            readable_message(e.message(), e.span().and_then(|s| text.get(s))),
+        ),
     }
 }
 
@@ -259,6 +435,55 @@ mod tests {
             format!("{}... (100000 characters)", "y".repeat(32))
         );
         assert!(e.to_string().len() < 100);
+    }
+
+    #[test]
+    fn a_byte_order_mark_is_no_column() {
+        // Before: (1, 12) with the mark, (1, 11) without.
+        let text = "mass_kg = = 3\n";
+        assert_eq!(line_column(text, 10), (1, 11));
+        let marked = format!("\u{feff}{text}");
+        assert_eq!(line_column(&marked, 10 + 3), (1, 11));
+        assert_eq!(line_column(&marked, 0), (1, 1));
+        assert_eq!(line_column(&format!("{marked}x = 1\n"), 3 + 14), (2, 1));
+    }
+
+    #[test]
+    fn value_errors_echo_the_number_as_written() {
+        // Before: "solver.rtol = 0.000000000000001: ...".
+        let text = "[solver]\nrtol = 1e-15 # tight\n[gearbox]\nratios = [3.0, 1_0e-1, 2.0]\n";
+        let e = as_written(text, ParamError::new("solver.rtol", 1e-15, "rule"));
+        assert_eq!(e.to_string(), "solver.rtol = 1e-15: rule");
+        let e = as_written(text, ParamError::new("gearbox.ratios[1]", 1.0, "rule"));
+        assert_eq!(e.value, "1_0e-1");
+        // Another number, a key the file lacks, a value that is no number: as the value is.
+        let e = as_written(text, ParamError::new("solver.rtol", 2e-15, "rule"));
+        assert_eq!(e.value, "0.000000000000002");
+        let e = as_written(text, ParamError::new("solver.atol", 1e-15, "rule"));
+        assert_eq!(e.value, "0.000000000000001");
+        let e = as_written(text, ParamError::new("gearbox.ratios", "3 ratios", "rule"));
+        assert_eq!(e.value, "3 ratios");
+        let m = message_as_written(text, "gearbox.ratios[2] = 2: must fall".into());
+        assert_eq!(m, "gearbox.ratios[2] = 2.0: must fall");
+        let m = message_as_written(
+            text,
+            "gearbox.ratios[2] = 2: must fall (the one before is 1)".into(),
+        );
+        assert_eq!(
+            m,
+            "gearbox.ratios[2] = 2.0: must fall (the one before is 1_0e-1)"
+        );
+        let m = message_as_written(text, "unknown field `x` = 1: y".into());
+        assert_eq!(m, "unknown field `x` = 1: y");
+    }
+
+    #[test]
+    fn a_byte_order_mark_hides_no_key() {
+        let text = "\u{feff}[solver]\nrtol = 1e-15\n";
+        assert_eq!(key_position(text, "solver.rtol"), Some((2, 1)));
+        assert_eq!(key_position("\u{feff}rtol = 1\n", "rtol"), Some((1, 1)));
+        let e = as_written(text, ParamError::new("solver.rtol", 1e-15, "rule"));
+        assert_eq!(e.value, "1e-15");
     }
 
     #[test]

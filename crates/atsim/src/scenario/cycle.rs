@@ -2,7 +2,8 @@
 //!
 //! The standard cycles are compiled in from `data/cycles/` (their provenance and licences are in
 //! `data/cycles/SOURCES.md`); any other comes from a CSV file with a header naming the columns
-//! `time_s`, `speed_mps` and optionally `grade_pct`, times strictly increasing, speeds >= 0.
+//! `time_s`, `speed_mps` and optionally `grade_pct`, times from 0 and strictly increasing,
+//! speeds >= 0.
 //! Between samples the trace is linear.
 
 use crate::error::{FileError, ParamError};
@@ -338,7 +339,7 @@ impl Cycle {
     ///
     /// Besides the syntax, the trace must be one a car can drive: speeds within
     /// 0..=[`MAX_SPEED_MPS`], accelerations between samples within +-[`MAX_ACCELERATION_MPS2`],
-    /// a duration of at most [`MAX_DURATION_S`], times from 0 up, and at least [`MIN_DISTANCE_M`]
+    /// a duration of at most [`MAX_DURATION_S`], times from 0 (the first one 0) up, and at least [`MIN_DISTANCE_M`]
     /// covered (fuel per distance needs a distance). Errors name the line, the value and the rule.
     pub fn from_csv_str(text: &str, source_name: &str) -> Result<Cycle, FileError> {
         let invalid = |field: String, value: String, rule: &str| FileError::Invalid {
@@ -407,6 +408,8 @@ impl Cycle {
         let max_speed = MAX_SPEED_MPS / to_mps;
         let ig = find("grade_pct");
         let (mut t, mut v, mut g) = (vec![], vec![], vec![]);
+        // The time before as the file writes it.
+        let mut prev_time = "";
         for (lineno, line) in lines {
             let line_no = lineno + 1;
             let fields: Vec<&str> = line.split(',').map(|f| f.trim()).collect();
@@ -452,16 +455,28 @@ impl Cycle {
                     ),
                 ));
             }
+            if t.is_empty() && ti != 0.0 {
+                return Err(at_line(
+                    line_no,
+                    format!(
+                        "time_s = {}: the first time must be 0 (a run starts at 0 s; add a row at 0 s or shift the times)",
+                        crate::error::shorten(fields[it].into())
+                    ),
+                ));
+            }
             if let Some(&prev) = t.last() {
                 if ti <= prev {
                     return Err(at_line(
                         line_no,
                         format!(
-                            "time_s = {ti}: times must be strictly increasing (the one before is {prev})"
+                            "time_s = {}: times must be strictly increasing (the one before is {})",
+                            crate::error::shorten(fields[it].into()),
+                            crate::error::shorten(prev_time.into())
                         ),
                     ));
                 }
             }
+            prev_time = fields[it];
             if !(0.0..=max_speed).contains(&raw) {
                 return Err(at_line(
                     line_no,
@@ -632,6 +647,18 @@ mod tests {
                 "time_s = 1000000000: must lie within 0..=86400 s",
             ),
             ("time_s,speed_mps\n-5,0\n10,1\n", "time_s = -5"),
+            (
+                "time_s,speed_mps\n# x\n5,0\n15,10\n",
+                "c.csv:3:1: time_s = 5: the first time must be 0",
+            ),
+            (
+                "time_s,speed_mps\n5e0,0\n15,10\n",
+                "time_s = 5e0: the first",
+            ),
+            (
+                "time_s,speed_mps\n0,0\n1e-15,0\n1e-16,0\n",
+                "time_s = 1e-16: times must be strictly increasing (the one before is 1e-15)",
+            ),
         ];
         for (text, want) in cases {
             let e = Cycle::from_csv_str(text, "c.csv").unwrap_err().to_string();
