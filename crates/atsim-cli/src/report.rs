@@ -572,9 +572,15 @@ fn energy_section(h: &mut String, energy: Option<&Value>) {
             num((fuel - e) / 1e3)
         );
     }
+    let balance = if map.contains_key("trace_shortfall_j") {
+        "<p>Engine work + trace shortfall (the work the trace demanded beyond full throttle) = \
+         change of stored energy + every loss + residual. "
+    } else {
+        "<p>Engine work = change of stored energy + every loss + residual. "
+    };
+    h.push_str(balance);
     h.push_str(
-        "<p>Engine work = change of stored energy + every loss + residual. \
-         Shares are of the engine work.</p>\n<table class=\"energy\">\n\
+        "Shares are of the engine work.</p>\n<table class=\"energy\">\n\
          <tr><th>term</th><th>key</th><th>energy [kJ]</th><th>share [%]</th></tr>\n",
     );
     for (k, label, v, _) in &rows {

@@ -790,6 +790,16 @@ fn a_quasi_static_run_says_when_the_car_cannot_drive_the_trace() {
     );
     let s = std::fs::read_to_string(d.join("out/summary.json")).unwrap();
     assert!(s.contains("the car cannot drive this trace"), "{s}");
+    // The work full throttle lacks is booked as the trace's shortfall: the audit closes.
+    assert!(!out.contains("energy audit does not close"), "{out}");
+    let j: serde_json::Value = serde_json::from_str(&s).unwrap();
+    assert!(
+        j["energy"]["trace_shortfall_j"].as_f64().unwrap() > 0.0,
+        "{s}"
+    );
+    assert!(j["energy"]["residual_rel"].as_f64().unwrap() < 1e-5, "{s}");
+    let html = std::fs::read_to_string(d.join("out/report.html")).unwrap();
+    assert!(html.contains("<code>trace_shortfall_j</code>"));
     // A trace the car can drive gets no such warning.
     let out = ok(
         &[

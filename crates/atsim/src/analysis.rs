@@ -20,11 +20,20 @@
 //! kinetic            dKE   = 0.5 (J_e w_e^2 + J_in w_t^2 + J_out w_g^2 + J_v w_v^2) |_0^T
 //!                            (with a tyre model J_5 w_v^2 + m v^2 in place of J_v w_v^2)
 //! spring             dSE   = 0.5 k_d phi^2 |_0^T
-//! residual           W_e - (dKE + dSE + W_tc + W_d + W_r + W_br + W_lim + W_cl + W_sc + W_acc + W_tx + W_sh + W_ty)
+//! trace shortfall    W_ts  = int ((T_d - T_e) w_e + (T_t,d - T_t) w_t) dt  over the steps the
+//!                            car misses (the quasi-static model's; T_d, T_t,d the engine and
+//!                            turbine torques the trace demands)
+//! residual           W_e + W_ts - (dKE + dSE + W_tc + W_d + W_r + W_br + W_lim + W_cl + W_sc + W_acc + W_tx + W_sh + W_ty)
 //! ```
 //!
 //! With exact integration the residual is zero; what remains measures the integration error
-//! (`residual_rel = |residual| / |W_e|`).
+//! (`residual_rel = |residual| / max(|W_e|, |accounted|)`, accounted the stored and lost terms).
+//!
+//! The trace shortfall is the backward-facing model's account of the points the car cannot
+//! drive: there the engine works at full throttle while the speeds stay the trace's, so the
+//! road, inertia and drive-line terms take the demanded work, and `W_ts` is what the engine
+//! lacked of it (a source that is no part of the car). The dynamic model follows what the car
+//! does: its `W_ts` is 0, as is that of a quasi-static run the car can drive.
 //!
 //! With a fuel model the audit starts one level up, at the fuel's chemical energy
 //! `E_f = m_f LHV` (`m_f = int mdot_f dt`, integrated with the states): the engine turns
@@ -72,6 +81,10 @@ pub struct EnergyAudit {
     /// Dissipated by tyre slip (0 without a tyre model; then not written).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub tyre_slip_j: f64,
+    /// Work the trace demanded beyond what full throttle gave (quasi-static runs the car cannot
+    /// drive; else 0, then not written).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub trace_shortfall_j: f64,
     /// Chemical energy of the fuel burnt (lower heating value); 0 without a fuel model.
     pub fuel_energy_j: f64,
     /// Engine heat: fuel energy minus engine work (0 without a fuel model).
@@ -85,7 +98,7 @@ pub struct EnergyAudit {
 /// What a term of the audit is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum AuditRole {
-    /// The work put in (the engine's).
+    /// Work put in: the engine's, and the trace's shortfall.
     Source,
     /// A change of stored energy.
     Stored,
@@ -200,6 +213,12 @@ pub const AUDIT_TERMS: &[AuditTerm] = &[
         get: |e| e.tyre_slip_j,
     },
     AuditTerm {
+        key: "trace_shortfall_j",
+        label: "trace shortfall (demanded beyond full throttle)",
+        role: AuditRole::Source,
+        get: |e| e.trace_shortfall_j,
+    },
+    AuditTerm {
         key: "fuel_energy_j",
         label: "fuel energy (lower heating value)",
         role: AuditRole::Fuel,
@@ -296,7 +315,7 @@ impl EnergyAudit {
         if self.fuel_energy_j > 0.0 {
             self.engine_loss_j = self.fuel_energy_j - self.engine_work_j;
         }
-        self.residual_j = self.engine_work_j - accounted;
+        self.residual_j = self.engine_work_j + self.trace_shortfall_j - accounted;
         let scale = self.engine_work_j.abs().max(accounted.abs());
         self.residual_rel = if scale > 0.0 {
             self.residual_j.abs() / scale
@@ -337,7 +356,7 @@ mod tests {
         let mut e = EnergyAudit::default();
         let n = AUDIT_TERMS.len() as f64;
         // Distinct values in every field, read back through the table.
-        let fields: [&mut f64; 15] = [
+        let fields: [&mut f64; 16] = [
             &mut e.engine_work_j,
             &mut e.kinetic_j,
             &mut e.spring_j,
@@ -352,6 +371,7 @@ mod tests {
             &mut e.accessory_j,
             &mut e.transmission_j,
             &mut e.tyre_slip_j,
+            &mut e.trace_shortfall_j,
             &mut e.fuel_energy_j,
         ];
         for (i, f) in fields.into_iter().enumerate() {
@@ -373,11 +393,15 @@ mod tests {
         for t in AUDIT_TERMS {
             assert_eq!(json[t.key].as_f64(), Some((t.get)(&e)), "{}", t.key);
         }
-        let accounted: f64 = AUDIT_TERMS
-            .iter()
-            .filter(|t| matches!(t.role, AuditRole::Stored | AuditRole::Loss))
-            .map(|t| (t.get)(&e))
-            .sum();
-        assert!((e.engine_work_j - accounted - e.residual_j).abs() < 1e-6);
+        let sum = |roles: &[AuditRole]| -> f64 {
+            AUDIT_TERMS
+                .iter()
+                .filter(|t| roles.contains(&t.role))
+                .map(|t| (t.get)(&e))
+                .sum()
+        };
+        let put_in = sum(&[AuditRole::Source]);
+        let accounted = sum(&[AuditRole::Stored, AuditRole::Loss]);
+        assert!((put_in - accounted - e.residual_j).abs() < 1e-6);
     }
 }

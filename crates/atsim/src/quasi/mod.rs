@@ -66,14 +66,19 @@
 //! W_road = sum F_road v h,   W_brake = sum T_brake v / r_w h
 //! W_tc   = sum (T_b w_e - T_t w_t) h,   W_acc = sum T_acc w_e h,
 //! W_tx   = sum (T_pump w_e + T_loss w_t) h                 T_loss = T_t - x, the spin and mesh loss
-//! residual = W_e - (W_kin + W_road + W_brake + W_tc + W_acc + W_tx)
+//! W_ts   = sum ((T_d - T_e) w_e + (T_t,d - T_t) w_t) h  over missed steps   trace shortfall
+//! residual = W_e + W_ts - (W_kin + W_road + W_brake + W_tc + W_acc + W_tx)
 //! ```
 //!
 //! With forward differences and mean speeds `sum m a v h` is exactly the change of `m v^2 / 2`
-//! over a stretch in one gear. The residual checks the component torques against each other:
-//! it is the converter solve's tolerance (about 1e-7 of the engine work), plus, where full
-//! throttle does not give the demanded torque (`time_outside_band_s`), the work the engine
-//! lacks.
+//! over a stretch in one gear. Where full throttle does not give the demanded torque `T_d`
+//! (`time_outside_band_s`) the engine works at full throttle, `T_e < T_d`, while the speeds,
+//! and so every other term, stay the trace's: the work the engine lacks is the trace shortfall
+//! `W_ts` (`trace_shortfall_j`, 0 where the car can drive the trace). So is the turbine torque
+//! an open converter held at the engine's speed limit cannot give, `T_t < T_t,d` (the demanded
+//! `T_t` above; the step counts as missed). The residual then checks
+//! the component torques against each other: it is the converter solve's tolerance (about
+//! 1e-7 of the engine work).
 //!
 //! # What it leaves out
 //!
@@ -563,8 +568,12 @@ pub struct QuasiPoint {
     pub speed_ratio: f64,
     /// Lock-up clutch applied.
     pub locked: bool,
-    /// Beyond full throttle: the car cannot follow.
+    /// Beyond full throttle (or beyond the converter at the engine's speed limit): the car
+    /// cannot follow.
     pub missed: bool,
+    /// Turbine torque the step demands beyond the converter's, N m (0 but where the converter,
+    /// held at the engine's speed limit, cannot give it).
+    pub turbine_shortfall_nm: f64,
     /// Accessory torque, N m.
     pub accessory_nm: f64,
     /// Transmission pump torque on the crankshaft, N m.
@@ -1113,6 +1122,13 @@ impl QuasiCar {
             // The turbine torque beyond the demand goes into the brakes (closed throttle, or a
             // converter at the end of its coast range that cannot brake the car enough).
             pt.brake_nm = ((conv.turbine_nm - t_t) * i_s).max(0.0);
+            // A converter held at the engine's speed limit may give less than the demand: the
+            // rest is the trace's shortfall too.
+            let lack = t_t - conv.turbine_nm;
+            if w_e >= e.w_max && lack > 0.0 {
+                pt.missed = true;
+                pt.turbine_shortfall_nm = lack;
+            }
         }
         pt.engine_speed_rad_s = w_e;
         pt.inertia_w =

@@ -5,8 +5,9 @@
 //! Per interval `[t_k, t_k+1]` of length `h`, at the interval's mean speed `v_m`:
 //! `W_e += T_e w_e h`, `E_conv += (T_p w_e - T_t w_t) h`, `E_road += P_road h`,
 //! `E_brake += T_b / r v_m h`, `E_acc += T_acc w_e h`, `E_trans += (T_pl w_e + T_tl w_t) h`,
-//! `E_kin += P_inertia h`, `s += v_m h`; the residual `W_e - sum(E)` closes the audit
-//! ([`EnergyAudit::close`]).
+//! `E_kin += P_inertia h`, `s += v_m h`, and on a step full throttle misses
+//! `W_ts += ((T_demand - T_e) w_e + T_t,short w_t) h` (the trace's shortfall); the residual `W_e + W_ts - sum(E)`
+//! closes the audit ([`EnergyAudit::close`]).
 
 use super::{QuasiCar, QuasiPoint};
 use crate::analysis::EnergyAudit;
@@ -175,15 +176,18 @@ impl Books {
     #[inline(always)]
     fn account(&mut self, car: &QuasiCar, p: &QuasiPoint, t0: f64, t1: f64, vm: f64) {
         let h = t1 - t0;
+        let w_e = p.engine_speed_rad_s;
         if p.missed {
             self.missed_s += h;
+            self.audit.trace_shortfall_j += ((p.engine_demand_nm - p.engine_torque_nm) * w_e
+                + p.turbine_shortfall_nm * p.turbine_speed_rad_s)
+                * h;
             match self.outside.last_mut() {
                 Some(o) if (o[1] - t0).abs() < 1e-9 => o[1] = t1,
                 _ => self.outside.push([t0, t1, 1.0]),
             }
         }
         let r = car.vehicle.params.wheel_radius_m;
-        let w_e = p.engine_speed_rad_s;
         let a = &mut self.audit;
         a.engine_work_j += p.engine_torque_nm * w_e * h;
         a.converter_loss_j += (p.pump_nm * w_e - p.turbine_nm * p.turbine_speed_rad_s) * h;

@@ -61,20 +61,12 @@ fn compact_fuel_is_within_two_percent_of_the_dynamic_model() {
             "{cy}"
         );
         // Where the car cannot follow at full throttle (US06: 6 s with the losses and the cold
-        // start, 3 s without) the residual is the engine work it lacks; elsewhere the audit
-        // closes to the solver's tolerance.
+        // start, 3 s without) the work the engine lacks is the trace's shortfall; the audit
+        // closes to the solver's tolerance everywhere.
         let missed = q.trace.as_ref().unwrap().time_outside_band_s;
         assert!(missed <= 8.0, "{cy}: {missed} s missed");
-        assert!(
-            q.energy.residual_rel < 1e-5 || missed > 0.0,
-            "{cy}: {:?}",
-            q.energy
-        );
-        assert!(
-            q.energy.residual_j <= 1e-5 * q.energy.engine_work_j,
-            "{cy}: {:?}",
-            q.energy
-        );
+        assert_eq!(missed > 0.0, q.energy.trace_shortfall_j > 0.0, "{cy}");
+        assert!(q.energy.residual_rel < 1e-5, "{cy}: {:?}", q.energy);
     }
 }
 
@@ -339,4 +331,74 @@ fn the_falling_search_is_the_partition_point() {
             assert!(check(&cs.chi, "chi") || cs.chi.is_empty());
         }
     }
+}
+
+/// Where full throttle falls short of the trace (compact at 100 km/h up 15 %), the engine
+/// works at full throttle while the speeds stay the trace's: the work the trace demands beyond
+/// the engine's is the audit's `trace_shortfall_j`, so the audit closes as on a feasible run.
+/// The shortfall is the sum over the missed steps of `(T_demand - T_e) w_e h`, stepped here
+/// by hand.
+#[test]
+fn the_trace_shortfall_closes_the_audit_of_a_trace_the_car_cannot_drive() {
+    let cy = Cycle::from_csv_str(
+        "time_s,speed_kmh,grade_pct\n0,0,15\n30,100,15\n400,100,15\n",
+        "climb.csv",
+    )
+    .unwrap();
+    let car = QuasiCar::new(&preset::compact()).unwrap();
+    let q = simulate_cycle_quasi_static(&car, &cy, None, &mut NullRecorder).unwrap();
+    let e = q.energy;
+    assert!(q.trace.as_ref().unwrap().time_outside_band_s > 0.0);
+    assert!(e.trace_shortfall_j > 0.0, "{e:?}");
+    assert!(e.residual_rel < 1e-5, "{e:?}");
+    assert!(e.warnings().is_empty(), "{:?}", e.warnings());
+    // The shortfall, demanded minus available, step by step.
+    let mut s = car.initial_state();
+    let mut short = 0.0;
+    for k in 0..cy.time_s.len() - 1 {
+        let h = cy.time_s[k + 1] - cy.time_s[k];
+        let g = 0.5 * (cy.grade_pct.as_ref().unwrap()[k] + cy.grade_pct.as_ref().unwrap()[k + 1]);
+        let (p, _) = car.step(
+            &mut s,
+            cy.time_s[k],
+            h,
+            cy.speed_mps[k],
+            cy.speed_mps[k + 1],
+            g,
+        );
+        if p.missed {
+            short += (p.engine_demand_nm - p.engine_torque_nm) * p.engine_speed_rad_s * h
+                + p.turbine_shortfall_nm * p.turbine_speed_rad_s * h;
+        }
+    }
+    assert!(short > 0.0);
+    assert!(
+        (e.trace_shortfall_j - short).abs() <= 1e-12 * short,
+        "{} vs {short}",
+        e.trace_shortfall_j
+    );
+}
+
+/// A 50 t compact on UDDS: full throttle falls short, and the converter, held at the engine's
+/// speed limit, cannot give the turbine torque the trace demands; both are the shortfall
+/// (before: residual 80 % of the engine work, then 3.7 % with the engine's part alone).
+#[test]
+fn the_trace_shortfall_includes_the_converter_at_the_speed_limit() {
+    let mut c = preset::compact();
+    c.vehicle.mass_kg = 50000.0;
+    let car = QuasiCar::new(&c).unwrap();
+    let cy = Cycle::builtin("udds").unwrap();
+    let q = simulate_cycle_quasi_static(&car, &cy, None, &mut NullRecorder).unwrap();
+    assert!(q.trace.as_ref().unwrap().time_outside_band_s > 0.0);
+    assert!(q.energy.trace_shortfall_j > q.energy.engine_work_j);
+    assert!(q.energy.residual_rel < 1e-5, "{:?}", q.energy);
+}
+
+/// A trace the car can drive has no shortfall, exactly; nor has the dynamic model.
+#[test]
+fn a_feasible_trace_has_no_shortfall() {
+    let (q, d) = both(&preset::compact(), "udds");
+    assert_eq!(q.trace.as_ref().unwrap().time_outside_band_s, 0.0);
+    assert_eq!(q.energy.trace_shortfall_j, 0.0);
+    assert_eq!(d.energy.trace_shortfall_j, 0.0);
 }
