@@ -878,10 +878,12 @@ mod tests {
                 html.matches("<tr><td class=\"num\">").count(),
                 rec.shifts.len()
             );
-            // Energy keys.
-            for (k, _, _) in energy_terms() {
+            // Energy keys (but the trace's shortfall, a quasi-static term not written when 0,
+            // and so absent from this dynamic run's summary).
+            for (k, _, _) in energy_terms().filter(|t| t.0 != "trace_shortfall_j") {
                 assert!(html.contains(&format!("<code>{k}</code>")), "{k}");
             }
+            assert!(!html.contains("trace shortfall"));
             assert!(html.contains("<code>residual_rel</code>"));
             assert!(html.contains("<svg class=\"bars\""));
             // Parameters, escaped.
