@@ -13,13 +13,12 @@ pub fn atsim(args: &[&str], dir: &Path) -> Output {
         .expect("the binary runs")
 }
 
-/// A fresh, empty scratch folder for one test.
+/// A fresh, empty scratch folder for one test: `target/tmp/<test file>-<name>`, emptied when the
+/// test starts, so a rerun reuses it (named by process, the folders of every run piled up in the
+/// system's temporary folder: 60 GB by 2026-12-25). Names are unique within a test file.
 pub fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!(
-        "atsim-{}-{}-{name}",
-        env!("CARGO_CRATE_NAME"),
-        std::process::id()
-    ));
+    let d =
+        Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("{}-{name}", env!("CARGO_CRATE_NAME")));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
