@@ -53,8 +53,7 @@ pub fn read_bounded(path: &Path, limit: u64) -> Result<String> {
 /// One car's outcome.
 struct Row<'a> {
     car: &'a FleetCar,
-    p: Predicted,
-    /// The runs' time outside EPA's speed band, s (`d.predicted` is `p`).
+    /// The prediction and the runs' time outside EPA's speed band.
     d: EpaDrive,
 }
 
@@ -119,11 +118,7 @@ pub fn run(a: &FleetArgs) -> Result<()> {
     let mut rows = Vec::new();
     for (car, r) in cars.iter().zip(results) {
         match r {
-            Ok(d) => rows.push(Row {
-                car,
-                p: d.predicted,
-                d,
-            }),
+            Ok(d) => rows.push(Row { car, d }),
             Err(e) => skipped.push(Skipped {
                 test_vehicle_id: car.test_vehicle_id.clone(),
                 configuration: car.configuration.clone(),
@@ -152,15 +147,15 @@ pub fn run(a: &FleetArgs) -> Result<()> {
             c.spec.rated_power_hp.unwrap_or(f64::NAN),
             c.spec.gears,
             c.spec.test_weight_lb.unwrap_or(f64::NAN),
-            r.p.city_mpg,
-            r.p.highway_mpg,
+            r.d.predicted.city_mpg,
+            r.d.predicted.highway_mpg,
             opt(m.city_mpg, 3),
             opt(m.highway_mpg, 3),
-            opt(err_pct(r.p.city_mpg, m.city_mpg), 3),
-            opt(err_pct(r.p.highway_mpg, m.highway_mpg), 3),
-            r.p.bag_mpg[0],
-            r.p.bag_mpg[1],
-            r.p.bag_mpg[2],
+            opt(err_pct(r.d.predicted.city_mpg, m.city_mpg), 3),
+            opt(err_pct(r.d.predicted.highway_mpg, m.highway_mpg), 3),
+            r.d.predicted.bag_mpg[0],
+            r.d.predicted.bag_mpg[1],
+            r.d.predicted.bag_mpg[2],
             opt(m.bag_mpg[0], 3),
             opt(m.bag_mpg[1], 3),
             opt(m.bag_mpg[2], 3),
@@ -184,7 +179,7 @@ pub fn run(a: &FleetArgs) -> Result<()> {
     }
     std::fs::write(staging.path(OutFile::Skipped), sk).context("cannot write skipped.csv")?;
 
-    let pairs: Vec<(&FleetCar, Predicted)> = rows.iter().map(|r| (r.car, r.p)).collect();
+    let pairs: Vec<(&FleetCar, Predicted)> = rows.iter().map(|r| (r.car, r.d.predicted)).collect();
     let figures = summarize(&pairs);
     let (b1_model, b1_meas) = (
         figures.bag1_over_bag3.model_mean,
@@ -210,11 +205,14 @@ pub fn run(a: &FleetArgs) -> Result<()> {
         .iter()
         .flat_map(|r| {
             [
-                r.car.measured.city_mpg.map(|m| (m, r.p.city_mpg, true)),
+                r.car
+                    .measured
+                    .city_mpg
+                    .map(|m| (m, r.d.predicted.city_mpg, true)),
                 r.car
                     .measured
                     .highway_mpg
-                    .map(|m| (m, r.p.highway_mpg, false)),
+                    .map(|m| (m, r.d.predicted.highway_mpg, false)),
             ]
         })
         .flatten()
