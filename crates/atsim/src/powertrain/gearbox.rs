@@ -62,6 +62,26 @@ pub const MIN_RATIO: f64 = 0.1;
 /// The largest gear or final-drive ratio (a truck's crawler gear is about 15).
 pub const MAX_RATIO: f64 = 20.0;
 
+/// The ratios' order (`ratios[i] < ratios[i - 1]`), the rule of every gearbox (a vehicle file's
+/// and a spec's): an upshift lowers the ratio, and the shift map, the overspeed protection and
+/// the kickdown all take gear n + 1 to be taller than gear n.
+pub fn falling_ratios(ratios: &[f64]) -> Result<(), ParamError> {
+    for i in 1..ratios.len() {
+        if ratios[i] >= ratios[i - 1] {
+            return Err(ParamError::new(
+                format!("ratios[{i}]"),
+                ratios[i],
+                format!(
+                    "ratios must fall from gear to gear (gear {} has {})",
+                    i,
+                    ratios[i - 1]
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 impl GearboxParams {
     /// Checks every rule.
     pub fn validate(&self) -> Result<(), ParamError> {
@@ -82,21 +102,7 @@ impl GearboxParams {
                 "a car gearbox's ratio",
             )?;
         }
-        // An upshift lowers the ratio: the shift map, the overspeed protection and the
-        // kickdown all take gear n + 1 to be taller than gear n.
-        for i in 1..self.ratios.len() {
-            if self.ratios[i] >= self.ratios[i - 1] {
-                return Err(ParamError::new(
-                    format!("ratios[{i}]"),
-                    self.ratios[i],
-                    format!(
-                        "ratios must fall from gear to gear (gear {} has {})",
-                        i,
-                        self.ratios[i - 1]
-                    ),
-                ));
-            }
-        }
+        falling_ratios(&self.ratios)?;
         positive("final_drive_ratio", self.final_drive_ratio)?;
         crate::error::within(
             "final_drive_ratio",

@@ -722,14 +722,8 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
             }
             for (i, &x) in r.iter().enumerate() {
                 positive(&format!("ratios[{i}]"), x)?;
-                if i > 0 && x >= r[i - 1] {
-                    return Err(ParamError::new(
-                        format!("ratios[{i}]"),
-                        x,
-                        "ratios must fall from gear to gear",
-                    ));
-                }
             }
+            crate::powertrain::gearbox::falling_ratios(r)?;
             (r.clone(), "given".to_string())
         }
         None => {
