@@ -395,6 +395,14 @@ fn check_trace_reads_a_csv_like_the_run() {
         e.contains("bad.csv: time_s[1] = 0: times must be strictly increasing"),
         "{e}"
     );
+    // A byte-order mark (a spreadsheet's CSV) is no part of the first column's name.
+    std::fs::write(d.join("bom.csv"), "\u{feff}t,a\n0,1\nx,2\n").unwrap();
+    let e = fails(
+        &["check", "--trace", "bom.csv", "--spec", "always (a < 5)"],
+        &d,
+    );
+    assert!(e.contains("bom.csv:3:1: t = 'x': not a number"), "{e}");
+    assert!(!e.contains('\u{feff}'), "{e}");
     let e = fails(
         &["check", "--trace", "nope.csv", "--spec", "always (a < 5)"],
         &d,

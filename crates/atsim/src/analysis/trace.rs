@@ -10,7 +10,8 @@
 //! `signals.csv` as they read the run itself.
 //!
 //! The CSV form ([`Trace::from_csv_str`]): a header line of names, the first column the time
-//! in seconds (any name), the others one signal each; numbers only, `,`-separated.
+//! in seconds (any name), the others one signal each; numbers only, `,`-separated; a UTF-8
+//! byte-order mark at the start is skipped (as the cycle and fleet readers skip it).
 
 use crate::analysis::stl::SignalSource;
 use crate::error::{FileError, ParamError};
@@ -99,6 +100,7 @@ impl Trace {
             column,
             message,
         };
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let mut lines = text
             .lines()
             .enumerate()
@@ -252,6 +254,14 @@ mod tests {
         assert!(e.to_string().starts_with("x.csv:2:1: 3 fields"), "{e}");
         assert!(Trace::from_csv_str("", "x.csv").is_err());
         assert!(Trace::from_csv_str("t\n0\n", "x.csv").is_err());
+    }
+
+    #[test]
+    fn a_byte_order_mark_is_no_part_of_the_first_name() {
+        let t = Trace::from_csv_str("\u{feff}a,b\n0,1\n1,2\n", "x.csv").unwrap();
+        assert_eq!(t.signal_names(), vec!["b".to_string()]);
+        let e = Trace::from_csv_str("\u{feff}t,a\n0,1\nx,2\n", "x.csv").unwrap_err();
+        assert_eq!(e.to_string(), "x.csv:3:1: t = 'x': not a number");
     }
 
     #[test]
