@@ -18,7 +18,9 @@
 //! T_t = (x + s S) / (1 - s (1 - eta))   (x + s S >= 0)   turbine torque with the spin loss S and the
 //!     = (x + s S) / (1 + s (1 - eta))   (otherwise)      gear-mesh efficiency eta (LossParams),
 //!                                                       s = clamp(w_t / w_0, -1, 1)
-//! lock-up applied:  w_e = w_t,            T_b = T_t
+//! lock-up applied:  w_e = w_t,            T_b = T_t   (w_min <= w_t <= w_max; outside, the clutch
+//!                                                    slips and the converter couples, so the
+//!                                                    loss T_b w_e - T_t w_t is never negative)
 //! converter open:   T_t(w_e, w_t) = T_t   solved for w_e (ConverterSteady; bracketed secant)
 //! T_e = T_b + T_acc(w_e) + T_pump(w_e) + J_e dw_e,  dw_e = dw_t   engine torque (losses: LossParams;
 //!                                                                 engine inertia taken as if locked)
@@ -76,7 +78,9 @@
 //! and so every other term, stay the trace's: the work the engine lacks is the trace shortfall
 //! `W_ts` (`trace_shortfall_j`, 0 where the car can drive the trace). So is the turbine torque
 //! an open converter held at the engine's speed limit cannot give, `T_t < T_t,d` (the demanded
-//! `T_t` above; the step counts as missed). The residual then checks
+//! `T_t` above; the step counts as missed), and, with the turbine above the engine's limit, the
+//! pump torque the closed-throttle engine at its limit cannot take (`T_d < T_e`: that part is
+//! negative; the step counts as missed). The residual then checks
 //! the component torques against each other: it is the converter solve's tolerance (about
 //! 1e-7 of the engine work).
 //!
@@ -1046,12 +1050,14 @@ impl QuasiCar {
             let (acc, pl) = self.engine_losses(w_e);
             (pump_nm + acc + pl + e.inertia * dw_e, acc, pl)
         };
-        let (mut w_e, mut conv) = if locked && w_t >= e.w_min {
-            let w = w_t.min(e.w_max);
+        // The clutch holds the engine at the turbine's speed only inside the engine's range:
+        // above its limit it slips, and the converter (held at the limit, in overrun) is the
+        // coupling, so no loss `T_b (w_e - w_t)` with `w_e < w_t` comes out negative.
+        let (mut w_e, mut conv) = if locked && w_t >= e.w_min && w_t <= e.w_max {
             (
-                w,
+                w_t,
                 ConverterPoint {
-                    pump_speed_rad_s: w,
+                    pump_speed_rad_s: w_t,
                     pump_nm: t_t,
                     turbine_nm: t_t,
                     speed_ratio: 1.0,
@@ -1096,6 +1102,14 @@ impl QuasiCar {
             }
             pt.engine_torque_nm = te;
             pt.engine_demand_nm = te;
+            if !pt.locked && w_e >= e.w_max && t_e < te - 1e-6 * te.abs().max(1.0) {
+                // The turbine above the engine's limit drives the pump harder than the
+                // closed-throttle engine there can take: the engine would be pushed past its
+                // limit, the trace is missed, and what it cannot take is the shortfall's
+                // (negative) engine part.
+                pt.missed = true;
+                pt.engine_demand_nm = t_e;
+            }
             pt.fuel_rate_gps = fuel;
             pt.throttle_pct = 0.0;
             // The engine's torque balance: the pump (or clutch) takes what the engine gives.

@@ -402,3 +402,84 @@ fn a_feasible_trace_has_no_shortfall() {
     assert_eq!(q.energy.trace_shortfall_j, 0.0);
     assert_eq!(d.energy.trace_shortfall_j, 0.0);
 }
+
+/// The power balance of one point (the audit's terms per second, module docs): engine power
+/// and shortfall less the sinks, and the converter's (or clutch's) loss on its own.
+fn point_balance(car: &QuasiCar, p: &QuasiPoint, v: f64) -> (f64, f64) {
+    let (w_e, w_t) = (p.engine_speed_rad_s, p.turbine_speed_rad_s);
+    let r = car.vehicle().params.wheel_radius_m;
+    let short = if p.missed {
+        (p.engine_demand_nm - p.engine_torque_nm) * w_e + p.turbine_shortfall_nm * w_t
+    } else {
+        0.0
+    };
+    let tc = p.pump_nm * w_e - p.turbine_nm * w_t;
+    let sinks = p.inertia_w
+        + p.road_w
+        + p.brake_nm / r * v
+        + tc
+        + p.accessory_nm * w_e
+        + p.pump_loss_nm * w_e
+        + p.turbine_loss_nm * w_t;
+    (p.engine_torque_nm * w_e + short - sinks, tc)
+}
+
+/// Lock-up asked for with the turbine above the engine's speed limit (a top gear too short for
+/// the trace): the clutch cannot hold the engine at the turbine's speed, and a loss
+/// `T_b (w_e - w_t)` with `w_e < w_t` and a driving torque would be negative (work out of
+/// nothing). Driving, cruising and coasting there, the converter's or clutch's loss is never
+/// negative and the point's power balance closes.
+#[test]
+fn lock_up_above_the_engine_speed_limit_makes_no_work() {
+    let car = QuasiCar::new(&preset::compact()).unwrap();
+    let g = car.gears();
+    let w_max = car.engine().w_max;
+    for over in [1.02, 1.2, 1.5] {
+        let v = over * w_max * car.vehicle().params.wheel_radius_m / car.overall_ratio(g);
+        for a in [0.3, 0.0, -0.5, -2.0] {
+            for locked in [true, false] {
+                let p = car.point(
+                    g,
+                    v,
+                    a,
+                    0.0,
+                    locked,
+                    None,
+                    &mut ConverterHints::default(),
+                    &mut Hint2d::default(),
+                );
+                let (residual, tc) = point_balance(&car, &p, v);
+                let what = format!("{over} x w_max, a = {a}, locked {locked}: {p:?}");
+                let scale = (p.engine_torque_nm * p.engine_speed_rad_s)
+                    .abs()
+                    .max(p.road_w);
+                assert!(tc >= -1e-9 * scale, "loss {tc} W; {what}");
+                assert!(
+                    residual.abs() <= 1e-6 * scale,
+                    "residual {residual} W; {what}"
+                );
+                assert!(p.engine_speed_rad_s <= w_max * (1.0 + 1e-12), "{what}");
+            }
+        }
+    }
+}
+
+/// A run above the engine's limit: the compact with a final drive of 8 cruising at 150 km/h
+/// turns its turbine at about 7 400 rpm in top gear. The converter, held at the limit, drove
+/// the pump harder than the closed-throttle engine takes, which no term booked (residual
+/// 472 % of the engine work before); that part is the shortfall's engine part now.
+#[test]
+fn a_trace_above_the_engine_speed_limit_closes_the_audit() {
+    let mut c = preset::compact();
+    c.gearbox.final_drive_ratio = 8.0;
+    let cy = Cycle::from_csv_str(
+        "time_s,speed_kmh\n0,0\n40,150\n200,150\n240,0\n",
+        "fast.csv",
+    )
+    .unwrap();
+    let q = simulate_cycle_quasi_static(&QuasiCar::new(&c).unwrap(), &cy, None, &mut NullRecorder)
+        .unwrap();
+    assert!(q.trace.as_ref().unwrap().time_outside_band_s > 100.0);
+    assert!(q.energy.residual_rel < 1e-6, "{:?}", q.energy);
+    assert!(q.energy.converter_loss_j >= 0.0, "{:?}", q.energy);
+}
