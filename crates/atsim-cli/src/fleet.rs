@@ -9,8 +9,8 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use atsim::fleet::{
-    cars_outside_band, error_pct as err_pct, predict_traced, read_test_car_list, summarize,
-    EpaDrive, FleetCar, OutsideBand, Predicted, Skipped,
+    band_warning, cars_outside_band, error_pct as err_pct, predict_traced, read_test_car_list,
+    summarize, EpaDrive, FleetCar, Frontend, Predicted, Skipped,
 };
 use atsim::spec::Rules;
 use clap::Args;
@@ -245,7 +245,10 @@ pub fn run(a: &FleetArgs) -> Result<()> {
     staging.commit()?;
     if !outside.is_empty() {
         let quasi = a.model == crate::select::ModelArg::QuasiStatic;
-        crate::note!("{}", band_warning(&outside, rows.len(), quasi));
+        crate::note!(
+            "warning: {}",
+            band_warning(&outside, rows.len(), quasi, Frontend::Cli)
+        );
     }
     // A figure the fleet has none of (no car with a measured figure: an empty file, or every
     // car skipped) is said so, never printed as NaN.
@@ -284,46 +287,6 @@ pub fn run(a: &FleetArgs) -> Result<()> {
             .collect::<Vec<_>>()
             .join(", ")
     ))
-}
-
-/// The most cars the band warning names (fleet.csv and summary.json list them all).
-const NAMED_CARS: usize = 10;
-
-/// The warning about the cars that left EPA's speed band (`outside`, of `modelled` cars); with
-/// the quasi-static model (`quasi`), whose speeds are the trace's, the cars that lack the
-/// torque the trace demands.
-fn band_warning(outside: &[OutsideBand], modelled: usize, quasi: bool) -> String {
-    let mut names: Vec<String> = outside
-        .iter()
-        .take(NAMED_CARS)
-        .map(|c| {
-            let (id, make, model, t) =
-                (&c.test_vehicle_id, &c.make, &c.model, c.time_outside_band_s);
-            if quasi {
-                format!("{id} ({make} {model}, {t:.1} s)")
-            } else {
-                format!(
-                    "{id} ({make} {model}, {t:.1} s, {:.1} s of it at full throttle)",
-                    c.time_outside_band_full_throttle_s
-                )
-            }
-        })
-        .collect();
-    if outside.len() > NAMED_CARS {
-        names.push(format!("and {} more", outside.len() - NAMED_CARS));
-    }
-    if quasi {
-        return format!(
-            "warning: {} of {modelled} cars cannot drive the cycles: on the three runs full throttle does not give the torque the trace demands; the quasi-static model follows the trace regardless, so their speeds are the cycles' and their fuel lacks that work: their figures are not comparable with EPA's (--model dynamic shows what the cars do): {} (time_outside_band_s in fleet.csv, cars_outside_band in summary.json)",
-            outside.len(),
-            names.join(", ")
-        );
-    }
-    format!(
-        "warning: {} of {modelled} cars left EPA's speed tolerance band (+-2 mph, +-1 s) on the three runs: they do not keep up with the cycles (EPA accepts a deviation only at full throttle), so their figures are not comparable with EPA's: {} (time_outside_band_s in fleet.csv, cars_outside_band in summary.json)",
-        outside.len(),
-        names.join(", ")
-    )
 }
 
 /// Predicted against measured mpg, city and highway, with the 1:1 line and the +-5 % band.

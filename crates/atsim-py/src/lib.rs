@@ -811,26 +811,33 @@ fn fleet_chunk(
         .collect())
 }
 
-/// The `fleet.csv` rows, the `skipped.csv` rows and the figures of `summary.json`.
+/// The `fleet.csv` rows, the `skipped.csv` rows, the figures of `summary.json` and the band
+/// warning.
 type FleetTables<'py> = (
     Vec<Bound<'py, PyDict>>,
     Vec<Bound<'py, PyDict>>,
     Bound<'py, PyAny>,
+    Option<String>,
 );
 
 /// The fleet's tables from the predictions of every modelled car (in file order; each a
 /// `(city, highway, bag1, bag2, bag3, time outside band, of it at full throttle)` tuple or an
 /// error message): the rows of `fleet.csv`, those of `skipped.csv` (the cars skipped reading the
-/// file, then the failed ones) and the figures of `summary.json` (`atsim::fleet::summarize` and
-/// `cars_outside_band`).
+/// file, then the failed ones), the figures of `summary.json` (`atsim::fleet::summarize` and
+/// `cars_outside_band`) and, when cars left EPA's speed band, the warning the CLI prints
+/// (`atsim::fleet::band_warning`; `model` as for `fleet_chunk`).
 #[pyfunction]
 fn fleet_report<'py>(
     py: Python<'py>,
     text: &str,
     name: &str,
     results: Vec<FleetCell>,
+    model: &str,
 ) -> PyResult<FleetTables<'py>> {
-    use atsim::fleet::{cars_outside_band, error_pct, summarize, EpaDrive, Predicted, Skipped};
+    use atsim::fleet::{
+        band_warning, cars_outside_band, error_pct, summarize, EpaDrive, Frontend, Predicted,
+        Skipped,
+    };
     let (cars, mut skipped) = fleet_cars(text, name)?;
     if results.len() != cars.len() {
         return Err(param_err(format!(
@@ -915,12 +922,20 @@ fn fleet_report<'py>(
     let summary = pythonize::pythonize(py, &summarize(&predicted))
         .map_err(|e| AtsimError::new_err(e.to_string()))?;
     let outside = cars_outside_band(pairs.iter().map(|(c, d)| (*c, d)));
+    let warning = (!outside.is_empty()).then(|| {
+        band_warning(
+            &outside,
+            pairs.len(),
+            model == "quasi-static",
+            Frontend::Python,
+        )
+    });
     if let Ok(d) = summary.cast::<PyDict>() {
         let outside =
             pythonize::pythonize(py, &outside).map_err(|e| AtsimError::new_err(e.to_string()))?;
         d.set_item("cars_outside_band", outside)?;
     }
-    Ok((rows, sk, summary))
+    Ok((rows, sk, summary, warning))
 }
 
 /// A trace from a dict of arrays (`time_s` plus named signals).

@@ -5,6 +5,7 @@ import csv
 import io
 import json
 import math
+import warnings
 
 import pandas as pd
 import pytest
@@ -198,10 +199,18 @@ def test_a_car_that_leaves_epas_speed_band_is_flagged_as_the_cli_flags_it(cli, t
     path = tmp_path / "slow.csv"
     with open(path, "w", newline="") as f:
         csv.writer(f, lineterminator="\n").writerows([header, *first, *slow])
-    cars, _, summary = atsim.fleet(path, model="quasi-static", progress=False)
+    # Warned as the CLI warns on stderr (the columns alone went unnoticed in a notebook).
+    with pytest.warns(UserWarning, match=r"^1 of 2 cars cannot drive the cycles: .*SLOWCAR") as w:
+        cars, _, summary = atsim.fleet(path, model="quasi-static", progress=False)
+    assert len(w) == 1 and "summary['cars_outside_band']" in str(w[0].message), str(w[0].message)
+    assert w[0].filename == __file__
     band = dict(zip(cars["test_vehicle_id"], cars["time_outside_band_s"]))
     assert band["SLOWCAR"] > 10.0 and band[first[0][header.index("Test Vehicle ID")]] == 0.0
     assert [c["test_vehicle_id"] for c in summary["cars_outside_band"]] == ["SLOWCAR"]
     table, _, cli_summary = cli_fleet(cli, path, "quasi-static", tmp_path)
     assert_equals_cli(cars, table)
     assert summary["cars_outside_band"] == cli_summary["cars_outside_band"]
+    # A fleet that keeps to the band: no warning.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        atsim.fleet(subset(tmp_path, 1), model="quasi-static", progress=False)

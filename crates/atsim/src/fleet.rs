@@ -808,6 +808,71 @@ pub fn cars_outside_band<'a>(
         .collect()
 }
 
+/// The most cars a band warning names (the tables list them all).
+const NAMED_CARS: usize = 10;
+
+/// Where a front end's user finds the fleet's figures, for [`band_warning`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Frontend {
+    /// `atsim fleet`: `fleet.csv`, `summary.json`, `--model dynamic`.
+    Cli,
+    /// `atsim.fleet(...)`: the `cars` table, the `summary` dict, `model="dynamic"`.
+    Python,
+}
+
+/// The warning about the cars that left EPA's speed band (`outside`, of `modelled` cars),
+/// without a `warning:` prefix; with the quasi-static model (`quasi`), whose speeds are the
+/// trace's, the cars that lack the torque the trace demands. The CLI prints it on stderr, the
+/// Python package raises it through `warnings.warn`.
+pub fn band_warning(
+    outside: &[OutsideBand],
+    modelled: usize,
+    quasi: bool,
+    frontend: Frontend,
+) -> String {
+    let mut names: Vec<String> = outside
+        .iter()
+        .take(NAMED_CARS)
+        .map(|c| {
+            let (id, make, model, t) =
+                (&c.test_vehicle_id, &c.make, &c.model, c.time_outside_band_s);
+            if quasi {
+                format!("{id} ({make} {model}, {t:.1} s)")
+            } else {
+                format!(
+                    "{id} ({make} {model}, {t:.1} s, {:.1} s of it at full throttle)",
+                    c.time_outside_band_full_throttle_s
+                )
+            }
+        })
+        .collect();
+    if outside.len() > NAMED_CARS {
+        names.push(format!("and {} more", outside.len() - NAMED_CARS));
+    }
+    let (dynamic, columns) = match frontend {
+        Frontend::Cli => (
+            "--model dynamic",
+            "time_outside_band_s in fleet.csv, cars_outside_band in summary.json",
+        ),
+        Frontend::Python => (
+            "model=\"dynamic\"",
+            "time_outside_band_s in cars, summary['cars_outside_band']",
+        ),
+    };
+    if quasi {
+        return format!(
+            "{} of {modelled} cars cannot drive the cycles: on the three runs full throttle does not give the torque the trace demands; the quasi-static model follows the trace regardless, so their speeds are the cycles' and their fuel lacks that work: their figures are not comparable with EPA's ({dynamic} shows what the cars do): {} ({columns})",
+            outside.len(),
+            names.join(", ")
+        );
+    }
+    format!(
+        "{} of {modelled} cars left EPA's speed tolerance band (+-2 mph, +-1 s) on the three runs: they do not keep up with the cycles (EPA accepts a deviation only at full throttle), so their figures are not comparable with EPA's: {} ({columns})",
+        outside.len(),
+        names.join(", ")
+    )
+}
+
 /// [`drive_epa_tests`] with the time the car spent outside EPA's tolerance band.
 pub fn drive_epa_tests_traced(
     config: crate::config::VehicleConfig,

@@ -6,6 +6,7 @@ import math
 import os
 import stat
 import time
+import warnings
 from typing import Any, Dict, List, NamedTuple, Optional, Tuple
 
 from . import _distributed, _native
@@ -73,7 +74,9 @@ def fleet(
     ``cars_modelled``, ``cars_skipped``, ``cars_without_reference``, ``jobs`` (threads or cluster
     workers), ``model``,
     ``wall_s``, ``city``, ``highway``, ``bag1_over_bag3``, ``bag2_over_bag3``, ``worst``,
-    ``by_gears``, ``by_vehicle_type``) except ``outputs``.
+    ``by_gears``, ``by_vehicle_type``) except ``outputs``. Cars that left EPA's speed band (their
+    figures not comparable with EPA's) are listed in ``summary["cars_outside_band"]`` and named
+    in a ``UserWarning``, the warning ``atsim fleet`` prints.
 
     Raises :class:`ParameterError` for an unreadable file, a file without a required column,
     a bad ``model``, ``threads`` or ``chunk_size``; :class:`SweepError` for a bad backend or an
@@ -126,7 +129,10 @@ def fleet(
             cells.extend((None, f"{type(res).__name__}: {res}") for _ in indices)
         else:
             cells.extend(res)
-    rows, skipped, figures = _native.fleet_report(text, name, cells)
+    rows, skipped, figures, band = _native.fleet_report(text, name, cells, model)
+    if band is not None:
+        # What the CLI prints on stderr; the columns alone go unnoticed in a notebook.
+        warnings.warn(band, UserWarning, stacklevel=2)
     cars = pd.DataFrame(rows, columns=list(FLEET_COLUMNS))
     sk = pd.DataFrame(skipped, columns=list(SKIPPED_COLUMNS))
     read_skipped = len(skipped) - (n - len(rows))

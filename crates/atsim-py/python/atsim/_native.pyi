@@ -99,9 +99,11 @@ def fleet_report(
     text: str,
     name: str,
     results: Sequence[Tuple[Optional[Tuple[float, float, float, float, float, float, float]], Optional[str]]],
-) -> Tuple[List[Dict[str, Any]], List[Dict[str, Any]], Dict[str, Any]]:
-    """The ``fleet.csv`` rows, the ``skipped.csv`` rows and the figures of ``summary.json`` from
-    the predictions of every modelled car."""
+    model: str,
+) -> Tuple[List[Dict[str, Any]], List[Dict[str, Any]], Dict[str, Any], Optional[str]]:
+    """The ``fleet.csv`` rows, the ``skipped.csv`` rows, the figures of ``summary.json`` from
+    the predictions of every modelled car, and the warning ``atsim fleet`` prints when cars left
+    EPA's speed band (else None)."""
 
 def check_trace(
     time: Sequence[float],
