@@ -7,7 +7,10 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{anyhow, bail, Result};
-use atsim::design::compare::{compare_schedules, CompareOptions, Comparison, DP_SCHEDULE};
+use atsim::design::compare::{
+    compare_schedules, CompareOptions, Comparison, Simulated, DP_SCHEDULE,
+};
+use atsim::scenario::cycle::Cycle;
 use clap::Args;
 
 use crate::emit;
@@ -87,20 +90,54 @@ fn secs(v: Option<f64>, is_dp: bool) -> String {
     }
 }
 
-fn table(c: &Comparison, wall_s: f64) -> String {
+/// The warning for each cycle the car does not keep up with (a simulation outside EPA's speed
+/// band): the simulated figures are of a shorter drive than the representation's.
+fn band_warnings(c: &Comparison, cycles: &[Cycle]) -> Vec<String> {
+    let mut out = Vec::new();
+    for (k, (name, cy)) in c.cycles.iter().zip(cycles).enumerate() {
+        let behind: Vec<(&str, &Simulated)> = c
+            .schedules
+            .iter()
+            .map(|row| (row.schedule.as_str(), &row.cycles[k].simulated))
+            .filter(|(_, m)| m.time_outside_band_s > 0.0)
+            .collect();
+        if behind.is_empty() {
+            continue;
+        }
+        let names: Vec<&str> = behind.iter().map(|(n, _)| *n).collect();
+        let worst = behind
+            .iter()
+            .map(|(_, m)| m.time_outside_band_s)
+            .fold(0.0, f64::max);
+        let shortest = behind
+            .iter()
+            .map(|(_, m)| m.distance_m)
+            .fold(f64::INFINITY, f64::min);
+        out.push(format!(
+            "warning: on {name} the car does not keep up with the cycle: the simulations of {} leave EPA's speed band (+-2 mph, +-1 s) for up to {worst:.1} s and drive as little as {:.2} of its {:.2} km, so their figures (fuel g, L/100km, shifts/km, lock-up, sim/rep) are of a shorter drive than the representation's, which follows the trace",
+            names.join(", "),
+            shortest / 1000.0,
+            cy.stats().distance_m / 1000.0
+        ));
+    }
+    out
+}
+
+fn table(c: &Comparison, cycles: &[Cycle], wall_s: f64) -> String {
     let mut s = format!(
         "{}: shift schedules on {} (simulated = forward simulation; rep. = the DP's quasi-static representation; dp = the least-fuel gears, simulated with its gear trace) in {:.1} s\n",
         c.car,
         c.cycles.join(", "),
         wall_s
     );
-    for (k, name) in c.cycles.iter().enumerate() {
-        let first = &c.schedules[0].cycles[k].simulated;
+    for (k, (name, cy)) in c.cycles.iter().zip(cycles).enumerate() {
+        // The cycle's own figures (a car that does not keep up drives less).
+        let st = cy.stats();
         let _ = writeln!(
             s,
             "{name} ({:.0} s, {:.2} km)",
-            first.duration_s,
-            first.distance_m / 1000.0
+            st.duration_s,
+            st.distance_m / 1000.0
         );
         let _ = writeln!(
             s,
@@ -203,7 +240,7 @@ pub fn run(a: &CompareArgs) -> Result<()> {
     let mut text = if a.json {
         format!("{}\n", serde_json::to_string_pretty(&c)?)
     } else {
-        table(&c, wall)
+        table(&c, &cycles, wall)
     };
     if let (Some(t), false) = (&target, a.json) {
         let _ = writeln!(
@@ -212,5 +249,9 @@ pub fn run(a: &CompareArgs) -> Result<()> {
             t.file(crate::output::OutFile::Comparison).display()
         );
     }
-    emit(&text)
+    emit(&text)?;
+    for w in band_warnings(&c, &cycles) {
+        crate::note!("{w}");
+    }
+    Ok(())
 }

@@ -156,3 +156,55 @@ fn bad_input_gives_one_line_errors_and_no_csv() {
     assert!(e.contains("twice"), "{e}");
     assert!(files(&d).is_empty(), "{:?}", files(&d));
 }
+
+/// A car that cannot keep up with the cycle (20 t behind a compact's engine): the header gives
+/// the cycle's own distance (it gave the first simulation's, 7.75 of US06's 12.89 km), and a
+/// warning says the simulated figures cover a shorter drive than the DP's representation.
+#[test]
+fn a_car_that_cannot_keep_up_is_warned_and_the_header_is_the_cycles() {
+    let d = tmp("slow");
+    std::fs::write(
+        d.join("heavy.toml"),
+        "base = \"compact\"\n[vehicle]\nmass_kg = 20000\n",
+    )
+    .unwrap();
+    std::fs::write(
+        d.join("fast.csv"),
+        "time_s,speed_kmh\n0,0\n20,100\n60,100\n80,0\n",
+    )
+    .unwrap();
+    let o = atsim(
+        &[
+            "compare-schedules",
+            "--vehicle",
+            "heavy.toml",
+            "--cycle",
+            "fast.csv",
+        ],
+        &d,
+    );
+    let (out, err) = (String::from_utf8_lossy(&o.stdout), stderr(&o));
+    assert!(o.status.success(), "{err}");
+    assert!(out.contains("fast.csv (80 s, 1.67 km)"), "{out}");
+    assert!(
+        err.starts_with("warning: on fast.csv the car does not keep up with the cycle"),
+        "{err}"
+    );
+    assert!(err.contains("preset"), "{err}");
+    // A car that keeps up: no warning.
+    let o = atsim(
+        &[
+            "compare-schedules",
+            "--preset",
+            "compact",
+            "--cycle",
+            "ece15",
+        ],
+        &d,
+    );
+    assert!(
+        o.status.success() && stderr(&o).is_empty(),
+        "{}",
+        stderr(&o)
+    );
+}

@@ -127,6 +127,10 @@ pub struct Simulated {
     pub distance_m: f64,
     /// Simulated time, s.
     pub duration_s: f64,
+    /// Time outside EPA's speed band around the trace, s (`TraceMetrics::time_outside_band_s`;
+    /// above 0 the car did not keep up, so these figures are of another, shorter drive than the
+    /// representation's, which follows the trace).
+    pub time_outside_band_s: f64,
 }
 
 /// A schedule on the DP's quasi-static representation of a cycle.
@@ -275,6 +279,7 @@ fn forward(
         },
         distance_m: r.distance_m,
         duration_s: r.duration_s,
+        time_outside_band_s: r.trace.as_ref().map_or(0.0, |t| t.time_outside_band_s),
     })
 }
 
