@@ -74,6 +74,12 @@ def test_benchmark_model_bad_inputs():
         atsim.benchmark_model(t, [0, 0, 0], [0, -1, 0])
     with pytest.raises(atsim.ScenarioError, match="must have one sample per time"):
         atsim.benchmark_model(t, [0, 0], [0, 0, 0])
+    # The times are named as the caller gave them (before: "duration_s = 0", a field of no
+    # argument, for times [0] or [1, 0]).
+    with pytest.raises(atsim.ScenarioError, match=r"^times\[1\] = 0: must come after times\[0\] = 1 \(times strictly increasing\)$"):
+        atsim.benchmark_model([1, 0], [0, 0], [0, 0])
+    with pytest.raises(atsim.ScenarioError, match=r"^times\[0\] = 0: the last time must be after 0 s"):
+        atsim.benchmark_model([0], [0], [0])
     with pytest.raises(atsim.ParameterError, match="interpolation = 'cubic'"):
         atsim.benchmark_model(t, [0, 0, 0], [0, 0, 0], interpolation="cubic")
 

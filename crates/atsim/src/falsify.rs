@@ -444,6 +444,33 @@ pub fn benchmark_scenario(
     let Some(&end) = times_s.last() else {
         return Err(ParamError::new("times", "[]", "needs at least one sample"));
     };
+    for (i, &t) in times_s.iter().enumerate() {
+        if !t.is_finite() {
+            return Err(ParamError::new(
+                format!("times[{i}]"),
+                t,
+                "must be a finite number",
+            ));
+        }
+        if i > 0 && t <= times_s[i - 1] {
+            return Err(ParamError::new(
+                format!("times[{i}]"),
+                t,
+                format!(
+                    "must come after times[{}] = {} (times strictly increasing)",
+                    i - 1,
+                    times_s[i - 1]
+                ),
+            ));
+        }
+    }
+    if end <= 0.0 {
+        return Err(ParamError::new(
+            format!("times[{}]", times_s.len() - 1),
+            end,
+            "the last time must be after 0 s (the run starts at 0 s)",
+        ));
+    }
     let signal = |v: &[f64], scale: f64| {
         Signal::new(
             interpolation,
@@ -1513,7 +1540,30 @@ mod benchmark_scenario_tests {
             Interpolation::Linear,
         )
         .unwrap_err();
-        assert_eq!(e.field, "throttle_pct.points[2]");
+        assert_eq!(
+            e.to_string(),
+            "times[2] = 1: must come after times[1] = 1 (times strictly increasing)"
+        );
+        // The times are the caller's `times`, not a scenario's fields.
+        let e = benchmark_scenario(&[1.0, 0.0], &[0.0; 2], &[0.0; 2], Interpolation::Linear)
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "times[1] = 0: must come after times[0] = 1 (times strictly increasing)"
+        );
+        let e = benchmark_scenario(&[0.0], &[0.0], &[0.0], Interpolation::Linear).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "times[0] = 0: the last time must be after 0 s (the run starts at 0 s)"
+        );
+        let e = benchmark_scenario(
+            &[0.0, f64::NAN],
+            &[0.0; 2],
+            &[0.0; 2],
+            Interpolation::Linear,
+        )
+        .unwrap_err();
+        assert_eq!(e.to_string(), "times[1] = NaN: must be a finite number");
     }
 
     #[test]
