@@ -151,6 +151,15 @@ def test_thread_counts_and_options_name_the_argument():
         atsim.simulate_many([{"vehicle": "seed", "foo": 1}])
     with pytest.raises(atsim.ScenarioError, match="cannot read scenario file 'missing_scenario.toml'"):
         atsim.simulate("seed", scenario="missing_scenario.toml")
+    # A bad count raises before any work is shipped (sweep's threads=0 was a row per chunk,
+    # each with the native pool's error, and fleet's threads=2.5 a TypeError from a chunk).
+    for bad in (0, -1, 2.5, "2", True, 10**6):
+        for call in (
+            lambda: atsim.sweep("seed", [{}], ["passing"], threads=bad, progress=False),
+            lambda: atsim.fleet("no-such-file.csv", threads=bad, progress=False),
+        ):
+            with pytest.raises(atsim.ParameterError, match=f"threads = {bad!r}: must be a whole number at least 1 and at most 1024"):
+                call()
     with pytest.raises(atsim.ParameterError, match="chunk_size = 2.5: must be a whole number at least 1"):
         atsim.sweep("seed", [{}], ["passing"], chunk_size=2.5, progress=False)
     with pytest.raises(atsim.SweepError, match="backend = 'ray': client must be None or a Ray address"):

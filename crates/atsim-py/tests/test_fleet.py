@@ -173,7 +173,7 @@ def test_bad_input_raises(tmp_path):
     good = subset(tmp_path, 1)
     with pytest.raises(atsim.ParameterError, match="model = 'fast': must be dynamic or quasi-static"):
         atsim.fleet(good, model="fast")
-    with pytest.raises(atsim.ParameterError, match="threads = 0: must be at least 1"):
+    with pytest.raises(atsim.ParameterError, match="threads = 0: must be a whole number at least 1 and at most 1024"):
         atsim.fleet(good, threads=0)
     with pytest.raises(atsim.ParameterError, match="chunk_size = 0: must be at least 1"):
         atsim.fleet(good, chunk_size=0)

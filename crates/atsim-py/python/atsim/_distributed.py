@@ -35,6 +35,30 @@ class _Bar:
             self._bar.close()
 
 
+#: The most threads a pool may have (the native pools' limit).
+MAX_THREADS = 1024
+
+
+def check_threads(threads: Any) -> Optional[int]:
+    """``threads`` as an int (None: one per core), or a ParameterError naming it: checked before
+    any work is shipped, so a bad count raises instead of failing every chunk."""
+    import numbers
+
+    from ._native import ParameterError
+
+    if threads is None:
+        return None
+    if (
+        isinstance(threads, bool)
+        or not isinstance(threads, numbers.Integral)
+        or not 1 <= threads <= MAX_THREADS
+    ):
+        raise ParameterError(
+            f"threads = {threads!r}: must be a whole number at least 1 and at most {MAX_THREADS}"
+        )
+    return int(threads)
+
+
 def sweep_error(message: str) -> AtsimError:
     from . import SweepError
 

@@ -87,8 +87,7 @@ def fleet(
     name = os.fspath(csv_path)
     if model not in ("dynamic", "quasi-static"):
         raise ParameterError(f"model = '{model}': must be dynamic or quasi-static")
-    if threads is not None and threads < 1:
-        raise ParameterError(f"threads = {threads}: must be at least 1")
+    threads = _distributed.check_threads(threads)
     if chunk_size is not None and chunk_size < 1:
         raise ParameterError(f"chunk_size = {chunk_size}: must be at least 1")
     try:

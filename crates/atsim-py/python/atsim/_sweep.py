@@ -138,6 +138,7 @@ def sweep(
         isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1
     ):
         raise ParameterError(f"chunk_size = {chunk_size!r}: must be a whole number at least 1")
+    threads = _distributed.check_threads(threads)
     with _distributed.Session(backend, client) as session:
         if chunk_size is None:
             w = threads if backend == "threads" and threads else session.workers()
