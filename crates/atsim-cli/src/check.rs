@@ -190,7 +190,8 @@ fn verdict(r: &Requirement, rob: Robustness) -> Verdict {
     Verdict {
         name: r.name.clone(),
         formula: r.formula.to_string(),
-        robustness: json_value(rob.value),
+        // `+ 0.0`: a negated zero margin (`not x > 1` at `x = 1`) is 0, not `-0.000000`.
+        robustness: json_value(rob.value + 0.0),
         holds: rob.holds,
         decisive_time_s: rob
             .decisive_time_s

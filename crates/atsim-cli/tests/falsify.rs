@@ -395,6 +395,26 @@ fn check_trace_reads_a_csv_like_the_run() {
         e.contains("bad.csv: time_s[1] = 0: times must be strictly increasing"),
         "{e}"
     );
+    // A negated zero margin is 0, not -0.
+    std::fs::write(d.join("one.csv"), "t,a\n0,1\n1,1\n").unwrap();
+    let v = json(&atsim(
+        &[
+            "check",
+            "--trace",
+            "one.csv",
+            "--spec",
+            "not (a > 1)",
+            "--json",
+        ],
+        &d,
+    ));
+    let r = requirement(&v, "spec")["robustness"].as_f64().unwrap();
+    assert!(r == 0.0 && r.is_sign_positive(), "{v}");
+    let out = ok(
+        &["check", "--trace", "one.csv", "--spec", "not (a > 1)"],
+        &d,
+    );
+    assert!(!out.contains("-0.0"), "{out}");
     // A byte-order mark (a spreadsheet's CSV) is no part of the first column's name.
     std::fs::write(d.join("bom.csv"), "\u{feff}t,a\n0,1\nx,2\n").unwrap();
     let e = fails(
