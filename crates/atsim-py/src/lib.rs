@@ -980,27 +980,81 @@ fn requirements(builtin: &[String], specs: &[String]) -> PyResult<Vec<(String, F
     Ok(out)
 }
 
-/// Evaluates requirements on a trace; one dict per requirement.
+/// The error for a verdict that rests on an empty window (`atsim check`'s rule, its message):
+/// an infinite robustness means the formula looks past the end of `what` (lasting
+/// `duration_s`), so the trace says nothing about it. `hint` follows "shorten its windows".
+fn empty_window(name: &str, f: &Formula, what: &str, duration_s: f64, hint: &str) -> PyErr {
+    let label = if name.starts_with("spec") {
+        "spec".to_string()
+    } else {
+        format!("requirement {name}")
+    };
+    requirement_err(format!(
+        "{label} '{}': the formula looks {} s ahead but {what} lasts {duration_s} s, so its verdict rests on an empty window; shorten its windows{hint}",
+        atsim::error::shorten_to(f.to_string(), 200),
+        f.horizon_s(),
+    ))
+}
+
+/// `atsim falsify`'s rule: a formula that looks past the inputs' horizon has the same infinite
+/// verdict for every input, so it is refused (judged from the centre of the input box).
+fn refuse_empty_window(
+    model: &Model,
+    formula: &Formula,
+    space: &InputSpace,
+    name: &str,
+) -> PyResult<()> {
+    let problem = Problem::new(model, formula, space.clone()).map_err(param_err)?;
+    let rob = problem
+        .robustness(&vec![0.5; space.dim()])
+        .map_err(param_err)?;
+    if rob.value.is_infinite() {
+        return Err(empty_window(
+            name,
+            formula,
+            "every falsification input",
+            space.horizon_s,
+            "",
+        ));
+    }
+    Ok(())
+}
+
+/// Evaluates requirements on a trace; one dict per requirement. `what` names the trace in the
+/// error for an empty window (`the trace`, or `the run` for a `Run`'s signals).
 #[pyfunction]
-#[pyo3(signature = (time, signals, requirements, specs))]
+#[pyo3(signature = (time, signals, requirements, specs, what = "the trace"))]
 fn check_trace<'py>(
     py: Python<'py>,
     time: Vec<f64>,
     signals: Vec<(String, Vec<f64>)>,
     requirements: Vec<String>,
     specs: Vec<String>,
+    what: &str,
 ) -> PyResult<Vec<Bound<'py, PyDict>>> {
     let reqs = self::requirements(&requirements, &specs)?;
+    use atsim::analysis::stl::SignalSource as _;
     let trace = trace_from(time, signals)?;
+    let t = trace.time_s();
+    let duration = t[t.len() - 1] - t[0];
+    let hint = if what == "the run" {
+        " or lengthen the run (duration=)"
+    } else {
+        ""
+    };
     let mut out = Vec::with_capacity(reqs.len());
     for (name, f) in &reqs {
         let rob = f
             .robustness(&trace)
             .map_err(|e| requirement_err(format!("{name}: {e}")))?;
+        if rob.value.is_infinite() {
+            return Err(empty_window(name, f, what, duration, hint));
+        }
         let d = PyDict::new(py);
         d.set_item("name", name)?;
         d.set_item("formula", f.to_string())?;
-        d.set_item("robustness", rob.value)?;
+        // `+ 0.0`: a negated zero margin (`not x > 1` at `x = 1`) is 0, not -0.
+        d.set_item("robustness", rob.value + 0.0)?;
         d.set_item("holds", rob.holds)?;
         d.set_item(
             "decisive_time_s",
@@ -1233,6 +1287,7 @@ fn falsify_local<'py>(
         all_points,
     );
     let pool = pool("jobs", threads)?;
+    py.detach(|| refuse_empty_window(&model, &formula, &space, &name))?;
     let result = py.detach(
         || -> Result<Result<atsim::falsify::Falsification, Campaign>, String> {
             let problem =
@@ -1278,10 +1333,11 @@ fn falsify_trial<'py>(
     corners: bool,
     all_points: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let (_, formula) = falsify_formula(requirement.as_deref(), spec.as_deref())?;
+    let (name, formula) = falsify_formula(requirement.as_deref(), spec.as_deref())?;
     let instance = Instance::from_number(instance).map_err(param_err)?;
     let space = InputSpace::arch(instance);
     let model = vehicle.get().model.clone();
+    py.detach(|| refuse_empty_window(&model, &formula, &space, &name))?;
     let s = settings(
         budget,
         seed.wrapping_add(trial as u64),

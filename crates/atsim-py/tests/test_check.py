@@ -156,3 +156,24 @@ def test_falsify_equals_atsim_falsify(cli, tmp_path):
         atsim.falsify(spec="always speed < 1")
     with pytest.raises(atsim.ParameterError, match="budget = 0"):
         atsim.falsify(requirement="AT1", budget=0)
+
+
+def test_a_verdict_on_an_empty_window_raises_as_atsim_check_refuses_it(cli, tmp_path):
+    # A formula that looks past the end: its robustness is infinite and `holds` was True for
+    # `always` (and False for `eventually`) on no sample at all; atsim check refuses it.
+    trace = {"time_s": [0.0, 1.0, 2.0], "speed_mph": [0.0, 1.0, 1.0]}
+    path = tmp_path / "t.csv"
+    path.write_text("time_s,speed_mph\n0,0\n1,1\n2,1\n")
+    for spec in ["always[40,50] (speed_mph > 0)", "eventually[40,50] (speed_mph > 0)"]:
+        with pytest.raises(atsim.RequirementError) as e:
+            atsim.check(trace, spec=spec)
+        p = cli("check", "--trace", path, "--spec", spec, ok=False)
+        assert p.returncode == 1
+        assert p.stderr.strip() == "error: --" + str(e.value), (p.stderr, str(e.value))
+    run = atsim.simulate("sldemo", duration=5)
+    with pytest.raises(atsim.RequirementError, match=r"^spec 'eventually\[40,50\] rpm > 0': the formula looks 50 s ahead but the run lasts 5 s, .*or lengthen the run \(duration=\)$"):
+        atsim.check(run, spec="eventually[40,50] (rpm > 0)")
+    with pytest.raises(atsim.RequirementError, match=r"^spec 'eventually\[40,50\] rpm > 0': the formula looks 50 s ahead but every falsification input lasts 30 s"):
+        atsim.falsify(spec="eventually[40,50] (rpm > 0)", budget=3)
+    # A window that reaches past the end but holds samples is judged on them, as by the CLI.
+    assert atsim.check(trace, spec="always[0,50] (speed_mph < 2)")[0]["holds"]

@@ -291,7 +291,9 @@ def check(
     ``spec``: one formula or a list of formulas over the trace's signal names.
 
     Returns one dict per requirement: ``name``, ``formula`` (canonical), ``robustness``
-    (float, may be ``inf``), ``holds`` (robustness > 0) and ``decisive_time_s``.
+    (float), ``holds`` (robustness > 0) and ``decisive_time_s``. A formula whose verdict rests
+    on an empty window (it looks past the end of the trace, ``eventually[40,50] ...`` on a 30 s
+    run: robustness infinite) raises :class:`RequirementError`, as ``atsim check`` refuses it.
     """
     trace = run_or_trace.signals if isinstance(run_or_trace, Run) else run_or_trace
     if not isinstance(trace, Mapping):
@@ -304,7 +306,8 @@ def check(
     signals = [(str(k), _floats(v, str(k))) for k, v in trace.items() if k != "time_s"]
     reqs = [requirements] if isinstance(requirements, str) else list(requirements or [])
     specs = [spec] if isinstance(spec, str) else list(spec or [])
-    return _native.check_trace(time, signals, reqs, specs)
+    what = "the run" if isinstance(run_or_trace, Run) else "the trace"
+    return _native.check_trace(time, signals, reqs, specs, what)
 
 
 def _floats(v: Any, name: str) -> List[float]:

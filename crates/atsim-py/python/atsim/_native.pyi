@@ -110,8 +110,10 @@ def check_trace(
     signals: Sequence[Tuple[str, Sequence[float]]],
     requirements: Sequence[str],
     specs: Sequence[str],
+    what: str = "the trace",
 ) -> List[Dict[str, Any]]:
-    """STL requirements on a trace; one verdict dict each."""
+    """STL requirements on a trace; one verdict dict each (an empty window raises, naming
+    ``what``)."""
 
 def benchmark_model(
     times: npt.ArrayLike,
