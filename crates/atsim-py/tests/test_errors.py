@@ -166,6 +166,20 @@ def test_thread_counts_and_options_name_the_argument():
         atsim.sweep("seed", [{}], ["passing"], backend="ray", client=object(), progress=False)
 
 
+def test_a_wrong_type_names_the_argument():
+    # Before: "must be real number, not str" and "'int' object is not an instance of 'str'",
+    # naming no argument.
+    for kw, text in [
+        ({"sample_period": "0.1"}, r"sample_period = '0.1': must be a number \(got str\)"),
+        ({"duration": [5]}, r"duration = \[5\]: must be a number \(got list\)"),
+        ({"maneuver": 3}, r"maneuver = 3: must be a manoeuvre name, a str \(got int\)"),
+    ]:
+        with pytest.raises(TypeError, match=text):
+            atsim.simulate("seed", **kw)
+    # numpy numbers are numbers.
+    assert atsim.simulate("seed", duration=np.float64(1.0), sample_period=np.float32(0.5)).summary
+
+
 def test_falsify_counts_name_the_argument():
     for kw, text in [
         ({"budget": -1}, "budget = -1: must be a whole number >= 0"),

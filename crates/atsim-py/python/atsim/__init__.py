@@ -18,6 +18,7 @@ subclasses :class:`ParameterError`, :class:`ScenarioError`, :class:`SimulationEr
 
 from __future__ import annotations
 
+import numbers
 import operator
 import time as _time
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
@@ -199,6 +200,14 @@ def _prepare(
         if isinstance(v, bool):
             # A bool is an int to Python: True would run for 1 s.
             raise TypeError(f"{name} = {v}: must be a number, not a bool")
+        if v is not None and not isinstance(v, numbers.Real):
+            # Named here: the native conversion's message ("must be real number, not str")
+            # named no argument.
+            raise TypeError(f"{name} = {v!r}: must be a number (got {type(v).__name__})")
+    if maneuver is not None and not isinstance(maneuver, str):
+        raise TypeError(
+            f"maneuver = {maneuver!r}: must be a manoeuvre name, a str (got {type(maneuver).__name__})"
+        )
     return _native.prepare(vehicle, maneuver, scenario, cycle, duration, sample_period)
 
 
