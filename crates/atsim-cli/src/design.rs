@@ -320,6 +320,11 @@ pub fn run_shiftmap(a: &ShiftmapArgs) -> Result<()> {
         let _ = write!(out, " (figure {})", p.display());
     }
     out.push('\n');
+    if gears == 1 {
+        // A one-gear car's map has no shift lines: say so rather than print an empty table.
+        let _ = writeln!(out, "one gear: the map never shifts (no shift lines)");
+        return emit(&out);
+    }
     let _ = writeln!(out, "upshift speed, km/h   at 0 %   50 %   100 % throttle");
     for g in 1..gears {
         let _ = writeln!(

@@ -350,3 +350,44 @@ fn performance_prints_a_table_or_json() {
     };
     assert!(t("p.toml") < t("e.toml"));
 }
+
+/// A car with one gear: the design tools run, `shiftmap` says its map never shifts (it printed
+/// the table's heading over no rows) and writes a map that `run` accepts.
+#[test]
+fn a_one_gear_car_gets_a_map_that_never_shifts() {
+    let d = tmp("one-gear");
+    std::fs::write(
+        d.join("one.toml"),
+        "base = \"compact\"\n[gearbox]\nratios = [1.0]\n[shift]\nupshift_throttle_pct = [0.0, 100.0]\nupshift_speed_mps = [[447040.0], [447040.0]]\ndownshift_throttle_pct = [0.0, 100.0]\ndownshift_speed_mps = [[0.0], [0.0]]\n[lockup]\nmin_gear = 1\nengage_speed_mps = [15.0]\nrelease_speed_mps = [12.0]\n",
+    )
+    .unwrap();
+    let out = ok(
+        &[
+            "shiftmap",
+            "--vehicle",
+            "one.toml",
+            "--strategy",
+            "economy",
+            "--out",
+            "sm",
+        ],
+        &d,
+    );
+    assert!(out.contains("one gear: the map never shifts"), "{out}");
+    assert!(!out.contains("upshift speed"), "{out}");
+    let run = ok(
+        &[
+            "run",
+            "--vehicle",
+            "one.toml",
+            "--shift-map",
+            "sm/shift_map.toml",
+            "--plots",
+            "none",
+            "--out",
+            "o",
+        ],
+        &d,
+    );
+    assert!(run.contains("0 shifts"), "{run}");
+}
