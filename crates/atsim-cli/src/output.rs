@@ -440,6 +440,18 @@ pub fn check_out(dest: &Path) -> Result<()> {
     if dest.exists() && !dest.is_dir() {
         anyhow::bail!("output path {} exists and is not a folder", dest.display());
     }
+    // A folder inside a file (`--out afile/sub`) cannot be created either.
+    if let Some(file) = dest
+        .ancestors()
+        .skip(1)
+        .find(|a| !a.as_os_str().is_empty() && a.exists() && !a.is_dir())
+    {
+        anyhow::bail!(
+            "output path {}: {} exists and is not a folder",
+            dest.display(),
+            file.display()
+        );
+    }
     check_replaceable(dest)
 }
 

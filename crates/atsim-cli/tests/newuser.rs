@@ -248,7 +248,8 @@ fn a_bad_output_path_is_refused_before_the_work() {
         "/../../data/vehicles/epa_2022_test_car_list_conventional_AT_train.csv"
     );
     // Before: fleet ran all 258 cars (minutes) and falsify its whole search, then refused.
-    for out in ["afile", "mine"] {
+    // A folder inside a file: after the work, "cannot create folder afile: File exists".
+    for out in ["afile", "mine", "afile/sub"] {
         for args in [
             vec!["fleet", train],
             vec!["falsify", "--requirement", "AT1", "--trials", "5"],
@@ -264,6 +265,8 @@ fn a_bad_output_path_is_refused_before_the_work() {
             let wall = start.elapsed().as_secs_f64();
             let want = if out == "afile" {
                 "output path afile exists and is not a folder".to_string()
+            } else if out == "afile/sub" {
+                "output path afile/sub: afile exists and is not a folder".to_string()
             } else {
                 "output folder mine holds 'notes.txt', which atsim does not write".to_string()
             };
