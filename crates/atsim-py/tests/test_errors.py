@@ -191,6 +191,11 @@ def test_falsify_counts_name_the_argument():
     ]:
         with pytest.raises(atsim.ParameterError, match=text):
             atsim.falsify(requirement="AT1", **kw)
+    # Before: the search ran its initial samples, then "optimiser: population size must be in
+    # 2..=1048576, got 0".
+    for p in (0, 1):
+        with pytest.raises(atsim.ParameterError, match=f"^population = {p}: must lie within 2..=1048576$"):
+            atsim.falsify(spec="always[0,30] (speed_mph < 1000)", budget=50, population=p)
     # numpy integers are whole numbers too.
     assert atsim.falsify(requirement="AT1", budget=np.int64(2), seed=np.int64(3))["simulations"] >= 1
 

@@ -833,6 +833,17 @@ impl SearchSettings {
                 "must lie within 0..10",
             ));
         }
+        // Checked before the search (the optimiser refused it only after the initial samples,
+        // as "optimiser: population size must be in 2..=1048576, got 0").
+        if let Some(p) = self.population {
+            if !(2..=1 << 20).contains(&p) {
+                return Err(ParamError::new(
+                    "population",
+                    p,
+                    "must lie within 2..=1048576",
+                ));
+            }
+        }
         Ok(())
     }
 }
@@ -1158,6 +1169,18 @@ mod tests {
 
     fn model() -> Model {
         Model::new(preset::sldemo()).unwrap()
+    }
+
+    #[test]
+    fn settings_are_checked_before_the_search() {
+        let mut s = SearchSettings::new(10, 1);
+        s.population = Some(1);
+        assert_eq!(
+            s.validate().unwrap_err().to_string(),
+            "population = 1: must lie within 2..=1048576"
+        );
+        s.population = Some(2);
+        s.validate().unwrap();
     }
 
     #[test]
