@@ -10,8 +10,9 @@
 //! `signals.csv` as they read the run itself.
 //!
 //! The CSV form ([`Trace::from_csv_str`]): a header line of names, the first column the time
-//! in seconds (any name), the others one signal each; numbers only, `,`-separated; a UTF-8
-//! byte-order mark at the start is skipped (as the cycle and fleet readers skip it).
+//! in seconds (any name), the others one signal each; numbers only, `,`-separated (a field in
+//! double quotes, as spreadsheets write names, is read without them); a UTF-8 byte-order mark
+//! at the start is skipped (as the cycle and fleet readers skip it).
 
 use crate::analysis::stl::SignalSource;
 use crate::error::{FileError, ParamError};
@@ -108,12 +109,13 @@ impl Trace {
         let Some((_, header)) = lines.next() else {
             return Err(syntax(1, 1, "empty file: expected a header line".into()));
         };
-        let header: Vec<String> = header.split(',').map(|h| h.trim().to_string()).collect();
+        let header: Vec<String> = header.split(',').map(unquoted).collect();
         if header.len() < 2 || header.iter().any(String::is_empty) {
             return Err(syntax(
                 1,
                 1,
-                "the header needs a time column and at least one named signal".into(),
+                "the header needs a time column and at least one named signal, ','-separated"
+                    .into(),
             ));
         }
         let mut columns: Vec<Vec<f64>> = vec![Vec::new(); header.len()];
@@ -132,7 +134,7 @@ impl Trace {
             }
             let mut column = 1;
             for (j, f) in fields.iter().enumerate() {
-                let v: f64 = f.trim().parse().map_err(|_| {
+                let v: f64 = unquoted(f).parse().map_err(|_| {
                     syntax(
                         i + 1,
                         column,
@@ -179,6 +181,16 @@ impl Trace {
     /// Whether the trace has no samples (never, once built).
     pub fn is_empty(&self) -> bool {
         self.time.is_empty()
+    }
+}
+
+/// A field without its surrounding spaces and, as a spreadsheet quotes it (`"speed_mph"`), its
+/// double quotes (`""` inside is one `"`).
+fn unquoted(field: &str) -> String {
+    let t = field.trim();
+    match t.strip_prefix('"').and_then(|x| x.strip_suffix('"')) {
+        Some(inner) => inner.replace("\"\"", "\""),
+        None => t.to_string(),
     }
 }
 
@@ -262,6 +274,15 @@ mod tests {
         assert_eq!(t.signal_names(), vec!["b".to_string()]);
         let e = Trace::from_csv_str("\u{feff}t,a\n0,1\nx,2\n", "x.csv").unwrap_err();
         assert_eq!(e.to_string(), "x.csv:3:1: t = 'x': not a number");
+    }
+
+    #[test]
+    fn quoted_names_and_numbers_read_as_a_spreadsheet_writes_them() {
+        // Before: the name kept its quotes ("unknown signal `a` (valid signals: \"a\")").
+        let t = Trace::from_csv_str("\"t\",\"a\"\n0,\"1\"\n1, \"2.5\" \n", "x.csv").unwrap();
+        assert_eq!(t.signal("a").unwrap(), &[1.0, 2.5]);
+        let e = Trace::from_csv_str("t;a\n0;1\n", "x.csv").unwrap_err();
+        assert!(e.to_string().ends_with("','-separated"), "{e}");
     }
 
     #[test]
