@@ -57,77 +57,7 @@ pub const REQUIRED_COLUMNS: [&str; 20] = [
     "Target Coef C (lbf/mph**2)",
 ];
 
-/// Splits CSV text into records (RFC 4180: quoted fields, `""` inside quotes, CRLF or LF; a
-/// leading byte-order mark is dropped). A record that cannot be split (an unterminated quote) is
-/// an `Err` naming its line; the rest of the file is still read.
-pub fn split_csv(text: &str) -> Vec<(usize, Result<Vec<String>, String>)> {
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    let mut out = Vec::new();
-    let mut fields = Vec::new();
-    let mut field = String::new();
-    let mut quoted = false;
-    let mut was_quoted = false;
-    let mut line = 1;
-    let mut start_line = 1;
-    let mut chars = text.chars().peekable();
-    let mut bad: Option<String> = None;
-    while let Some(c) = chars.next() {
-        if quoted {
-            match c {
-                '"' if chars.peek() == Some(&'"') => {
-                    chars.next();
-                    field.push('"');
-                }
-                '"' => quoted = false,
-                '\n' => {
-                    line += 1;
-                    field.push(c);
-                }
-                _ => field.push(c),
-            }
-            continue;
-        }
-        match c {
-            '"' if field.is_empty() && !was_quoted => {
-                quoted = true;
-                was_quoted = true;
-            }
-            '"' => {
-                bad.get_or_insert_with(|| "a quote inside an unquoted field".into());
-                field.push(c);
-            }
-            ',' => {
-                fields.push(std::mem::take(&mut field));
-                was_quoted = false;
-            }
-            '\r' if chars.peek() == Some(&'\n') => {}
-            '\n' => {
-                fields.push(std::mem::take(&mut field));
-                was_quoted = false;
-                let rec = std::mem::take(&mut fields);
-                if !(rec.len() == 1 && rec[0].is_empty()) {
-                    out.push((start_line, bad.take().map_or(Ok(rec), Err)));
-                }
-                bad = None;
-                line += 1;
-                start_line = line;
-            }
-            _ => {
-                if was_quoted {
-                    bad.get_or_insert_with(|| "text after a closing quote".into());
-                }
-                field.push(c);
-            }
-        }
-    }
-    if quoted {
-        out.push((start_line, Err("a quoted field is not closed".into())));
-    } else if !field.is_empty() || !fields.is_empty() {
-        fields.push(field);
-        out.push((start_line, bad.map_or(Ok(fields), Err)));
-    }
-    out
-}
+pub use crate::csv_text::split_csv;
 
 /// The measured figures of one car, mpg (unadjusted).
 #[derive(Debug, Clone, Default, PartialEq)]

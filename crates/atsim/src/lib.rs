@@ -24,6 +24,7 @@
 pub mod analysis;
 pub mod config;
 pub mod control;
+pub mod csv_text;
 pub mod design;
 pub mod error;
 pub mod falsify;

@@ -14,6 +14,7 @@
 //! double quotes, as spreadsheets write names, is read without them); a UTF-8 byte-order mark
 //! at the start is skipped (as the cycle and fleet readers skip it).
 
+use crate::csv_text::unquoted;
 use crate::analysis::stl::SignalSource;
 use crate::error::{FileError, ParamError};
 use crate::simulation::DERIVED_SIGNALS;
@@ -181,16 +182,6 @@ impl Trace {
     /// Whether the trace has no samples (never, once built).
     pub fn is_empty(&self) -> bool {
         self.time.is_empty()
-    }
-}
-
-/// A field without its surrounding spaces and, as a spreadsheet quotes it (`"speed_mph"`), its
-/// double quotes (`""` inside is one `"`).
-fn unquoted(field: &str) -> String {
-    let t = field.trim();
-    match t.strip_prefix('"').and_then(|x| x.strip_suffix('"')) {
-        Some(inner) => inner.replace("\"\"", "\""),
-        None => t.to_string(),
     }
 }
 

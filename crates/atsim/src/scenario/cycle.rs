@@ -6,6 +6,7 @@
 //! speeds >= 0.
 //! Between samples the trace is linear.
 
+use crate::csv_text::unquoted;
 use crate::error::{FileError, ParamError};
 
 /// A named part of a cycle (WLTC phases, FTP-75 bags), `[start_s, end_s]`.
@@ -364,7 +365,8 @@ impl Cycle {
                 "needs a header line `time_s,speed_mps` (optionally `,grade_pct`)",
             )
         })?;
-        let cols: Vec<&str> = header.split(',').map(|c| c.trim()).collect();
+        // (A spreadsheet may quote the names and the numbers: `"time_s","speed_mps"`.)
+        let cols: Vec<String> = header.split(',').map(unquoted).collect();
         let find = |n: &str| cols.iter().position(|c| *c == n);
         let speeds: Vec<(usize, &(&str, f64, &str))> = SPEED_COLUMNS
             .iter()
@@ -388,7 +390,8 @@ impl Cycle {
             }
         };
         if let Some(unknown) = cols.iter().find(|c| {
-            !["time_s", "grade_pct"].contains(c) && !SPEED_COLUMNS.iter().any(|(n, _, _)| n == *c)
+            !["time_s", "grade_pct"].contains(&c.as_str())
+                && !SPEED_COLUMNS.iter().any(|(n, _, _)| n == c)
         }) {
             return Err(invalid(
                 "header".into(),
@@ -409,12 +412,12 @@ impl Cycle {
         let ig = find("grade_pct");
         let (mut t, mut v, mut g) = (vec![], vec![], vec![]);
         // The time before as the file writes it.
-        let mut prev_time = "";
+        let mut prev_time = String::new();
         for (lineno, line) in lines {
             let line_no = lineno + 1;
-            let fields: Vec<&str> = line.split(',').map(|f| f.trim()).collect();
+            let fields: Vec<String> = line.split(',').map(unquoted).collect();
             let at = |i: usize, name: &str| -> Result<f64, FileError> {
-                let s = fields.get(i).copied().unwrap_or("");
+                let s = fields.get(i).map_or("", String::as_str);
                 let x: f64 = s.parse().map_err(|_| {
                     at_line(
                         line_no,
@@ -460,7 +463,7 @@ impl Cycle {
                     line_no,
                     format!(
                         "time_s = {}: the first time must be 0 (a run starts at 0 s; add a row at 0 s or shift the times)",
-                        crate::error::shorten(fields[it].into())
+                        crate::error::shorten(fields[it].clone())
                     ),
                 ));
             }
@@ -470,13 +473,13 @@ impl Cycle {
                         line_no,
                         format!(
                             "time_s = {}: times must be strictly increasing (the one before is {})",
-                            crate::error::shorten(fields[it].into()),
-                            crate::error::shorten(prev_time.into())
+                            crate::error::shorten(fields[it].clone()),
+                            crate::error::shorten(prev_time.clone())
                         ),
                     ));
                 }
             }
-            prev_time = fields[it];
+            prev_time = fields[it].clone();
             if !(0.0..=max_speed).contains(&raw) {
                 return Err(at_line(
                     line_no,
@@ -674,5 +677,21 @@ mod tests {
         assert_eq!(kmh.speed_mps, vec![0.0, 10.0]);
         let mph = Cycle::from_csv_str("time_s,speed_mph\n0,0\n10,10\n", "c.csv").unwrap();
         assert!((mph.speed_mps[1] - 4.4704).abs() < 1e-12);
+    }
+
+    #[test]
+    fn quoted_names_and_numbers_read_as_a_spreadsheet_writes_them() {
+        // (Refused before: 'header = "time_s","speed_mps": needs the columns time_s and ...'.)
+        let c = Cycle::from_csv_str(
+            "\"time_s\",\"speed_kmh\",\"grade_pct\"\r\n0,0,\"1\"\r\n\"10\",\"36\",2\r\n",
+            "c.csv",
+        )
+        .unwrap();
+        assert_eq!(c.speed_mps, vec![0.0, 10.0]);
+        assert_eq!(c.grade_pct, Some(vec![1.0, 2.0]));
+        let e = Cycle::from_csv_str("\"time_s\",\"speed_mps\"\n0,0\n1,\"x\"\n", "c.csv")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("c.csv:3:1: speed_mps = 'x': not a number"), "{e}");
     }
 }
