@@ -340,6 +340,17 @@ impl Engine {
         self.closed_row.as_ref()
     }
 
+    /// The map's closed-throttle torque `T(0, w)`, N m: [`Engine::torque`] at throttle 0, bit
+    /// for bit, by a lookup in the closed row when there is one (one axis searched; `hint`'s
+    /// column is kept, its row is not needed).
+    #[inline]
+    pub fn closed_torque(&self, w: f64, hint: &mut Hint2d) -> f64 {
+        match &self.closed_row {
+            Some(row) => row.eval_hint(w * RPM_PER_RAD_S, &mut hint.col),
+            None => self.torque(0.0, w, hint),
+        }
+    }
+
     /// The map's closed-throttle torque `T(0, w)`, N m (the segments of `hint`, a lookup at
     /// the same speed, are tried first; it is left as it is).
     #[inline]

@@ -321,7 +321,7 @@ impl Model {
         } else {
             1.0
         };
-        let coast = self.engine.torque(0.0, w_e, &mut hints.coast) * tr * i_s;
+        let coast = self.engine.closed_torque(w_e, &mut hints.coast) * tr * i_s;
         let rf = self.vehicle.road_forces(v, 0.0);
         let j_total = self.gearbox_inertia[gear - 1] + self.vehicle.inertia;
         DriverView {

@@ -909,6 +909,18 @@ impl Plant<'_> {
         idx::FUEL,
     ];
 
+    /// The states [`Plant::tick_commands`] reads, with those [`OdeSystem::limit`] reads: the
+    /// engine, turbine, output and wheel speeds, the body speed and the driver's integral (a
+    /// controller tick interpolates only these, [`Stepper::dense_states`]).
+    pub(super) const TICK_STATES: [usize; 6] = [
+        idx::W_E,
+        idx::W_G,
+        idx::W_V,
+        idx::W_T,
+        idx::DRIVER_I,
+        idx::V_B,
+    ];
+
     /// The output sample at `(t, y)`: the plant's full evaluation.
     pub(super) fn sample(&mut self, t: f64, y: &[f64; NX]) -> Sample {
         let mut dy = [0.0; NX];
