@@ -391,26 +391,32 @@ impl<const N: usize> Rosenbrock<N> {
         self.stage::<S, 2>(s, sys, h, inv_h, &mut ys, m);
         self.stage::<S, 3>(s, sys, h, inv_h, &mut ys, m);
         // The propagated state and the scaled error: the feedback block from the transformed
-        // stages, the quadratures from `k_i`.
-        let mut sum = 0.0;
+        // stages, the quadratures from `k_i`, stage by stage over the states (the loops
+        // vectorise; each state's sums keep the stages' order), then each state's scaled error
+        // and their squares summed in the states' order.
         let y0 = &s.y;
-        let mut add = |n: usize, w: &[f64; 4], we: &[f64; 4], k: &[[f64; N]; 7]| {
-            let mut acc = 0.0;
-            let mut e = 0.0;
-            for i in 0..4 {
-                acc += w[i] * k[1 + i][n];
-                e += we[i] * k[1 + i][n];
+        let mut acc = [0.0; N];
+        let mut e = [0.0; N];
+        for i in 0..4 {
+            let k = &s.k[1 + i];
+            for n in 0..m {
+                acc[n] += r.m[i] * k[n];
+                e[n] += r.e[i] * k[n];
             }
-            y1[n] = y0[n] + acc;
-            let sc = atol + rtol * y0[n].abs().max(y1[n].abs());
-            let q = e / sc;
-            sum += q * q;
-        };
-        for n in 0..m {
-            add(n, &r.m, &r.e, &s.k);
+            for n in m..N {
+                acc[n] += ROS34PW2.b[i] * k[n];
+                e[n] += ROS34PW2_ERR[i] * k[n];
+            }
         }
-        for n in m..N {
-            add(n, &ROS34PW2.b, &ROS34PW2_ERR, &s.k);
+        let mut q = [0.0; N];
+        for n in 0..N {
+            y1[n] = y0[n] + acc[n];
+            let sc = atol + rtol * y0[n].abs().max(y1[n].abs());
+            q[n] = e[n] / sc;
+        }
+        let mut sum = 0.0;
+        for qn in q {
+            sum += qn * qn;
         }
         s.y_raw = *y1;
         sys.limit(y1);
