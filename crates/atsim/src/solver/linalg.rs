@@ -11,81 +11,37 @@ pub(super) fn lu_factor<const N: usize>(
     piv: &mut [usize; N],
     m: usize,
 ) -> bool {
-    // The plant's feedback blocks (8 states with a tyre model, 6 without) one column at a time
-    // with the column and the block's size constants: every loop then unrolls (a loop over the
-    // columns kept its bookkeeping in every row; the operations and their order are the same).
-    match m {
-        8 => lu_factor_block::<N, 8>(a, piv),
-        6 => lu_factor_block::<N, 6>(a, piv),
-        _ => (0..m).all(|k| eliminate(a, piv, m, k)),
-    }
-}
-
-/// [`lu_factor`] of the block `M <= 8`, column by column.
-#[inline(always)]
-fn lu_factor_block<const N: usize, const M: usize>(
-    a: &mut [[f64; N]; N],
-    piv: &mut [usize; N],
-) -> bool {
-    debug_assert!(M <= 8);
-    column::<N, M, 0>(a, piv)
-        && column::<N, M, 1>(a, piv)
-        && column::<N, M, 2>(a, piv)
-        && column::<N, M, 3>(a, piv)
-        && column::<N, M, 4>(a, piv)
-        && column::<N, M, 5>(a, piv)
-        && column::<N, M, 6>(a, piv)
-        && column::<N, M, 7>(a, piv)
-}
-
-/// Column `K` of [`lu_factor_block`] (nothing when `K >= M`).
-#[inline(always)]
-fn column<const N: usize, const M: usize, const K: usize>(
-    a: &mut [[f64; N]; N],
-    piv: &mut [usize; N],
-) -> bool {
-    K >= M || eliminate(a, piv, M, K)
-}
-
-/// Column `k` of the factorisation of the block `m`: the pivot (the first of the largest
-/// magnitudes at or below the diagonal), the row swap, the pivot's reciprocal on the diagonal,
-/// and the elimination below it; false when the column is singular.
-#[inline(always)]
-fn eliminate<const N: usize>(
-    a: &mut [[f64; N]; N],
-    piv: &mut [usize; N],
-    m: usize,
-    k: usize,
-) -> bool {
-    let mut p = k;
-    for r in k + 1..m {
-        if a[r][k].abs() > a[p][k].abs() {
-            p = r;
+    for k in 0..m {
+        let mut p = k;
+        for r in k + 1..m {
+            if a[r][k].abs() > a[p][k].abs() {
+                p = r;
+            }
         }
-    }
-    piv[k] = p;
-    if a[p][k] == 0.0 || !a[p][k].is_finite() {
-        return false;
-    }
-    if p != k {
-        for c in 0..m {
-            let v = a[p][c];
-            a[p][c] = a[k][c];
-            a[k][c] = v;
+        piv[k] = p;
+        if a[p][k] == 0.0 || !a[p][k].is_finite() {
+            return false;
         }
-    }
-    let inv = 1.0 / a[k][k];
-    // The diagonal keeps the pivot's reciprocal: the solves multiply.
-    a[k][k] = inv;
-    // The pivot row apart from the rows it updates (no aliasing, no copy).
-    let (upper, lower) = a.split_at_mut(k + 1);
-    let pivot = &upper[k];
-    for row in lower.iter_mut().take(m - k - 1) {
-        let l = row[k] * inv;
-        row[k] = l;
-        if l != 0.0 {
-            for c in k + 1..m {
-                row[c] -= l * pivot[c];
+        if p != k {
+            for c in 0..m {
+                let v = a[p][c];
+                a[p][c] = a[k][c];
+                a[k][c] = v;
+            }
+        }
+        let inv = 1.0 / a[k][k];
+        // The diagonal keeps the pivot's reciprocal: the solves multiply.
+        a[k][k] = inv;
+        // The pivot row apart from the rows it updates (no aliasing, no copy).
+        let (upper, lower) = a.split_at_mut(k + 1);
+        let pivot = &upper[k];
+        for row in lower.iter_mut().take(m - k - 1) {
+            let l = row[k] * inv;
+            row[k] = l;
+            if l != 0.0 {
+                for c in k + 1..m {
+                    row[c] -= l * pivot[c];
+                }
             }
         }
     }

@@ -384,39 +384,60 @@ impl<const N: usize> Rosenbrock<N> {
         }
         let inv_h = 1.0 / h;
         let mut ys = s.y;
-        // One stage at a time, each with its index a constant: the sums over the stages before
-        // it unroll (a loop over the stages kept the iterators' bookkeeping in every sum).
-        self.stage::<S, 0>(s, sys, h, inv_h, &mut ys, m);
-        self.stage::<S, 1>(s, sys, h, inv_h, &mut ys, m);
-        self.stage::<S, 2>(s, sys, h, inv_h, &mut ys, m);
-        self.stage::<S, 3>(s, sys, h, inv_h, &mut ys, m);
-        // The propagated state and the scaled error: the feedback block from the transformed
-        // stages, the quadratures from `k_i`, stage by stage over the states (the loops
-        // vectorise; each state's sums keep the stages' order), then each state's scaled error
-        // and their squares summed in the states' order.
-        let y0 = &s.y;
-        let mut acc = [0.0; N];
-        let mut e = [0.0; N];
         for i in 0..4 {
-            let k = &s.k[1 + i];
+            // f(t + c_i h, y + sum_j a'_ij u_j) into the stage's slot, then its right-hand side.
+            let (done, rest) = s.k.split_at_mut(1 + i);
+            let x = &mut rest[0];
+            if i == 0 {
+                *x = done[0];
+            } else {
+                for n in 0..m {
+                    let mut acc = 0.0;
+                    for j in 0..i {
+                        acc += r.a[i][j] * done[1 + j][n];
+                    }
+                    ys[n] = s.y[n] + acc;
+                }
+                sys.limit(&mut ys);
+                *x = [0.0; N];
+                sys.rhs(s.t + r.nodes[i] * h, &ys, x);
+                s.stats.rhs_evals += 1;
+            }
+            let hd = h * r.d[i];
             for n in 0..m {
-                acc[n] += r.m[i] * k[n];
-                e[n] += r.e[i] * k[n];
+                let mut acc = 0.0;
+                for j in 0..i {
+                    acc += r.c[i][j] * done[1 + j][n];
+                }
+                x[n] += acc * inv_h + hd * self.ros.dfdt[n];
             }
-            for n in m..N {
-                acc[n] += ROS34PW2.b[i] * k[n];
-                e[n] += ROS34PW2_ERR[i] * k[n];
+            // The quadratures' rows of the matrix are zero: explicit, `k_i = h f_i`.
+            for xn in x.iter_mut().skip(m) {
+                *xn *= h;
             }
+            lu_solve(&self.ros.lu, &self.ros.piv, m, x);
         }
-        let mut q = [0.0; N];
-        for n in 0..N {
-            y1[n] = y0[n] + acc[n];
-            let sc = atol + rtol * y0[n].abs().max(y1[n].abs());
-            q[n] = e[n] / sc;
-        }
+        // The propagated state and the scaled error: the feedback block from the transformed
+        // stages, the quadratures from `k_i`.
         let mut sum = 0.0;
-        for qn in q {
-            sum += qn * qn;
+        let y0 = &s.y;
+        let mut add = |n: usize, w: &[f64; 4], we: &[f64; 4], k: &[[f64; N]; 7]| {
+            let mut acc = 0.0;
+            let mut e = 0.0;
+            for i in 0..4 {
+                acc += w[i] * k[1 + i][n];
+                e += we[i] * k[1 + i][n];
+            }
+            y1[n] = y0[n] + acc;
+            let sc = atol + rtol * y0[n].abs().max(y1[n].abs());
+            let q = e / sc;
+            sum += q * q;
+        };
+        for n in 0..m {
+            add(n, &r.m, &r.e, &s.k);
+        }
+        for n in m..N {
+            add(n, &ROS34PW2.b, &ROS34PW2_ERR, &s.k);
         }
         s.y_raw = *y1;
         sys.limit(y1);
@@ -426,53 +447,6 @@ impl<const N: usize> Rosenbrock<N> {
         } else {
             f64::INFINITY
         }
-    }
-
-    /// Stage `I` of [`Rosenbrock::stages`] over the feedback block `0..m`: `f(t + c_I h, y +
-    /// sum_j a'_Ij u_j)` (`f(t, y)` for the first) into `k[1 + I]`, the stage's right-hand side
-    /// `+ sum_j (c'_Ij / h) u_j + h d_I df/dt`, and the solve with the factors of `W` (for the
-    /// quadratures `k_I = h f_I`); `ys` is the stage state's workspace.
-    #[inline(always)]
-    fn stage<S: OdeSystem<N>, const I: usize>(
-        &self,
-        s: &mut State<N>,
-        sys: &mut S,
-        h: f64,
-        inv_h: f64,
-        ys: &mut [f64; N],
-        m: usize,
-    ) {
-        let r = &ROS34PW2_U;
-        let (done, rest) = s.k.split_at_mut(1 + I);
-        let x = &mut rest[0];
-        if I == 0 {
-            *x = done[0];
-        } else {
-            for n in 0..m {
-                let mut acc = 0.0;
-                for j in 0..I {
-                    acc += r.a[I][j] * done[1 + j][n];
-                }
-                ys[n] = s.y[n] + acc;
-            }
-            sys.limit(ys);
-            *x = [0.0; N];
-            sys.rhs(s.t + r.nodes[I] * h, ys, x);
-            s.stats.rhs_evals += 1;
-        }
-        let hd = h * r.d[I];
-        for n in 0..m {
-            let mut acc = 0.0;
-            for j in 0..I {
-                acc += r.c[I][j] * done[1 + j][n];
-            }
-            x[n] += acc * inv_h + hd * self.ros.dfdt[n];
-        }
-        // The quadratures' rows of the matrix are zero: explicit, `k_i = h f_i`.
-        for xn in x.iter_mut().skip(m) {
-            *xn *= h;
-        }
-        lu_solve(&self.ros.lu, &self.ros.piv, m, x);
     }
 
     /// The interpolant at `t` of the states `states` into `out` (the end derivative `k[6]` must
