@@ -549,6 +549,10 @@ impl<const N: usize> Stepper<N> {
     /// [`Stepper::dense`] of the states `states` only, the others NaN (not formed): cheaper
     /// when a few of many states are needed (each listed state is the value `dense` gives).
     /// [`OdeSystem::limit`] is applied, so `states` must hold every state it reads.
+    ///
+    /// Inlined into each caller: a constant `states` (the samples', a controller tick's) then
+    /// unrolls (shared by two callers out of line, the samples' took 1.5 x the instructions).
+    #[inline(always)]
     pub fn dense_states<S: OdeSystem<N>>(
         &mut self,
         sys: &mut S,
@@ -561,7 +565,7 @@ impl<const N: usize> Stepper<N> {
     /// The continuous extension at `t` of the states `states`, the others `fill`, limited: the
     /// Rosenbrock method's cubic Hermite interpolant of `(y0, f0)` and `(y1, f1)`, whose end
     /// derivative is the next step's first stage, or Dormand-Prince's own extension.
-    #[inline]
+    #[inline(always)]
     fn dense_of<S: OdeSystem<N>>(
         &mut self,
         sys: &mut S,
