@@ -205,7 +205,7 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
                     // no state formed.
                     plant.scenario_inputs(t, false)
                 } else {
-                    let y = stepper.dense_states(plant, t, &Plant::TICK_STATES);
+                    let y = stepper.dense_listed(plant, t, Plant::TICK_STATES);
                     plant.tick_commands(t, &y)
                 }
             })

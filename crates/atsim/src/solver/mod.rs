@@ -549,10 +549,6 @@ impl<const N: usize> Stepper<N> {
     /// [`Stepper::dense`] of the states `states` only, the others NaN (not formed): cheaper
     /// when a few of many states are needed (each listed state is the value `dense` gives).
     /// [`OdeSystem::limit`] is applied, so `states` must hold every state it reads.
-    ///
-    /// Inlined into each caller: a constant `states` (the samples', a controller tick's) then
-    /// unrolls (shared by two callers out of line, the samples' took 1.5 x the instructions).
-    #[inline(always)]
     pub fn dense_states<S: OdeSystem<N>>(
         &mut self,
         sys: &mut S,
@@ -562,10 +558,22 @@ impl<const N: usize> Stepper<N> {
         self.dense_of(sys, t, states.iter().copied(), f64::NAN)
     }
 
+    /// [`Stepper::dense_states`] of a list of states known where it is called (a controller
+    /// tick's): a copy of its own, so that the output samples' stays inlined where they are
+    /// taken (one shared copy out of line took 1.5 x the samples' instructions).
+    pub fn dense_listed<S: OdeSystem<N>, const K: usize>(
+        &mut self,
+        sys: &mut S,
+        t: f64,
+        states: [usize; K],
+    ) -> [f64; N] {
+        self.dense_of(sys, t, states.into_iter(), f64::NAN)
+    }
+
     /// The continuous extension at `t` of the states `states`, the others `fill`, limited: the
     /// Rosenbrock method's cubic Hermite interpolant of `(y0, f0)` and `(y1, f1)`, whose end
     /// derivative is the next step's first stage, or Dormand-Prince's own extension.
-    #[inline(always)]
+    #[inline]
     fn dense_of<S: OdeSystem<N>>(
         &mut self,
         sys: &mut S,
