@@ -911,7 +911,7 @@ impl Plant<'_> {
 
     /// The states [`Plant::tick_commands`] reads, with those [`OdeSystem::limit`] reads: the
     /// engine, turbine, output and wheel speeds, the body speed and the driver's integral (a
-    /// controller tick interpolates only these, [`Stepper::dense_states`]).
+    /// controller tick interpolates only these, [`Stepper::dense_listed`]).
     pub(super) const TICK_STATES: [usize; 6] = [
         idx::W_E,
         idx::W_G,
