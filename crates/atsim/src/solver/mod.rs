@@ -558,6 +558,18 @@ impl<const N: usize> Stepper<N> {
         self.dense_of(sys, t, states.iter().copied(), f64::NAN)
     }
 
+    /// [`Stepper::dense_states`] of a list of states known where it is called (a controller
+    /// tick's): a copy of its own, so that the output samples' stays inlined where they are
+    /// taken (one shared copy out of line took 1.5 x the samples' instructions).
+    pub fn dense_listed<S: OdeSystem<N>, const K: usize>(
+        &mut self,
+        sys: &mut S,
+        t: f64,
+        states: [usize; K],
+    ) -> [f64; N] {
+        self.dense_of(sys, t, states.into_iter(), f64::NAN)
+    }
+
     /// The continuous extension at `t` of the states `states`, the others `fill`, limited: the
     /// Rosenbrock method's cubic Hermite interpolant of `(y0, f0)` and `(y1, f1)`, whose end
     /// derivative is the next step's first stage, or Dormand-Prince's own extension.
