@@ -165,7 +165,10 @@ impl Plant<'_> {
 
 /// Switches the clutch mode at the event `(t_star, event)` the solver located
 /// ([`StepEnd::Root`]); true when the event excites the fast modes (the step size then
-/// restarts, see [`Stepper::restart`]).
+/// restarts, see [`Stepper::restart`]). A sync steps the clutch's torque (from its capacity to
+/// what holds the sides together); a break leaves it continuous (the margin is zero there) but
+/// starts the slip phase, which the restart resolves (without it US06 made 76-78 shifts
+/// against 74 at rtol 5e-4: README, Speed, "Restarts examined one by one").
 pub(super) fn apply_event(
     plant: &mut Plant,
     stepper: &mut Stepper<NX>,

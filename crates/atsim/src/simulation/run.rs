@@ -247,8 +247,12 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
         self.stepper.restart();
     }
 
-    /// Applies a tick's decision at the present time `t` (and restarts the step size: each
-    /// decision excites the driveline, see [`Stepper::restart`]).
+    /// Applies a tick's decision at the present time `t` (and restarts the step size, see
+    /// [`Stepper::restart`]). A lock-up release and a shift's start with the lock-up stuck step
+    /// the lock-up torque; the driver's hold, a lock-up apply and a shift's start with the
+    /// lock-up open step no torque (their ramps start from zero or from the carried torque) but
+    /// start a fast phase, and without the restart its samples and the shift ticks lose accuracy
+    /// (measured: README, Speed, "Restarts examined one by one").
     pub(super) fn apply(&mut self, t: f64, action: TickAction) {
         match action {
             TickAction::Hold(hold) => {
@@ -444,6 +448,8 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
             }
         }
         if let Some(c) = self.plant.completed.take() {
+            // (Redundant on the drive cycles, measured: an upshift's end restarted at the
+            // on-coming clutch's sync, a downshift's release end at the landing on its kink.)
             self.restart();
             self.plant.excited_at = c.t;
             self.out.close(c.record, c.t, c.energy_j);
@@ -715,7 +721,9 @@ pub(super) fn run<R: Sink + ?Sized>(
                 run.restart();
             }
         } else if seg_end < duration - EPS {
-            // A shift clutch's capacity profile has a kink here.
+            // A shift clutch's capacity profile has a kink here: the torque is continuous, its
+            // slope is not. The restart resolves the phase that starts (without it UDDS lost a
+            // shift pair at rtol 5e-4: README, Speed, "Restarts examined one by one").
             run.restart();
         }
         run.samples_at(seg_end);
