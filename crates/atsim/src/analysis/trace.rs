@@ -14,8 +14,8 @@
 //! double quotes, as spreadsheets write names, is read without them); a UTF-8 byte-order mark
 //! at the start is skipped (as the cycle and fleet readers skip it).
 
-use crate::csv_text::unquoted;
 use crate::analysis::stl::SignalSource;
+use crate::csv_text::unquoted;
 use crate::error::{FileError, ParamError};
 use crate::simulation::DERIVED_SIGNALS;
 

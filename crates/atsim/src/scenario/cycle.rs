@@ -692,6 +692,9 @@ mod tests {
         let e = Cycle::from_csv_str("\"time_s\",\"speed_mps\"\n0,0\n1,\"x\"\n", "c.csv")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("c.csv:3:1: speed_mps = 'x': not a number"), "{e}");
+        assert!(
+            e.contains("c.csv:3:1: speed_mps = 'x': not a number"),
+            "{e}"
+        );
     }
 }
