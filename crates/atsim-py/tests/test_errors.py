@@ -76,7 +76,7 @@ def test_benchmark_model_bad_inputs():
         atsim.benchmark_model(t, [0, 0], [0, 0, 0])
     # The times are named as the caller gave them (before: "duration_s = 0", a field of no
     # argument, for times [0] or [1, 0]).
-    with pytest.raises(atsim.ScenarioError, match=r"^times\[1\] = 0: must come after times\[0\] = 1 \(times strictly increasing\)$"):
+    with pytest.raises(atsim.ScenarioError, match=r"^times\[1\] = 0: times must be strictly increasing, but 0 does not come after 1$"):
         atsim.benchmark_model([1, 0], [0, 0], [0, 0])
     with pytest.raises(atsim.ScenarioError, match=r"^times\[0\] = 0: the last time must be after 0 s"):
         atsim.benchmark_model([0], [0], [0])

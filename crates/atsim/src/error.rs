@@ -49,6 +49,31 @@ impl ParamError {
 /// The longest value an error echoes in full, characters.
 pub const MAX_ECHO_CHARS: usize = 40;
 
+/// Checks a time axis `name[i]`: each time a finite number, after the one before (the rule of
+/// a trace's `time_s` and of a benchmark input's `times`).
+pub fn time_axis(name: &str, times: &[f64]) -> Result<(), ParamError> {
+    for (i, &t) in times.iter().enumerate() {
+        if !t.is_finite() {
+            return Err(ParamError::new(
+                format!("{name}[{i}]"),
+                t,
+                "must be a finite number",
+            ));
+        }
+        if i > 0 && t <= times[i - 1] {
+            return Err(ParamError::new(
+                format!("{name}[{i}]"),
+                t,
+                format!(
+                    "times must be strictly increasing, but {t} does not come after {}",
+                    times[i - 1]
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// `value` as an error echoes it: in full up to [`MAX_ECHO_CHARS`], a long number in
 /// exponent notation (`1e308`, not 309 digits), anything else cut to its first characters with
 /// the length said (`xxxx... (100000 characters)`).

@@ -444,26 +444,7 @@ pub fn benchmark_scenario(
     let Some(&end) = times_s.last() else {
         return Err(ParamError::new("times", "[]", "needs at least one sample"));
     };
-    for (i, &t) in times_s.iter().enumerate() {
-        if !t.is_finite() {
-            return Err(ParamError::new(
-                format!("times[{i}]"),
-                t,
-                "must be a finite number",
-            ));
-        }
-        if i > 0 && t <= times_s[i - 1] {
-            return Err(ParamError::new(
-                format!("times[{i}]"),
-                t,
-                format!(
-                    "must come after times[{}] = {} (times strictly increasing)",
-                    i - 1,
-                    times_s[i - 1]
-                ),
-            ));
-        }
-    }
+    crate::error::time_axis("times", times_s)?;
     if end <= 0.0 {
         return Err(ParamError::new(
             format!("times[{}]", times_s.len() - 1),
@@ -1565,14 +1546,14 @@ mod benchmark_scenario_tests {
         .unwrap_err();
         assert_eq!(
             e.to_string(),
-            "times[2] = 1: must come after times[1] = 1 (times strictly increasing)"
+            "times[2] = 1: times must be strictly increasing, but 1 does not come after 1"
         );
         // The times are the caller's `times`, not a scenario's fields.
         let e = benchmark_scenario(&[1.0, 0.0], &[0.0; 2], &[0.0; 2], Interpolation::Linear)
             .unwrap_err();
         assert_eq!(
             e.to_string(),
-            "times[1] = 0: must come after times[0] = 1 (times strictly increasing)"
+            "times[1] = 0: times must be strictly increasing, but 0 does not come after 1"
         );
         let e = benchmark_scenario(&[0.0], &[0.0], &[0.0], Interpolation::Linear).unwrap_err();
         assert_eq!(

@@ -39,25 +39,7 @@ impl Trace {
         if time_s.is_empty() {
             return Err(ParamError::new("time_s", "[]", "needs at least one sample"));
         }
-        for (i, &t) in time_s.iter().enumerate() {
-            if !t.is_finite() {
-                return Err(ParamError::new(
-                    format!("time_s[{i}]"),
-                    t,
-                    "must be a finite number",
-                ));
-            }
-            if i > 0 && t <= time_s[i - 1] {
-                return Err(ParamError::new(
-                    format!("time_s[{i}]"),
-                    t,
-                    format!(
-                        "times must be strictly increasing, but {t} does not come after {}",
-                        time_s[i - 1]
-                    ),
-                ));
-            }
-        }
+        crate::error::time_axis("time_s", &time_s)?;
         let mut names = Vec::with_capacity(signals.len());
         let mut data = Vec::with_capacity(signals.len());
         for (name, v) in signals {
