@@ -118,6 +118,9 @@ def test_sweep_bad_input():
         atsim.sweep("compact", [{}], [{"cycles": "udds"}])
     with pytest.raises(atsim.SweepError, match="backend = 'spark'"):
         atsim.sweep("compact", [{}], ["udds"], backend="spark")
+    # Two cases of one name made rows that nothing told apart.
+    with pytest.raises(atsim.SweepError, match=r"cases\[1\]: name 'udds' is also cases\[0\]'s"):
+        atsim.sweep("compact", [{}], ["udds", {"cycle": "udds", "duration": 100}])
     with pytest.raises(atsim.SweepError, match="not one dict"):
         atsim.sweep("compact", {"vehicle.mass_kg": 1}, ["udds"])
     df = atsim.sweep("compact", [{"vehicle.mass_kg": "x"}, {}], [{"maneuver": "passing", "duration": 2}], progress=False)

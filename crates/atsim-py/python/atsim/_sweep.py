@@ -102,7 +102,8 @@ def sweep(
       DataFrame whose columns are key paths.
     - ``cases``: manoeuvre or cycle names, or dicts of :func:`simulate`'s arguments
       (``{"cycle": "udds"}``, ``{"scenario": {...}, "name": "hill"}``); an optional ``name``
-      labels the row.
+      labels the row (a case given by name is named after its manoeuvre or cycle; no two cases
+      may share a name).
     - ``backend``: ``"threads"`` (Rust threads here; ``threads`` of them, default one per core),
       ``"dask"`` (a ``distributed.Client`` in ``client``, a scheduler address, or by default a
       new ``LocalCluster`` of one single-threaded worker process per core) or ``"ray"``
@@ -130,6 +131,15 @@ def sweep(
     cs = [_case(c, i, maneuvers, cycles) for i, c in enumerate(cases)]
     if not cs:
         raise _distributed.sweep_error("cases: empty; give at least one manoeuvre, cycle or scenario")
+    # A row is known by (variant, case): two cases of one name would be told apart by nothing.
+    first: Dict[str, int] = {}
+    for i, c in enumerate(cs):
+        j = first.setdefault(str(c["name"]), i)
+        if j != i:
+            raise _distributed.sweep_error(
+                f"cases[{i}]: name '{c['name']}' is also cases[{j}]'s; the rows are told apart "
+                "by the case's name: give each case its own \"name\""
+            )
     native_cases = [{k: v for k, v in c.items() if k != "name"} for c in cs]
     pairs = [(v, ci) for v in vs for ci in range(len(cs))]
     keys = [(vi, ci) for vi in range(len(vs)) for ci in range(len(cs))]
