@@ -195,8 +195,9 @@ fn settings(a: &FalsifyArgs) -> Result<SearchSettings> {
     s.corners = !a.no_corners;
     s.trim = !a.all_points;
     if let Some(p) = a.population {
-        if !(2..=1 << 20).contains(&p) {
-            bail!("--population = {p}: must lie within 2..=1048576");
+        let max = atsim::optim::cmaes::MAX_POPULATION;
+        if !(2..=max).contains(&p) {
+            bail!("--population = {p}: must lie within 2..={max}");
         }
         s.population = Some(p);
     }

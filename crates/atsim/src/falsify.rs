@@ -77,6 +77,7 @@ use serde::Serialize;
 
 use crate::analysis::stl::{Formula, Monitor, Robustness, SignalSource, StlError};
 use crate::error::ParamError;
+use crate::optim::cmaes::MAX_POPULATION;
 use crate::optim::{minimize, Cmaes, CmaesConfig, OptimError, Rng, StopReason};
 use crate::scenario::{Interpolation, Scenario, Signal};
 use crate::simulation::{
@@ -817,11 +818,11 @@ impl SearchSettings {
         // Checked before the search (the optimiser refused it only after the initial samples,
         // as "optimiser: population size must be in 2..=1048576, got 0").
         if let Some(p) = self.population {
-            if !(2..=1 << 20).contains(&p) {
+            if !(2..=MAX_POPULATION).contains(&p) {
                 return Err(ParamError::new(
                     "population",
                     p,
-                    "must lie within 2..=1048576",
+                    format!("must lie within 2..={MAX_POPULATION}"),
                 ));
             }
         }

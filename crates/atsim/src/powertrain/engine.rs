@@ -351,14 +351,12 @@ impl Engine {
         }
     }
 
-    /// The map's closed-throttle torque `T(0, w)`, N m (the segments of `hint`, a lookup at
-    /// the same speed, are tried first; it is left as it is).
+    /// [`Engine::closed_torque`] with the segments of `hint` (a lookup at the same speed) tried
+    /// first and `hint` left as it is.
     #[inline]
     pub fn closed_map_torque(&self, w: f64, hint: &Hint2d) -> f64 {
-        match &self.closed_row {
-            Some(row) => row.eval_hint(w * RPM_PER_RAD_S, &mut hint.col.clone()),
-            None => self.torque(0.0, w, &mut hint.clone()),
-        }
+        let mut h = *hint;
+        self.closed_torque(w, &mut h)
     }
 
     /// Throttle after the idle controller, %.
