@@ -17,7 +17,7 @@
 //! absent.
 
 use anyhow::{anyhow, bail, Result};
-use atsim::analysis::stl::{Formula, Robustness, BUILTIN_NAMES};
+use atsim::analysis::stl::{empty_window, Formula, Robustness, BUILTIN_NAMES};
 use atsim::falsify::TraceRecorder;
 use atsim::simulation::RunOptions;
 use clap::Args;
@@ -91,7 +91,7 @@ struct CheckOutput<'a> {
 }
 
 /// The longest formula an error echoes in full, characters.
-const MAX_FORMULA_ECHO: usize = 200;
+const MAX_FORMULA_ECHO: usize = atsim::analysis::stl::FORMULA_ECHO_CHARS;
 
 /// A named requirement.
 pub struct Requirement {
@@ -169,21 +169,25 @@ fn requirements(a: &CheckArgs) -> Result<Vec<Requirement>> {
     Ok(out)
 }
 
-/// Refuses a verdict that rests on an empty window: a formula whose robustness at time 0 is
-/// infinite looks past the end of the trace (`eventually[31,40] rpm > 0` on a 30 s run), so the
-/// trace says nothing about it. `check` and `falsify` share this rule.
+/// Refuses a verdict that rests on an empty window ([`atsim::analysis::stl::empty_window`]:
+/// the formula looks past the end of `what`). `check` and `falsify` share this rule.
 pub fn within_trace(r: &Requirement, robustness: f64, duration_s: f64, what: &str) -> Result<()> {
-    if robustness.is_infinite() {
-        bail!(
-            "{} '{}': the formula looks {} s ahead but {what} lasts {} s, so its verdict rests on an empty window; shorten its windows{}",
-            r.label(),
-            atsim::error::shorten_to(r.formula.to_string(), MAX_FORMULA_ECHO),
-            r.formula.horizon_s(),
-            duration_s,
-            if what == "the run" { " or lengthen the run (--duration)" } else { "" }
-        );
+    let lengthen = if what == "the run" {
+        " or lengthen the run (--duration)"
+    } else {
+        ""
+    };
+    match empty_window(
+        &r.label(),
+        &r.formula,
+        robustness,
+        what,
+        duration_s,
+        lengthen,
+    ) {
+        Some(m) => bail!("{m}"),
+        None => Ok(()),
     }
-    Ok(())
 }
 
 fn verdict(r: &Requirement, rob: Robustness) -> Verdict {

@@ -980,20 +980,25 @@ fn requirements(builtin: &[String], specs: &[String]) -> PyResult<Vec<(String, F
     Ok(out)
 }
 
-/// The error for a verdict that rests on an empty window (`atsim check`'s rule, its message):
-/// an infinite robustness means the formula looks past the end of `what` (lasting
-/// `duration_s`), so the trace says nothing about it. `hint` follows "shorten its windows".
-fn empty_window(name: &str, f: &Formula, what: &str, duration_s: f64, hint: &str) -> PyErr {
+/// Refuses a verdict that rests on an empty window (`atsim check`'s rule and message,
+/// `atsim::analysis::stl::empty_window`): `hint` follows "shorten its windows".
+fn within_window(
+    name: &str,
+    f: &Formula,
+    robustness: f64,
+    what: &str,
+    duration_s: f64,
+    hint: &str,
+) -> PyResult<()> {
     let label = if name.starts_with("spec") {
         "spec".to_string()
     } else {
         format!("requirement {name}")
     };
-    requirement_err(format!(
-        "{label} '{}': the formula looks {} s ahead but {what} lasts {duration_s} s, so its verdict rests on an empty window; shorten its windows{hint}",
-        atsim::error::shorten_to(f.to_string(), 200),
-        f.horizon_s(),
-    ))
+    match atsim::analysis::stl::empty_window(&label, f, robustness, what, duration_s, hint) {
+        Some(m) => Err(requirement_err(m)),
+        None => Ok(()),
+    }
 }
 
 /// `atsim falsify`'s rule: a formula that looks past the inputs' horizon has the same infinite
@@ -1008,16 +1013,14 @@ fn refuse_empty_window(
     let rob = problem
         .robustness(&vec![0.5; space.dim()])
         .map_err(param_err)?;
-    if rob.value.is_infinite() {
-        return Err(empty_window(
-            name,
-            formula,
-            "every falsification input",
-            space.horizon_s,
-            "",
-        ));
-    }
-    Ok(())
+    within_window(
+        name,
+        formula,
+        rob.value,
+        "every falsification input",
+        space.horizon_s,
+        "",
+    )
 }
 
 /// Evaluates requirements on a trace; one dict per requirement. `what` names the trace in the
@@ -1047,9 +1050,7 @@ fn check_trace<'py>(
         let rob = f
             .robustness(&trace)
             .map_err(|e| requirement_err(format!("{name}: {e}")))?;
-        if rob.value.is_infinite() {
-            return Err(empty_window(name, f, what, duration, hint));
-        }
+        within_window(name, f, rob.value, what, duration, hint)?;
         let d = PyDict::new(py);
         d.set_item("name", name)?;
         d.set_item("formula", f.to_string())?;

@@ -205,6 +205,32 @@ pub struct Robustness {
     pub decisive_time_s: f64,
 }
 
+/// The longest formula an error echoes in full, characters.
+pub const FORMULA_ECHO_CHARS: usize = 200;
+
+/// The refusal of a verdict that rests on an empty window, `None` when `robustness` is finite:
+/// an infinite robustness means `formula` looks past the end of `what` (which lasts
+/// `duration_s`), so the trace says nothing about it (`eventually[31,40] rpm > 0` on a 30 s
+/// run). `label` names the formula (`--spec`, `requirement AT1`); `lengthen` follows "shorten
+/// its windows" (how to lengthen the run, or nothing). `atsim check`, `atsim falsify` and the
+/// Python package share this rule and its message.
+pub fn empty_window(
+    label: &str,
+    formula: &Formula,
+    robustness: f64,
+    what: &str,
+    duration_s: f64,
+    lengthen: &str,
+) -> Option<String> {
+    robustness.is_infinite().then(|| {
+        format!(
+            "{label} '{}': the formula looks {} s ahead but {what} lasts {duration_s} s, so its verdict rests on an empty window; shorten its windows{lengthen}",
+            crate::error::shorten_to(formula.to_string(), FORMULA_ECHO_CHARS),
+            formula.horizon_s(),
+        )
+    })
+}
+
 /// Names of the built-in ARCH-COMP AT requirements, see [`builtin`].
 pub const BUILTIN_NAMES: &[&str] = &[
     "AT1", "AT2", "AT51", "AT52", "AT53", "AT54", "AT6a", "AT6b", "AT6c", "AT6abc",
