@@ -698,11 +698,11 @@ fn a_spec_without_road_load_is_refused() {
     for ((a, b, c), expected) in [
         (
             ("0", "0", "0"),
-            "error: spec.toml: road_load.a_lbf = 0: with the other coefficients 0 the road load vanishes at every speed",
+            "error: spec.toml:10:1: road_load.a_lbf = 0: with the other coefficients 0 the road load vanishes at every speed",
         ),
         (
             ("0", "-0.5", "0.0175"),
-            "error: spec.toml: road_load.b_lbf_per_mph = -0.5: as f1_n_per_mps = -4.97",
+            "error: spec.toml:11:1: road_load.b_lbf_per_mph = -0.5: as f1_n_per_mps = -4.97",
         ),
     ] {
         std::fs::write(d.join("spec.toml"), spec_with_road_load(a, b, c)).unwrap();

@@ -295,5 +295,17 @@ fn value_errors_echo_the_number_as_written() {
     )
     .unwrap();
     let e = fails(&["run", "--vehicle", "b.toml", "--plots", "none"], &d);
-    assert!(e.starts_with("error: b.toml: solver.rtol = 1e-15: "), "{e}");
+    // With the line and column of its key (before: none).
+    assert!(
+        e.starts_with("error: b.toml:3:1: solver.rtol = 1e-15: "),
+        "{e}"
+    );
+    // A field the file takes from its base has no line in it: the message names no line.
+    std::fs::write(
+        d.join("c.toml"),
+        "base = \"compact\"\n[gearbox]\nratios = [3.0, 2.0, 1.4, 1.0, 0.8]\n",
+    )
+    .unwrap();
+    let e = fails(&["run", "--vehicle", "c.toml", "--plots", "none"], &d);
+    assert!(e.starts_with("error: c.toml: "), "{e}");
 }

@@ -188,6 +188,7 @@ pub fn base_of(text: &str, source_name: &str) -> Result<Option<String>, FileErro
         Some(toml::Value::String(b)) => Ok(Some(b.clone())),
         Some(v) => Err(FileError::Invalid {
             source_name: source_name.to_string(),
+            position: crate::error::field_position(text, "base"),
             error: ParamError::new("base", v, "must be a preset name or a file name in quotes"),
         }),
     }
@@ -361,6 +362,7 @@ impl VehicleConfig {
             toml::from_str(text).map_err(|e| syntax_error(source_name, text, &e))?;
         let mut merged = toml::Table::try_from(base).map_err(|e| FileError::Invalid {
             source_name: source_name.to_string(),
+            position: None,
             error: ParamError::new("base", "unserialisable", e.to_string()),
         })?;
         overlay(&mut merged, top);
@@ -623,7 +625,9 @@ mod override_tests {
             .collect();
         text.replace_range(at..end, &format!("ratios = [{}]", ratios.join(", ")));
         let file = VehicleConfig::from_toml_str(&text, "car.toml").unwrap_err();
-        assert_eq!(file.to_string(), format!("car.toml: {e}"));
+        // With the line and column of the key in the file.
+        let line = text[..at].lines().count() + 1;
+        assert_eq!(file.to_string(), format!("car.toml:{line}:1: {e}"));
 
         let e = set(&base, "vehicle.mass_kg", toml::Value::Float(f64::NAN)).unwrap_err();
         assert_eq!(e.field, "vehicle.mass_kg");

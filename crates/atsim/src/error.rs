@@ -165,13 +165,21 @@ pub enum FileError {
         message: String,
     },
     /// A value broke a rule.
-    #[error("{source_name}: {error}")]
+    #[error("{source_name}{}: {error}", at_position(*.position))]
     Invalid {
         /// File name.
         source_name: String,
+        /// 1-based line and column of the field's key in the file, when the file has it on a
+        /// line (not for a value from the file's base or given by an API).
+        position: Option<(usize, usize)>,
         /// The rule broken.
         error: ParamError,
     },
+}
+
+/// `:line:column` of a position, or nothing.
+fn at_position(position: Option<(usize, usize)>) -> String {
+    position.map_or_else(String::new, |(l, c)| format!(":{l}:{c}"))
 }
 
 /// 1-based line and column of byte offset `pos` in `text`, as an editor shows them: a UTF-8
@@ -355,8 +363,31 @@ pub fn message_as_written(text: &str, message: String) -> String {
 pub fn invalid_in(source_name: &str, text: &str, error: ParamError) -> FileError {
     FileError::Invalid {
         source_name: source_name.to_string(),
+        position: field_position(text, &error.field),
         error: as_written(text, error),
     }
+}
+
+/// Where `text` (a TOML file) writes the field `field` of a rule's error: the line of its key
+/// or its table's header (`gearbox.ratios[2]` is on the line of `gearbox.ratios`), else of the
+/// key whose value holds it (`shift.upshift_speed_mps.values` in `upshift_speed_mps = { ... }`);
+/// `None` when the file does not write it (the value came from a base).
+pub fn field_position(text: &str, field: &str) -> Option<(usize, usize)> {
+    let mut path = field.split('[').next().unwrap_or(field);
+    if let Some(p) = key_position(text, path) {
+        return Some(p);
+    }
+    while let Some((parent, _)) = path.rsplit_once('.') {
+        path = parent;
+        // An enclosing table's header is not where the value is written.
+        if let Some((line, column)) = key_position(text, path) {
+            let at = text.lines().nth(line - 1).unwrap_or("");
+            if !at.trim_start().starts_with('[') {
+                return Some((line, column));
+            }
+        }
+    }
+    None
 }
 
 /// Turns a TOML deserialisation error into a one-line error with line and column.

@@ -132,6 +132,7 @@ impl Trace {
         let signals = header.into_iter().skip(1).zip(columns).collect();
         Trace::new(time, signals).map_err(|error| FileError::Invalid {
             source_name: source_name.to_string(),
+            position: None,
             error,
         })
     }

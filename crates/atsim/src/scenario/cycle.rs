@@ -345,6 +345,7 @@ impl Cycle {
     pub fn from_csv_str(text: &str, source_name: &str) -> Result<Cycle, FileError> {
         let invalid = |field: String, value: String, rule: &str| FileError::Invalid {
             source_name: source_name.to_string(),
+            position: None,
             error: ParamError::new(field, value, rule),
         };
         let at_line = |line: usize, message: String| FileError::Syntax {

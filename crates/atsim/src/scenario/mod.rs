@@ -270,10 +270,8 @@ impl Scenario {
     /// Parses and validates a scenario file's text.
     pub fn from_toml_str(text: &str, source_name: &str) -> Result<Scenario, ScenarioError> {
         let s: Scenario = toml::from_str(text).map_err(|e| syntax_error(source_name, text, &e))?;
-        s.validate().map_err(|error| ScenarioError::Invalid {
-            source_name: source_name.to_string(),
-            error: crate::error::as_written(text, error),
-        })?;
+        s.validate()
+            .map_err(|error| crate::error::invalid_in(source_name, text, error))?;
         Ok(s)
     }
 
@@ -563,13 +561,13 @@ mod tests {
             assert_eq!(
                 e,
                 format!(
-                    "s.toml: {field} = {value}: time must be a finite number within 0..=86400 s (a run lasts at most 24 h)"
+                    "s.toml:3:1: {field} = {value}: time must be a finite number within 0..=86400 s (a run lasts at most 24 h)"
                 )
             );
         }
         let e = err("duration_s = 30\n[throttle_pct]\npoints = [[0, 1]]\n[grade_pct]\npoints = [[inf, 1]]\n");
         assert!(
-            e.starts_with("s.toml: grade_pct.points[0] = inf: time must"),
+            e.starts_with("s.toml:5:1: grade_pct.points[0] = inf: time must"),
             "{e}"
         );
         // The day's last second is a time, as a point beyond the run's end is (`passing`).
