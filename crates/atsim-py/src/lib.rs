@@ -26,7 +26,7 @@ use atsim::units::{MPS_PER_MPH, NM_PER_LBF_FT};
 use atsim::{preset, VehicleConfig};
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
 use pyo3::create_exception;
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use rayon::prelude::*;
@@ -237,7 +237,18 @@ impl atsim::config::BaseFiles for Files {
 impl PyVehicle {
     /// The built-in car `name` (`seed`, `sldemo`, `compact`; see `atsim.presets()`).
     #[staticmethod]
-    fn preset(name: &str) -> PyResult<Self> {
+    fn preset(name: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let name: String = name.extract().map_err(|_| {
+            let shown = name.repr().map_or_else(|_| "?".into(), |r| r.to_string());
+            let kind = name
+                .get_type()
+                .name()
+                .map_or_else(|_| "?".into(), |n| n.to_string());
+            PyTypeError::new_err(format!(
+                "name = {shown}: must be a preset name, a str (got {kind})"
+            ))
+        })?;
+        let name = name.as_str();
         let info = preset::PRESETS.iter().find(|p| p.name == name);
         match (info, preset::by_name(name)) {
             (Some(info), Some(c)) => PyVehicle::new(c, Some(info.name)),
@@ -408,7 +419,17 @@ fn read_scenario_spec(v: &Bound<'_, PyAny>) -> PyResult<(Scenario, String)> {
     if let Ok(d) = v.cast::<PyDict>() {
         let value = to_toml(d.as_any(), "scenario")?;
         let text = toml::to_string(&value).map_err(scenario_err)?;
-        let s = Scenario::from_toml_str(&text, "scenario").map_err(scenario_err)?;
+        // The text is made here: a line in it means nothing to the caller.
+        let s = Scenario::from_toml_str(&text, "scenario").map_err(|e| match e {
+            atsim::error::FileError::Invalid {
+                source_name, error, ..
+            } => scenario_err(atsim::error::FileError::Invalid {
+                source_name,
+                position: None,
+                error,
+            }),
+            e => scenario_err(e),
+        })?;
         return Ok((s, "scenario".into()));
     }
     let (text, source, _) = path_or_text(v, "scenario", scenario_err)?;
@@ -430,7 +451,7 @@ fn prepare(
     let v = match vehicle.cast::<PyVehicle>() {
         Ok(v) => v.get().clone(),
         Err(_) => match vehicle.extract::<String>() {
-            Ok(name) => PyVehicle::preset(&name)?,
+            Ok(_) => PyVehicle::preset(vehicle)?,
             Err(_) => {
                 return Err(param_err(format!(
                     "vehicle: expected an atsim.Vehicle or a preset name, got {}",

@@ -36,6 +36,9 @@ def test_with_params_validates_as_a_file(tmp_path):
 def test_file_and_name_errors():
     with pytest.raises(atsim.ParameterError, match="unknown preset 'nope'; valid presets: seed, sldemo, compact"):
         atsim.Vehicle.preset("nope")
+    # Before: TypeError "'int' object is not an instance of 'str'", naming no argument.
+    with pytest.raises(TypeError, match=r"name = 3: must be a preset name, a str \(got int\)"):
+        atsim.Vehicle.preset(3)
     with pytest.raises(atsim.ParameterError, match="cannot read vehicle file 'missing.toml'"):
         atsim.Vehicle.from_toml("missing.toml")
     with pytest.raises(atsim.ParameterError, match=r"<vehicle string>:1:\d+"):
