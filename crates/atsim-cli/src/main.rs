@@ -551,7 +551,7 @@ fn usage_error(e: clap::Error) -> ExitCode {
     let first = if parts.is_empty() {
         "invalid command line".to_string()
     } else {
-        parts.join(" ")
+        readable_parse_error(&parts.join(" "))
     };
     let first = first.as_str();
     let command = {
@@ -577,6 +577,35 @@ fn usage_error(e: clap::Error) -> ExitCode {
         shorten_line(&tip)
     );
     ExitCode::from(USAGE_EXIT)
+}
+
+/// clap's message for a value its parser refused, with the rule instead of Rust's parse error:
+/// every whole-number option is unsigned (`--runs -1`, `--budget 1.5`: "invalid digit found in
+/// string"), every other number a float.
+fn readable_parse_error(message: &str) -> String {
+    const RULES: [(&str, &str); 5] = [
+        (
+            "invalid digit found in string",
+            "must be a whole number >= 0",
+        ),
+        (
+            "cannot parse integer from empty string",
+            "must be a whole number >= 0",
+        ),
+        (
+            "number too large to fit in target type",
+            "must be a whole number, this one is too large",
+        ),
+        ("invalid float literal", "must be a number"),
+        ("cannot parse float from empty string", "must be a number"),
+    ];
+    let mut out = message.to_string();
+    for (rust, rule) in RULES {
+        if let Some(head) = out.strip_suffix(rust) {
+            out = format!("{head}{rule}");
+        }
+    }
+    out
 }
 
 /// The last guard against echoing huge values: any word longer than 120 characters is cut.

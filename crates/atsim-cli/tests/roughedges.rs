@@ -309,3 +309,31 @@ fn value_errors_echo_the_number_as_written() {
     let e = fails(&["run", "--vehicle", "c.toml", "--plots", "none"], &d);
     assert!(e.starts_with("error: c.toml: "), "{e}");
 }
+
+#[test]
+fn a_number_the_parser_refuses_gets_the_rule() {
+    let d = tmp("parse-rules");
+    // Before: "invalid digit found in string", "invalid float literal" (Rust's parse errors).
+    for (args, expected) in [
+        (
+            vec!["bench", "--runs", "-1"],
+            "error: invalid value '-1' for '--runs <N>': must be a whole number >= 0; see atsim bench --help",
+        ),
+        (
+            vec!["falsify", "--budget", "1.5"],
+            "error: invalid value '1.5' for '--budget <N>': must be a whole number >= 0; see atsim falsify --help",
+        ),
+        (
+            vec!["run", "--sample-period", "x"],
+            "error: invalid value 'x' for '--sample-period <S>': must be a number; see atsim run --help",
+        ),
+        (
+            vec!["run", "--sample-period", ""],
+            "error: invalid value '' for '--sample-period <S>': must be a number; see atsim run --help",
+        ),
+    ] {
+        let o = atsim(&args, &d);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert_eq!(stderr(&o).trim_end(), expected, "{args:?}");
+    }
+}
