@@ -13,11 +13,27 @@
 //!
 //! `m_eff = J_total / r_w^2` includes the rotating inertias. The demand is split smoothly between
 //! throttle and brake: the wheel torque the powertrain delivers with the throttle closed,
-//! `T_coast = T_e(0, n_e) TR(SR) i_S`, is the hand-over point. Above it, the throttle is the
-//! engine-map inverse of `T_dem / (TR(SR) i_S)` at the current engine speed (a quasi-static
+//! `T_coast = T_e(0, n_e) g(SR) i_S`, is the hand-over point. Above it, the throttle is the
+//! engine-map inverse of `T_dem / (g(SR) i_S)` at the current engine speed (a quasi-static
 //! inversion of engine and converter; the integral action removes what it misses); below it, the
 //! throttle is closed and the brake supplies `T_coast - T_dem`. Both commands are continuous
 //! functions of the state, so the hand-over is smooth and the integrator's steps are not cut.
+//!
+//! The gain `g` is the converter's torque multiplication as the feed-forward estimates it
+//! (`Model::driver_view`):
+//!
+//! ```text
+//! g(SR) = T_t / T_b = TR(SR)    SR < 1   (below the coupling point: the drive table's ratio)
+//! g(SR) = TR(1)                 SR >= 1  (at and beyond it: held at the coupling point)
+//! ```
+//!
+//! Beyond the coupling point the converter multiplies nothing: it is a coupling, and in coast
+//! (the turbine driving the pump) its ratio `|T_t| / |T_b|` (e.g. 1 / 0.987) is a loss of about
+//! 1 %, which the integral corrects like any other error of the estimate. Using that coast ratio
+//! would make `g` jump where the speed ratio crosses 1 (1 -> 1 / 0.987 on the drive table's
+//! `TR(1) = 1`), and with it the throttle and the engine torque: a right-hand side discontinuous in
+//! the state, where the lock-up clutch near sync sticks and breaks at every step. `TR` is a
+//! continuous table, so `g` is continuous in every state.
 //!
 //! Anti-windup: `dI/dt = 0` while the throttle is wide open and the car is too slow, while the
 //! brake is at its limit and the car too fast, and at the bound `|I| <= max_integral_accel_mps2
@@ -151,7 +167,7 @@ pub struct DriverView {
     pub road_force_n: f64,
     /// Wheel radius, m.
     pub wheel_radius_m: f64,
-    /// Wheel torque per N m of engine torque now (`TR i_S`).
+    /// Wheel torque per N m of engine torque now (`g(SR) i_S`, the module docs).
     pub torque_gain: f64,
     /// Wheel torque with the throttle closed, N m.
     pub coast_wheel_torque_nm: f64,

@@ -195,6 +195,9 @@ pub struct Model {
     fast_modes: FastModes,
     /// The car has only the rigid plant's states (see `simulation::reduced`).
     rigid_plant: bool,
+    /// The converter's drive torque ratio at the coupling point, `TR(1)`: the driver's
+    /// feed-forward gain at and beyond it (`control/driver.rs`).
+    coupling_torque_ratio: f64,
 }
 
 /// How the fast modes of a compliant driveline and a tyre are integrated.
@@ -247,6 +250,7 @@ impl Model {
         Ok(Model {
             torque_inverse: RowInverse::new(&config.engine.torque_map_nm),
             rigid_plant: Model::has_rigid_plant(&config),
+            coupling_torque_ratio: config.converter.torque_ratio.eval(1.0),
             in_gear_inertia,
             in_gear_inertia_rigid,
             j_rigid,
@@ -316,10 +320,12 @@ impl Model {
         };
         let i_s = self.overall_ratio[gear - 1];
         let w_e = y[idx::W_E];
-        let tr = if tc.pump_nm.abs() > 1e-9 {
+        // The feed-forward's torque ratio (`control/driver.rs`): the converter's `T_t / T_b`
+        // below the coupling point, `TR(1)` at and beyond it, continuous through SR = 1.
+        let tr = if tc.speed_ratio < 1.0 && tc.pump_nm.abs() > 1e-9 {
             tc.turbine_nm / tc.pump_nm
         } else {
-            1.0
+            self.coupling_torque_ratio
         };
         let coast = self.engine.closed_torque(w_e, &mut hints.coast) * tr * i_s;
         let rf = self.vehicle.road_forces(v, 0.0);
@@ -753,3 +759,49 @@ pub fn simulate_cycle_with_gears<R: Sink + ?Sized>(
 
 #[cfg(test)]
 mod tests;
+
+/// Test support: the rule for two runs of one cycle to agree shift by shift.
+#[cfg(test)]
+pub(crate) mod shift_agreement {
+    use super::MemoryRecorder;
+
+    /// UDDS's knife-edge pair, `(time s, from, to)`: the 2-3 upshift at 1227.28 s fires only if
+    /// the wheel speed at that tick is above the 2-3 line at closed throttle (9.358334 m/s),
+    /// which it passes at -0.54 m/s^2 within about a millisecond of the tick in every run
+    /// (Dormand-Prince 1e-7: 0.26 mm/s below it; before the driver's gain was continuous
+    /// through the coupling point, 0.46 mm/s above it), and the 3-2 at 1236.68 s follows from
+    /// it. Made or not, the runs agree before and after.
+    pub(crate) const UDDS_KNIFE_EDGE: [(f64, usize, usize); 2] = [(1227.28, 2, 3), (1236.68, 3, 2)];
+
+    /// The shifts of either run that the other does not make within `ticks` shift ticks
+    /// (0.04 s) with the same gears, as `(time s, from, to)`, minus the knife-edge pair
+    /// `allowed` (a shift of it within one tick of its time).
+    pub(crate) fn unmatched(
+        a: &MemoryRecorder,
+        b: &MemoryRecorder,
+        ticks: f64,
+        allowed: &[(f64, usize, usize)],
+    ) -> Vec<(f64, usize, usize)> {
+        let within = |t: f64, u: f64, n: f64| (t - u).abs() < n * 0.04 + 5e-3;
+        let lone = |x: &MemoryRecorder, y: &MemoryRecorder| {
+            x.shifts
+                .iter()
+                .filter(|s| {
+                    !y.shifts.iter().any(|u| {
+                        (s.from_gear, s.to_gear) == (u.from_gear, u.to_gear)
+                            && within(s.time_s, u.time_s, ticks)
+                    })
+                })
+                .map(|s| (s.time_s, s.from_gear, s.to_gear))
+                .collect::<Vec<_>>()
+        };
+        let mut off = lone(a, b);
+        off.extend(lone(b, a));
+        off.retain(|&(t, f, g)| {
+            !allowed
+                .iter()
+                .any(|&(u, f2, g2)| (f, g) == (f2, g2) && within(t, u, 1.0))
+        });
+        off
+    }
+}

@@ -1047,7 +1047,7 @@ impl Plant<'_> {
         y1[idx::E_DAMPING] += ke0 - ke1;
         *y = y1;
         #[cfg(test)]
-        probe::record(t, false, before, after);
+        probe::record(t, false, before, before, after);
         true
     }
 
@@ -1089,6 +1089,8 @@ impl Plant<'_> {
         self.renew_rim_ahead(t, y);
         let m = self.m;
         let s = self.sample(t, y);
+        #[cfg(test)]
+        let renewed = s;
         let (ke0, se0) = m.stored_energy(y, self.gear);
         self.reduced = false;
         if let Some((k, _)) = m.compliance {
@@ -1106,7 +1108,7 @@ impl Plant<'_> {
         y[idx::E_TYRE] -= ke1 - ke0;
         self.excited_at = t;
         #[cfg(test)]
-        probe::record(t, true, before, self.sample(t, y));
+        probe::record(t, true, before, renewed, self.sample(t, y));
     }
 }
 
@@ -1251,6 +1253,9 @@ pub(super) mod probe {
         /// Back to the full states (else into the reduced ones).
         pub(in crate::simulation) expand: bool,
         pub(in crate::simulation) before: Sample,
+        /// After the renewal of the tyre's rim lead that an expansion starts with (`before`
+        /// at a reduction).
+        pub(in crate::simulation) renewed: Sample,
         pub(in crate::simulation) after: Sample,
     }
 
@@ -1258,12 +1263,13 @@ pub(super) mod probe {
         static SWITCHES: RefCell<Vec<Switch>> = const { RefCell::new(Vec::new()) };
     }
 
-    pub(super) fn record(t: f64, expand: bool, before: Sample, after: Sample) {
+    pub(super) fn record(t: f64, expand: bool, before: Sample, renewed: Sample, after: Sample) {
         SWITCHES.with(|s| {
             s.borrow_mut().push(Switch {
                 t,
                 expand,
                 before,
+                renewed,
                 after,
             })
         });

@@ -880,24 +880,30 @@ mod fast_modes {
     }
 
     fn cycle_run(model: &Model) -> RunResult {
+        cycle_run_rec(model).0
+    }
+
+    fn cycle_run_rec(model: &Model) -> (RunResult, MemoryRecorder) {
         let cycle = Cycle::builtin("udds").unwrap();
         let opts = RunOptions {
             sample_period_s: 1.0,
             ..Default::default()
         };
-        simulate_cycle(model, &cycle, &opts, &mut NullRecorder).unwrap()
+        let mut rec = MemoryRecorder::default();
+        let r = simulate_cycle(model, &cycle, &opts, &mut rec).unwrap();
+        (r, rec)
     }
 
     /// On `compact`'s former solver, Dormand-Prince at 1e-6 ([`preset::compact_dormand_prince`]):
     /// the reduction is made for an explicit method, whose steps the fast modes bound.
     #[test]
     fn compact_udds_reduced_agrees_with_the_full_model() {
-        let reduced = cycle_run(
+        let (reduced, reduced_rec) = cycle_run_rec(
             &Model::new(preset::compact_dormand_prince())
                 .unwrap()
                 .with_fast_modes(FastModes::Reduced),
         );
-        let full = cycle_run(
+        let (full, full_rec) = cycle_run_rec(
             &Model::new(tight(preset::compact()))
                 .unwrap()
                 .with_fast_modes(FastModes::Full),
@@ -926,9 +932,16 @@ mod fast_modes {
             reduced.energy.residual_rel
         );
         // Measured: fuel +0.016 %, 80 = 80 shifts, RMSE 0.2559 vs 0.2557 km/h, distance
-        // +0.0001 % (before the driveline ran ahead of the body by the slip: -0.06 %, 80 = 80).
+        // +0.0001 % (before the driveline ran ahead of the body by the slip: -0.06 %, 80 = 80);
+        // with the driver's gain continuous through the coupling point: fuel -0.029 %, 80 vs
+        // 78 shifts, RMSE 0.2560 vs 0.2559 km/h, distance +0.0002 %.
         assert!((fr / ff - 1.0).abs() < 5e-4, "fuel {fr} vs {ff}");
-        assert_eq!(reduced.shift_count, full.shift_count);
+        // The issue's rule: shift counts within 2 and every shift in both within 3 ticks but
+        // UDDS's knife-edge pair (the reduced run makes it, the full one at 1e-9 does not).
+        use crate::simulation::shift_agreement::{unmatched, UDDS_KNIFE_EDGE};
+        assert!(reduced.shift_count.abs_diff(full.shift_count) <= 2);
+        let off = unmatched(&reduced_rec, &full_rec, 3.0, &UDDS_KNIFE_EDGE);
+        assert!(off.is_empty(), "shifts of one run only: {off:?}");
         assert!(tr.speed_rmse_kmh <= tf.speed_rmse_kmh + 0.005);
         assert!((reduced.distance_m / full.distance_m - 1.0).abs() < 1e-4);
         assert!(reduced.energy.residual_rel < 1e-6, "{:?}", reduced.energy);
@@ -1007,6 +1020,50 @@ mod fast_modes {
 
 /// Step counts pinned: a change of the loop, the solver or the fast modes that moves them shows
 /// here first (re-pin with the reason).
+/// The driver's command (throttle, brake and the engine torque asked for) is continuous in
+/// the state where the converter's speed ratio crosses 1: `compact`'s coast ratio `1 / 0.987`
+/// beyond the coupling point made the feed-forward gain, and with it the command, jump by 1.3 %
+/// there, which made the lock-up clutch chatter near sync on US06.
+#[test]
+fn the_drivers_command_is_continuous_through_the_coupling_point() {
+    let m = Model::new(preset::compact()).unwrap();
+    let p = &m.config.driver;
+    let trace = Signal::constant(15.0);
+    let w_e = 2000.0 / crate::units::RPM_PER_RAD_S;
+    // The car slower than the trace (throttle), at it and faster (brake).
+    for v in [13.0, 15.0, 17.0] {
+        for gear in 1..=m.overall_ratio.len() {
+            let command = |sr: f64| {
+                let mut y = [0.0; NX];
+                y[idx::W_E] = w_e;
+                y[idx::W_T] = w_e * sr;
+                y[idx::V_B] = v;
+                let mut h = Hints::default();
+                let tc = m.converter.torques(w_e, w_e * sr, &mut h.converter);
+                let view = m.driver_view(p, &trace, 1.0, &y, gear, &tc, &mut h);
+                let mut col = 0;
+                let (c, _) = driver::law(p, &view, 0.0, |te| {
+                    throttle_from(&m.torque_inverse, 2000.0, te, &mut col)
+                });
+                (
+                    view.torque_gain,
+                    c.throttle_pct,
+                    c.brake_nm,
+                    c.engine_torque_nm,
+                )
+            };
+            let (below, at, above) = (command(1.0 - 1e-9), command(1.0), command(1.0 + 1e-9));
+            for (a, b) in [(below, at), (at, above)] {
+                let d = [a.0 - b.0, a.1 - b.1, a.2 - b.2, a.3 - b.3];
+                assert!(
+                    d.iter().all(|d| d.abs() < 1e-6),
+                    "v {v} gear {gear}: (gain, throttle %, brake N m, engine N m) {a:?} -> {b:?}"
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn step_counts_are_pinned() {
     let sc = maneuver("passing").unwrap();
@@ -1035,15 +1092,18 @@ fn step_counts_are_pinned() {
     };
     // The compact car on Dormand-Prince at 1e-6 ([`preset::compact_dormand_prince`], the
     // preset's solver until it moved to the Rosenbrock method). 61510 -> 61688 when compact got
-    // its losses and cold start.
+    // its losses and cold start, 61487 when the driver's feed-forward gain became continuous
+    // through the converter's coupling point (each of these four counts moved with it).
     let dp = preset::compact_dormand_prince();
-    assert_eq!(udds_steps(dp.clone(), FastModes::Full), 61688);
+    assert_eq!(udds_steps(dp.clone(), FastModes::Full), 61487);
     // 34006 before compact's losses and cold start, 34102 after; 42240 when the reduced driveline
-    // ran ahead of the body by the slip (reductions only where they start on the full solution).
-    assert_eq!(udds_steps(dp, FastModes::Reduced), 42240);
-    // The preset: Rosenbrock at rtol 5e-4, restarted at every discontinuity.
-    assert_eq!(udds_steps(preset::compact(), FastModes::Full), 14234);
-    assert_eq!(udds_steps(preset::compact(), FastModes::Reduced), 15270);
+    // ran ahead of the body by the slip (reductions only where they start on the full solution),
+    // 42199 with the continuous gain.
+    assert_eq!(udds_steps(dp, FastModes::Reduced), 42199);
+    // The preset: Rosenbrock at rtol 5e-4, restarted at every discontinuity. 14234 -> 14209 and
+    // 15270 -> 15201 with the continuous gain.
+    assert_eq!(udds_steps(preset::compact(), FastModes::Full), 14209);
+    assert_eq!(udds_steps(preset::compact(), FastModes::Reduced), 15201);
 }
 
 /// The switches between the full and the reduced fast modes are consistent: the full states
@@ -1056,29 +1116,43 @@ mod fast_mode_switches {
     use crate::scenario::cycle::Cycle;
     use crate::simulation::plant::probe;
 
-    /// The largest steps at the switches into the reduced states and back, each `[traction
-    /// N m, acceleration m/s^2, engine rpm, turbine rpm]`, and the number of switches.
-    fn jumps(name: &str) -> ([[f64; 4]; 2], usize) {
+    /// The largest steps at the switches into the reduced states, at the renewal of the rim
+    /// lead an expansion starts with, and at the expansion proper (from the renewed state to
+    /// the full states), each `[traction N m, acceleration m/s^2, engine rpm, turbine rpm]`,
+    /// and the number of switches.
+    fn jumps(name: &str) -> ([[f64; 4]; 3], usize) {
         let switches = probe::take();
-        let mut worst = [[0.0f64; 4]; 2];
-        let mut worst_at = [0.0; 2];
-        for s in &switches {
-            let (a, b) = (&s.before, &s.after);
-            let d = [
+        let mut worst = [[0.0f64; 4]; 3];
+        let mut worst_at = [0.0; 3];
+        let step = |a: &Sample, b: &Sample| {
+            [
                 b.traction_torque_nm - a.traction_torque_nm,
                 b.acceleration_mps2 - a.acceleration_mps2,
                 b.engine_speed_rpm - a.engine_speed_rpm,
                 b.turbine_speed_rpm - a.turbine_speed_rpm,
-            ];
-            let k = usize::from(s.expand);
-            if d[0].abs() > worst[k][0] {
-                worst_at[k] = s.t;
-            }
-            for (w, d) in worst[k].iter_mut().zip(d) {
-                *w = w.max(d.abs());
+            ]
+        };
+        for s in &switches {
+            let parts = if s.expand {
+                [(1, &s.before, &s.renewed), (2, &s.renewed, &s.after)]
+            } else {
+                [(0, &s.before, &s.after), (0, &s.before, &s.after)]
+            };
+            for (k, a, b) in parts {
+                let d = step(a, b);
+                if d[0].abs() > worst[k][0] {
+                    worst_at[k] = s.t;
+                }
+                for (w, d) in worst[k].iter_mut().zip(d) {
+                    *w = w.max(d.abs());
+                }
             }
         }
-        for ((dir, w), t) in ["reduce", "expand"].iter().zip(worst).zip(worst_at) {
+        for ((dir, w), t) in ["reduce", "renew", "expand"]
+            .iter()
+            .zip(worst)
+            .zip(worst_at)
+        {
             eprintln!(
                 "{name}: {} switches; {dir}: traction {:.2} N m (at {t:.2} s), acceleration \
                  {:.4} m/s2, engine {:.2} rpm, turbine {:.2} rpm",
@@ -1092,15 +1166,28 @@ mod fast_mode_switches {
         (worst, switches.len())
     }
 
-    fn assert_small(name: &str, (worst, n): ([[f64; 4]; 2], usize)) {
+    fn assert_small(name: &str, (worst, n): ([[f64; 4]; 3], usize)) {
         assert!(n >= 8, "{name}: {n} switches");
         // Into the reduced states: within the tolerances the switch checks (15 N m, 0.03 m/s^2).
-        let [r, e] = worst;
+        let [r, l, e] = worst;
         assert!(
             r[0] <= 15.0 && r[1] <= 0.03,
             "{name}: reductions step by {r:?}"
         );
         assert!(r[2] < 2.0 && r[3] < 2.0, "{name}: reductions step by {r:?}");
+        // The rim lead's renewal an expansion starts with: the reduced solution's own step at
+        // every renewal, the lead held over a step having drifted from the quasi-steady slip
+        // (by up to a few mm/s in a long step; 1e-3 m/s is the drift that starts a renewal at a
+        // step's start). Its torque step is that drift times `i_S^2 dT_t/dw_t / r_w`, largest in
+        // first gear near the converter's coupling point, where the pump torque tapers to zero
+        // over 0.95 < SR < 1 (`compact` UDDS at 1271.44 s, first gear, 55 % throttle, SR 0.977:
+        // the rim 4 mm/s slower, the turbine 1.4 rpm, 9.7 N m, 0.025 m/s^2). Bounded by the
+        // steps a reduction may make.
+        assert!(
+            l[0] <= 15.0 && l[1] <= 0.03,
+            "{name}: renewals step by {l:?}"
+        );
+        assert!(l[2] < 5.0 && l[3] < 5.0, "{name}: renewals step by {l:?}");
         // Back to the full states: the full states start on the reduced solution.
         assert!(
             e[0] < 5.0 && e[1] < 0.015,

@@ -714,7 +714,9 @@ fn rosenbrock_agrees_with_dormand_prince_on_compact_udds() {
     );
     // The preset. Measured: fuel 770.48 against 770.18 g (+0.04 %), 80 = 80 shifts, RMSE
     // 0.2558 against 0.2557 km/h, residual 1.0e-3 (the quadratures' error at rtol 5e-4),
-    // 14 234 against 61 688 steps.
+    // 14 234 against 61 688 steps; with the driver's gain continuous through the coupling
+    // point: 770.12 against 770.52 g (-0.05 %), 80 against 78 shifts (the knife-edge pair
+    // below), RMSE 0.2561 against 0.2559 km/h, residual 1.1e-3, 14 209 against 61 487 steps.
     let (pre, pre_rec) = drive_rec(preset::compact());
     let rel = fuel(&pre) / fuel(&dp) - 1.0;
     assert!(rel.abs() < 5e-3, "fuel {} vs {} g", fuel(&pre), fuel(&dp));
@@ -732,18 +734,15 @@ fn rosenbrock_agrees_with_dormand_prince_on_compact_udds() {
         pre.solver,
         dp.solver
     );
-    // Shift by shift: each of either run has one of the same gears in the other within 3 shift
-    // ticks (0.12 s; measured: 13 of the 80 one to three ticks apart). At rtol 1e-3 this fails:
-    // a 3-4-3 pair Dormand-Prince does not make, a 2-3 seven seconds early.
-    let near = |a: &MemoryRecorder, b: &MemoryRecorder| {
-        a.shifts.iter().all(|s| {
-            b.shifts.iter().any(|t| {
-                (s.from_gear, s.to_gear) == (t.from_gear, t.to_gear)
-                    && (s.time_s - t.time_s).abs() < 0.125
-            })
-        })
-    };
-    assert!(near(&pre_rec, &dp_rec) && near(&dp_rec, &pre_rec));
+    // Shift by shift, the rule: each shift of either run has one of the same gears in
+    // the other within 3 shift ticks (0.12 s), except UDDS's knife-edge 2-3 / 3-2 pair at 1227 /
+    // 1237 s, which the preset makes and Dormand-Prince does not (at 1e-5, 1e-6 and 1e-7; its
+    // wheel speed at the deciding tick is 0.1-0.3 mm/s below the 2-3 line, the preset's 15 mm/s
+    // above it; `shift_agreement::UDDS_KNIFE_EDGE`). At rtol 1e-3 this fails: a 3-4-3 pair
+    // Dormand-Prince does not make, a 2-3 seven seconds early.
+    use crate::simulation::shift_agreement::{unmatched, UDDS_KNIFE_EDGE};
+    let off = unmatched(&pre_rec, &dp_rec, 3.0, &UDDS_KNIFE_EDGE);
+    assert!(off.is_empty(), "shifts of one run only: {off:?}");
 }
 
 /// `seed` passing at 0.01 s samples: the Rosenbrock method's samples against the preset's
@@ -940,6 +939,9 @@ fn work_per_method_is_pinned() {
     assert_eq!(work(&seed), (538, 29, 3299), "seed passing: Rosenbrock");
     // `compact` over UDDS's first 120 s: adaptive Dormand-Prince (the preset's solver until it
     // moved to the Rosenbrock method, [`preset::compact_dormand_prince`]) and the preset.
+    // (4911, 753, 34020) -> (4909, 713, 33768) and (913, 92, 6087) -> (903, 86, 5928) when the
+    // driver's feed-forward gain became continuous through the converter's coupling point
+    // (40 and 6 fewer rejections).
     let cycle = Cycle::builtin("udds").unwrap();
     let opts = RunOptions {
         duration_s: Some(120.0),
@@ -955,7 +957,7 @@ fn work_per_method_is_pinned() {
     ));
     assert_eq!(
         work(&udds(preset::compact_dormand_prince())),
-        (4911, 753, 34020),
+        (4909, 713, 33768),
         "compact UDDS 0-120 s: Dormand-Prince 5(4)"
     );
     assert!(matches!(
@@ -964,7 +966,7 @@ fn work_per_method_is_pinned() {
     ));
     assert_eq!(
         work(&udds(preset::compact())),
-        (913, 92, 6087),
+        (903, 86, 5928),
         "compact UDDS 0-120 s: Rosenbrock"
     );
 }
