@@ -305,6 +305,15 @@ impl Vehicle {
         }
     }
 
+    /// The stick-slip friction's band (the rim speed within which the wheels stick), m/s;
+    /// `None` under the benchmark's sign rule, which has no static friction.
+    pub fn stick_band_mps(&self) -> Option<f64> {
+        match &self.params.standstill {
+            Standstill::StickSlip { band_mps, .. } => Some(*band_mps),
+            Standstill::BenchmarkSign => None,
+        }
+    }
+
     /// Friction torque at the wheels (rolling plus brake), signed so that it opposes motion.
     ///
     /// `w` wheel speed rad/s, `drive` the wheel-side torque without friction, `capacity` the

@@ -478,6 +478,7 @@ impl CoSim {
                 shift_j: st.shift_j,
                 completed: None,
                 reduced: false,
+                at_rest: false,
                 excited_at: 0.0,
                 rim_ahead_mps: 0.0,
             },

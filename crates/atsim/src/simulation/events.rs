@@ -34,18 +34,26 @@ pub(super) enum ClutchEvent {
     /// The reduced tyre's quasi-steady rim lead has moved by [`RIM_LEAD_EVENT_MPS`] from the
     /// one the driveline holds: the lead is renewed.
     RimLead,
+    /// The held car's body speed crosses zero: it comes to rest ([`Plant::come_to_rest`]); at
+    /// rest, its wheels move by [`REST_BREAK_MPS`]: the brake lets go, back to the full states.
+    Rest,
 }
+
+/// Rim speed at which the wheels of a car at rest have broken away from the brake's hold (the
+/// drive exceeds the friction), m/s.
+const REST_BREAK_MPS: f64 = 1e-3;
 
 impl ClutchEvent {
     /// The plant's root functions in index order (the solver's [`StepEnd::Root`] index; the
     /// lower index wins at equal times). A component with events registers them here.
-    pub(super) const ROOTS: [ClutchEvent; 6] = [
+    pub(super) const ROOTS: [ClutchEvent; 7] = [
         ClutchEvent::LockupSync,
         ClutchEvent::LockupBreak,
         ClutchEvent::OffgoingBreak,
         ClutchEvent::OncomingSync,
         ClutchEvent::Grip,
         ClutchEvent::RimLead,
+        ClutchEvent::Rest,
     ];
 }
 
@@ -58,6 +66,7 @@ impl Plant<'_> {
         self.m.lockup.is_some()
             || self.m.shift_clutches.is_some()
             || (self.reduced && self.m.tyre.is_some())
+            || (self.hold && self.m.rest_reducible())
     }
 
     /// Whether and how the root of `event` is watched over the step ending at `t_end`.
@@ -88,6 +97,16 @@ impl Plant<'_> {
                 Some(RootKind::Negative)
             }
             ClutchEvent::RimLead => None,
+            ClutchEvent::Rest if self.at_rest => Some(RootKind::Negative),
+            ClutchEvent::Rest
+                if self.hold
+                    && !self.reduced
+                    && self.shift.is_none()
+                    && self.m.rest_reducible() =>
+            {
+                Some(RootKind::Crossing)
+            }
+            ClutchEvent::Rest => None,
         }
     }
 
@@ -147,6 +166,7 @@ impl Plant<'_> {
             }
             ClutchEvent::OncomingSync => self.shift_slips(y).1,
             ClutchEvent::Grip => match &self.m.tyre {
+                Some(_) if self.at_rest => 1.0,
                 Some(ty) => {
                     let kappa = self.root_sample(t, y).wheel_slip;
                     let grip = EXPAND_AT_MU * ty.peak_mu - ty.mu(kappa).abs();
@@ -158,6 +178,16 @@ impl Plant<'_> {
             ClutchEvent::RimLead => {
                 let lead = y[idx::V_B].abs() * self.root_sample(t, y).wheel_slip;
                 RIM_LEAD_EVENT_MPS - (lead - self.rim_ahead_mps).abs()
+            }
+            ClutchEvent::Rest => {
+                let r = self.m.vehicle.params.wheel_radius_m;
+                if self.at_rest {
+                    REST_BREAK_MPS - (y[idx::W_V] * r).abs()
+                } else if self.m.tyre.is_some() {
+                    y[idx::V_B]
+                } else {
+                    y[idx::W_V] * r
+                }
             }
         }
     }
@@ -186,6 +216,16 @@ pub(super) fn apply_event(
             return false;
         }
         ClutchEvent::Grip => {}
+        ClutchEvent::Rest if !plant.at_rest => {
+            // Not an excitation: the car stops, the step size goes on.
+            if plant.may_rest(&y) {
+                plant.come_to_rest(&mut y);
+                stepper.set_state(y);
+            }
+            return false;
+        }
+        // At rest the wheels break away: back to the full states (below).
+        ClutchEvent::Rest => {}
         ClutchEvent::LockupSync => {
             // Stick if the clutch can hold what keeping the sides together needs.
             plant.lockup_clutch.stick();

@@ -67,6 +67,20 @@
 //! states start on the reduced solution) and the energy steps booked against the same losses,
 //! so the audit closes.
 //!
+//! A held car at rest (adaptive methods, a compliant driveline or a tyre, stick-slip friction at
+//! standstill): when the driver holds the car and its body's speed crosses zero (a located
+//! event; at once when it is held standing still), the wheels, the driveline's output, the
+//! turbine in gear and the body are put exactly at rest, `w_v = w_g = w_t = v = 0` (their
+//! kinetic energy, the ring of the stop, booked as brake work), and the fast modes are reduced
+//! on that state: the brake's static friction holds the joined driveline (`T_f = T_d` while
+//! `|T_d| <= R`), so `dw_v/dt = 0` exactly, `phi` and `kappa` are held and only the engine
+//! against the stalled converter moves. The car leaves rest (back to the full states, `phi =
+//! T_x / k_d`, `kappa = kappa_qs`) when the driver lets go, or when the wheels break away
+//! (`|w_v r_w|` reaches 1 mm/s: the drive exceeds the friction). Without it the held body
+//! rocks on the tyre's relaxation spring (`sigma dkappa/dt = -v - v_min kappa`, damping
+//! `v_min / (2 sigma)` = 1.25 1/s, about 2.7 Hz) and the driveline rings against the held
+//! wheel for 3-5 s after every stop, which the error test resolved with some 100 steps a stop.
+//!
 //! The loop (`Run`): the shift controller and the lock-up schedule tick every `T_c` seconds
 //! (`t = k T_c`), the cycle driver's standstill decision every `T_d`. The integrator lands
 //! exactly on every input jump (and, when adaptive, every input kink) and on the end. After each
@@ -283,6 +297,15 @@ impl Model {
 
     /// Whether the model has fast modes that may be reduced: a compliant driveline or a tyre,
     /// integrated by an adaptive method (a fixed step gains nothing from the reduction).
+    /// Whether a held car comes to rest exactly (see [`plant::Plant::come_to_rest`]): an adaptive
+    /// method, a compliant driveline or a tyre (whose modes would ring at rest) and the
+    /// brake's stick-slip friction at standstill.
+    fn rest_reducible(&self) -> bool {
+        self.config.solver.is_adaptive()
+            && (self.compliance.is_some() || self.tyre.is_some())
+            && self.vehicle.stick_band_mps().is_some()
+    }
+
     fn reducible(&self) -> bool {
         self.fast_modes == FastModes::Reduced
             && self.config.solver.is_adaptive()

@@ -181,6 +181,9 @@ pub(super) struct Plant<'a> {
     /// The fast modes are reduced to their quasi-steady values (see "Fast modes" in the module
     /// documentation of [`crate::simulation`]).
     pub(super) reduced: bool,
+    /// The held car at rest: the fast modes reduced with the wheels, the driveline's output
+    /// and the body exactly at rest, held by the brake's static friction ([`Plant::come_to_rest`]).
+    pub(super) at_rest: bool,
     /// Time of the last excitation of the fast modes (a shift or lock-up event, the switch back
     /// to the full states), s.
     pub(super) excited_at: f64,
@@ -1074,6 +1077,47 @@ impl Plant<'_> {
         true
     }
 
+    /// Whether the held car may come to rest exactly at `(t, y)` ([`Plant::come_to_rest`]): the
+    /// driver holds it, its fast modes are full (with a compliant driveline or a tyre; without
+    /// either the wheel equation's own stick law keeps it at rest), no shift is in progress,
+    /// the lock-up clutch is open and the wheels turn within the brake's stick band.
+    pub(super) fn may_rest(&self, y: &[f64; NX]) -> bool {
+        let m = self.m;
+        self.hold
+            && !self.reduced
+            && self.shift.is_none()
+            && !self.lockup_clutch.is_stuck()
+            && m.rest_reducible()
+            && m.vehicle
+                .stick_band_mps()
+                .is_some_and(|band| (y[idx::W_V] * m.vehicle.params.wheel_radius_m).abs() <= band)
+    }
+
+    /// Puts the held car exactly at rest at `(t, y)` (the body's speed has come to zero, see
+    /// [`ClutchEvent::Rest`](super::events::ClutchEvent)): the wheels, the driveline's output
+    /// (and the turbine in gear) and the body stop, the brake's static friction holds them (the
+    /// wheel equation's stick law at `w_v = 0`) and the fast modes are reduced on that state
+    /// (`phi` held, the tyre's slip unread, its lead `w_v r_w - v` zero), so the car stands
+    /// still exactly instead of rocking on the tyre's relaxation spring and the driveline's
+    /// twist. The kinetic energy the stop removes (the wheels' and the driveline's ring, a few
+    /// J at most) is booked as brake work. The car leaves rest ([`Plant::expand`]) when the
+    /// driver lets go of it, or when the wheels break away (the drive exceeds the friction).
+    pub(super) fn come_to_rest(&mut self, y: &mut [f64; NX]) {
+        let m = self.m;
+        let (ke0, _) = m.stored_energy(y, self.gear);
+        y[idx::W_V] = 0.0;
+        y[idx::W_G] = 0.0;
+        if m.tyre.is_some() {
+            y[idx::V_B] = 0.0;
+        }
+        self.rim_ahead_mps = 0.0;
+        self.reduced = true;
+        self.at_rest = true;
+        self.limit(y);
+        let (ke1, _) = m.stored_energy(y, self.gear);
+        y[idx::E_BRAKE] += ke0 - ke1;
+    }
+
     /// Returns to the full states at `(t, y)`, starting them on the reduced solution: the rim
     /// lead is renewed to the quasi-steady slip ([`Plant::renew_rim_ahead`]), the speeds are
     /// kept (the wheels ahead of the body by `|v| kappa_qs`), the tyre takes `kappa = kappa_qs`
@@ -1084,13 +1128,14 @@ impl Plant<'_> {
         if !self.reduced {
             return;
         }
+        self.renew_rim_ahead(t, y);
         #[cfg(test)]
         let before = self.sample(t, y);
-        self.renew_rim_ahead(t, y);
         let m = self.m;
         let s = self.sample(t, y);
         let (ke0, se0) = m.stored_energy(y, self.gear);
         self.reduced = false;
+        self.at_rest = false;
         if let Some((k, _)) = m.compliance {
             y[idx::PHI] = s.traction_torque_nm / k;
         }

@@ -260,6 +260,17 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
                 let mut y = *self.stepper.y();
                 if hold {
                     y[idx::DRIVER_I] = 0.0;
+                    let v = match self.model.tyre {
+                        Some(_) => y[idx::V_B],
+                        None => y[idx::W_V],
+                    };
+                    if v == 0.0 && self.plant.may_rest(&y) {
+                        // Held where it stands still (the run's start): at rest at once.
+                        self.plant.come_to_rest(&mut y);
+                    }
+                } else {
+                    // The car leaves rest on the state it stood in.
+                    self.plant.expand(t, &mut y);
                 }
                 self.stepper.set_state(y);
             }
@@ -621,6 +632,7 @@ impl<'a, 'r, R: Sink + ?Sized> Run<'a, 'r, R> {
             shift_j: 0.0,
             completed: None,
             reduced: false,
+            at_rest: false,
             excited_at: 0.0,
             rim_ahead_mps: 0.0,
         };

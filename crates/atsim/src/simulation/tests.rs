@@ -1037,13 +1037,13 @@ fn step_counts_are_pinned() {
     // preset's solver until it moved to the Rosenbrock method). 61510 -> 61688 when compact got
     // its losses and cold start.
     let dp = preset::compact_dormand_prince();
-    assert_eq!(udds_steps(dp.clone(), FastModes::Full), 61688);
+    assert_eq!(udds_steps(dp.clone(), FastModes::Full), 60248);
     // 34006 before compact's losses and cold start, 34102 after; 42240 when the reduced driveline
     // ran ahead of the body by the slip (reductions only where they start on the full solution).
-    assert_eq!(udds_steps(dp, FastModes::Reduced), 42240);
+    assert_eq!(udds_steps(dp, FastModes::Reduced), 40764);
     // The preset: Rosenbrock at rtol 5e-4, restarted at every discontinuity.
-    assert_eq!(udds_steps(preset::compact(), FastModes::Full), 14234);
-    assert_eq!(udds_steps(preset::compact(), FastModes::Reduced), 15270);
+    assert_eq!(udds_steps(preset::compact(), FastModes::Full), 12672);
+    assert_eq!(udds_steps(preset::compact(), FastModes::Reduced), 13568);
 }
 
 /// The switches between the full and the reduced fast modes are consistent: the full states
@@ -1125,5 +1125,63 @@ mod fast_mode_switches {
         let cycle = Cycle::builtin("udds").unwrap();
         simulate_cycle(&model, &cycle, &RunOptions::default(), &mut NullRecorder).unwrap();
         assert_small("compact UDDS", jumps("compact UDDS"));
+    }
+}
+
+/// The held car comes to rest exactly ([`Plant::come_to_rest`](super::plant)): once its body
+/// has stopped it stands still, speeds and twist rate exactly zero, instead of rocking on the
+/// tyre's relaxation spring and the driveline's twist; the audit closes across it; and when the
+/// brake cannot hold the drive the wheels break away.
+mod held_at_rest {
+    use super::*;
+    use crate::scenario::cycle::Cycle;
+
+    fn udds(config: VehicleConfig, duration: f64) -> (RunResult, MemoryRecorder) {
+        let model = Model::new(config).unwrap();
+        let mut rec = MemoryRecorder::default();
+        let cycle = Cycle::builtin("udds").unwrap();
+        let opts = RunOptions {
+            duration_s: Some(duration),
+            ..Default::default()
+        };
+        let r = simulate_cycle(&model, &cycle, &opts, &mut rec).unwrap();
+        (r, rec)
+    }
+
+    #[test]
+    fn a_held_car_stands_exactly_still() {
+        for (name, config, residual) in [
+            ("Rosenbrock", preset::compact(), 5e-3),
+            ("Dormand-Prince", preset::compact_dormand_prince(), 1e-4),
+        ] {
+            let (r, rec) = udds(config, 170.0);
+            assert!(r.energy.residual_rel < residual, "{name}: {:?}", r.energy);
+            // Held from the start (at rest at once) and after the stop at 125 s (the body
+            // stops within about 0.2 s of the hold).
+            let still = |s: &&Sample| s.time_s < 19.0 || (s.time_s > 125.5 && s.time_s < 162.0);
+            let held: Vec<&Sample> = rec.samples.iter().filter(still).collect();
+            assert!(held.len() > 1000, "{name}");
+            for s in held {
+                assert_eq!(s.vehicle_speed_mps, 0.0, "{name}: {s:?}");
+                assert_eq!(s.acceleration_mps2, 0.0, "{name}: {s:?}");
+                assert_eq!(s.turbine_speed_rpm, 0.0, "{name}: {s:?}");
+                assert_eq!(s.brake_nm, 1500.0, "{name}: {s:?}");
+            }
+            // It drives off again and follows the trace.
+            assert!(at(&rec, 30.0).vehicle_speed_mps > 3.0, "{name}");
+            assert!(at(&rec, 140.0).engine_speed_rpm > 600.0, "{name}");
+        }
+    }
+
+    #[test]
+    fn the_wheels_break_away_when_the_brake_cannot_hold() {
+        // A hold brake weaker than the converter's creep at idle: the held car creeps off.
+        let mut config = preset::compact();
+        config.driver.hold_brake_nm = 30.0;
+        let (r, rec) = udds(config, 19.0);
+        assert!(r.energy.residual_rel < 5e-3, "{:?}", r.energy);
+        let last = rec.samples.last().unwrap();
+        assert_eq!(last.brake_nm, 30.0, "{last:?}");
+        assert!(last.vehicle_speed_mps > 0.01, "{last:?}");
     }
 }

@@ -955,7 +955,7 @@ fn work_per_method_is_pinned() {
     ));
     assert_eq!(
         work(&udds(preset::compact_dormand_prince())),
-        (4911, 753, 34020),
+        (4844, 669, 33114),
         "compact UDDS 0-120 s: Dormand-Prince 5(4)"
     );
     assert!(matches!(
@@ -964,7 +964,7 @@ fn work_per_method_is_pinned() {
     ));
     assert_eq!(
         work(&udds(preset::compact())),
-        (913, 92, 6087),
+        (909, 119, 6154),
         "compact UDDS 0-120 s: Rosenbrock"
     );
 }
