@@ -337,7 +337,7 @@ fn vehicle_epa_gives_compact_within_10_percent_of_the_saturn_sl2() {
     assert_eq!(j["vehicle"], "compact");
     assert_eq!(j["model"], "dynamic");
     // Saturn SL2 4-speed automatic: label 24 / 34 mpg (pre-2008), unadjusted 24 / 0.9 and
-    // 34 / 0.78. Measured 28.68 (+7.6 %) and 44.78 mpg (+2.7 %).
+    // 34 / 0.78. Measured 28.67 (+7.5 %) and 44.73 mpg (+2.6 %).
     let city = j["city_mpg"].as_f64().unwrap();
     let highway = j["highway_mpg"].as_f64().unwrap();
     assert!((city / (24.0 / 0.9) - 1.0).abs() < 0.10, "{j}");

@@ -580,8 +580,8 @@ mod tests {
         )
         .unwrap();
         // Saturn SL2 1.9 L DOHC, 4-speed automatic: EPA label 24 city / 34 highway mpg (pre-2008
-        // method: label = 0.9 x unadjusted FTP, 0.78 x unadjusted HWFET). Measured: 28.68 mpg
-        // city (+7.6 %), 44.78 mpg highway (+2.7 %).
+        // method: label = 0.9 x unadjusted FTP, 0.78 x unadjusted HWFET). Measured: 28.67 mpg
+        // city (+7.5 %), 44.73 mpg highway (+2.6 %).
         let (city, highway) = (24.0 / 0.9, 34.0 / 0.78);
         assert!((p.city_mpg / city - 1.0).abs() < 0.10, "{p:?}");
         assert!((p.highway_mpg / highway - 1.0).abs() < 0.10, "{p:?}");
