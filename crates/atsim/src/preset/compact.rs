@@ -7,8 +7,8 @@
 //! turns them into the constants between the `BEGIN/END GENERATED` markers below. It has the
 //! parasitic losses ([`crate::powertrain::losses`]) and the 25 C cold start
 //! ([`crate::powertrain::thermal`]) of every spec-built car, as explicit numbers: driven as EPA
-//! drives them ([`crate::fleet::drive_epa_tests`]) it is 28.7 mpg city (+7.6 %) and 44.8 mpg
-//! highway (+2.7 %) against the Saturn SL2's unadjusted ~26.7 / ~43.6 mpg.
+//! drives them ([`crate::fleet::drive_epa_tests`]) it is 28.7 mpg city (+7.6 %) and 44.7 mpg
+//! highway (+2.6 %) against the Saturn SL2's unadjusted ~26.7 / ~43.6 mpg.
 //!
 //! ```text
 //! engine map      T(u, n) = T_ct(n) + (u/100)^1.3 (T_wot(n) - T_ct(n))       u: throttle (pedal) %
@@ -389,8 +389,8 @@ pub fn compact() -> VehicleConfig {
 }
 
 /// `compact` on the adaptive Dormand-Prince 5(4) at rtol = atol = 1e-6, `max_step_s` 0.05: the
-/// preset's solver before it moved to the Rosenbrock method (61 487 steps on UDDS against
-/// 14 209), for the cross-checks that compare the model with itself far below the preset's
+/// preset's solver before it moved to the Rosenbrock method (60 006 steps on UDDS against
+/// 12 534), for the cross-checks that compare the model with itself far below the preset's
 /// rtol 5e-4 (the audit to 1e-6, reduced against full fast modes, pinned step counts) and for
 /// `--fast-modes reduced`, which is made for an explicit method.
 pub fn compact_dormand_prince() -> VehicleConfig {
@@ -580,8 +580,8 @@ mod tests {
         )
         .unwrap();
         // Saturn SL2 1.9 L DOHC, 4-speed automatic: EPA label 24 city / 34 highway mpg (pre-2008
-        // method: label = 0.9 x unadjusted FTP, 0.78 x unadjusted HWFET). Measured: 28.68 mpg
-        // city (+7.6 %), 44.78 mpg highway (+2.7 %).
+        // method: label = 0.9 x unadjusted FTP, 0.78 x unadjusted HWFET). Measured: 28.67 mpg
+        // city (+7.5 %), 44.73 mpg highway (+2.6 %).
         let (city, highway) = (24.0 / 0.9, 34.0 / 0.78);
         assert!((p.city_mpg / city - 1.0).abs() < 0.10, "{p:?}");
         assert!((p.highway_mpg / highway - 1.0).abs() < 0.10, "{p:?}");

@@ -941,7 +941,9 @@ fn work_per_method_is_pinned() {
     // moved to the Rosenbrock method, [`preset::compact_dormand_prince`]) and the preset.
     // (4911, 753, 34020) -> (4909, 713, 33768) and (913, 92, 6087) -> (903, 86, 5928) when the
     // driver's feed-forward gain became continuous through the converter's coupling point
-    // (40 and 6 fewer rejections).
+    // (40 and 6 fewer rejections); (4844, 672, 33132) and (923, 126, 6308) when the held car
+    // stood exactly at rest (the stops' ring-down gone; the Rosenbrock run takes more
+    // rejections in the launches after them).
     let cycle = Cycle::builtin("udds").unwrap();
     let opts = RunOptions {
         duration_s: Some(120.0),
@@ -957,7 +959,7 @@ fn work_per_method_is_pinned() {
     ));
     assert_eq!(
         work(&udds(preset::compact_dormand_prince())),
-        (4909, 713, 33768),
+        (4844, 672, 33132),
         "compact UDDS 0-120 s: Dormand-Prince 5(4)"
     );
     assert!(matches!(
@@ -966,7 +968,7 @@ fn work_per_method_is_pinned() {
     ));
     assert_eq!(
         work(&udds(preset::compact())),
-        (903, 86, 5928),
+        (923, 126, 6308),
         "compact UDDS 0-120 s: Rosenbrock"
     );
 }
