@@ -11,6 +11,7 @@ macro_rules! note {
 
 mod check;
 mod compare;
+mod decimal;
 mod design;
 mod falsify;
 mod finite;

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use atsim::simulation::{Flow, MemoryRecorder, RunResult, Sample, ShiftEvent, Sink, SinkError};
 
+use crate::decimal;
 use crate::reference::Reference;
 
 pub use atsim::simulation::SIGNAL_COLUMNS;
@@ -100,29 +101,35 @@ pub fn cycle_line(r: &RunResult) -> Option<String> {
 pub const TARGET_SPEED_COLUMN: &str = "target_speed_mps";
 
 /// Writes one `signals.csv` row: the time tidied, integers as integers, every other value in
-/// Rust's shortest round-trip form, and with a drive cycle's `reference` its target speed.
+/// Rust's shortest round-trip form, and with a drive cycle's `reference` its target speed
+/// (`hint`: its trace's segment). The row is laid out in `row` (the bytes `{}` writes, see
+/// [`crate::decimal`]) and written in one piece.
 fn write_row<W: Write>(
     w: &mut W,
+    row: &mut Vec<u8>,
     s: &Sample,
-    reference: Option<&Reference>,
+    reference: Option<(&Reference, &mut usize)>,
 ) -> std::io::Result<()> {
+    row.clear();
     let v = sample_values(s);
     for (i, (x, c)) in v.iter().zip(SAMPLE_COLUMNS).enumerate() {
         if i > 0 {
-            w.write_all(b",")?;
+            row.push(b',');
         }
         if i == 0 {
-            write!(w, "{}", tidy_time(*x))?;
+            decimal::push_f64(row, tidy_time(*x));
         } else if c.integer {
-            write!(w, "{}", *x as i64)?;
+            decimal::push_i64(row, *x as i64);
         } else {
-            write!(w, "{x}")?;
+            decimal::push_f64(row, *x);
         }
     }
-    if let Some(r) = reference {
-        write!(w, ",{}", r.target_mps(s.time_s))?;
+    if let Some((r, hint)) = reference {
+        row.push(b',');
+        decimal::push_f64(row, r.target_mps_from(s.time_s, hint));
     }
-    w.write_all(b"\n")
+    row.push(b'\n');
+    w.write_all(row)
 }
 
 /// Writes the `signals.csv` header (from the one signal table).
@@ -186,6 +193,10 @@ pub struct RunTables<'a, W: Write> {
     reference: Option<&'a Reference>,
     keep_samples: bool,
     rec: MemoryRecorder,
+    /// The row being laid out (reused: no allocation a row).
+    row: Vec<u8>,
+    /// The reference trace's segment at the last row.
+    hint: usize,
 }
 
 impl<'a> RunTables<'a, fs::File> {
@@ -257,6 +268,8 @@ impl<'a, W: Write> RunTables<'a, W> {
             reference,
             keep_samples,
             rec: MemoryRecorder::default(),
+            row: Vec::with_capacity(1024),
+            hint: 0,
         })
     }
 }
@@ -270,7 +283,8 @@ impl<W: Write> Sink for RunTables<'_, W> {
 
     fn sample(&mut self, s: &Sample) -> std::result::Result<Flow, SinkError> {
         if let Some(w) = &mut self.csv {
-            write_row(w, s, self.reference)
+            let reference = self.reference.map(|r| (r, &mut self.hint));
+            write_row(w, &mut self.row, s, reference)
                 .map_err(|e| SinkError(format!("cannot write {}: {e}", self.shown)))?;
         }
         if self.keep_samples {

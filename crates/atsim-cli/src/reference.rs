@@ -45,6 +45,12 @@ impl Reference {
         self.speed.eval(t, false, &mut hint)
     }
 
+    /// [`Reference::target_mps`] starting its search at segment `hint` (and leaving it at `t`'s):
+    /// the same value, found in a few comparisons when the times come in order.
+    pub fn target_mps_from(&self, t: f64, hint: &mut usize) -> f64 {
+        self.speed.eval(t, false, hint)
+    }
+
     /// The EPA band `(low, high)` at `t`, m/s.
     pub fn band_mps(&self, t: f64) -> (f64, f64) {
         let mut hint = 0;
