@@ -2,8 +2,9 @@
 //! driving each car through FTP-75 and HWFET.
 //!
 //! The file is EPA's CSV as published (a UTF-8 byte-order mark, quoted fields with `""` for a
-//! quote, CRLF or LF). Rows of one (`Test Vehicle ID`, `Test Veh Configuration #`) are one car;
-//! its FTP rows (`Test Category` FTP, `Federal fuel ...` procedures) and HWFE rows (`Test
+//! quote, CRLF or LF; the columns by EPA's names in any case and spacing, in any order, other
+//! columns ignored; the codes `FTP`, `HWY`, `A`, `SA`, `F`, `R`, `N`, ... in any case). Rows of
+//! one (`Test Vehicle ID`, `Test Veh Configuration #`) are one car; its FTP rows (`Test Category` FTP, `Federal fuel ...` procedures) and HWFE rows (`Test
 //! Category` HWY) give the measured figures, the mean of `RND_ADJ_FE` (unadjusted mpg) and of
 //! `FE Bag 1..3` where a car has several; rows of other tests (US06, SC03, cold CO, ...) are
 //! ignored. A car is modelled only with a torque-converter automatic (transmission codes `A`,
@@ -165,7 +166,14 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
         }
         None => return Err(ParamError::new("file", "empty", "needs EPA's header row")),
     };
-    let col = |name: &str| header.iter().position(|h| h.trim() == name);
+    // A column by EPA's name, whatever its case and spacing (`(LBS.)` for `(lbs.)`).
+    let key = |h: &str| {
+        h.split_whitespace()
+            .collect::<Vec<_>>()
+            .join(" ")
+            .to_lowercase()
+    };
+    let col = |name: &str| header.iter().position(|h| key(h) == key(name));
     let mut idx = std::collections::HashMap::new();
     for name in REQUIRED_COLUMNS {
         match col(name) {
@@ -243,7 +251,7 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
         .values()
         .flatten()
         .filter(|r| {
-            r[idx["Test Category"]].trim() == "FTP"
+            r[idx["Test Category"]].trim().eq_ignore_ascii_case("FTP")
                 && opt_idx[4]
                     .and_then(|i| r[i].trim().parse::<f64>().ok())
                     .is_some_and(|v| is_hybrid_test(Some(v)))
@@ -257,6 +265,8 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
         };
         let first = &rows[0];
         let get = |name: &str| -> &str { first[idx[name]].trim() };
+        // EPA's codes (`FTP`, `SA`, `F`, `N`), whatever their case.
+        let code = |name: &str| get(name).to_ascii_uppercase();
         let skip = |reason: String| Skipped {
             test_vehicle_id: key.0.clone(),
             configuration: key.1.clone(),
@@ -264,8 +274,8 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
             model: get("Represented Test Veh Model").to_string(),
             reason,
         };
-        let is_ftp = |r: &Vec<String>| r[idx["Test Category"]].trim() == "FTP";
-        let is_hwy = |r: &Vec<String>| r[idx["Test Category"]].trim() == "HWY";
+        let is_ftp = |r: &Vec<String>| r[idx["Test Category"]].trim().eq_ignore_ascii_case("FTP");
+        let is_hwy = |r: &Vec<String>| r[idx["Test Category"]].trim().eq_ignore_ascii_case("HWY");
         let fe = |r: &Vec<String>, i: Option<usize>| -> Option<f64> {
             i.and_then(|i| r[i].trim().parse::<f64>().ok())
                 .filter(|v| v.is_finite() && *v > 0.0)
@@ -276,8 +286,8 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
             skipped.push(skip("no FTP or HWFE test (only other tests)".into()));
             continue;
         }
-        let trans = get("Tested Transmission Type Code");
-        if !matches!(trans, "A" | "SA") {
+        let trans = code("Tested Transmission Type Code");
+        if !matches!(trans.as_str(), "A" | "SA") {
             skipped.push(skip(format!(
                 "Tested Transmission Type Code = {trans}: only torque-converter automatics (A, SA) are modelled"
             )));
@@ -394,7 +404,7 @@ fn spec_of<'a>(
             "must be a whole number",
         ));
     }
-    let drive = match get("Drive System Code") {
+    let drive = match get("Drive System Code").to_ascii_uppercase().as_str() {
         "F" => Drive::Front,
         "R" => Drive::Rear,
         "A" | "4" | "P" => Drive::All,
@@ -428,7 +438,7 @@ fn spec_of<'a>(
         axle_ratio: positive("Axle Ratio")?,
         nv_ratio: positive("N/V Ratio")?,
         drive,
-        lockup: get("Transmission Lockup?") != "N",
+        lockup: !get("Transmission Lockup?").eq_ignore_ascii_case("N"),
     };
     // The spec's own rules, with EPA's column names.
     crate::spec::build_check(&spec).map_err(|e| {
@@ -1143,6 +1153,62 @@ mod tests {
             "{}",
             skipped[1].reason
         );
+    }
+
+    /// A file whose headers are in another case or spacing (units in capitals, say) and whose
+    /// codes are in lower case is read as EPA's own: the same cars with the same specs.
+    #[test]
+    fn headers_and_codes_in_another_case_are_read() {
+        let mut lines = FILE.lines();
+        let header = lines.next().unwrap();
+        let rows: Vec<&str> = lines.take(12).collect();
+        let (cars, skipped) = read_test_car_list(
+            &[header]
+                .iter()
+                .chain(&rows)
+                .copied()
+                .collect::<Vec<_>>()
+                .join("\n"),
+        )
+        .unwrap();
+        assert!(!cars.is_empty() && skipped.is_empty(), "{skipped:?}");
+        let odd_header = split_csv(header)[0]
+            .1
+            .clone()
+            .unwrap()
+            .iter()
+            .map(|h| format!(" {}", h.to_uppercase().replace(' ', "  ")))
+            .collect::<Vec<_>>();
+        let cols: Vec<String> = split_csv(header)[0].1.clone().unwrap();
+        let lower = [
+            "Test Category",
+            "Tested Transmission Type Code",
+            "Drive System Code",
+            "Transmission Lockup?",
+        ]
+        .map(|n| cols.iter().position(|c| c == n).unwrap());
+        let odd_rows: Vec<String> = rows
+            .iter()
+            .map(|r| {
+                let mut f = split_csv(r)[0].1.clone().unwrap();
+                for &i in &lower {
+                    f[i] = f[i].to_lowercase();
+                }
+                csv_line(&f)
+            })
+            .collect();
+        let text = [csv_line(&odd_header)]
+            .into_iter()
+            .chain(odd_rows)
+            .collect::<Vec<_>>()
+            .join("\n");
+        let (odd_cars, odd_skipped) = read_test_car_list(&text).unwrap();
+        assert!(odd_skipped.is_empty(), "{odd_skipped:?}");
+        assert_eq!(odd_cars.len(), cars.len());
+        for (a, b) in cars.iter().zip(&odd_cars) {
+            assert_eq!(a.spec, b.spec);
+            assert_eq!(a.measured, b.measured);
+        }
     }
 
     #[test]
