@@ -258,7 +258,10 @@ fn range(field: &str, v: f64, lo: f64, hi: f64, what: &str) -> Result<(), ParamE
         Err(ParamError::new(
             field,
             v,
-            format!("must be a finite number within {lo}..{hi} {what}"),
+            format!(
+                "must be a finite number within {lo}..{hi}{}{what}",
+                if what.is_empty() { "" } else { " " }
+            ),
         ))
     }
 }
@@ -438,7 +441,9 @@ pub fn build_check(spec: &CarSpec) -> Result<(), ParamError> {
             "must lie within 5..10 without ratios (atsim has a typical ratio set for 5 to 10 gears); give ratios = [...] for another count",
         ));
     }
-    range("axle_ratio", spec.axle_ratio, 1.5, 7.0, "")?;
+    // The axle ratio only sets the tyre radius with the N/V (held within 0.28..0.42 m, the
+    // ratios scaled to keep N/V): a transaxle's listed ratio may be low (1.56 in the file).
+    range("axle_ratio", spec.axle_ratio, 1.0, 7.0, "")?;
     range("nv_ratio", spec.nv_ratio, 10.0, 80.0, "rpm per mph")?;
     Ok(())
 }

@@ -273,3 +273,30 @@ fn an_engine_small_for_its_road_load_gets_the_duty_factor_and_a_large_one_keeps_
     let (on, gen) = (fuel(2.5, &Rules::default()), fuel(2.5, &off));
     assert_eq!(on, gen);
 }
+
+/// The axle ratio only sets the tyre radius with the N/V (the radius is then held within
+/// 0.28..0.42 m and the ratios scaled to keep N/V), so a transaxle whose listed ratio is below
+/// the training file's lowest (1.56, the 948TE's) builds the car its N/V says.
+#[test]
+fn a_low_listed_axle_ratio_builds_the_car_of_its_nv() {
+    let overall = |axle: f64| {
+        let mut s = mazda3();
+        s.axle_ratio = axle;
+        let c = build(&s).unwrap().config;
+        Model::new(c.clone()).unwrap();
+        let r = c.vehicle.wheel_radius_m;
+        assert_eq!(r, 0.28, "{axle}");
+        c.gearbox
+            .ratios
+            .iter()
+            .map(|g| g * c.gearbox.final_drive_ratio / r)
+            .collect::<Vec<f64>>()
+    };
+    let (a, b) = (overall(1.56), overall(1.1));
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x / y - 1.0).abs() < 1e-12, "{a:?} {b:?}");
+    }
+    let mut s = mazda3();
+    s.axle_ratio = 0.9;
+    assert_eq!(build(&s).unwrap_err().field, "axle_ratio");
+}
