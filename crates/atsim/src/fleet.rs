@@ -4,11 +4,13 @@
 //! The file is EPA's CSV as published (a UTF-8 byte-order mark, quoted fields with `""` for a
 //! quote, CRLF or LF; the columns by EPA's names in any case and spacing, in any order, other
 //! columns ignored; the codes `FTP`, `HWY`, `A`, `SA`, `F`, `R`, `N`, ... in any case). Rows of
-//! one (`Test Vehicle ID`, `Test Veh Configuration #`) are one car; its FTP rows (`Test Category` FTP, `Federal fuel ...` procedures) and HWFE rows (`Test
-//! Category` HWY) give the measured figures, the mean of `RND_ADJ_FE` (unadjusted mpg) and of
-//! `FE Bag 1..3` where a car has several; rows of other tests (US06, SC03, cold CO, ...) are
-//! ignored. A car is modelled only with a torque-converter automatic (transmission codes `A`,
-//! `SA`) on gasoline and tested as a conventional car: a car whose FTP has a fourth bag (`FE Bag
+//! one (`Test Vehicle ID`, `Test Veh Configuration #`) are one car; its FTP rows (`Test
+//! Category` FTP, `Federal fuel ...` procedures) and HWFE rows (`Test Category` HWY) on
+//! gasoline ([`is_gasoline_test_fuel`]: not a flexible-fuel car's E85 tests, not the cold-CO
+//! tests) give the measured figures, the mean of `RND_ADJ_FE` (unadjusted mpg) and of `FE Bag
+//! 1..3` where a car has several, and its specs; rows of other tests (US06, SC03, cold CO, ...)
+//! are ignored. A car is modelled only with a torque-converter automatic (transmission codes
+//! `A`, `SA`) with a gasoline test and tested as a conventional car: a car whose FTP has a fourth bag (`FE Bag
 //! 4`, the four-bag FTP of a hybrid-electric vehicle: [`is_hybrid_test`]) is a hybrid, which the
 //! model is not, and so is any car of the same `Actual Tested Testgroup` (an analytically derived
 //! configuration of that hybrid, which has no bags of its own). Any other car, a malformed row or a missing or nonsensical field is skipped
@@ -92,6 +94,18 @@ pub const MAX_REPEAT_SPREAD: f64 = 0.15;
 /// every one of the same sign. A zero or empty `FE Bag 4` (the file has both) is no fourth bag.
 pub fn is_hybrid_test(fe_bag_4: Option<f64>) -> bool {
     fe_bag_4.is_some_and(|v| v.is_finite() && v > 0.0)
+}
+
+/// Whether a row's `Test Fuel Type Description` is a test on gasoline as the car is certified
+/// and rated (`Tier 2 Cert Gasoline`, an E10 certification gasoline): not a flexible-fuel car's
+/// E85 (`E85 (85% Ethanol 15% EPA Unleaded Gasoline)`, about a quarter fewer mpg) and not a
+/// cold-CO test at -7 C (`Cold CO Regular (Tier 2)`, `Cold CO E10 Regular Gasoline (Tier 3)`).
+pub fn is_gasoline_test_fuel(description: &str) -> bool {
+    let d = description.to_ascii_lowercase();
+    d.contains("gasoline")
+        && !d.contains("e85")
+        && !d.contains("85% ethanol")
+        && !d.contains("cold co")
 }
 
 /// The mean of `v` unless its spread exceeds [`MAX_REPEAT_SPREAD`]: then `None` and a note.
@@ -293,13 +307,32 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
             )));
             continue;
         }
-        let fuel = get("Test Fuel Type Description");
-        if !fuel.to_ascii_lowercase().contains("gasoline") {
+        // The car's reference: its tests on certification gasoline (a flexible-fuel car's
+        // E85 tests and the cold-CO tests are other fuels and another test).
+        let fuel_col = idx["Test Fuel Type Description"];
+        fn fuel(r: &[String], i: usize) -> &str {
+            r[i].trim()
+        }
+        let (gas_ftp, gas_hwy): (Vec<&Vec<String>>, Vec<&Vec<String>>) = (
+            ftp.iter()
+                .copied()
+                .filter(|r| is_gasoline_test_fuel(fuel(r, fuel_col)))
+                .collect(),
+            hwy.iter()
+                .copied()
+                .filter(|r| is_gasoline_test_fuel(fuel(r, fuel_col)))
+                .collect(),
+        );
+        let Some(&spec_row) = gas_ftp.first().or(gas_hwy.first()) else {
+            let mut fuels: Vec<&str> = ftp.iter().chain(&hwy).map(|r| fuel(r, fuel_col)).collect();
+            fuels.sort_unstable();
+            fuels.dedup();
             skipped.push(skip(format!(
-                "Test Fuel Type Description = {fuel}: only gasoline cars are modelled"
+                "Test Fuel Type Description = {}: only gasoline cars are modelled (E85 and cold-CO tests are no gasoline reference)",
+                fuels.join(" / ")
             )));
             continue;
-        }
+        };
         if let Some(b4) = ftp
             .iter()
             .filter_map(|r| fe(r, opt_idx[4]))
@@ -320,8 +353,8 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
         }
         let fe_col = Some(idx["RND_ADJ_FE"]);
         let mut notes = Vec::new();
-        let city_fe: Vec<f64> = ftp.iter().filter_map(|r| fe(r, fe_col)).collect();
-        let hwy_fe: Vec<f64> = hwy.iter().filter_map(|r| fe(r, fe_col)).collect();
+        let city_fe: Vec<f64> = gas_ftp.iter().filter_map(|r| fe(r, fe_col)).collect();
+        let hwy_fe: Vec<f64> = gas_hwy.iter().filter_map(|r| fe(r, fe_col)).collect();
         let city_mpg = consistent_mean(&city_fe, "FTP", &mut notes);
         let measured = Measured {
             city_mpg,
@@ -329,7 +362,8 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
             bag_mpg: [1, 2, 3].map(|k| {
                 city_mpg.and_then(|_| {
                     mean(
-                        &ftp.iter()
+                        &gas_ftp
+                            .iter()
                             .filter_map(|r| fe(r, opt_idx[k]))
                             .collect::<Vec<_>>(),
                     )
@@ -337,7 +371,8 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
             }),
             note: notes.join("; "),
         };
-        match spec_of(&get, opt_idx[0].map(|i| first[i].trim())) {
+        let spec_get = |name: &str| -> &str { spec_row[idx[name]].trim() };
+        match spec_of(&spec_get, opt_idx[0].map(|i| spec_row[i].trim())) {
             Ok(spec) => {
                 let make = get("Represented Test Veh Make").to_string();
                 let model = get("Represented Test Veh Model").to_string();
@@ -1209,6 +1244,50 @@ mod tests {
             assert_eq!(a.spec, b.spec);
             assert_eq!(a.measured, b.measured);
         }
+    }
+
+    /// EPA's list holds a flexible-fuel car's E85 tests ("E85 (85% Ethanol 15% EPA Unleaded
+    /// Gasoline)", a quarter fewer mpg) and cold-CO tests at -7 C beside its certification
+    /// gasoline tests: only the gasoline tests are the car's reference, whichever row comes
+    /// first, and a car with gasoline tests is modelled.
+    #[test]
+    fn e85_and_cold_co_rows_are_not_the_gasoline_reference() {
+        let (header, col, row) = first_row(|f, c| f[c("Test Category")] == "FTP");
+        let (cars, _) = read_test_car_list(&[header, &csv_line(&row)].join("\n")).unwrap();
+        let set = |fuel: &str, fe: &str| {
+            let mut f = row.clone();
+            f[col("Test Fuel Type Description")] = fuel.to_string();
+            f[col("RND_ADJ_FE")] = fe.to_string();
+            csv_line(&f)
+        };
+        let fe: f64 = row[col("RND_ADJ_FE")].parse().unwrap();
+        let text = [
+            header.to_string(),
+            set(
+                "E85 (85% Ethanol 15% EPA Unleaded Gasoline)",
+                &format!("{:.1}", 0.74 * fe),
+            ),
+            set("Cold CO Regular (Tier 2)", &format!("{:.1}", 0.8 * fe)),
+            csv_line(&row),
+        ]
+        .join("\n");
+        let (mixed, skipped) = read_test_car_list(&text).unwrap();
+        assert!(skipped.is_empty(), "{skipped:?}");
+        assert_eq!(mixed.len(), 1);
+        assert_eq!(mixed[0].measured, cars[0].measured);
+        assert_eq!(mixed[0].spec, cars[0].spec);
+        // A car tested on E85 alone is not a gasoline car.
+        let text = [
+            header.to_string(),
+            set("E85 (85% Ethanol 15% EPA Unleaded Gasoline)", "20.0"),
+        ]
+        .join("\n");
+        let (none, skipped) = read_test_car_list(&text).unwrap();
+        assert!(none.is_empty());
+        assert!(
+            skipped[0].reason.contains("E85") && skipped[0].reason.contains("gasoline"),
+            "{skipped:?}"
+        );
     }
 
     #[test]
