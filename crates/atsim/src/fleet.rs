@@ -10,7 +10,8 @@
 //! tests) give the measured figures, the mean of `RND_ADJ_FE` (unadjusted mpg) and of `FE Bag
 //! 1..3` where a car has several, and its specs; rows of other tests (US06, SC03, cold CO, ...)
 //! are ignored. A car is modelled only with a torque-converter automatic (transmission codes
-//! `A`, `SA`) with a gasoline test and tested as a conventional car: a car whose FTP has a fourth bag (`FE Bag
+//! `A`, `SA`) with a gasoline test and tested as a conventional car (a car with a test on
+//! `Electricity` beside them is a plug-in hybrid): a car whose FTP has a fourth bag (`FE Bag
 //! 4`, the four-bag FTP of a hybrid-electric vehicle: [`is_hybrid_test`]) is a hybrid, which the
 //! model is not, and so is any car of the same `Actual Tested Testgroup` (an analytically derived
 //! configuration of that hybrid, which has no bags of its own). Any other car, a malformed row or a missing or nonsensical field is skipped
@@ -307,12 +308,12 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
             )));
             continue;
         }
-        // The car's reference: its tests on certification gasoline (a flexible-fuel car's
-        // E85 tests and the cold-CO tests are other fuels and another test).
         let fuel_col = idx["Test Fuel Type Description"];
         fn fuel(r: &[String], i: usize) -> &str {
             r[i].trim()
         }
+        // The car's reference: its tests on certification gasoline (a flexible-fuel car's
+        // E85 tests and the cold-CO tests are other fuels and another test).
         let (gas_ftp, gas_hwy): (Vec<&Vec<String>>, Vec<&Vec<String>>) = (
             ftp.iter()
                 .copied()
@@ -333,6 +334,18 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
             )));
             continue;
         };
+        if let Some(r) = rows.iter().find(|r| {
+            fuel(r, fuel_col)
+                .to_ascii_lowercase()
+                .contains("electricity")
+        }) {
+            skipped.push(skip(format!(
+                "Test Fuel Type Description = {} in a {} test, beside its gasoline tests: a plug-in hybrid (charged from the grid); hybrids are not modelled",
+                fuel(r, fuel_col),
+                r[idx["Test Category"]].trim()
+            )));
+            continue;
+        }
         if let Some(b4) = ftp
             .iter()
             .filter_map(|r| fe(r, opt_idx[4]))
@@ -1286,6 +1299,30 @@ mod tests {
         assert!(none.is_empty());
         assert!(
             skipped[0].reason.contains("E85") && skipped[0].reason.contains("gasoline"),
+            "{skipped:?}"
+        );
+    }
+
+    /// A car with a test on electricity (a plug-in hybrid's charge-depleting test) is not a
+    /// conventional car, whatever its gasoline tests say.
+    #[test]
+    fn a_car_with_an_electricity_test_is_a_plug_in_hybrid_and_skipped() {
+        let (header, col, row) = first_row(|f, c| f[c("Test Category")] == "FTP");
+        let mut ev = row.clone();
+        ev[col("Test Fuel Type Description")] = "Electricity".to_string();
+        let text = [header.to_string(), csv_line(&row), csv_line(&ev)].join("\n");
+        let (cars, skipped) = read_test_car_list(&text).unwrap();
+        assert!(cars.is_empty(), "{cars:?}");
+        assert!(
+            skipped[0].reason.contains("Electricity") && skipped[0].reason.contains("plug-in"),
+            "{skipped:?}"
+        );
+        // A car tested on electricity alone is an electric car: not gasoline.
+        let (cars, skipped) =
+            read_test_car_list(&[header.to_string(), csv_line(&ev)].join("\n")).unwrap();
+        assert!(cars.is_empty());
+        assert!(
+            skipped[0].reason.contains("only gasoline") && !skipped[0].reason.contains("plug-in"),
             "{skipped:?}"
         );
     }
