@@ -24,7 +24,8 @@
 //!                 later in town: v_g' = max(v_g, min(s v_g, v_top)), s = max(1, R_ref / R)^LOCKUP_RESERVE_EXPONENT
 //!                 (exponent 1: the locked engine's power grows in proportion to its speed), never above the top
 //!                 gear's generic v_top (above it the demand is the cruise's road load, not the reserve's)
-//! shift map       design::shiftmap economy, never below SHIFT_MIN_RPM after an upshift (never above 85 % of the limit);
+//! shift map       design::shiftmap economy, never below SHIFT_MIN_RPM max(1, n_rated / 6000 rpm) after an upshift (the same
+//!                 point of the torque curve for an engine rated high up; never above 85 % of the limit);
 //!                 overspeed protection in control::shift
 //! losses          LOSSES: accessories, transmission pump, spin, gear mesh (the same with 4WD/AWD: the drag behind the
 //!                 gearbox is in the coast-down road load)
@@ -1000,8 +1001,11 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
         "solver",
         "adaptive Dormand-Prince 5(4), rtol = atol = 1e-5".into(),
     );
+    // The shift floor at the same point of the torque curve, whose shape is in n / n_rated: an
+    // engine rated above the generic 6000 rpm has its torque higher up (module docs).
+    let shift_floor = rules.shift_min_rpm * (n_rated / 6000.0).max(1.0);
     let opts = DesignOptions {
-        economy_min_engine_speed_rpm: rules.shift_min_rpm,
+        economy_min_engine_speed_rpm: shift_floor,
         ..DesignOptions::default()
     };
     match design_shift_map(&config, Strategy::Economy, &opts) {
@@ -1012,7 +1016,7 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
             };
             note("shift", format!(
                 "designed by atsim::design::shiftmap, strategy economy (never below {} rpm after an upshift, never above 85 % of the limit);\nthe TCU's overspeed protection (control::shift) upshifts at the limiter whatever the map says. Controller 0.04 s, TWAIT 2, 1.5 s before a shift is undone",
-                rules.shift_min_rpm
+                shift_floor.round()
             ));
         }
         Err(_) => {

@@ -300,3 +300,33 @@ fn a_low_listed_axle_ratio_builds_the_car_of_its_nv() {
     s.axle_ratio = 0.9;
     assert_eq!(build(&s).unwrap_err().field, "axle_ratio");
 }
+
+/// An engine rated high up (8500 rpm: its torque curve, in n / n_rated, lies higher) is not
+/// upshifted to the floor of a 6000 rpm engine, where it has no torque and the driver's demand
+/// kicks it straight back down: UDDS takes no more shifts than with the generic rated speed
+/// (before: 484 against 208 of the same car rated at 6000 rpm, 132 shifts undone within 3 s).
+#[test]
+fn an_engine_rated_high_up_does_not_hunt() {
+    let udds_shifts = |rated: f64| {
+        let mut s = mazda3();
+        s.displacement_l = 2.0;
+        s.rated_power_hp = Some(200.0);
+        s.gears = 8;
+        s.rated_speed_rpm = Some(rated);
+        let b = build(&s).unwrap();
+        let model = Model::new(b.config).unwrap();
+        let cycle = Cycle::builtin("udds").unwrap();
+        let opts = RunOptions {
+            sample_period_s: 1.0,
+            duration_s: None,
+        };
+        let r = simulate_cycle(&model, &cycle, &opts, &mut NullRecorder).unwrap();
+        assert!(r.energy.residual_rel < 1e-3, "{:?}", r.energy);
+        r.shift_count
+    };
+    let (generic, high) = (udds_shifts(6000.0), udds_shifts(8500.0));
+    assert!(
+        high as f64 <= 1.2 * generic as f64,
+        "{high} shifts against {generic}"
+    );
+}
