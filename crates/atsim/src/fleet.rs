@@ -2,12 +2,16 @@
 //! driving each car through FTP-75 and HWFET.
 //!
 //! The file is EPA's CSV as published (a UTF-8 byte-order mark, quoted fields with `""` for a
-//! quote, CRLF or LF). Rows of one (`Test Vehicle ID`, `Test Veh Configuration #`) are one car;
-//! its FTP rows (`Test Category` FTP, `Federal fuel ...` procedures) and HWFE rows (`Test
-//! Category` HWY) give the measured figures, the mean of `RND_ADJ_FE` (unadjusted mpg) and of
-//! `FE Bag 1..3` where a car has several; rows of other tests (US06, SC03, cold CO, ...) are
-//! ignored. A car is modelled only with a torque-converter automatic (transmission codes `A`,
-//! `SA`) on gasoline and tested as a conventional car: a car whose FTP has a fourth bag (`FE Bag
+//! quote, CRLF or LF; the columns by EPA's names in any case and spacing, in any order, other
+//! columns ignored; the codes `FTP`, `HWY`, `A`, `SA`, `F`, `R`, `N`, ... in any case). Rows of
+//! one (`Test Vehicle ID`, `Test Veh Configuration #`) are one car; its FTP rows (`Test
+//! Category` FTP, `Federal fuel ...` procedures) and HWFE rows (`Test Category` HWY) on
+//! gasoline ([`is_gasoline_test_fuel`]: not a flexible-fuel car's E85 tests, not the cold-CO
+//! tests) give the measured figures, the mean of `RND_ADJ_FE` (unadjusted mpg) and of `FE Bag
+//! 1..3` where a car has several, and its specs; rows of other tests (US06, SC03, cold CO, ...)
+//! are ignored. A car is modelled only with a torque-converter automatic (transmission codes
+//! `A`, `SA`) with a gasoline test and tested as a conventional car (a car with a test on
+//! `Electricity` beside them is a plug-in hybrid): a car whose FTP has a fourth bag (`FE Bag
 //! 4`, the four-bag FTP of a hybrid-electric vehicle: [`is_hybrid_test`]) is a hybrid, which the
 //! model is not, and so is any car of the same `Actual Tested Testgroup` (an analytically derived
 //! configuration of that hybrid, which has no bags of its own). Any other car, a malformed row or a missing or nonsensical field is skipped
@@ -93,6 +97,18 @@ pub fn is_hybrid_test(fe_bag_4: Option<f64>) -> bool {
     fe_bag_4.is_some_and(|v| v.is_finite() && v > 0.0)
 }
 
+/// Whether a row's `Test Fuel Type Description` is a test on gasoline as the car is certified
+/// and rated (`Tier 2 Cert Gasoline`, an E10 certification gasoline): not a flexible-fuel car's
+/// E85 (`E85 (85% Ethanol 15% EPA Unleaded Gasoline)`, about a quarter fewer mpg) and not a
+/// cold-CO test at -7 C (`Cold CO Regular (Tier 2)`, `Cold CO E10 Regular Gasoline (Tier 3)`).
+pub fn is_gasoline_test_fuel(description: &str) -> bool {
+    let d = description.to_ascii_lowercase();
+    d.contains("gasoline")
+        && !d.contains("e85")
+        && !d.contains("85% ethanol")
+        && !d.contains("cold co")
+}
+
 /// The mean of `v` unless its spread exceeds [`MAX_REPEAT_SPREAD`]: then `None` and a note.
 fn consistent_mean(v: &[f64], test: &str, notes: &mut Vec<String>) -> Option<f64> {
     let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
@@ -165,7 +181,14 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
         }
         None => return Err(ParamError::new("file", "empty", "needs EPA's header row")),
     };
-    let col = |name: &str| header.iter().position(|h| h.trim() == name);
+    // A column by EPA's name, whatever its case and spacing (`(LBS.)` for `(lbs.)`).
+    let key = |h: &str| {
+        h.split_whitespace()
+            .collect::<Vec<_>>()
+            .join(" ")
+            .to_lowercase()
+    };
+    let col = |name: &str| header.iter().position(|h| key(h) == key(name));
     let mut idx = std::collections::HashMap::new();
     for name in REQUIRED_COLUMNS {
         match col(name) {
@@ -243,7 +266,7 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
         .values()
         .flatten()
         .filter(|r| {
-            r[idx["Test Category"]].trim() == "FTP"
+            r[idx["Test Category"]].trim().eq_ignore_ascii_case("FTP")
                 && opt_idx[4]
                     .and_then(|i| r[i].trim().parse::<f64>().ok())
                     .is_some_and(|v| is_hybrid_test(Some(v)))
@@ -257,6 +280,8 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
         };
         let first = &rows[0];
         let get = |name: &str| -> &str { first[idx[name]].trim() };
+        // EPA's codes (`FTP`, `SA`, `F`, `N`), whatever their case.
+        let code = |name: &str| get(name).to_ascii_uppercase();
         let skip = |reason: String| Skipped {
             test_vehicle_id: key.0.clone(),
             configuration: key.1.clone(),
@@ -264,8 +289,8 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
             model: get("Represented Test Veh Model").to_string(),
             reason,
         };
-        let is_ftp = |r: &Vec<String>| r[idx["Test Category"]].trim() == "FTP";
-        let is_hwy = |r: &Vec<String>| r[idx["Test Category"]].trim() == "HWY";
+        let is_ftp = |r: &Vec<String>| r[idx["Test Category"]].trim().eq_ignore_ascii_case("FTP");
+        let is_hwy = |r: &Vec<String>| r[idx["Test Category"]].trim().eq_ignore_ascii_case("HWY");
         let fe = |r: &Vec<String>, i: Option<usize>| -> Option<f64> {
             i.and_then(|i| r[i].trim().parse::<f64>().ok())
                 .filter(|v| v.is_finite() && *v > 0.0)
@@ -276,17 +301,48 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
             skipped.push(skip("no FTP or HWFE test (only other tests)".into()));
             continue;
         }
-        let trans = get("Tested Transmission Type Code");
-        if !matches!(trans, "A" | "SA") {
+        let trans = code("Tested Transmission Type Code");
+        if !matches!(trans.as_str(), "A" | "SA") {
             skipped.push(skip(format!(
                 "Tested Transmission Type Code = {trans}: only torque-converter automatics (A, SA) are modelled"
             )));
             continue;
         }
-        let fuel = get("Test Fuel Type Description");
-        if !fuel.to_ascii_lowercase().contains("gasoline") {
+        let fuel_col = idx["Test Fuel Type Description"];
+        fn fuel(r: &[String], i: usize) -> &str {
+            r[i].trim()
+        }
+        // The car's reference: its tests on certification gasoline (a flexible-fuel car's
+        // E85 tests and the cold-CO tests are other fuels and another test).
+        let (gas_ftp, gas_hwy): (Vec<&Vec<String>>, Vec<&Vec<String>>) = (
+            ftp.iter()
+                .copied()
+                .filter(|r| is_gasoline_test_fuel(fuel(r, fuel_col)))
+                .collect(),
+            hwy.iter()
+                .copied()
+                .filter(|r| is_gasoline_test_fuel(fuel(r, fuel_col)))
+                .collect(),
+        );
+        let Some(&spec_row) = gas_ftp.first().or(gas_hwy.first()) else {
+            let mut fuels: Vec<&str> = ftp.iter().chain(&hwy).map(|r| fuel(r, fuel_col)).collect();
+            fuels.sort_unstable();
+            fuels.dedup();
             skipped.push(skip(format!(
-                "Test Fuel Type Description = {fuel}: only gasoline cars are modelled"
+                "Test Fuel Type Description = {}: only gasoline cars are modelled (E85 and cold-CO tests are no gasoline reference)",
+                fuels.join(" / ")
+            )));
+            continue;
+        };
+        if let Some(r) = rows.iter().find(|r| {
+            fuel(r, fuel_col)
+                .to_ascii_lowercase()
+                .contains("electricity")
+        }) {
+            skipped.push(skip(format!(
+                "Test Fuel Type Description = {} in a {} test, beside its gasoline tests: a plug-in hybrid (charged from the grid); hybrids are not modelled",
+                fuel(r, fuel_col),
+                r[idx["Test Category"]].trim()
             )));
             continue;
         }
@@ -310,8 +366,8 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
         }
         let fe_col = Some(idx["RND_ADJ_FE"]);
         let mut notes = Vec::new();
-        let city_fe: Vec<f64> = ftp.iter().filter_map(|r| fe(r, fe_col)).collect();
-        let hwy_fe: Vec<f64> = hwy.iter().filter_map(|r| fe(r, fe_col)).collect();
+        let city_fe: Vec<f64> = gas_ftp.iter().filter_map(|r| fe(r, fe_col)).collect();
+        let hwy_fe: Vec<f64> = gas_hwy.iter().filter_map(|r| fe(r, fe_col)).collect();
         let city_mpg = consistent_mean(&city_fe, "FTP", &mut notes);
         let measured = Measured {
             city_mpg,
@@ -319,7 +375,8 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
             bag_mpg: [1, 2, 3].map(|k| {
                 city_mpg.and_then(|_| {
                     mean(
-                        &ftp.iter()
+                        &gas_ftp
+                            .iter()
                             .filter_map(|r| fe(r, opt_idx[k]))
                             .collect::<Vec<_>>(),
                     )
@@ -327,7 +384,8 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
             }),
             note: notes.join("; "),
         };
-        match spec_of(&get, opt_idx[0].map(|i| first[i].trim())) {
+        let spec_get = |name: &str| -> &str { spec_row[idx[name]].trim() };
+        match spec_of(&spec_get, opt_idx[0].map(|i| spec_row[i].trim())) {
             Ok(spec) => {
                 let make = get("Represented Test Veh Make").to_string();
                 let model = get("Represented Test Veh Model").to_string();
@@ -394,7 +452,7 @@ fn spec_of<'a>(
             "must be a whole number",
         ));
     }
-    let drive = match get("Drive System Code") {
+    let drive = match get("Drive System Code").to_ascii_uppercase().as_str() {
         "F" => Drive::Front,
         "R" => Drive::Rear,
         "A" | "4" | "P" => Drive::All,
@@ -428,7 +486,7 @@ fn spec_of<'a>(
         axle_ratio: positive("Axle Ratio")?,
         nv_ratio: positive("N/V Ratio")?,
         drive,
-        lockup: get("Transmission Lockup?") != "N",
+        lockup: !get("Transmission Lockup?").eq_ignore_ascii_case("N"),
     };
     // The spec's own rules, with EPA's column names.
     crate::spec::build_check(&spec).map_err(|e| {
@@ -1142,6 +1200,130 @@ mod tests {
                 && skipped[1].reason.contains("hybrid"),
             "{}",
             skipped[1].reason
+        );
+    }
+
+    /// A file whose headers are in another case or spacing (units in capitals, say) and whose
+    /// codes are in lower case is read as EPA's own: the same cars with the same specs.
+    #[test]
+    fn headers_and_codes_in_another_case_are_read() {
+        let mut lines = FILE.lines();
+        let header = lines.next().unwrap();
+        let rows: Vec<&str> = lines.take(12).collect();
+        let (cars, skipped) = read_test_car_list(
+            &[header]
+                .iter()
+                .chain(&rows)
+                .copied()
+                .collect::<Vec<_>>()
+                .join("\n"),
+        )
+        .unwrap();
+        assert!(!cars.is_empty() && skipped.is_empty(), "{skipped:?}");
+        let odd_header = split_csv(header)[0]
+            .1
+            .clone()
+            .unwrap()
+            .iter()
+            .map(|h| format!(" {}", h.to_uppercase().replace(' ', "  ")))
+            .collect::<Vec<_>>();
+        let cols: Vec<String> = split_csv(header)[0].1.clone().unwrap();
+        let lower = [
+            "Test Category",
+            "Tested Transmission Type Code",
+            "Drive System Code",
+            "Transmission Lockup?",
+        ]
+        .map(|n| cols.iter().position(|c| c == n).unwrap());
+        let odd_rows: Vec<String> = rows
+            .iter()
+            .map(|r| {
+                let mut f = split_csv(r)[0].1.clone().unwrap();
+                for &i in &lower {
+                    f[i] = f[i].to_lowercase();
+                }
+                csv_line(&f)
+            })
+            .collect();
+        let text = [csv_line(&odd_header)]
+            .into_iter()
+            .chain(odd_rows)
+            .collect::<Vec<_>>()
+            .join("\n");
+        let (odd_cars, odd_skipped) = read_test_car_list(&text).unwrap();
+        assert!(odd_skipped.is_empty(), "{odd_skipped:?}");
+        assert_eq!(odd_cars.len(), cars.len());
+        for (a, b) in cars.iter().zip(&odd_cars) {
+            assert_eq!(a.spec, b.spec);
+            assert_eq!(a.measured, b.measured);
+        }
+    }
+
+    /// EPA's list holds a flexible-fuel car's E85 tests ("E85 (85% Ethanol 15% EPA Unleaded
+    /// Gasoline)", a quarter fewer mpg) and cold-CO tests at -7 C beside its certification
+    /// gasoline tests: only the gasoline tests are the car's reference, whichever row comes
+    /// first, and a car with gasoline tests is modelled.
+    #[test]
+    fn e85_and_cold_co_rows_are_not_the_gasoline_reference() {
+        let (header, col, row) = first_row(|f, c| f[c("Test Category")] == "FTP");
+        let (cars, _) = read_test_car_list(&[header, &csv_line(&row)].join("\n")).unwrap();
+        let set = |fuel: &str, fe: &str| {
+            let mut f = row.clone();
+            f[col("Test Fuel Type Description")] = fuel.to_string();
+            f[col("RND_ADJ_FE")] = fe.to_string();
+            csv_line(&f)
+        };
+        let fe: f64 = row[col("RND_ADJ_FE")].parse().unwrap();
+        let text = [
+            header.to_string(),
+            set(
+                "E85 (85% Ethanol 15% EPA Unleaded Gasoline)",
+                &format!("{:.1}", 0.74 * fe),
+            ),
+            set("Cold CO Regular (Tier 2)", &format!("{:.1}", 0.8 * fe)),
+            csv_line(&row),
+        ]
+        .join("\n");
+        let (mixed, skipped) = read_test_car_list(&text).unwrap();
+        assert!(skipped.is_empty(), "{skipped:?}");
+        assert_eq!(mixed.len(), 1);
+        assert_eq!(mixed[0].measured, cars[0].measured);
+        assert_eq!(mixed[0].spec, cars[0].spec);
+        // A car tested on E85 alone is not a gasoline car.
+        let text = [
+            header.to_string(),
+            set("E85 (85% Ethanol 15% EPA Unleaded Gasoline)", "20.0"),
+        ]
+        .join("\n");
+        let (none, skipped) = read_test_car_list(&text).unwrap();
+        assert!(none.is_empty());
+        assert!(
+            skipped[0].reason.contains("E85") && skipped[0].reason.contains("gasoline"),
+            "{skipped:?}"
+        );
+    }
+
+    /// A car with a test on electricity (a plug-in hybrid's charge-depleting test) is not a
+    /// conventional car, whatever its gasoline tests say.
+    #[test]
+    fn a_car_with_an_electricity_test_is_a_plug_in_hybrid_and_skipped() {
+        let (header, col, row) = first_row(|f, c| f[c("Test Category")] == "FTP");
+        let mut ev = row.clone();
+        ev[col("Test Fuel Type Description")] = "Electricity".to_string();
+        let text = [header.to_string(), csv_line(&row), csv_line(&ev)].join("\n");
+        let (cars, skipped) = read_test_car_list(&text).unwrap();
+        assert!(cars.is_empty(), "{cars:?}");
+        assert!(
+            skipped[0].reason.contains("Electricity") && skipped[0].reason.contains("plug-in"),
+            "{skipped:?}"
+        );
+        // A car tested on electricity alone is an electric car: not gasoline.
+        let (cars, skipped) =
+            read_test_car_list(&[header.to_string(), csv_line(&ev)].join("\n")).unwrap();
+        assert!(cars.is_empty());
+        assert!(
+            skipped[0].reason.contains("only gasoline") && !skipped[0].reason.contains("plug-in"),
+            "{skipped:?}"
         );
     }
 
