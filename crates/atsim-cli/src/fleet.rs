@@ -83,6 +83,8 @@ pub fn run(a: &FleetArgs) -> Result<()> {
     let (cars, mut skipped) =
         read_test_car_list(&text).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
     let skipped_in_file = skipped.len();
+    // No more workers than cars (`--jobs 100` on three cars runs three).
+    let jobs = jobs.min(cars.len().max(1));
     let start = Instant::now();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
@@ -268,7 +270,7 @@ pub fn run(a: &FleetArgs) -> Result<()> {
         _ => "n/a (no car with bags)".to_string(),
     };
     emit(&format!(
-        "{name}: {} cars modelled, {} skipped, {:.1} s on {jobs} threads\n\
+        "{name}: {} cars modelled, {} skipped, {:.1} s on {jobs} thread{}\n\
          city (FTP-75 composite): {}\n\
          highway (HWFET):         {}\n\
          bag1/bag3 {}, bag2/bag3 {}\n\
@@ -276,6 +278,7 @@ pub fn run(a: &FleetArgs) -> Result<()> {
         rows.len(),
         skipped.len(),
         wall,
+        if jobs == 1 { "" } else { "s" },
         errors(&summary["city"]),
         errors(&summary["highway"]),
         ratio(b1_model, b1_meas),

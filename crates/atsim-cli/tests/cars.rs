@@ -73,8 +73,10 @@ fn fleet_models_the_good_rows_and_lists_the_bad_ones() {
         .replacen("8B66909", "BADCAR", 1);
     let text = format!("\u{feff}{header}\n{}\n{}\n{bad}\n", first[0], first[1]);
     std::fs::write(d.join("list.csv"), text).unwrap();
-    let out = ok(&["fleet", "list.csv", "--out", "res", "--jobs", "1"], &d);
+    // More workers asked for than cars: as many as cars (before: "on 100 threads" for one car).
+    let out = ok(&["fleet", "list.csv", "--out", "res", "--jobs", "100"], &d);
     assert!(out.contains("1 cars modelled, 1 skipped"), "{out}");
+    assert!(out.contains(" s on 1 thread\n"), "{out}");
     let mut f = files(&d.join("res"));
     f.sort();
     assert_eq!(f, ["fleet.csv", "fleet.png", "skipped.csv", "summary.json"]);
