@@ -82,6 +82,12 @@ fn csv(c: &Comparison) -> String {
     s
 }
 
+/// `x` rounded to hundredths, a zero unsigned: `{:+.2}` then prints -0.004 as `+0.00`, not
+/// `-0.00`.
+fn hundredths(x: f64) -> f64 {
+    (x * 100.0).round() / 100.0 + 0.0
+}
+
 fn secs(v: Option<f64>, is_dp: bool) -> String {
     match v {
         Some(x) => format!("{x:.2}"),
@@ -173,7 +179,7 @@ fn table(c: &Comparison, cycles: &[Cycle], wall_s: f64) -> String {
                 p.l_per_100km,
                 p.shifts_per_km,
                 p.over_bound_pct,
-                r.simulated_vs_representation_pct,
+                hundredths(r.simulated_vs_representation_pct),
                 secs(row.zero_to_100_kmh_s, dp),
                 secs(row.kickdown_80_to_120_kmh_s, dp),
             );
@@ -254,4 +260,15 @@ pub fn run(a: &CompareArgs) -> Result<()> {
         crate::note!("{w}");
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_margin_that_rounds_to_zero_prints_unsigned() {
+        // Before: the performance map's sim/rep on UDDS printed "-0.00%".
+        assert_eq!(format!("{:+.2}%", super::hundredths(-0.004)), "+0.00%");
+        assert_eq!(format!("{:+.2}%", super::hundredths(-0.006)), "-0.01%");
+        assert_eq!(format!("{:+.2}%", super::hundredths(1.537)), "+1.54%");
+    }
 }
