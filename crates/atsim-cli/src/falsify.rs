@@ -279,11 +279,11 @@ pub fn run(a: &FalsifyArgs) -> Result<()> {
     )?;
     let model = Model::new(config).map_err(|e| anyhow!("preset '{car}': {e}"))?;
     let problem = Problem::new(&model, &req.formula, space.clone())?;
-    // A formula that looks past the 30 s inputs has the same verdict for every input: refuse it
-    // as `check` does, from the centre of the input box.
-    let centre = vec![0.5; space.dim()];
-    let rob = full_run_robustness(&model, &space.scenario(&centre), &req.formula)?;
-    crate::check::within_trace(&req, rob, space.horizon_s, "every falsification input")?;
+    // A formula that looks past the 30 s inputs has the same verdict for every input: refused
+    // as `check` refuses it.
+    if let Some(m) = problem.empty_window(&req.label())? {
+        bail!("{m}");
+    }
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(j) = a.jobs {
         pool = pool.num_threads(j);

@@ -600,13 +600,14 @@ fn readable_parse_error(message: &str) -> String {
         ("invalid float literal", "must be a number"),
         ("cannot parse float from empty string", "must be a number"),
     ];
-    let mut out = message.to_string();
-    for (rust, rule) in RULES {
-        if let Some(head) = out.strip_suffix(rust) {
-            out = format!("{head}{rule}");
-        }
-    }
-    out
+    RULES
+        .iter()
+        .find_map(|(rust, rule)| {
+            message
+                .strip_suffix(rust)
+                .map(|head| format!("{head}{rule}"))
+        })
+        .unwrap_or_else(|| message.to_string())
 }
 
 /// The last guard against echoing huge values: any word longer than 120 characters is cut.

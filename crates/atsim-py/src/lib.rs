@@ -1001,6 +1001,15 @@ fn requirements(builtin: &[String], specs: &[String]) -> PyResult<Vec<(String, F
     Ok(out)
 }
 
+/// How an error names the requirement `name` (`spec`, `requirement AT1`).
+fn requirement_label(name: &str) -> String {
+    if name.starts_with("spec") {
+        "spec".to_string()
+    } else {
+        format!("requirement {name}")
+    }
+}
+
 /// Refuses a verdict that rests on an empty window (`atsim check`'s rule and message,
 /// `atsim::analysis::stl::empty_window`): `hint` follows "shorten its windows".
 fn within_window(
@@ -1011,19 +1020,15 @@ fn within_window(
     duration_s: f64,
     hint: &str,
 ) -> PyResult<()> {
-    let label = if name.starts_with("spec") {
-        "spec".to_string()
-    } else {
-        format!("requirement {name}")
-    };
+    let label = requirement_label(name);
     match atsim::analysis::stl::empty_window(&label, f, robustness, what, duration_s, hint) {
         Some(m) => Err(requirement_err(m)),
         None => Ok(()),
     }
 }
 
-/// `atsim falsify`'s rule: a formula that looks past the inputs' horizon has the same infinite
-/// verdict for every input, so it is refused (judged from the centre of the input box).
+/// `atsim falsify`'s rule ([`Problem::empty_window`]): a formula that looks past the inputs'
+/// horizon has the same infinite verdict for every input, so it is refused.
 fn refuse_empty_window(
     model: &Model,
     formula: &Formula,
@@ -1031,17 +1036,13 @@ fn refuse_empty_window(
     name: &str,
 ) -> PyResult<()> {
     let problem = Problem::new(model, formula, space.clone()).map_err(param_err)?;
-    let rob = problem
-        .robustness(&vec![0.5; space.dim()])
-        .map_err(param_err)?;
-    within_window(
-        name,
-        formula,
-        rob.value,
-        "every falsification input",
-        space.horizon_s,
-        "",
-    )
+    match problem
+        .empty_window(&requirement_label(name))
+        .map_err(param_err)?
+    {
+        Some(m) => Err(requirement_err(m)),
+        None => Ok(()),
+    }
 }
 
 /// Evaluates requirements on a trace; one dict per requirement. `what` names the trace in the

@@ -577,6 +577,27 @@ impl<'a> Problem<'a> {
         Ok(self.formula.robustness(&rec)?)
     }
 
+    /// The refusal of a formula that looks past the inputs' horizon, `None` when it does not
+    /// ([`crate::analysis::stl::empty_window`], `label` naming the formula): its verdict rests on
+    /// an empty window for every input alike, judged from the run of the input box's centre.
+    /// `atsim falsify` and the Python package refuse such a formula before the search.
+    ///
+    /// # Errors
+    ///
+    /// A failed simulation or evaluation of that run.
+    pub fn empty_window(&self, label: &str) -> Result<Option<String>, FalsifyError> {
+        let centre = vec![0.5; self.space.dim()];
+        let rob = self.robustness(&centre)?;
+        Ok(crate::analysis::stl::empty_window(
+            label,
+            self.formula,
+            rob.value,
+            "every falsification input",
+            self.space.horizon_s,
+            "",
+        ))
+    }
+
     /// The robustness value of `u` as the search needs it, NaN when the run or the evaluation
     /// fails (the optimiser ranks NaN worst): exact when it is not negative; when it is, the
     /// run stopped at the sample that decided the violation and the value is an upper bound

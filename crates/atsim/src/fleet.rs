@@ -188,7 +188,11 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
             .join(" ")
             .to_lowercase()
     };
-    let col = |name: &str| header.iter().position(|h| key(h) == key(name));
+    let header_keys: Vec<String> = header.iter().map(|h| key(h)).collect();
+    let col = |name: &str| {
+        let name = key(name);
+        header_keys.iter().position(|h| *h == name)
+    };
     let mut idx = std::collections::HashMap::new();
     for name in REQUIRED_COLUMNS {
         match col(name) {
@@ -314,16 +318,13 @@ pub fn read_test_car_list(text: &str) -> Result<(Vec<FleetCar>, Vec<Skipped>), P
         }
         // The car's reference: its tests on certification gasoline (a flexible-fuel car's
         // E85 tests and the cold-CO tests are other fuels and another test).
-        let (gas_ftp, gas_hwy): (Vec<&Vec<String>>, Vec<&Vec<String>>) = (
-            ftp.iter()
+        fn gasoline<'r>(rows: &[&'r Vec<String>], i: usize) -> Vec<&'r Vec<String>> {
+            rows.iter()
                 .copied()
-                .filter(|r| is_gasoline_test_fuel(fuel(r, fuel_col)))
-                .collect(),
-            hwy.iter()
-                .copied()
-                .filter(|r| is_gasoline_test_fuel(fuel(r, fuel_col)))
-                .collect(),
-        );
+                .filter(|r| is_gasoline_test_fuel(fuel(r, i)))
+                .collect()
+        }
+        let (gas_ftp, gas_hwy) = (gasoline(&ftp, fuel_col), gasoline(&hwy, fuel_col));
         let Some(&spec_row) = gas_ftp.first().or(gas_hwy.first()) else {
             let mut fuels: Vec<&str> = ftp.iter().chain(&hwy).map(|r| fuel(r, fuel_col)).collect();
             fuels.sort_unstable();

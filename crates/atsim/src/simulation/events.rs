@@ -98,14 +98,7 @@ impl Plant<'_> {
             }
             ClutchEvent::RimLead => None,
             ClutchEvent::Rest if self.at_rest => Some(RootKind::Negative),
-            ClutchEvent::Rest
-                if self.hold
-                    && !self.reduced
-                    && self.shift.is_none()
-                    && self.m.rest_reducible() =>
-            {
-                Some(RootKind::Crossing)
-            }
+            ClutchEvent::Rest if self.rest_watched() => Some(RootKind::Crossing),
             ClutchEvent::Rest => None,
         }
     }
@@ -179,16 +172,10 @@ impl Plant<'_> {
                 let lead = y[idx::V_B].abs() * self.root_sample(t, y).wheel_slip;
                 RIM_LEAD_EVENT_MPS - (lead - self.rim_ahead_mps).abs()
             }
-            ClutchEvent::Rest => {
-                let r = self.m.vehicle.params.wheel_radius_m;
-                if self.at_rest {
-                    REST_BREAK_MPS - (y[idx::W_V] * r).abs()
-                } else if self.m.tyre.is_some() {
-                    y[idx::V_B]
-                } else {
-                    y[idx::W_V] * r
-                }
+            ClutchEvent::Rest if self.at_rest => {
+                REST_BREAK_MPS - (y[idx::W_V] * self.m.vehicle.params.wheel_radius_m).abs()
             }
+            ClutchEvent::Rest => self.stop_speed(y),
         }
     }
 }

@@ -1083,14 +1083,27 @@ impl Plant<'_> {
     /// the lock-up clutch is open and the wheels turn within the brake's stick band.
     pub(super) fn may_rest(&self, y: &[f64; NX]) -> bool {
         let m = self.m;
-        self.hold
-            && !self.reduced
-            && self.shift.is_none()
+        self.rest_watched()
             && !self.lockup_clutch.is_stuck()
-            && m.rest_reducible()
             && m.vehicle
                 .stick_band_mps()
                 .is_some_and(|band| (y[idx::W_V] * m.vehicle.params.wheel_radius_m).abs() <= band)
+    }
+
+    /// Whether the held car's stop is watched for ([`ClutchEvent::Rest`](super::events::ClutchEvent)):
+    /// held, its fast modes full, no shift in progress, a car that comes to rest exactly.
+    pub(super) fn rest_watched(&self) -> bool {
+        self.hold && !self.reduced && self.shift.is_none() && self.m.rest_reducible()
+    }
+
+    /// The speed whose zero is the held car's stop: the body's with a tyre (the wheels lock
+    /// before it stops), else the wheels' rim speed, m/s.
+    pub(super) fn stop_speed(&self, y: &[f64; NX]) -> f64 {
+        if self.m.tyre.is_some() {
+            y[idx::V_B]
+        } else {
+            y[idx::W_V] * self.m.vehicle.params.wheel_radius_m
+        }
     }
 
     /// Puts the held car exactly at rest at `(t, y)` (the body's speed has come to zero, see

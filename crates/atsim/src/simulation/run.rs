@@ -260,11 +260,7 @@ impl<R: Sink + ?Sized> Run<'_, '_, R> {
                 let mut y = *self.stepper.y();
                 if hold {
                     y[idx::DRIVER_I] = 0.0;
-                    let v = match self.model.tyre {
-                        Some(_) => y[idx::V_B],
-                        None => y[idx::W_V],
-                    };
-                    if v == 0.0 && self.plant.may_rest(&y) {
+                    if self.plant.stop_speed(&y) == 0.0 && self.plant.may_rest(&y) {
                         // Held where it stands still (the run's start): at rest at once.
                         self.plant.come_to_rest(&mut y);
                     }

@@ -136,6 +136,12 @@ pub const THERMAL: ThermalParams = ThermalParams {
 /// with the reference N/V ([`LOCKUP_REFERENCE_NV_RATIO`]; released at 0.8 of it; fitted jointly).
 pub const LOCKUP_ENGAGE_RPM: f64 = 1900.0;
 
+/// The rated speed of a naturally aspirated engine whose spec gives none, rpm (module docs).
+pub const RATED_RPM_NA: f64 = 6000.0;
+
+/// The rated speed of a turbocharged engine whose spec gives none, rpm (module docs).
+pub const RATED_RPM_TURBO: f64 = 5500.0;
+
 /// Road load as coast-down coefficients, EPA units or SI.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", deny_unknown_fields, tag = "units")]
@@ -536,8 +542,8 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
         .powf(rules.lockup_reserve_exponent);
     let n_rated = match spec.rated_speed_rpm {
         Some(n) => n,
-        None if turbo => 5500.0,
-        None => 6000.0,
+        None if turbo => RATED_RPM_TURBO,
+        None => RATED_RPM_NA,
     };
 
     // (the checks of every field are in build_check)
@@ -1003,7 +1009,7 @@ pub fn build_with(spec: &CarSpec, rules: &Rules) -> Result<Built, ParamError> {
     );
     // The shift floor at the same point of the torque curve, whose shape is in n / n_rated: an
     // engine rated above the generic 6000 rpm has its torque higher up (module docs).
-    let shift_floor = rules.shift_min_rpm * (n_rated / 6000.0).max(1.0);
+    let shift_floor = rules.shift_min_rpm * (n_rated / RATED_RPM_NA).max(1.0);
     let opts = DesignOptions {
         economy_min_engine_speed_rpm: shift_floor,
         ..DesignOptions::default()
