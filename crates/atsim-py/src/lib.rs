@@ -7,8 +7,9 @@
 //! numpy arrays and dicts.
 
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, OnceLock};
-use std::time::Instant;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Arc, OnceLock};
+use std::time::{Duration, Instant};
 
 use atsim::analysis::stl::{Formula, BUILTIN_NAMES};
 use atsim::analysis::trace::Trace;
@@ -19,7 +20,8 @@ use atsim::falsify::{
 use atsim::scenario::cycle::{Cycle, BUILTIN};
 use atsim::scenario::{maneuver, Interpolation, Scenario, MANEUVERS};
 use atsim::simulation::{
-    simulate, simulate_cycle, MemoryRecorder, Model, RunOptions, SAMPLE_COLUMNS,
+    simulate, simulate_cycle, Flow, MemoryRecorder, Model, RunOptions, Sample, ShiftEvent, Sink,
+    SinkError, SAMPLE_COLUMNS,
 };
 use atsim::summary::{RunSummary, COUNT_FIGURES};
 use atsim::units::{MPS_PER_MPH, NM_PER_LBF_FT};
@@ -525,13 +527,94 @@ struct RunData {
     summary: RunSummary,
 }
 
+/// Samples between two looks at whether a run is to stop ([`Stoppable`]).
+const STOP_CHECK_SAMPLES: u32 = 64;
+
+/// A sink that keeps a run's samples in `rec` and ends the run once `stop()` is true (asked every
+/// [`STOP_CHECK_SAMPLES`] samples): the user's interrupt or a cancelled batch.
+struct Stoppable<'a, F> {
+    rec: &'a mut MemoryRecorder,
+    samples: u32,
+    stop: F,
+}
+
+impl<F: FnMut() -> bool> Sink for Stoppable<'_, F> {
+    fn begin(&mut self, samples: usize) {
+        Sink::begin(self.rec, samples);
+    }
+
+    fn sample(&mut self, s: &Sample) -> Result<Flow, SinkError> {
+        self.samples = self.samples.wrapping_add(1);
+        if self.samples.is_multiple_of(STOP_CHECK_SAMPLES) && (self.stop)() {
+            return Err(SinkError("interrupted".into()));
+        }
+        Sink::sample(self.rec, s)
+    }
+
+    fn shift(&mut self, e: &ShiftEvent) -> Result<(), SinkError> {
+        Sink::shift(self.rec, e)
+    }
+}
+
+/// How often a thread waiting for Rust work looks for the user's interrupt (Ctrl-C).
+const SIGNAL_POLL: Duration = Duration::from_millis(50);
+
+/// Runs `work` on a helper thread while this one, the GIL released, looks for a Python signal
+/// every [`SIGNAL_POLL`] (`Python::check_signals`; Python delivers signals on its main thread
+/// only, elsewhere this finds none): on an interrupt, `cancel` is set, the work is waited for
+/// (it stops at its next look at `cancel`: between runs, at a run's sample, between a search's
+/// simulations) and the interrupt (`KeyboardInterrupt`) is raised. So Ctrl-C stops a long
+/// batch, fleet or falsification in a notebook or a shell.
+fn interruptible<T: Send>(
+    py: Python<'_>,
+    work: impl FnOnce(&AtomicBool) -> T + Send,
+) -> PyResult<T> {
+    let cancel = AtomicBool::new(false);
+    let mut interrupt = None;
+    let out = py.detach(|| {
+        std::thread::scope(|scope| {
+            let (tx, rx) = mpsc::channel();
+            let cancel = &cancel;
+            scope.spawn(move || {
+                // The receiver waits until this is sent (or the sender dropped by a panic).
+                let _ = tx.send(work(cancel));
+            });
+            loop {
+                match rx.recv_timeout(SIGNAL_POLL) {
+                    Ok(out) => return Some(out),
+                    Err(mpsc::RecvTimeoutError::Disconnected) => return None,
+                    Err(mpsc::RecvTimeoutError::Timeout) => {
+                        if interrupt.is_none() {
+                            if let Err(e) = Python::attach(|py| py.check_signals()) {
+                                cancel.store(true, Ordering::Relaxed);
+                                interrupt = Some(e);
+                            }
+                        }
+                    }
+                }
+            }
+        })
+    });
+    match (interrupt, out) {
+        (Some(e), _) => Err(e),
+        (None, Some(out)) => Ok(out),
+        (None, None) => Err(AtsimError::new_err("the run's thread panicked")),
+    }
+}
+
 impl Job {
-    fn run(&self) -> Result<RunData, String> {
+    /// The run, ended early (an error) once `stop()` is true.
+    fn run_until(&self, stop: impl FnMut() -> bool) -> Result<RunData, String> {
         let mut rec = MemoryRecorder::default();
+        let mut sink = Stoppable {
+            rec: &mut rec,
+            samples: 0,
+            stop,
+        };
         let start = Instant::now();
         let r = match &self.drive {
-            Drive::Scenario(s) => simulate(&self.model, s, &self.opts, &mut rec),
-            Drive::Cycle(c) => simulate_cycle(&self.model, c, &self.opts, &mut rec),
+            Drive::Scenario(s) => simulate(&self.model, s, &self.opts, &mut sink),
+            Drive::Cycle(c) => simulate_cycle(&self.model, c, &self.opts, &mut sink),
         }
         .map_err(|e| e.to_string())?;
         let wall = start.elapsed().as_secs_f64();
@@ -543,6 +626,14 @@ impl Job {
             wall,
         );
         Ok(RunData { rec, summary })
+    }
+
+    /// The run, ended early once `cancel` is set.
+    fn run(&self, cancel: &AtomicBool) -> Result<RunData, String> {
+        if cancel.load(Ordering::Relaxed) {
+            return Err("interrupted".into());
+        }
+        self.run_until(|| cancel.load(Ordering::Relaxed))
     }
 }
 
@@ -658,7 +749,22 @@ fn pool(name: &str, threads: Option<i64>) -> PyResult<rayon::ThreadPool> {
 #[pyfunction]
 fn run_job(py: Python<'_>, job: &Bound<'_, Job>) -> PyResult<RunData> {
     let job = job.get().clone();
-    py.detach(|| job.run()).map_err(run_error)
+    // The run is on this thread: it looks for the user's interrupt itself (with the GIL for a
+    // moment every few samples).
+    let mut interrupt = None;
+    let r = py.detach(|| {
+        job.run_until(|| match Python::attach(|py| py.check_signals()) {
+            Ok(()) => false,
+            Err(e) => {
+                interrupt = Some(e);
+                true
+            }
+        })
+    });
+    match interrupt {
+        Some(e) => Err(e),
+        None => r.map_err(run_error),
+    }
 }
 
 /// Runs prepared jobs in parallel in Rust (GIL released); each entry is a `RunData` or the
@@ -672,8 +778,9 @@ fn run_jobs(
 ) -> PyResult<Vec<Py<PyAny>>> {
     let jobs: Vec<Job> = jobs.iter().map(|j| j.get().clone()).collect();
     let pool = pool("threads", threads)?;
-    let results: Vec<Result<RunData, String>> =
-        py.detach(|| pool.install(|| jobs.par_iter().map(Job::run).collect()));
+    let results: Vec<Result<RunData, String>> = interruptible(py, |cancel| {
+        pool.install(|| jobs.par_iter().map(|j| j.run(cancel)).collect())
+    })?;
     results
         .into_iter()
         .map(|r| match r {
@@ -730,17 +837,17 @@ fn sweep_chunk<'py>(
         prepared.push(job.map_err(|e| e.value(py).to_string()));
     }
     let pool = pool("threads", threads)?;
-    let cells: Vec<Cell> = py.detach(|| {
+    let cells: Vec<Cell> = interruptible(py, |cancel| {
         pool.install(|| {
             prepared
                 .par_iter()
                 .map(|j| match j {
-                    Ok(j) => j.run().map(|d| d.summary.figures()),
+                    Ok(j) => j.run(cancel).map(|d| d.summary.figures()),
                     Err(e) => Err(e.clone()),
                 })
                 .collect()
         })
-    });
+    })?;
     cells
         .into_iter()
         .map(|c| match c {
@@ -804,14 +911,19 @@ fn fleet_chunk(
     }
     let pool = pool("threads", threads)?;
     let rules = atsim::spec::Rules::default();
-    let out = py.detach(|| {
+    let out = interruptible(py, |cancel| {
         pool.install(|| {
             indices
                 .par_iter()
-                .map(|&i| atsim::fleet::predict_traced(&cars[i].spec, &rules, model))
+                .map(|&i| {
+                    if cancel.load(Ordering::Relaxed) {
+                        return Err("interrupted".to_string());
+                    }
+                    atsim::fleet::predict_traced(&cars[i].spec, &rules, model)
+                })
                 .collect::<Vec<_>>()
         })
-    });
+    })?;
     Ok(out
         .into_iter()
         .map(|r| match r {
@@ -1311,17 +1423,19 @@ fn falsify_local<'py>(
     );
     let pool = pool("jobs", threads)?;
     py.detach(|| refuse_empty_window(&model, &formula, &space, &name))?;
-    let result = py.detach(
-        || -> Result<Result<atsim::falsify::Falsification, Campaign>, String> {
-            let problem =
-                Problem::new(&model, &formula, space.clone()).map_err(|e| e.to_string())?;
+    let result = interruptible(
+        py,
+        |cancel| -> Result<Result<atsim::falsify::Falsification, Campaign>, String> {
+            let problem = Problem::new(&model, &formula, space.clone())
+                .map_err(|e| e.to_string())?
+                .cancelled_by(cancel);
             pool.install(|| match trials {
                 None => falsify(&problem, &s, &Rayon).map(Ok),
                 Some(t) => campaign(&problem, &s, t, &Rayon).map(Err),
             })
             .map_err(|e| e.to_string())
         },
-    );
+    )?;
     let out = match result.map_err(param_err)? {
         Ok(f) => {
             let d = pythonize::pythonize(py, &f).map_err(|e| AtsimError::new_err(e.to_string()))?;
@@ -1371,12 +1485,11 @@ fn falsify_trial<'py>(
         corners,
         all_points,
     );
-    let r = py
-        .detach(|| {
-            let problem = Problem::new(&model, &formula, space)?;
-            falsify(&problem, &s, &atsim::falsify::Serial)
-        })
-        .map_err(param_err)?;
+    let r = interruptible(py, |cancel| {
+        let problem = Problem::new(&model, &formula, space)?.cancelled_by(cancel);
+        falsify(&problem, &s, &atsim::falsify::Serial)
+    })?
+    .map_err(param_err)?;
     pythonize::pythonize(py, &Trial { trial, result: r })
         .map_err(|e| AtsimError::new_err(e.to_string()))
 }

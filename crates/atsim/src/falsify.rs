@@ -71,6 +71,7 @@
 //!   uses seed `S + i`, with the success rate and the mean and median number of simulations
 //!   over the successful trials.
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use serde::Serialize;
@@ -489,6 +490,9 @@ pub enum FalsifyError {
     /// The optimiser rejected its configuration.
     #[error("optimiser: {0}")]
     Optim(OptimError),
+    /// The caller's cancel flag ([`Problem::cancelled_by`]) was set: the search stopped.
+    #[error("cancelled")]
+    Cancelled,
 }
 
 // By hand rather than `#[from]`: the message contains the optimiser's, so no separate source.
@@ -511,6 +515,8 @@ pub struct Problem<'a> {
     active_points: usize,
     /// The online monitor of the formula (`None` for a formula with `until`), cloned per run.
     monitor: Option<Monitor>,
+    /// Set by the caller to stop a search ([`Problem::cancelled_by`]).
+    cancel: Option<&'a AtomicBool>,
 }
 
 impl<'a> Problem<'a> {
@@ -540,7 +546,21 @@ impl<'a> Problem<'a> {
             sim_duration_s,
             active_points,
             monitor: Monitor::new(formula, tol),
+            cancel: None,
         })
+    }
+
+    /// This problem, its searches stopped by `flag`: once it is set (from any thread, e.g. a
+    /// handler of the user's interrupt), [`falsify`] and [`campaign`] run no further
+    /// simulation and return [`FalsifyError::Cancelled`] (within the runs already started).
+    pub fn cancelled_by(mut self, flag: &'a AtomicBool) -> Self {
+        self.cancel = Some(flag);
+        self
+    }
+
+    /// Whether the caller's cancel flag is set.
+    fn cancelled(&self) -> bool {
+        self.cancel.is_some_and(|c| c.load(Ordering::Relaxed))
     }
 
     /// The input space.
@@ -905,7 +925,14 @@ pub fn falsify<M: ParallelMap>(
     // The inputs whose value came out negative and exact (their run was not cut short).
     let exact_negatives = std::cell::RefCell::new(Vec::<(Vec<f64>, f64)>::new());
     let eval = |xs: &[Vec<f64>]| {
-        let runs = map.map(xs.len(), |i| problem.value_and_duration(&expand(&xs[i])));
+        // Cancelled: no run (NaN ranks worst), the search ends at the next check.
+        let runs = map.map(xs.len(), |i| {
+            if problem.cancelled() {
+                (f64::NAN, 0.0, false)
+            } else {
+                problem.value_and_duration(&expand(&xs[i]))
+            }
+        });
         simulated_s.set(simulated_s.get() + runs.iter().map(|r| r.1).sum::<f64>());
         for (i, r) in runs.iter().enumerate() {
             if r.2 && r.0 < 0.0 {
@@ -973,6 +1000,9 @@ pub fn falsify<M: ParallelMap>(
     xs.truncate(budget);
     let k = xs.len();
     let vals = eval(&xs);
+    if problem.cancelled() {
+        return Err(FalsifyError::Cancelled);
+    }
     let mut best: Option<(usize, f64)> = None;
     for (i, &v) in vals.iter().enumerate() {
         if v.is_finite() && best.is_none_or(|(_, b)| v < b) {
@@ -997,6 +1027,9 @@ pub fn falsify<M: ParallelMap>(
         ..CmaesConfig::new(vec![-m; n], vec![1.0 + m; n])
     })?;
     let r = minimize(&mut opt, budget - k, 0.0, eval, |_, _| {});
+    if problem.cancelled() {
+        return Err(FalsifyError::Cancelled);
+    }
     let falsified = r.reason == StopReason::TargetReached;
     let (bx, bf) = match best {
         Some((i, v)) if v < r.best_f => (expand(&xs[i]), v),
@@ -1449,6 +1482,38 @@ mod tests {
             let v = p.value(&a.best_point);
             assert!(v < 0.0 && v >= a.robustness, "{v} {}", a.robustness);
         }
+    }
+
+    #[test]
+    fn a_set_cancel_flag_stops_the_search_and_a_campaign() {
+        let m = model();
+        let f = Formula::parse("always[0,30] speed_mph < 200").unwrap();
+        let flag = AtomicBool::new(false);
+        let p = Problem::new(&m, &f, InputSpace::arch(Instance::One))
+            .unwrap()
+            .cancelled_by(&flag);
+        // Not set: the search runs as without a flag.
+        let s = SearchSettings::new(12, 3);
+        let plain = Problem::new(&m, &f, InputSpace::arch(Instance::One)).unwrap();
+        let a = falsify(&p, &s, &Serial).unwrap();
+        assert_eq!(
+            a.best_point,
+            falsify(&plain, &s, &Serial).unwrap().best_point
+        );
+        assert_eq!(a.simulations_run, 12);
+        // Set: no further run, the error names it, however large the budget.
+        flag.store(true, Ordering::Relaxed);
+        let start = Instant::now();
+        let big = SearchSettings::new(1_000_000, 3);
+        assert_eq!(
+            falsify(&p, &big, &Serial).unwrap_err(),
+            FalsifyError::Cancelled
+        );
+        assert_eq!(
+            campaign(&p, &big, 4, &Serial).unwrap_err().to_string(),
+            "cancelled"
+        );
+        assert!(start.elapsed().as_secs_f64() < 30.0);
     }
 
     /// The problem as it was before the online monitor: every run to `ceil(horizon) + 1 s`,
