@@ -556,12 +556,24 @@ impl<F: FnMut() -> bool> Sink for Stoppable<'_, F> {
     }
 }
 
+/// Whether this is Python's main thread (the one its signal handlers run on); false when that
+/// cannot be told.
+fn on_main_thread(py: Python<'_>) -> bool {
+    (|| -> PyResult<bool> {
+        let threading = py.import("threading")?;
+        let main = threading.call_method0("main_thread")?;
+        let current = threading.call_method0("current_thread")?;
+        Ok(main.is(&current))
+    })()
+    .unwrap_or(false)
+}
+
 /// How often a thread waiting for Rust work looks for the user's interrupt (Ctrl-C).
 const SIGNAL_POLL: Duration = Duration::from_millis(50);
 
-/// Runs `work` on a helper thread while this one, the GIL released, looks for a Python signal
-/// every [`SIGNAL_POLL`] (`Python::check_signals`; Python delivers signals on its main thread
-/// only, elsewhere this finds none): on an interrupt, `cancel` is set, the work is waited for
+/// Runs `work` on a helper thread while this one, Python's main thread, the GIL released,
+/// looks for a Python signal every [`SIGNAL_POLL`] (`Python::check_signals`; called from another
+/// thread, where Python delivers no signal, `work` runs on that thread): on an interrupt, `cancel` is set, the work is waited for
 /// (it stops at its next look at `cancel`: between runs, at a run's sample, between a search's
 /// simulations) and the interrupt (`KeyboardInterrupt`) is raised. So Ctrl-C stops a long
 /// batch, fleet or falsification in a notebook or a shell.
@@ -569,6 +581,11 @@ fn interruptible<T: Send>(
     py: Python<'_>,
     work: impl FnOnce(&AtomicBool) -> T + Send,
 ) -> PyResult<T> {
+    if !on_main_thread(py) {
+        // No signal reaches this thread: the work runs here.
+        let never = AtomicBool::new(false);
+        return Ok(py.detach(|| work(&never)));
+    }
     let cancel = AtomicBool::new(false);
     let mut interrupt = None;
     let out = py.detach(|| {
@@ -749,15 +766,19 @@ fn pool(name: &str, threads: Option<i64>) -> PyResult<rayon::ThreadPool> {
 #[pyfunction]
 fn run_job(py: Python<'_>, job: &Bound<'_, Job>) -> PyResult<RunData> {
     let job = job.get().clone();
-    // The run is on this thread: it looks for the user's interrupt itself (with the GIL for a
-    // moment every few samples).
+    // The run is on this thread: on Python's main thread it looks for the user's interrupt
+    // itself (with the GIL for a moment every few samples); on another thread, where Python
+    // delivers no signal, it does not (it would only wait for the GIL).
+    let main = on_main_thread(py);
     let mut interrupt = None;
     let r = py.detach(|| {
-        job.run_until(|| match Python::attach(|py| py.check_signals()) {
-            Ok(()) => false,
-            Err(e) => {
-                interrupt = Some(e);
-                true
+        job.run_until(|| {
+            main && match Python::attach(|py| py.check_signals()) {
+                Ok(()) => false,
+                Err(e) => {
+                    interrupt = Some(e);
+                    true
+                }
             }
         })
     });

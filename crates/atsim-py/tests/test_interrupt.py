@@ -76,3 +76,16 @@ def test_an_interrupt_stops_a_fleet_chunk():
         lambda: atsim.fleet(train, model="dynamic", threads=2, chunk_size=10**6, progress=False)
     )
     assert late < WITHIN_S, late
+
+
+def test_runs_on_other_threads_are_unchanged():
+    # Off the main thread no signal arrives: the runs neither look for one nor wait for the GIL.
+    from concurrent.futures import ThreadPoolExecutor
+
+    here = atsim.simulate("seed")
+    with ThreadPoolExecutor(2) as ex:
+        there = list(ex.map(lambda _: atsim.simulate("seed"), range(2)))
+        many = ex.submit(atsim.simulate_many, [{"vehicle": "seed"}] * 2).result()
+    for r in [*there, *many]:
+        assert r.summary["shift_count"] == here.summary["shift_count"]
+        np.testing.assert_array_equal(r.signals["vehicle_speed_mps"], here.signals["vehicle_speed_mps"])
