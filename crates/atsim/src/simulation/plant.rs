@@ -1170,6 +1170,14 @@ impl Plant<'_> {
     }
 }
 
+impl Plant<'_> {
+    /// The driver's law reads the state: it follows the trace and does not hold the car.
+    #[inline]
+    fn follows_trace(&self) -> bool {
+        self.trace.is_some() && !self.hold
+    }
+}
+
 impl OdeSystem<NX> for Plant<'_> {
     // Distance and the energy integrals are quadratures: the equations read w_e, w_g, w_v, phi,
     // w_t, the driver's integral, the body speed and the tyre slip. One exception, by design:
@@ -1199,17 +1207,24 @@ impl OdeSystem<NX> for Plant<'_> {
         }
     }
 
-    /// Without a trace to follow the driver's integral is read by nothing.
+    /// The driver's integral is read by nothing without a trace to follow or while the driver
+    /// holds the car (its commands are then constants); with the fast modes reduced the twist
+    /// and the tyre's slip are read by nothing (rigid driveline, quasi-steady tyre).
     fn reads(&self, j: usize) -> bool {
-        j != idx::DRIVER_I || self.trace.is_some()
+        match j {
+            idx::DRIVER_I => self.follows_trace(),
+            idx::PHI | idx::KAPPA => !self.reduced,
+            _ => true,
+        }
     }
 
-    /// Time enters the equations through the scenario's inputs, the driver's trace, the shift
-    /// clutches' capacity profiles and the lock-up clutch's ramp only: with no trace and no
-    /// shift in progress the equations are the same at `t + dt` when the inputs and the
-    /// lock-up capacity are (the rigid plant's own input pieces are not compared: false).
+    /// Time enters the equations through the scenario's inputs, the driver's trace (not while
+    /// it holds the car), the shift clutches' capacity profiles and the lock-up clutch's ramp
+    /// only: with no trace followed and no shift in progress the equations are the same at
+    /// `t + dt` when the inputs and the lock-up capacity are (the rigid plant's own input pieces
+    /// are not compared: false).
     fn steady_at(&mut self, t: f64, dt: f64) -> bool {
-        if self.trace.is_some() || self.shift.is_some() || self.rigid() {
+        if self.follows_trace() || self.shift.is_some() || self.rigid() {
             return false;
         }
         let t1 = t + dt;

@@ -255,6 +255,86 @@ impl<const N: usize> RosState<N> {
     }
 }
 
+/// A test's check of the columns [`Rosenbrock::jacobian`] skips (unread states, perturbations
+/// the limit takes back): each column evaluated, bit for bit the Jacobian formed, at the
+/// Jacobian's point and at random states near it (enabled per thread).
+#[cfg(test)]
+pub(super) mod check {
+    use super::{OdeSystem, Rosenbrock, State};
+    use std::cell::Cell;
+
+    thread_local! {
+        /// Jacobians checked (`None`: off).
+        pub(in crate::solver) static CHECKED: Cell<Option<u64>> = const { Cell::new(None) };
+        static SEED: Cell<u64> = const { Cell::new(0x9e37_79b9_7f4a_7c15) };
+    }
+
+    fn uniform() -> f64 {
+        SEED.with(|s| {
+            let x = s
+                .get()
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            s.set(x);
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        })
+    }
+
+    /// Every column differenced at `(t, y)` with `f0 = f(t, y)`, none skipped, against `jac`.
+    fn compare<const N: usize, S: OdeSystem<N>>(
+        sys: &mut S,
+        t: f64,
+        y: &[f64; N],
+        f0: &[f64; N],
+        jac: &[[f64; N]; N],
+    ) {
+        let m = sys.feedback().min(N);
+        for j in 0..m {
+            let delta = (f64::EPSILON * y[j].abs().max(1e-5)).sqrt();
+            let mut yp = *y;
+            yp[j] += delta;
+            sys.limit(&mut yp);
+            let mut f = [0.0; N];
+            sys.rhs(t, &yp, &mut f);
+            for n in 0..m {
+                let d = (f[n] - f0[n]) / delta;
+                assert_eq!(
+                    jac[j][n].to_bits(),
+                    d.to_bits(),
+                    "column {j} row {n} at t = {t}: formed {} against {d}",
+                    jac[j][n]
+                );
+            }
+        }
+    }
+
+    pub(super) fn skipped_columns<const N: usize, S: OdeSystem<N>>(
+        r: &Rosenbrock<N>,
+        s: &State<N>,
+        sys: &mut S,
+        dt_max: f64,
+    ) {
+        let Some(n) = CHECKED.with(|c| c.take()) else {
+            return;
+        };
+        compare(sys, s.t, &s.y, &s.k[0], &r.ros.jac);
+        // Random states near `y` in the same mode: each feedback state moved by up to 1 %.
+        let m = sys.feedback().min(N);
+        for _ in 0..3 {
+            let (mut r2, mut s2) = (r.clone(), s.clone());
+            for v in s2.y.iter_mut().take(m) {
+                *v += (uniform() - 0.5) * 0.02 * v.abs().max(1e-3);
+            }
+            sys.limit(&mut s2.y);
+            let y = s2.y;
+            sys.rhs(s.t, &y, &mut s2.k[0]);
+            r2.jacobian(&mut s2, sys, dt_max);
+            compare(sys, s.t, &s2.y, &s2.k[0], &r2.ros.jac);
+        }
+        CHECKED.with(|c| c.set(Some(n + 1)));
+    }
+}
+
 /// The adaptive Rosenbrock-W method ROS34PW2.
 #[derive(Debug, Clone)]
 pub(super) struct Rosenbrock<const N: usize> {
@@ -328,6 +408,8 @@ impl<const N: usize> Rosenbrock<N> {
         ros.jac_fresh = true;
         ros.jac_age = 0;
         ros.lu_gh = 0.0;
+        #[cfg(test)]
+        check::skipped_columns(self, s, sys, dt_max);
     }
 
     /// One attempt of ROS34PW2 with step `h` from `(t, y)`: the transformed stages

@@ -943,7 +943,10 @@ fn work_per_method_is_pinned() {
     // driver's feed-forward gain became continuous through the converter's coupling point
     // (40 and 6 fewer rejections); (4844, 672, 33132) and (923, 126, 6308) when the held car
     // stood exactly at rest (the stops' ring-down gone; the Rosenbrock run takes more
-    // rejections in the launches after them).
+    // rejections in the launches after them); (923, 126, 6292) when the Jacobian stopped
+    // differencing the driver's integral while it holds the car, the twist and the tyre's
+    // slip with the fast modes reduced (unread: their columns are zero) and `df/dt` of the held
+    // car when it is steady (16 right-hand sides fewer, nothing else moved).
     let cycle = Cycle::builtin("udds").unwrap();
     let opts = RunOptions {
         duration_s: Some(120.0),
@@ -968,7 +971,44 @@ fn work_per_method_is_pinned() {
     ));
     assert_eq!(
         work(&udds(preset::compact())),
-        (923, 126, 6308),
+        (923, 126, 6292),
         "compact UDDS 0-120 s: Rosenbrock"
     );
+}
+
+/// The Jacobian columns the Rosenbrock method skips ([`OdeSystem::reads`], the limit taking a
+/// perturbation back) are bit for bit what differencing them gives: checked at every Jacobian
+/// of runs that visit each of the plant's modes (the driver following the trace, holding the
+/// car and the car at rest; the lock-up clutch open, slipping and stuck; shifts; the fast modes
+/// reduced; `seed` without a driver) and at three random states near each.
+#[test]
+fn skipped_jacobian_columns_are_bit_for_bit_the_differences() {
+    use super::rosenbrock::check::CHECKED;
+    use crate::preset;
+    use crate::scenario::{cycle::Cycle, maneuver};
+    use crate::simulation::{simulate, simulate_cycle, FastModes, Model, NullRecorder, RunOptions};
+    let checked = |f: &dyn Fn()| {
+        CHECKED.with(|c| c.set(Some(0)));
+        f();
+        CHECKED.with(|c| c.replace(None)).unwrap()
+    };
+    let opts = RunOptions::default();
+    for (cycle, fast) in [
+        ("udds", FastModes::Full),
+        ("us06", FastModes::Full),
+        ("udds", FastModes::Reduced),
+    ] {
+        let cycle = Cycle::builtin(cycle).unwrap();
+        let model = Model::new(preset::compact()).unwrap().with_fast_modes(fast);
+        let n = checked(&|| {
+            simulate_cycle(&model, &cycle, &opts, &mut NullRecorder).unwrap();
+        });
+        assert!(n > 1000, "{n} Jacobians checked");
+    }
+    let passing = maneuver("passing").unwrap();
+    let model = Model::new(preset::seed()).unwrap();
+    let n = checked(&|| {
+        simulate(&model, &passing, &opts, &mut NullRecorder).unwrap();
+    });
+    assert!(n > 50, "{n} Jacobians checked");
 }
