@@ -530,6 +530,9 @@ struct RunData {
 /// Samples between two looks at whether a run is to stop ([`Stoppable`]).
 const STOP_CHECK_SAMPLES: u32 = 64;
 
+/// The error of a run, a car or a batch that an interrupt stopped.
+const INTERRUPTED: &str = "interrupted";
+
 /// A sink that keeps a run's samples in `rec` and ends the run once `stop()` is true (asked every
 /// [`STOP_CHECK_SAMPLES`] samples): the user's interrupt or a cancelled batch.
 struct Stoppable<'a, F> {
@@ -546,7 +549,7 @@ impl<F: FnMut() -> bool> Sink for Stoppable<'_, F> {
     fn sample(&mut self, s: &Sample) -> Result<Flow, SinkError> {
         self.samples = self.samples.wrapping_add(1);
         if self.samples.is_multiple_of(STOP_CHECK_SAMPLES) && (self.stop)() {
-            return Err(SinkError("interrupted".into()));
+            return Err(SinkError(INTERRUPTED.into()));
         }
         Sink::sample(self.rec, s)
     }
@@ -568,15 +571,22 @@ fn on_main_thread(py: Python<'_>) -> bool {
     .unwrap_or(false)
 }
 
+/// The user's interrupt (Ctrl-C) if one arrived since the last look: Python's pending signal
+/// handlers run, with the GIL for a moment (on Python's main thread; elsewhere none arrives).
+fn pending_interrupt() -> Option<PyErr> {
+    Python::attach(|py| py.check_signals()).err()
+}
+
 /// How often a thread waiting for Rust work looks for the user's interrupt (Ctrl-C).
 const SIGNAL_POLL: Duration = Duration::from_millis(50);
 
 /// Runs `work` on a helper thread while this one, Python's main thread, the GIL released,
-/// looks for a Python signal every [`SIGNAL_POLL`] (`Python::check_signals`; called from another
-/// thread, where Python delivers no signal, `work` runs on that thread): on an interrupt, `cancel` is set, the work is waited for
-/// (it stops at its next look at `cancel`: between runs, at a run's sample, between a search's
-/// simulations) and the interrupt (`KeyboardInterrupt`) is raised. So Ctrl-C stops a long
-/// batch, fleet or falsification in a notebook or a shell.
+/// looks for the user's interrupt every [`SIGNAL_POLL`] ([`pending_interrupt`]; called from
+/// another thread, where Python delivers no signal, `work` runs on that thread): on an
+/// interrupt, `cancel` is set, the work is waited for (it stops at its next look at `cancel`:
+/// between runs, at a run's sample, between a search's simulations) and the interrupt
+/// (`KeyboardInterrupt`) is raised. So Ctrl-C stops a long batch, fleet or falsification in a
+/// notebook or a shell.
 fn interruptible<T: Send>(
     py: Python<'_>,
     work: impl FnOnce(&AtomicBool) -> T + Send,
@@ -592,30 +602,32 @@ fn interruptible<T: Send>(
         std::thread::scope(|scope| {
             let (tx, rx) = mpsc::channel();
             let cancel = &cancel;
-            scope.spawn(move || {
+            let worker = scope.spawn(move || {
                 // The receiver waits until this is sent (or the sender dropped by a panic).
                 let _ = tx.send(work(cancel));
             });
             loop {
                 match rx.recv_timeout(SIGNAL_POLL) {
-                    Ok(out) => return Some(out),
-                    Err(mpsc::RecvTimeoutError::Disconnected) => return None,
-                    Err(mpsc::RecvTimeoutError::Timeout) => {
-                        if interrupt.is_none() {
-                            if let Err(e) = Python::attach(|py| py.check_signals()) {
-                                cancel.store(true, Ordering::Relaxed);
-                                interrupt = Some(e);
-                            }
+                    Ok(out) => return out,
+                    // The work panicked: its panic goes on here.
+                    Err(mpsc::RecvTimeoutError::Disconnected) => match worker.join() {
+                        Err(panic) => std::panic::resume_unwind(panic),
+                        Ok(()) => unreachable!("the work ended without sending its result"),
+                    },
+                    Err(mpsc::RecvTimeoutError::Timeout) if interrupt.is_none() => {
+                        if let Some(e) = pending_interrupt() {
+                            cancel.store(true, Ordering::Relaxed);
+                            interrupt = Some(e);
                         }
                     }
+                    Err(mpsc::RecvTimeoutError::Timeout) => {}
                 }
             }
         })
     });
-    match (interrupt, out) {
-        (Some(e), _) => Err(e),
-        (None, Some(out)) => Ok(out),
-        (None, None) => Err(AtsimError::new_err("the run's thread panicked")),
+    match interrupt {
+        Some(e) => Err(e),
+        None => Ok(out),
     }
 }
 
@@ -648,7 +660,7 @@ impl Job {
     /// The run, ended early once `cancel` is set.
     fn run(&self, cancel: &AtomicBool) -> Result<RunData, String> {
         if cancel.load(Ordering::Relaxed) {
-            return Err("interrupted".into());
+            return Err(INTERRUPTED.into());
         }
         self.run_until(|| cancel.load(Ordering::Relaxed))
     }
@@ -773,13 +785,11 @@ fn run_job(py: Python<'_>, job: &Bound<'_, Job>) -> PyResult<RunData> {
     let mut interrupt = None;
     let r = py.detach(|| {
         job.run_until(|| {
-            main && match Python::attach(|py| py.check_signals()) {
-                Ok(()) => false,
-                Err(e) => {
-                    interrupt = Some(e);
-                    true
-                }
+            // (The run ends at the first true: `interrupt` is then not looked at again.)
+            if main {
+                interrupt = pending_interrupt();
             }
+            interrupt.is_some()
         })
     });
     match interrupt {
@@ -938,7 +948,7 @@ fn fleet_chunk(
                 .par_iter()
                 .map(|&i| {
                     if cancel.load(Ordering::Relaxed) {
-                        return Err("interrupted".to_string());
+                        return Err(INTERRUPTED.to_string());
                     }
                     atsim::fleet::predict_traced(&cars[i].spec, &rules, model)
                 })
